@@ -1,0 +1,649 @@
+//! Equations of motion of a planar tree, generated from the [`Model`] alone.
+//!
+//! With absolute body angles θ_j, every body's velocity depends only on the angles along
+//! its path to the root, and the mass matrix has the closed form
+//!
+//! ```text
+//! M_jj = I_j + m_j |c_j|² + Σ_{children c of j} m_sub(c) |a_c|²            (constant)
+//! M_jk = (R(θ_j) a_jk) · (R(θ_k) h_k)        j a strict ancestor of k
+//! M_jk = 0                                  otherwise (disjoint subtrees)
+//! h_k  = m_k c_k + Σ_{children c of k} m_sub(c) a_c                         (body frame)
+//! ```
+//!
+//! where `a_jk` is the joint on body j of the child that leads toward k, `c_j` the
+//! centre of mass, `m_sub` a subtree's mass, and `R(θ)[s, p] = (s sinθ + p cosθ,
+//! −s cosθ + p sinθ)` (axis down at θ = 0). Lagrange's equations then read
+//!
+//! ```text
+//! Σ_k M_jk θ̈_k = Q_j − Σ_k C_jk θ̇_k²,   C_jk = −(R a_jk) × (R h_k),  C_kj = −C_jk,
+//! Q_j = −g (R(θ_j) h_j)_x + spring and damper torques
+//! ```
+//!
+//! and a floating root adds the rows of the root point (`m_tot ẍ₀ + …`). Precomputing
+//! `a_jk`, `h_k` and the diagonal once makes an evaluation O(n·depth) with no heap
+//! traffic; the linear solve is an LDLᵀ factorisation (the matrices are at most a dozen
+//! coordinates, where a hand-written factorisation beats a general library and works on
+//! [`Dual`] numbers too).
+//!
+//! Everything is generic over [`Scalar`], so the same code yields exact directional
+//! derivatives for the variational equations ([`VariationalSystem`]) and point jerks.
+//!
+//! ## Reference
+//! Featherstone, *Rigid Body Dynamics Algorithms*, Springer 2008, ch. 6 (composite
+//! bodies); Greenwood, *Principles of Dynamics*, ch. 6 (Lagrange's equations).
+
+use std::sync::Arc;
+
+use crate::model::{Force, Model, Root, Vec2};
+use crate::ode::{OdeSystem, RhsError};
+use crate::scalar::{Dual, Scalar};
+use crate::ModelError;
+
+#[derive(Debug, Clone)]
+struct Pair {
+    j: usize,
+    k: usize,
+    a: Vec2,
+}
+
+/// The precomputed equations of motion of one model (immutable, shareable across
+/// threads).
+#[derive(Debug, Clone)]
+pub struct Eom {
+    n: usize,
+    nb: usize,
+    base: usize,
+    root_at: Vec2,
+    g: f64,
+    m_tot: f64,
+    h: Vec<Vec2>,
+    diag: Vec<f64>,
+    pairs: Vec<Pair>,
+    forces: Vec<Force>,
+    /// For each body: the chain (ancestor, vector on ancestor) from the root down to its
+    /// proximal joint.
+    chains: Vec<Vec<(usize, Vec2)>>,
+    body_names: Vec<String>,
+}
+
+/// Scratch memory of one evaluation: allocate once per thread, reuse for every call.
+#[derive(Debug, Clone)]
+pub struct Workspace<S> {
+    m: Vec<S>,
+    b: Vec<S>,
+    hw: Vec<[S; 2]>,
+    sc: Vec<(S, S)>,
+}
+
+impl<S: Scalar> Workspace<S> {
+    fn new(n: usize, nb: usize) -> Self {
+        Self {
+            m: vec![S::cst(0.0); n * n],
+            b: vec![S::cst(0.0); n],
+            hw: vec![[S::cst(0.0); 2]; nb],
+            sc: vec![(S::cst(0.0), S::cst(1.0)); nb],
+        }
+    }
+}
+
+/// Position, velocity, acceleration and jerk of a point (world frame, SI units).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PointKinematics {
+    /// Position (m).
+    pub pos: Vec2,
+    /// Velocity (m/s).
+    pub vel: Vec2,
+    /// Acceleration (m/s²); zero unless accelerations were supplied.
+    pub acc: Vec2,
+    /// Jerk (m/s³); zero unless third derivatives were supplied.
+    pub jerk: Vec2,
+}
+
+/// Kinetic, gravitational and spring energy (J).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Energy {
+    /// Kinetic energy, including inertial couplings (J).
+    pub kinetic: f64,
+    /// Gravitational potential energy, zero at y = 0 (J).
+    pub gravity: f64,
+    /// Spring potential energy (J).
+    pub spring: f64,
+}
+
+impl Energy {
+    /// Total mechanical energy (J).
+    pub fn total(&self) -> f64 {
+        self.kinetic + self.gravity + self.spring
+    }
+}
+
+#[inline(always)]
+fn rot<S: Scalar>(v: Vec2, (s, c): (S, S)) -> [S; 2] {
+    [s * v[0] + c * v[1], -(c * v[0]) + s * v[1]]
+}
+
+#[inline(always)]
+fn rotf(v: Vec2, th: f64) -> Vec2 {
+    let (s, c) = th.sin_cos();
+    [s * v[0] + c * v[1], -c * v[0] + s * v[1]]
+}
+
+impl Eom {
+    /// Precomputes the equations of motion of `model`.
+    pub fn new(model: &Model) -> Self {
+        let nb = model.bodies.len();
+        let base = model.base_dofs();
+        let mut m_sub: Vec<f64> = model.bodies.iter().map(|b| b.mass).collect();
+        // Accumulate subtree masses: process bodies deepest first.
+        let depth = |mut i: usize| {
+            let mut d = 0;
+            while let Some(p) = model.bodies[i].parent {
+                i = p;
+                d += 1;
+            }
+            d
+        };
+        let mut order: Vec<usize> = (0..nb).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(depth(i)));
+        for &i in &order {
+            if let Some(p) = model.bodies[i].parent {
+                m_sub[p] += m_sub[i];
+            }
+        }
+        let mut h = vec![[0.0; 2]; nb];
+        let mut diag = vec![0.0; nb];
+        for (j, b) in model.bodies.iter().enumerate() {
+            h[j] = [b.mass * b.com[0], b.mass * b.com[1]];
+            diag[j] = b.inertia + b.mass * (b.com[0] * b.com[0] + b.com[1] * b.com[1]);
+        }
+        for (c, b) in model.bodies.iter().enumerate() {
+            if let Some(p) = b.parent {
+                h[p][0] += m_sub[c] * b.joint[0];
+                h[p][1] += m_sub[c] * b.joint[1];
+                diag[p] += m_sub[c] * (b.joint[0] * b.joint[0] + b.joint[1] * b.joint[1]);
+            }
+        }
+        let mut pairs = Vec::new();
+        let mut chains = vec![Vec::new(); nb];
+        for k in 0..nb {
+            let mut child = k;
+            let mut chain = Vec::new();
+            while let Some(p) = model.bodies[child].parent {
+                let a = model.bodies[child].joint;
+                pairs.push(Pair { j: p, k, a });
+                chain.push((p, a));
+                child = p;
+            }
+            chain.reverse();
+            chains[k] = chain;
+        }
+        pairs.sort_by_key(|p| (p.j, p.k));
+        let root_at = match model.root {
+            Root::Pinned { at } => at,
+            Root::Floating => [0.0, 0.0],
+        };
+        Self {
+            n: nb + base,
+            nb,
+            base,
+            root_at,
+            g: model.gravity,
+            m_tot: model.total_mass(),
+            h,
+            diag,
+            pairs,
+            forces: model.forces.clone(),
+            chains,
+            body_names: model.bodies.iter().map(|b| b.name.clone()).collect(),
+        }
+    }
+
+    /// Number of generalized coordinates.
+    pub fn n_coords(&self) -> usize {
+        self.n
+    }
+
+    /// A workspace for evaluations in scalar type `S`.
+    pub fn workspace<S: Scalar>(&self) -> Workspace<S> {
+        Workspace::new(self.n, self.nb)
+    }
+
+    /// Fills the mass matrix (row-major, n×n) and right-hand side `Q − C q̇²` into the
+    /// workspace.
+    #[inline]
+    fn assemble<S: Scalar>(&self, q: &[S], qd: &[S], ws: &mut Workspace<S>) {
+        let n = self.n;
+        let base = self.base;
+        let z = S::cst(0.0);
+        ws.m.iter_mut().for_each(|x| *x = z);
+        ws.b.iter_mut().for_each(|x| *x = z);
+        for j in 0..self.nb {
+            let sc = q[base + j].sin_cos();
+            ws.sc[j] = sc;
+            ws.hw[j] = rot(self.h[j], sc);
+        }
+        if base == 2 {
+            ws.m[0] = S::cst(self.m_tot);
+            ws.m[n + 1] = S::cst(self.m_tot);
+            ws.b[1] = S::cst(-self.g * self.m_tot);
+        }
+        for j in 0..self.nb {
+            let bj = base + j;
+            let hw = ws.hw[j];
+            ws.m[bj * n + bj] = S::cst(self.diag[j]);
+            ws.b[bj] -= hw[0] * self.g;
+            if base == 2 {
+                let w2 = qd[bj] * qd[bj];
+                ws.m[bj] = -hw[1];
+                ws.m[bj * n] = -hw[1];
+                ws.m[n + bj] = hw[0];
+                ws.m[bj * n + 1] = hw[0];
+                ws.b[0] += hw[0] * w2;
+                ws.b[1] += hw[1] * w2;
+            }
+        }
+        for p in &self.pairs {
+            let (bj, bk) = (base + p.j, base + p.k);
+            let a = rot(p.a, ws.sc[p.j]);
+            let hk = ws.hw[p.k];
+            let dot = a[0] * hk[0] + a[1] * hk[1];
+            let cr = a[0] * hk[1] - a[1] * hk[0];
+            ws.m[bj * n + bk] = dot;
+            ws.m[bk * n + bj] = dot;
+            ws.b[bj] += cr * (qd[bk] * qd[bk]);
+            ws.b[bk] -= cr * (qd[bj] * qd[bj]);
+        }
+        for f in &self.forces {
+            match *f {
+                Force::Spring {
+                    a,
+                    b,
+                    stiffness,
+                    rest,
+                } => {
+                    let rel = match b {
+                        Some(b) => q[base + a] - q[base + b],
+                        None => q[base + a],
+                    };
+                    let tau = (rel - S::cst(rest)) * (-stiffness);
+                    ws.b[base + a] += tau;
+                    if let Some(b) = b {
+                        ws.b[base + b] -= tau;
+                    }
+                }
+                Force::Damper { a, b, coefficient } => {
+                    let rel = match b {
+                        Some(b) => qd[base + a] - qd[base + b],
+                        None => qd[base + a],
+                    };
+                    let tau = rel * (-coefficient);
+                    ws.b[base + a] += tau;
+                    if let Some(b) = b {
+                        ws.b[base + b] -= tau;
+                    }
+                }
+                Force::InertialCoupling { a, b, inertia } => {
+                    let (ia, ib) = (base + a, base + b);
+                    let c = S::cst(0.25 * inertia);
+                    ws.m[ia * n + ia] += c;
+                    ws.m[ib * n + ib] += c;
+                    ws.m[ia * n + ib] -= c;
+                    ws.m[ib * n + ia] -= c;
+                }
+            }
+        }
+    }
+
+    /// Generalized accelerations `q̈` at `(q, q̇)` into `qdd`.
+    ///
+    /// # Errors
+    /// [`RhsError::SingularMassMatrix`] when the mass matrix is not positive definite
+    /// (for example a negative inertial coupling).
+    #[inline]
+    pub fn qdd_to<S: Scalar>(&self, q: &[S], qd: &[S], qdd: &mut [S], ws: &mut Workspace<S>) -> Result<(), RhsError> {
+        self.assemble(q, qd, ws);
+        ldlt_solve(self.n, &mut ws.m, &mut ws.b)?;
+        qdd[..self.n].copy_from_slice(&ws.b[..self.n]);
+        Ok(())
+    }
+
+    /// The mass matrix `M(q)` (row-major n×n) into `out`.
+    pub fn mass_matrix_to(&self, q: &[f64], out: &mut [f64], ws: &mut Workspace<f64>) {
+        let zeros = vec![0.0; self.n];
+        self.assemble(q, &zeros, ws);
+        out[..self.n * self.n].copy_from_slice(&ws.m);
+    }
+
+    /// Third derivatives of the coordinates, exact (forward-mode differentiation of `q̈`
+    /// along the flow).
+    ///
+    /// # Errors
+    /// As [`Eom::qdd_to`].
+    pub fn qddd_to(&self, q: &[f64], qd: &[f64], qdd: &[f64], qddd: &mut [f64], ws: &mut Workspace<Dual>) -> Result<(), RhsError> {
+        let n = self.n;
+        let mut qq = [Dual::default(); 32];
+        let mut qv = [Dual::default(); 32];
+        let mut out = [Dual::default(); 32];
+        assert!(n <= 32, "invariant: models have at most 32 coordinates");
+        for i in 0..n {
+            qq[i] = Dual::new(q[i], qd[i]);
+            qv[i] = Dual::new(qd[i], qdd[i]);
+        }
+        self.qdd_to(&qq[..n], &qv[..n], &mut out[..n], ws)?;
+        for i in 0..n {
+            qddd[i] = out[i].eps;
+        }
+        Ok(())
+    }
+
+    /// Kinematics of the point `local` (body frame) of body `body`. Pass `qdd` (and
+    /// `qddd`) to get acceleration (and jerk); otherwise those are zero.
+    pub fn point(&self, body: usize, local: Vec2, q: &[f64], qd: &[f64], qdd: Option<&[f64]>, qddd: Option<&[f64]>) -> PointKinematics {
+        let base = self.base;
+        let mut k = PointKinematics::default();
+        if base == 2 {
+            k.pos = [q[0], q[1]];
+            k.vel = [qd[0], qd[1]];
+            if let Some(a) = qdd {
+                k.acc = [a[0], a[1]];
+            }
+            if let Some(j) = qddd {
+                k.jerk = [j[0], j[1]];
+            }
+        } else {
+            k.pos = self.root_at;
+        }
+        let last = (body, local);
+        for &(j, v) in self.chains[body].iter().chain(std::iter::once(&last)) {
+            let i = base + j;
+            let r = rotf(v, q[i]);
+            let pr = [-r[1], r[0]];
+            let w = qd[i];
+            k.pos[0] += r[0];
+            k.pos[1] += r[1];
+            k.vel[0] += pr[0] * w;
+            k.vel[1] += pr[1] * w;
+            if let Some(a) = qdd {
+                let al = a[i];
+                k.acc[0] += pr[0] * al - r[0] * w * w;
+                k.acc[1] += pr[1] * al - r[1] * w * w;
+                if let Some(jk) = qddd {
+                    let je = jk[i];
+                    k.jerk[0] += pr[0] * (je - w * w * w) - 3.0 * r[0] * w * al;
+                    k.jerk[1] += pr[1] * (je - w * w * w) - 3.0 * r[1] * w * al;
+                }
+            }
+        }
+        k
+    }
+
+    /// Kinetic, gravitational and spring energy at `(q, q̇)`.
+    pub fn energy(&self, q: &[f64], qd: &[f64], ws: &mut Workspace<f64>) -> Energy {
+        let zeros = vec![0.0; self.n];
+        self.assemble(q, &zeros, ws);
+        let n = self.n;
+        let mut ke = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                ke += qd[i] * ws.m[i * n + j] * qd[j];
+            }
+        }
+        let y_root = if self.base == 2 { q[1] } else { self.root_at[1] };
+        let mut moment_y = self.m_tot * y_root;
+        for j in 0..self.nb {
+            moment_y += ws.hw[j][1];
+        }
+        let mut spring = 0.0;
+        for f in &self.forces {
+            if let Force::Spring {
+                a,
+                b,
+                stiffness,
+                rest,
+            } = *f
+            {
+                let rel = q[self.base + a] - b.map_or(0.0, |b| q[self.base + b]) - rest;
+                spring += 0.5 * stiffness * rel * rel;
+            }
+        }
+        Energy {
+            kinetic: 0.5 * ke,
+            gravity: self.g * moment_y,
+            spring,
+        }
+    }
+
+    /// Total linear momentum (kg m/s).
+    pub fn momentum(&self, q: &[f64], qd: &[f64]) -> Vec2 {
+        let mut p = if self.base == 2 {
+            [self.m_tot * qd[0], self.m_tot * qd[1]]
+        } else {
+            [0.0, 0.0]
+        };
+        for j in 0..self.nb {
+            let i = self.base + j;
+            let hw = rotf(self.h[j], q[i]);
+            p[0] += -hw[1] * qd[i];
+            p[1] += hw[0] * qd[i];
+        }
+        p
+    }
+
+    /// The force the support exerts on the tree at the pin (N): rate of change of the
+    /// total momentum minus gravity. Zero (to rounding) for a floating root.
+    pub fn pin_force(&self, q: &[f64], qd: &[f64], qdd: &[f64]) -> Vec2 {
+        let mut f = if self.base == 2 {
+            [self.m_tot * qdd[0], self.m_tot * qdd[1]]
+        } else {
+            [0.0, 0.0]
+        };
+        for j in 0..self.nb {
+            let i = self.base + j;
+            let hw = rotf(self.h[j], q[i]);
+            let (w, al) = (qd[i], qdd[i]);
+            f[0] += -hw[1] * al - hw[0] * w * w;
+            f[1] += hw[0] * al - hw[1] * w * w;
+        }
+        f[1] += self.m_tot * self.g;
+        f
+    }
+
+    /// Names of the bodies, in coordinate order.
+    pub fn body_names(&self) -> &[String] {
+        &self.body_names
+    }
+}
+
+/// In-place LDLᵀ solve of the symmetric system `m x = b` (row-major `m`, overwritten);
+/// `b` becomes `x`.
+#[allow(non_snake_case)]
+fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsError> {
+    // Lower triangle of m holds L (unit diagonal implied), the diagonal holds D.
+    for j in 0..n {
+        let mut d = m[j * n + j];
+        for k in 0..j {
+            let l = m[j * n + k];
+            d -= l * l * m[k * n + k];
+        }
+        let scale = m[j * n + j].re().abs().max(f64::MIN_POSITIVE);
+        if !(d.re() > 1e-13 * scale) || !d.re().is_finite() {
+            return Err(RhsError::SingularMassMatrix { pivot: j });
+        }
+        m[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = m[i * n + j];
+            for k in 0..j {
+                s -= m[i * n + k] * m[j * n + k] * m[k * n + k];
+            }
+            m[i * n + j] = s / d;
+        }
+    }
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= m[i * n + k] * b[k];
+        }
+        b[i] = s;
+    }
+    for i in 0..n {
+        b[i] = b[i] / m[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= m[k * n + i] * b[k];
+        }
+        b[i] = s;
+    }
+    Ok(())
+}
+
+/// Checks that the mass matrix at `q = 0` is positive definite, naming the bodies whose
+/// coordinates carry no inertia otherwise.
+pub(crate) fn check_mass_matrix_at_rest(model: &Model) -> Result<(), ModelError> {
+    let eom = Eom::new(model);
+    let n = eom.n;
+    let mut ws = eom.workspace::<f64>();
+    let z = vec![0.0; n];
+    eom.assemble(&z, &z, &mut ws);
+    let mut bad = Vec::new();
+    // Factor with pivot deflation so every deficient coordinate is reported, not only the
+    // first.
+    let mut m = ws.m.clone();
+    for j in 0..n {
+        let mut d = m[j * n + j];
+        for k in 0..j {
+            if m[k * n + k] != 0.0 {
+                d -= m[j * n + k] * m[j * n + k] * m[k * n + k];
+            }
+        }
+        let scale = m[j * n + j].abs().max(f64::MIN_POSITIVE);
+        if !(d > 1e-13 * scale) {
+            bad.push(j);
+            m[j * n + j] = 0.0;
+            for i in j + 1..n {
+                m[i * n + j] = 0.0;
+            }
+            continue;
+        }
+        m[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = m[i * n + j];
+            for k in 0..j {
+                if m[k * n + k] != 0.0 {
+                    s -= m[i * n + k] * m[j * n + k] * m[k * n + k];
+                }
+            }
+            m[i * n + j] = s / d;
+        }
+    }
+    if bad.is_empty() {
+        return Ok(());
+    }
+    let names = model.coord_names();
+    Err(ModelError::SingularMassMatrix {
+        bodies: bad.into_iter().map(|j| names[j].clone()).collect(),
+    })
+}
+
+/// The model as a first-order ODE, state `y = [q, q̇]`.
+#[derive(Debug, Clone)]
+pub struct MultibodySystem {
+    eom: Arc<Eom>,
+    ws: Workspace<f64>,
+}
+
+impl MultibodySystem {
+    /// Wraps shared equations of motion with a fresh workspace.
+    pub fn new(eom: Arc<Eom>) -> Self {
+        let ws = eom.workspace();
+        Self { eom, ws }
+    }
+    /// The equations of motion.
+    pub fn eom(&self) -> &Eom {
+        &self.eom
+    }
+}
+
+impl OdeSystem for MultibodySystem {
+    fn dim(&self) -> usize {
+        2 * self.eom.n
+    }
+    #[inline]
+    fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        let n = self.eom.n;
+        let (q, qd) = y.split_at(n);
+        let (dq, dqd) = dydt.split_at_mut(n);
+        dq.copy_from_slice(qd);
+        self.eom.qdd_to(q, qd, dqd, &mut self.ws)
+    }
+}
+
+/// The model with its variational equations: state `y = [q, q̇, Φ₁, …, Φ_m]` where
+/// each column `Φ_i` (length 2n) evolves by `Φ̇_i = (∂f/∂y) Φ_i`. The Jacobian-vector
+/// products are exact (dual numbers), so `Φ` is the sensitivity of the flow to the
+/// initial state up to the integration error.
+#[derive(Debug, Clone)]
+pub struct VariationalSystem {
+    eom: Arc<Eom>,
+    ws: Workspace<f64>,
+    wsd: Workspace<Dual>,
+    cols: usize,
+    buf: Vec<Dual>,
+}
+
+impl VariationalSystem {
+    /// `cols` sensitivity columns.
+    pub fn new(eom: Arc<Eom>, cols: usize) -> Self {
+        let ws = eom.workspace();
+        let wsd = eom.workspace();
+        let n = eom.n;
+        Self {
+            eom,
+            ws,
+            wsd,
+            cols,
+            buf: vec![Dual::default(); 3 * n],
+        }
+    }
+    /// Number of sensitivity columns.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+    /// The equations of motion.
+    pub fn eom(&self) -> &Eom {
+        &self.eom
+    }
+}
+
+impl OdeSystem for VariationalSystem {
+    fn dim(&self) -> usize {
+        2 * self.eom.n * (1 + self.cols)
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        let n = self.eom.n;
+        let d = 2 * n;
+        {
+            let (q, qd) = y[..d].split_at(n);
+            let (dq, dqd) = dydt[..d].split_at_mut(n);
+            dq.copy_from_slice(qd);
+            self.eom.qdd_to(q, qd, dqd, &mut self.ws)?;
+        }
+        for c in 0..self.cols {
+            let phi = &y[d * (c + 1)..d * (c + 2)];
+            let (qq, rest) = self.buf.split_at_mut(n);
+            let (qv, out) = rest.split_at_mut(n);
+            for i in 0..n {
+                qq[i] = Dual::new(y[i], phi[i]);
+                qv[i] = Dual::new(y[n + i], phi[n + i]);
+            }
+            self.eom.qdd_to(qq, qv, out, &mut self.wsd)?;
+            let dphi = &mut dydt[d * (c + 1)..d * (c + 2)];
+            dphi[..n].copy_from_slice(&phi[n..]);
+            for i in 0..n {
+                dphi[n + i] = out[i].eps;
+            }
+        }
+        Ok(())
+    }
+}

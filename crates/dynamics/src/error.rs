@@ -1,0 +1,118 @@
+//! Errors of model loading. Every variant names the place (TOML key path and line) and
+//! the cause, so a user can fix the file without guessing.
+
+use crate::model::params::ExprError;
+
+/// A model file that cannot be turned into a [`Model`](crate::Model).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// The text is not valid TOML or a key has the wrong type.
+    #[error("line {line}: {message}")]
+    Toml {
+        /// 1-based line (0 when unknown).
+        line: usize,
+        /// The TOML parser's message.
+        message: String,
+    },
+    /// A reference to a body that does not exist.
+    #[error("line {line}: `{toml_path}` names unknown body `{name}`")]
+    UnknownBody {
+        /// The unknown name.
+        name: String,
+        /// Where it was used.
+        toml_path: String,
+        /// 1-based line.
+        line: usize,
+    },
+    /// Two bodies with the same name.
+    #[error("line {line}: body `{name}` is defined twice")]
+    DuplicateBody {
+        /// The name.
+        name: String,
+        /// 1-based line of the second definition.
+        line: usize,
+    },
+    /// A reference to a named point a body does not have.
+    #[error("line {line}: `{toml_path}`: body `{body}` has no point `{point}` (it has: {known})")]
+    UnknownPoint {
+        /// The body.
+        body: String,
+        /// The point name.
+        point: String,
+        /// Comma-separated list of the body's points.
+        known: String,
+        /// Where it was used.
+        toml_path: String,
+        /// 1-based line.
+        line: usize,
+    },
+    /// A mass or moment of inertia below zero.
+    #[error("line {line}: `{toml_path}` = {value} is negative")]
+    Negative {
+        /// The key.
+        toml_path: String,
+        /// The value.
+        value: f64,
+        /// 1-based line.
+        line: usize,
+    },
+    /// A numeric field or parameter whose expression fails.
+    #[error("line {line}: `{toml_path}`: {source}")]
+    Expression {
+        /// The key.
+        toml_path: String,
+        /// 1-based line.
+        line: usize,
+        /// What went wrong.
+        source: ExprError,
+    },
+    /// Parameters that depend on each other in a circle.
+    #[error("parameters depend on each other in a cycle: {}", names.join(" -> "))]
+    ParameterCycle {
+        /// The parameters in the cycle.
+        names: Vec<String>,
+    },
+    /// `--set name=value` for a name the file does not define.
+    #[error("cannot set `{name}`: the model has no parameter of that name (it has: {known})")]
+    UnknownParameter {
+        /// The name.
+        name: String,
+        /// Comma-separated list of defined parameters.
+        known: String,
+    },
+    /// Parent links that do not lead to the root.
+    #[error("bodies {} do not hang from the root `{root}` (a cycle or a missing parent)", bodies.join(", "))]
+    NotATree {
+        /// Bodies not reachable from the root.
+        bodies: Vec<String>,
+        /// The root body.
+        root: String,
+    },
+    /// The root body has a parent, or a non-root body has none.
+    #[error("line {line}: body `{body}`: {reason}")]
+    BadParent {
+        /// The body.
+        body: String,
+        /// Why.
+        reason: &'static str,
+        /// 1-based line.
+        line: usize,
+    },
+    /// The mass matrix is not positive definite (massless bodies carrying nothing).
+    #[error("the mass matrix is singular: bodies {} carry no mass or inertia (give them mass or inertia, or lock them)", bodies.join(", "))]
+    SingularMassMatrix {
+        /// Bodies whose coordinates have no inertia.
+        bodies: Vec<String>,
+    },
+    /// A value that is not allowed for a reason other than its sign.
+    #[error("line {line}: `{toml_path}`: {reason}")]
+    Invalid {
+        /// The key.
+        toml_path: String,
+        /// Why.
+        reason: String,
+        /// 1-based line.
+        line: usize,
+    },
+}

@@ -1,0 +1,399 @@
+//! Named parameters: numbers and arithmetic expressions of other parameters.
+//!
+//! A model file's `[parameters]` table lets a file derive composite bodies from primitive
+//! dimensions instead of pasting rounded numbers. Expressions are parsed by `exmex`
+//! (a maintained expression crate with symbolic partial derivatives, which the search
+//! crate uses for exact sensitivities); this module only orders the definitions by their
+//! dependencies and evaluates them once. Every numeric field of a model (mass, inertia,
+//! point positions, stiffness) is itself an expression over these parameters.
+
+use std::collections::HashMap;
+
+use exmex::prelude::*;
+
+/// One parsed expression together with the names of its variables (in exmex's
+/// alphabetical variable order).
+#[derive(Debug, Clone)]
+pub struct Expr {
+    text: String,
+    flat: FlatEx<f64>,
+}
+
+/// Why an expression could not be parsed or evaluated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ExprError {
+    /// The text is not a valid expression.
+    #[error("cannot parse expression `{text}`: {message}")]
+    Parse {
+        /// The expression text.
+        text: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// The expression uses a name that is not defined.
+    #[error("unknown name `{name}` in expression `{text}`")]
+    UnknownName {
+        /// The undefined name.
+        name: String,
+        /// The expression text.
+        text: String,
+    },
+    /// Evaluation failed or produced NaN or infinity.
+    #[error("expression `{text}` does not evaluate to a finite number")]
+    NonFinite {
+        /// The expression text.
+        text: String,
+    },
+}
+
+impl Expr {
+    /// Parses `text`.
+    ///
+    /// # Errors
+    /// [`ExprError::Parse`] if exmex rejects the text.
+    pub fn parse(text: &str) -> Result<Self, ExprError> {
+        let flat = FlatEx::<f64>::parse(text).map_err(|e| ExprError::Parse {
+            text: text.to_string(),
+            message: e.to_string(),
+        })?;
+        Ok(Self {
+            text: text.to_string(),
+            flat,
+        })
+    }
+
+    /// The source text.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
+    /// The variable names the expression refers to, in the order `eval_slice` expects.
+    pub fn var_names(&self) -> &[String] {
+        self.flat.var_names()
+    }
+
+    /// Evaluates with variables looked up by `lookup`.
+    ///
+    /// # Errors
+    /// [`ExprError::UnknownName`] if `lookup` returns `None` for a variable,
+    /// [`ExprError::NonFinite`] if the value is NaN or infinite.
+    pub fn eval_with(&self, lookup: impl Fn(&str) -> Option<f64>) -> Result<f64, ExprError> {
+        let mut vals = Vec::with_capacity(self.var_names().len());
+        for n in self.var_names() {
+            match lookup(n) {
+                Some(v) => vals.push(v),
+                None => {
+                    return Err(ExprError::UnknownName {
+                        name: n.clone(),
+                        text: self.text.clone(),
+                    })
+                }
+            }
+        }
+        self.eval_slice(&vals)
+    }
+
+    /// Evaluates with `vars[i]` the value of `var_names()[i]`.
+    ///
+    /// # Errors
+    /// [`ExprError::NonFinite`] if the value is NaN or infinite or the slice has the wrong
+    /// length.
+    pub fn eval_slice(&self, vars: &[f64]) -> Result<f64, ExprError> {
+        match self.flat.eval(vars) {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => Err(ExprError::NonFinite {
+                text: self.text.clone(),
+            }),
+        }
+    }
+
+    /// The symbolic partial derivative with respect to variable `var_names()[i]`.
+    ///
+    /// # Errors
+    /// [`ExprError::Parse`] if exmex cannot differentiate an operator in the expression.
+    pub fn partial(&self, i: usize) -> Result<Expr, ExprError> {
+        let d = self.flat.clone().partial(i).map_err(|e| ExprError::Parse {
+            text: self.text.clone(),
+            message: format!("cannot differentiate: {e}"),
+        })?;
+        Ok(Expr {
+            text: format!("d({})/d{}", self.text, self.var_names()[i]),
+            flat: d,
+        })
+    }
+}
+
+/// A value that is either a plain number or an expression over parameters.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(untagged)]
+pub enum NumOrExpr {
+    /// A literal number.
+    Num(f64),
+    /// An integer literal (TOML distinguishes them).
+    Int(i64),
+    /// An expression text.
+    Expr(String),
+}
+
+/// The evaluated parameter table of a model, in definition order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Parameters {
+    names: Vec<String>,
+    values: Vec<f64>,
+    index: HashMap<String, usize>,
+}
+
+impl Parameters {
+    /// Returns the value of parameter `name`, if defined.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.index.get(name).map(|&i| self.values[i])
+    }
+
+    /// Iterates over `(name, value)` in definition order.
+    pub fn iter(&self) -> impl Iterator<Item = (&str, f64)> {
+        self.names
+            .iter()
+            .map(String::as_str)
+            .zip(self.values.iter().copied())
+    }
+
+    /// Number of parameters.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    /// Returns true if and only if there are no parameters.
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+
+    pub(crate) fn push(&mut self, name: &str, value: f64) {
+        if let Some(&i) = self.index.get(name) {
+            self.values[i] = value;
+        } else {
+            self.index.insert(name.to_string(), self.names.len());
+            self.names.push(name.to_string());
+            self.values.push(value);
+        }
+    }
+
+    /// Evaluates `e` against these parameters.
+    ///
+    /// # Errors
+    /// See [`Expr::eval_with`].
+    pub fn eval(&self, e: &Expr) -> Result<f64, ExprError> {
+        e.eval_with(|n| self.get(n))
+    }
+}
+
+/// One raw definition: name, value, and where it is in the file.
+pub(crate) struct RawParam {
+    pub name: String,
+    pub value: NumOrExpr,
+    pub line: usize,
+}
+
+/// Failure in the parameter table: which parameter, which line, and why.
+pub(crate) enum ParamFailure {
+    Expr {
+        name: String,
+        line: usize,
+        source: ExprError,
+    },
+    Cycle {
+        names: Vec<String>,
+    },
+}
+
+/// Evaluates definitions in dependency order. `builtins` come first and may be overridden
+/// by a definition of the same name; `overrides` replace definitions (and are applied
+/// before any dependent is evaluated).
+pub(crate) fn evaluate(
+    builtins: &[(&str, f64)],
+    raw: &[RawParam],
+    overrides: &[(String, f64)],
+) -> Result<Parameters, ParamFailure> {
+    let mut out = Parameters::default();
+    let defined: HashMap<&str, usize> = raw
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (r.name.as_str(), i))
+        .collect();
+    for (n, v) in builtins {
+        if !defined.contains_key(n) {
+            out.push(n, *v);
+        }
+    }
+    let mut parsed: Vec<Option<Expr>> = Vec::with_capacity(raw.len());
+    for r in raw {
+        parsed.push(match &r.value {
+            NumOrExpr::Expr(t) => Some(Expr::parse(t).map_err(|source| ParamFailure::Expr {
+                name: r.name.clone(),
+                line: r.line,
+                source,
+            })?),
+            _ => None,
+        });
+    }
+    // state: 0 = todo, 1 = in progress, 2 = done
+    let mut state = vec![0u8; raw.len()];
+    fn visit(
+        i: usize,
+        raw: &[RawParam],
+        parsed: &[Option<Expr>],
+        defined: &HashMap<&str, usize>,
+        overrides: &[(String, f64)],
+        state: &mut [u8],
+        stack: &mut Vec<usize>,
+        out: &mut Parameters,
+    ) -> Result<(), ParamFailure> {
+        if state[i] == 2 {
+            return Ok(());
+        }
+        if state[i] == 1 {
+            let start = stack.iter().position(|&s| s == i).unwrap_or(0);
+            return Err(ParamFailure::Cycle {
+                names: stack[start..].iter().map(|&s| raw[s].name.clone()).collect(),
+            });
+        }
+        state[i] = 1;
+        stack.push(i);
+        let r = &raw[i];
+        let value = if let Some((_, v)) = overrides.iter().find(|(n, _)| *n == r.name) {
+            *v
+        } else {
+            match (&r.value, &parsed[i]) {
+                (NumOrExpr::Num(v), _) => *v,
+                (NumOrExpr::Int(v), _) => *v as f64,
+                (NumOrExpr::Expr(_), Some(e)) => {
+                    for dep in e.var_names() {
+                        if let Some(&j) = defined.get(dep.as_str()) {
+                            visit(j, raw, parsed, defined, overrides, state, stack, out)?;
+                        }
+                    }
+                    out.eval(e).map_err(|source| ParamFailure::Expr {
+                        name: r.name.clone(),
+                        line: r.line,
+                        source,
+                    })?
+                }
+                (NumOrExpr::Expr(_), None) => unreachable!("invariant: expressions are parsed"),
+            }
+        };
+        if !value.is_finite() {
+            return Err(ParamFailure::Expr {
+                name: r.name.clone(),
+                line: r.line,
+                source: ExprError::NonFinite {
+                    text: format!("{value}"),
+                },
+            });
+        }
+        out.push(&r.name, value);
+        stack.pop();
+        state[i] = 2;
+        Ok(())
+    }
+    let mut stack = Vec::new();
+    for i in 0..raw.len() {
+        visit(
+            i,
+            raw,
+            &parsed,
+            &defined,
+            overrides,
+            &mut state,
+            &mut stack,
+            &mut out,
+        )?;
+    }
+    // Keep definition order for reporting: rebuild in file order after builtins.
+    let mut ordered = Parameters::default();
+    for (n, v) in builtins {
+        if !defined.contains_key(n) {
+            ordered.push(n, *v);
+        }
+    }
+    for r in raw {
+        ordered.push(&r.name, out.get(&r.name).expect("invariant: evaluated"));
+    }
+    Ok(ordered)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn raw(defs: &[(&str, NumOrExpr)]) -> Vec<RawParam> {
+        defs.iter()
+            .enumerate()
+            .map(|(i, (n, v))| RawParam {
+                name: n.to_string(),
+                value: v.clone(),
+                line: i + 1,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn test_out_of_order_dependencies() {
+        let r = raw(&[
+            ("m", NumOrExpr::Expr("rho * pi * r^2 * l".into())),
+            ("rho", NumOrExpr::Int(1000)),
+            ("r", NumOrExpr::Num(0.01)),
+            ("l", NumOrExpr::Num(0.11)),
+        ]);
+        let p = evaluate(&[("pi", std::f64::consts::PI)], &r, &[])
+            .ok()
+            .expect("evaluates");
+        let want = 1000.0 * std::f64::consts::PI * 0.01f64.powi(2) * 0.11;
+        assert!((p.get("m").unwrap() - want).abs() < 1e-15);
+        assert_eq!(p.iter().next().unwrap().0, "pi");
+    }
+
+    #[test]
+    fn test_override_propagates() {
+        let r = raw(&[
+            ("a", NumOrExpr::Num(1.0)),
+            ("b", NumOrExpr::Expr("2*a".into())),
+        ]);
+        let p = evaluate(&[], &r, &[("a".into(), 5.0)]).ok().unwrap();
+        assert_eq!(p.get("b"), Some(10.0));
+    }
+
+    #[test]
+    fn test_cycle_is_reported() {
+        let r = raw(&[
+            ("a", NumOrExpr::Expr("b+1".into())),
+            ("b", NumOrExpr::Expr("a+1".into())),
+        ]);
+        match evaluate(&[], &r, &[]) {
+            Err(ParamFailure::Cycle { names }) => assert_eq!(names, vec!["a", "b"]),
+            _ => panic!("expected a cycle"),
+        }
+    }
+
+    #[test]
+    fn test_unknown_name_is_reported() {
+        let r = raw(&[("a", NumOrExpr::Expr("nope*2".into()))]);
+        match evaluate(&[], &r, &[]) {
+            Err(ParamFailure::Expr {
+                name,
+                line,
+                source: ExprError::UnknownName { name: n, .. },
+            }) => {
+                assert_eq!((name.as_str(), line, n.as_str()), ("a", 1, "nope"));
+            }
+            _ => panic!("expected unknown name"),
+        }
+    }
+
+    #[test]
+    fn test_partial_derivative() {
+        let e = Expr::parse("x^2 + 3*y").unwrap();
+        let dx = e.partial(0).unwrap();
+        assert_eq!(e.var_names(), &["x".to_string(), "y".to_string()]);
+        assert!((dx.eval_slice(&[2.0, 1.0]).unwrap() - 4.0).abs() < 1e-14);
+    }
+}

@@ -1,0 +1,279 @@
+//! Borrowed views of the continuous extension (dense output) of one accepted step.
+//!
+//! Both pairs store, per state component, the coefficients of a polynomial in the normalised
+//! time `θ = (t − t_old)/h` written in Hairer's alternating nested form
+//!
+//! ```text
+//! y(θ) = c0 + θ(c1 + (1−θ)(c2 + θ(c3 + (1−θ)(c4 + θ(c5 + (1−θ)(c6 + θ c7))))))
+//! ```
+//!
+//! with 5 coefficients for `DOPRI5` (`CONTD5`, order 4) and 8 for `DOP853` (`CONTD8`,
+//! order 7). The coefficients are laid out component-major (`coeffs[i*M + j]`) so that one
+//! component's polynomial is contiguous, which serves both the all-components evaluation and
+//! the single-component one used inside event location.
+
+/// Why a dense-output evaluation was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum InterpolationError {
+    /// The requested time lies outside the step's span (beyond a rounding slack).
+    #[error("time {t} lies outside the step [{t_start}, {t_end}]")]
+    TimeOutsideStep {
+        /// Requested time (s).
+        t: f64,
+        /// Start of the step (s).
+        t_start: f64,
+        /// End of the step (s).
+        t_end: f64,
+    },
+    /// The output slice has the wrong length.
+    #[error("dimension mismatch: expected {expected}, found {found}")]
+    DimensionMismatch {
+        /// State dimension.
+        expected: usize,
+        /// Length of the slice supplied.
+        found: usize,
+    },
+}
+
+/// The interpolant of one accepted step, valid on `[t_start, t_end]`.
+///
+/// Obtained from `dense()` on a solver, or passed to a [`StepObserver`](super::StepObserver).
+/// It borrows the solver's coefficient storage, so it is free to create and copy.
+#[derive(Debug, Clone, Copy)]
+pub struct DenseStep<'a> {
+    /// Start of the polynomial's parametrisation (s).
+    t_old: f64,
+    /// Step size of the polynomial's parametrisation (s); 0 for a degenerate view.
+    h: f64,
+    t_start: f64,
+    t_end: f64,
+    dim: usize,
+    /// Coefficients per component: 5 (DOPRI5) or 8 (DOP853).
+    n_coef: usize,
+    coeffs: &'a [f64],
+}
+
+impl<'a> DenseStep<'a> {
+    /// Builds a view; `coeffs` must hold `dim * n_coef` values, component-major.
+    pub(crate) fn new(
+        t_old: f64,
+        h: f64,
+        t_end: f64,
+        dim: usize,
+        n_coef: usize,
+        coeffs: &'a [f64],
+    ) -> Self {
+        debug_assert!(n_coef == 5 || n_coef == 8);
+        debug_assert_eq!(coeffs.len(), dim * n_coef);
+        Self {
+            t_old,
+            h,
+            t_start: t_old,
+            t_end,
+            dim,
+            n_coef,
+            coeffs,
+        }
+    }
+
+    /// The same interpolant, viewed only up to `t_end` (s).
+    pub(crate) fn truncated(mut self, t_end: f64) -> Self {
+        self.t_end = t_end;
+        self
+    }
+
+    /// Start time (s) of the span this view covers.
+    #[inline]
+    #[must_use]
+    pub fn t_start(&self) -> f64 {
+        self.t_start
+    }
+
+    /// End time (s) of the span this view covers (the event time for a view truncated at an
+    /// event).
+    #[inline]
+    #[must_use]
+    pub fn t_end(&self) -> f64 {
+        self.t_end
+    }
+
+    /// State dimension.
+    #[inline]
+    #[must_use]
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Order of the interpolant: 4 for DOPRI5, 7 for DOP853.
+    #[inline]
+    #[must_use]
+    pub fn order(&self) -> usize {
+        if self.n_coef == 8 {
+            7
+        } else {
+            4
+        }
+    }
+
+    /// Returns true if and only if `t` (s) lies in `[t_start, t_end]` up to a rounding slack
+    /// of a few ulps of the span's end points.
+    #[inline]
+    #[must_use]
+    pub fn contains(&self, t: f64) -> bool {
+        let slack = 16.0
+            * f64::EPSILON
+            * (self.t_start.abs().max(self.t_end.abs()) + (self.t_end - self.t_start));
+        t >= self.t_start - slack && t <= self.t_end + slack
+    }
+
+    #[inline]
+    fn theta(&self, t: f64) -> f64 {
+        if self.h == 0.0 {
+            0.0
+        } else {
+            (t - self.t_old) / self.h
+        }
+    }
+
+    /// Writes the interpolated state at time `t` (s) into `y` (length [`dim`](Self::dim)).
+    ///
+    /// # Errors
+    ///
+    /// [`InterpolationError::DimensionMismatch`] if `y` has the wrong length,
+    /// [`InterpolationError::TimeOutsideStep`] if `t` is NaN or outside
+    /// `[t_start, t_end]` beyond a rounding slack.
+    pub fn eval_to(&self, t: f64, y: &mut [f64]) -> Result<(), InterpolationError> {
+        if y.len() != self.dim {
+            return Err(InterpolationError::DimensionMismatch {
+                expected: self.dim,
+                found: y.len(),
+            });
+        }
+        if !self.contains(t) {
+            return Err(InterpolationError::TimeOutsideStep {
+                t,
+                t_start: self.t_start,
+                t_end: self.t_end,
+            });
+        }
+        self.eval_unchecked(t, y);
+        Ok(())
+    }
+
+    /// Allocating form of [`eval_to`](Self::eval_to).
+    ///
+    /// # Errors
+    ///
+    /// As [`eval_to`](Self::eval_to).
+    pub fn eval(&self, t: f64) -> Result<Vec<f64>, InterpolationError> {
+        let mut y = vec![0.0; self.dim];
+        self.eval_to(t, &mut y)?;
+        Ok(y)
+    }
+
+    /// Interpolates all components at `t` without checks (`y.len() == dim` is assumed).
+    #[inline]
+    pub(crate) fn eval_unchecked(&self, t: f64, y: &mut [f64]) {
+        let s = self.theta(t);
+        if self.n_coef == 8 {
+            eval_all::<8>(self.coeffs, s, y);
+        } else {
+            eval_all::<5>(self.coeffs, s, y);
+        }
+    }
+
+    /// Component `i` of the interpolated state at `t` (s), without any check of `t`; for hot
+    /// loops (root finding, plotting) where the caller already knows `t` is in the span.
+    ///
+    /// # Panics
+    ///
+    /// If `i ≥ dim`.
+    #[inline]
+    #[must_use]
+    pub fn eval_component(&self, t: f64, i: usize) -> f64 {
+        let s = self.theta(t);
+        let m = self.n_coef;
+        let c = &self.coeffs[i * m..(i + 1) * m];
+        if m == 8 {
+            poly::<8>(c.try_into().expect("invariant: 8 coefficients"), s)
+        } else {
+            poly::<5>(c.try_into().expect("invariant: 5 coefficients"), s)
+        }
+    }
+}
+
+#[inline(always)]
+fn eval_all<const M: usize>(coeffs: &[f64], s: f64, y: &mut [f64]) {
+    for (c, yi) in coeffs.chunks_exact(M).zip(y.iter_mut()) {
+        *yi = poly::<M>(c.try_into().expect("invariant: chunk of M"), s);
+    }
+}
+
+/// Hairer's nested form: the multiplier of `c_j` alternates θ, 1−θ, θ, … from `j = 1`.
+#[inline(always)]
+fn poly<const M: usize>(c: &[f64; M], s: f64) -> f64 {
+    let s1 = 1.0 - s;
+    let mut acc = c[M - 1];
+    let mut j = M - 1;
+    while j > 0 {
+        // multiplier of c_j is θ when j is odd, 1−θ when j is even
+        let w = if j % 2 == 1 { s } else { s1 };
+        j -= 1;
+        acc = c[j] + w * acc;
+    }
+    acc
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_poly_matches_contd5_form() {
+        let c = [1.0, 2.0, 3.0, 4.0, 5.0];
+        let s: f64 = 0.3;
+        let s1 = 1.0 - s;
+        let expect = c[0] + s * (c[1] + s1 * (c[2] + s * (c[3] + s1 * c[4])));
+        assert_eq!(poly::<5>(&c, s), expect);
+    }
+
+    #[test]
+    fn test_poly_matches_contd8_form() {
+        let c = [1.0, -2.0, 3.0, 0.5, 5.0, -6.0, 7.0, 0.25];
+        let s: f64 = 0.7;
+        let s1 = 1.0 - s;
+        let conpar = c[4] + s * (c[5] + s1 * (c[6] + s * c[7]));
+        let expect = c[0] + s * (c[1] + s1 * (c[2] + s * (c[3] + s1 * conpar)));
+        assert_eq!(poly::<8>(&c, s), expect);
+    }
+
+    #[test]
+    fn test_eval_to_checks_span_and_length() {
+        let coeffs = [1.0, 1.0, 0.0, 0.0, 0.0];
+        let d = DenseStep::new(1.0, 2.0, 3.0, 1, 5, &coeffs);
+        let mut y = [0.0];
+        d.eval_to(2.0, &mut y).expect("inside");
+        assert_eq!(y[0], 1.5);
+        assert!(d.eval_to(3.0 + 1e-15, &mut y).is_ok(), "rounding slack");
+        assert_eq!(
+            d.eval_to(3.1, &mut y),
+            Err(InterpolationError::TimeOutsideStep {
+                t: 3.1,
+                t_start: 1.0,
+                t_end: 3.0
+            })
+        );
+        assert!(d.eval_to(f64::NAN, &mut y).is_err());
+        assert_eq!(
+            d.eval_to(2.0, &mut [0.0, 0.0]),
+            Err(InterpolationError::DimensionMismatch {
+                expected: 1,
+                found: 2
+            })
+        );
+        let t = d.truncated(2.5);
+        assert!(t.eval_to(2.7, &mut y).is_err());
+        assert_eq!(t.eval_component(2.7, 0), 1.85);
+    }
+}

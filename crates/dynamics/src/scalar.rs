@@ -1,0 +1,171 @@
+//! The scalar type of the equations of motion: `f64`, or a forward-mode dual number.
+//!
+//! The equations of motion are written once, generic over [`Scalar`]. Evaluated on
+//! [`Dual`] numbers whose tangent is a direction `δy` in state space, they return
+//! `f(y)` together with the exact directional derivative `(∂f/∂y)·δy`, which is what
+//! the variational (sensitivity) equations and a point's jerk need. This avoids both
+//! hand-derived Jacobians (which would be per-model) and finite differences.
+//!
+//! ## Reference
+//! Griewank & Walther, *Evaluating Derivatives*, 2nd ed., SIAM 2008, ch. 3 (tangent mode).
+
+use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
+
+/// Arithmetic the equations of motion need.
+pub trait Scalar:
+    Copy
+    + std::fmt::Debug
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+    + Mul<f64, Output = Self>
+{
+    /// A constant.
+    fn cst(x: f64) -> Self;
+    /// The primal (real) part.
+    fn re(self) -> f64;
+    /// `(sin x, cos x)`.
+    fn sin_cos(self) -> (Self, Self);
+    /// Square root.
+    fn sqrt(self) -> Self;
+}
+
+impl Scalar for f64 {
+    #[inline(always)]
+    fn cst(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn re(self) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        f64::sin_cos(self)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+}
+
+/// A dual number `re + eps·ε` with `ε² = 0`: one tangent direction of forward-mode
+/// automatic differentiation.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Dual {
+    /// Primal value.
+    pub re: f64,
+    /// Tangent (directional derivative).
+    pub eps: f64,
+}
+
+impl Dual {
+    /// `re + eps·ε`.
+    pub const fn new(re: f64, eps: f64) -> Self {
+        Self { re, eps }
+    }
+}
+
+impl Add for Dual {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        Self::new(self.re + o.re, self.eps + o.eps)
+    }
+}
+impl Sub for Dual {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        Self::new(self.re - o.re, self.eps - o.eps)
+    }
+}
+impl Mul for Dual {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        Self::new(self.re * o.re, self.re * o.eps + self.eps * o.re)
+    }
+}
+impl Mul<f64> for Dual {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: f64) -> Self {
+        Self::new(self.re * o, self.eps * o)
+    }
+}
+impl Div for Dual {
+    type Output = Self;
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        let q = self.re / o.re;
+        Self::new(q, (self.eps - q * o.eps) / o.re)
+    }
+}
+impl Neg for Dual {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Self::new(-self.re, -self.eps)
+    }
+}
+impl AddAssign for Dual {
+    #[inline(always)]
+    fn add_assign(&mut self, o: Self) {
+        *self = *self + o;
+    }
+}
+impl SubAssign for Dual {
+    #[inline(always)]
+    fn sub_assign(&mut self, o: Self) {
+        *self = *self - o;
+    }
+}
+impl MulAssign for Dual {
+    #[inline(always)]
+    fn mul_assign(&mut self, o: Self) {
+        *self = *self * o;
+    }
+}
+
+impl Scalar for Dual {
+    #[inline(always)]
+    fn cst(x: f64) -> Self {
+        Self::new(x, 0.0)
+    }
+    #[inline(always)]
+    fn re(self) -> f64 {
+        self.re
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        let (s, c) = self.re.sin_cos();
+        (Self::new(s, c * self.eps), Self::new(c, -s * self.eps))
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        let r = self.re.sqrt();
+        Self::new(r, self.eps / (2.0 * r))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_dual_matches_derivative() {
+        // f(x) = sin(x)·x / sqrt(x) at x = 0.7, f' by hand.
+        let x = Dual::new(0.7, 1.0);
+        let (s, c) = x.sin_cos();
+        let f = s * x / x.sqrt();
+        let xr: f64 = 0.7;
+        let want = c.re * xr.sqrt() + s.re * 0.5 / xr.sqrt();
+        assert!((f.eps - want).abs() < 1e-15, "{} vs {}", f.eps, want);
+    }
+}
