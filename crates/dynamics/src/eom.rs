@@ -339,42 +339,53 @@ impl Eom {
     /// Kinematics of the point `local` (body frame) of body `body`. Pass `qdd` (and
     /// `qddd`) to get acceleration (and jerk); otherwise those are zero.
     pub fn point(&self, body: usize, local: Vec2, q: &[f64], qd: &[f64], qdd: Option<&[f64]>, qddd: Option<&[f64]>) -> PointKinematics {
-        let base = self.base;
-        let mut k = PointKinematics::default();
-        if base == 2 {
-            k.pos = [q[0], q[1]];
-            k.vel = [qd[0], qd[1]];
-            if let Some(a) = qdd {
-                k.acc = [a[0], a[1]];
+        let [pos, vel, acc] = self.point_pva(body, local, q, qd, qdd);
+        let mut k = PointKinematics { pos, vel, acc, jerk: [0.0; 2] };
+        if let (Some(a), Some(jk)) = (qdd, qddd) {
+            let base = self.base;
+            if base == 2 {
+                k.jerk = [jk[0], jk[1]];
             }
-            if let Some(j) = qddd {
-                k.jerk = [j[0], j[1]];
-            }
-        } else {
-            k.pos = self.root_at;
-        }
-        let last = (body, local);
-        for &(j, v) in self.chains[body].iter().chain(std::iter::once(&last)) {
-            let i = base + j;
-            let r = rotf(v, q[i]);
-            let pr = [-r[1], r[0]];
-            let w = qd[i];
-            k.pos[0] += r[0];
-            k.pos[1] += r[1];
-            k.vel[0] += pr[0] * w;
-            k.vel[1] += pr[1] * w;
-            if let Some(a) = qdd {
-                let al = a[i];
-                k.acc[0] += pr[0] * al - r[0] * w * w;
-                k.acc[1] += pr[1] * al - r[1] * w * w;
-                if let Some(jk) = qddd {
-                    let je = jk[i];
-                    k.jerk[0] += pr[0] * (je - w * w * w) - 3.0 * r[0] * w * al;
-                    k.jerk[1] += pr[1] * (je - w * w * w) - 3.0 * r[1] * w * al;
-                }
+            let last = (body, local);
+            for &(j, v) in self.chains[body].iter().chain(std::iter::once(&last)) {
+                let i = base + j;
+                let r = rotf(v, q[i]);
+                let pr = [-r[1], r[0]];
+                let (w, al, je) = (qd[i], a[i], jk[i]);
+                k.jerk[0] += pr[0] * (je - w * w * w) - 3.0 * r[0] * w * al;
+                k.jerk[1] += pr[1] * (je - w * w * w) - 3.0 * r[1] * w * al;
             }
         }
         k
+    }
+
+    /// Position, velocity and acceleration (zero without `qdd`) of a body point, in any
+    /// scalar type: with [`Dual`] inputs the tangents are directional derivatives.
+    pub fn point_pva<S: Scalar>(&self, body: usize, local: Vec2, q: &[S], qd: &[S], qdd: Option<&[S]>) -> [[S; 2]; 3] {
+        let base = self.base;
+        let z = S::cst(0.0);
+        let (mut pos, mut vel, mut acc) = if base == 2 {
+            ([q[0], q[1]], [qd[0], qd[1]], qdd.map_or([z; 2], |a| [a[0], a[1]]))
+        } else {
+            ([S::cst(self.root_at[0]), S::cst(self.root_at[1])], [z; 2], [z; 2])
+        };
+        let last = (body, local);
+        for &(j, v) in self.chains[body].iter().chain(std::iter::once(&last)) {
+            let i = base + j;
+            let r = rot(v, q[i].sin_cos());
+            let pr = [-r[1], r[0]];
+            let w = qd[i];
+            pos[0] += r[0];
+            pos[1] += r[1];
+            vel[0] += pr[0] * w;
+            vel[1] += pr[1] * w;
+            if let Some(a) = qdd {
+                let al = a[i];
+                acc[0] += pr[0] * al - r[0] * (w * w);
+                acc[1] += pr[1] * al - r[1] * (w * w);
+            }
+        }
+        [pos, vel, acc]
     }
 
     /// Kinetic, gravitational and spring energy at `(q, q̇)`.

@@ -162,10 +162,20 @@ impl Ctx<'_> {
 
 fn toml_error(src: &str, e: toml::de::Error) -> ModelError {
     let line = e.span().map(|s| Lines(src).of(s.start)).unwrap_or(0);
-    ModelError::Toml {
-        line,
-        message: e.message().trim().to_string(),
+    let mut message = e.message().trim().to_string();
+    if message.contains("untagged enum NumOrExpr") {
+        message = "expected a number or an expression string".into();
+    } else if message.contains("untagged enum PointSpec") {
+        message = "expected a distance along the axis, or [along, perpendicular]".into();
     }
+    // serde does not report the key of a type error; the offending line does.
+    if let Some(text) = line.checked_sub(1).and_then(|i| src.lines().nth(i)) {
+        let text = text.trim();
+        if !text.is_empty() && text.len() < 120 {
+            message = format!("{message} (in `{text}`)");
+        }
+    }
+    ModelError::Toml { line, message }
 }
 
 pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, ModelError> {

@@ -103,7 +103,7 @@ fn sign(x: f64) -> i8 {
 
 /// Per-integrate() bookkeeping of the event functions. Buffers only grow, so after the first
 /// call with a given number of events no allocation happens.
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Default)]
 pub(crate) struct EventTracker {
     m: usize,
     specs: Vec<EventSpec>,
@@ -196,7 +196,7 @@ impl EventTracker {
                     continue;
                 }
                 let te = self.locate(events, dense, i, self.t_prev, tj);
-                if best.is_none_or(|(_, tb)| te < tb) {
+                if best.map_or(true, |(_, tb)| te < tb) {
                     best = Some((i, te));
                 }
             }

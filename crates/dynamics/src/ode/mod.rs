@@ -55,7 +55,7 @@
 //!   J. Comp. Appl. Math. 7 (1981); L. F. Shampine, "Some practical Runge–Kutta formulas",
 //!   Math. Comp. 46 (1986).
 
-mod core;
+mod control;
 mod dense;
 mod dop853;
 mod dopri5;

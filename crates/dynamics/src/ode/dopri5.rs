@@ -1,0 +1,252 @@
+//! The Dormand–Prince 5(4) pair (`DOPRI5`) with Shampine's dense output.
+//!
+//! Seven stages with the first-same-as-last property: the last stage is `f(t+h, y_new)`, so an
+//! accepted step costs six new right-hand-side calls. Step control, error norm and counters
+//! follow `dopri5.f`; see [`DormandPrince45`].
+
+use super::control::{all_finite, call_rhs, solver_api, Core, Scheme};
+use super::{DopriOptions, IntegrateError, OdeSystem};
+
+// Butcher tableau of Dormand & Prince (1980), as written in dopri5.f (CDOPRI).
+const C2: f64 = 0.2;
+const C3: f64 = 0.3;
+const C4: f64 = 0.8;
+const C5: f64 = 8.0 / 9.0;
+const A21: f64 = 0.2;
+const A31: f64 = 3.0 / 40.0;
+const A32: f64 = 9.0 / 40.0;
+const A41: f64 = 44.0 / 45.0;
+const A42: f64 = -56.0 / 15.0;
+const A43: f64 = 32.0 / 9.0;
+const A51: f64 = 19372.0 / 6561.0;
+const A52: f64 = -25360.0 / 2187.0;
+const A53: f64 = 64448.0 / 6561.0;
+const A54: f64 = -212.0 / 729.0;
+const A61: f64 = 9017.0 / 3168.0;
+const A62: f64 = -355.0 / 33.0;
+const A63: f64 = 46732.0 / 5247.0;
+const A64: f64 = 49.0 / 176.0;
+const A65: f64 = -5103.0 / 18656.0;
+const A71: f64 = 35.0 / 384.0;
+const A73: f64 = 500.0 / 1113.0;
+const A74: f64 = 125.0 / 192.0;
+const A75: f64 = -2187.0 / 6784.0;
+const A76: f64 = 11.0 / 84.0;
+// Difference of the 5th- and 4th-order weights.
+const E1: f64 = 71.0 / 57600.0;
+const E3: f64 = -71.0 / 16695.0;
+const E4: f64 = 71.0 / 1920.0;
+const E5: f64 = -17253.0 / 339200.0;
+const E6: f64 = 22.0 / 525.0;
+const E7: f64 = -1.0 / 40.0;
+// Dense output of Shampine (1986).
+const D1: f64 = -12715105075.0 / 11282082432.0;
+const D3: f64 = 87487479700.0 / 32700410799.0;
+const D4: f64 = -10690763975.0 / 1880347072.0;
+const D5: f64 = 701980252875.0 / 199316789632.0;
+const D6: f64 = -1453857185.0 / 822651844.0;
+const D7: f64 = 69997945.0 / 29380423.0;
+
+/// Stage storage, sized once.
+#[derive(Debug, Clone)]
+struct Work {
+    k2: Vec<f64>,
+    k3: Vec<f64>,
+    k4: Vec<f64>,
+    k5: Vec<f64>,
+    k6: Vec<f64>,
+    /// `f(t+h, y_new)`: becomes `k1` of the next step (FSAL).
+    k7: Vec<f64>,
+    y_stage: Vec<f64>,
+    y_new: Vec<f64>,
+}
+
+/// Explicit Runge–Kutta 5(4) integrator of Dormand and Prince with step-size control and
+/// 4th-order dense output: a step-for-step port of Hairer's `dopri5.f` logic.
+///
+/// Step control (all as in `dopri5.f`):
+///
+/// ```text
+/// err  = sqrt( (1/n) Σ (e_i / sk_i)² ),   sk_i = atol_i + rtol·max(|y_i(old)|, |y_i(new)|)
+/// fac11 = err^(0.2 − 0.75 β),  fac = fac11 / facold^β,  fac = clamp(fac/safety, 1/fac_max, 1/fac_min)
+/// accept (err ≤ 1):  h_new = h/fac (≤ max_step; ≤ h right after a rejection), facold = max(err, 1e-4)
+/// reject:            h_new = h / min(1/fac_min, fac11/safety)
+/// last step:         if t + 1.01 h > t_end then h = t_end − t
+/// ```
+///
+/// The initial step comes from `HINIT` (one extra right-hand-side call). All work vectors are
+/// allocated in [`new`](Self::new); stepping never allocates.
+///
+/// ## Reference
+///
+/// Hairer, Nørsett, Wanner, *Solving ODEs I*, 2nd ed., sec. II.4 (automatic step size
+/// control, starting step size), II.5 (Table 5.2, `DOPRI5`), II.6 (dense output); Hairer's
+/// `dopri5.f`; Dormand & Prince (1980); Shampine (1986) for the dense output.
+#[derive(Debug, Clone)]
+pub struct DormandPrince45 {
+    core: Core,
+    work: Work,
+}
+
+impl DormandPrince45 {
+    /// A solver for systems of dimension `dim`, with all storage allocated here. Call
+    /// [`reset`](Self::reset) before the first step (until then the state is `t = 0`,
+    /// `y = 0`).
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
+    /// [`DopriOptions`]).
+    pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
+        let core = Core::new(dim, opts, 5)?;
+        let v = || vec![0.0; dim];
+        Ok(Self {
+            core,
+            work: Work {
+                k2: v(),
+                k3: v(),
+                k4: v(),
+                k5: v(),
+                k6: v(),
+                k7: v(),
+                y_stage: v(),
+                y_new: v(),
+            },
+        })
+    }
+}
+
+solver_api!(DormandPrince45);
+
+impl Scheme for DormandPrince45 {
+    const HINIT_ORDER: f64 = 5.0;
+
+    #[inline]
+    fn expo1(beta: f64) -> f64 {
+        0.2 - beta * 0.75
+    }
+
+    #[inline]
+    fn core(&self) -> &Core {
+        &self.core
+    }
+
+    #[inline]
+    fn core_mut(&mut self) -> &mut Core {
+        &mut self.core
+    }
+
+    fn core_and_scratch(&mut self) -> (&mut Core, &mut [f64], &mut [f64]) {
+        (&mut self.core, &mut self.work.k2, &mut self.work.k3)
+    }
+
+    #[inline]
+    fn attempt<S: OdeSystem>(&mut self, sys: &mut S, h: f64) -> Result<f64, IntegrateError> {
+        let Core {
+            n,
+            t,
+            y,
+            k1,
+            atol,
+            stats,
+            opts,
+            ..
+        } = &mut self.core;
+        let Work {
+            k2,
+            k3,
+            k4,
+            k5,
+            k6,
+            k7,
+            y_stage,
+            y_new,
+        } = &mut self.work;
+        let n = *n;
+        let t = *t;
+        // Re-slicing everything to `n` lets the compiler drop the bounds checks below.
+        let (y, k1) = (&y[..n], &k1[..n]);
+        let (k2, k3, k4, k5, k6, k7) = (
+            &mut k2[..n],
+            &mut k3[..n],
+            &mut k4[..n],
+            &mut k5[..n],
+            &mut k6[..n],
+            &mut k7[..n],
+        );
+        let (ys, yn) = (&mut y_stage[..n], &mut y_new[..n]);
+
+        for i in 0..n {
+            ys[i] = y[i] + h * A21 * k1[i];
+        }
+        call_rhs(sys, stats, t + C2 * h, ys, k2)?;
+        for i in 0..n {
+            ys[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i]);
+        }
+        call_rhs(sys, stats, t + C3 * h, ys, k3)?;
+        for i in 0..n {
+            ys[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
+        }
+        call_rhs(sys, stats, t + C4 * h, ys, k4)?;
+        for i in 0..n {
+            ys[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+        }
+        call_rhs(sys, stats, t + C5 * h, ys, k5)?;
+        for i in 0..n {
+            ys[i] = y[i]
+                + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
+        }
+        let tph = t + h;
+        call_rhs(sys, stats, tph, ys, k6)?;
+        for i in 0..n {
+            yn[i] = y[i]
+                + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
+        }
+        call_rhs(sys, stats, tph, yn, k7)?;
+
+        let rtol = opts.tol.rel_tol;
+        let atol = &atol[..n];
+        let mut err = 0.0;
+        for i in 0..n {
+            let e = (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
+                * h;
+            let sk = atol[i] + rtol * y[i].abs().max(yn[i].abs());
+            let r = e / sk;
+            err += r * r;
+        }
+        Ok(if n == 0 { 0.0 } else { (err / n as f64).sqrt() })
+    }
+
+    #[inline]
+    fn accept<S: OdeSystem>(
+        &mut self,
+        _sys: &mut S,
+        h: f64,
+        t_new: f64,
+    ) -> Result<(), IntegrateError> {
+        let c = &mut self.core;
+        let w = &mut self.work;
+        let n = c.n;
+        if !all_finite(&w.y_new) {
+            return Err(IntegrateError::NonFiniteState { t: c.t + h });
+        }
+        {
+            let (y, k1, yn) = (&c.y[..n], &c.k1[..n], &w.y_new[..n]);
+            let (k3, k4, k5, k6, k7) = (&w.k3[..n], &w.k4[..n], &w.k5[..n], &w.k6[..n], &w.k7[..n]);
+            for (i, cc) in c.cont.chunks_exact_mut(5).enumerate().take(n) {
+                let ydiff = yn[i] - y[i];
+                let bspl = h * k1[i] - ydiff;
+                cc[0] = y[i];
+                cc[1] = ydiff;
+                cc[2] = bspl;
+                cc[3] = -h * k7[i] + ydiff - bspl;
+                cc[4] = h
+                    * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]);
+            }
+        }
+        std::mem::swap(&mut c.k1, &mut w.k7);
+        std::mem::swap(&mut c.y, &mut w.y_new);
+        c.advance(h, t_new);
+        Ok(())
+    }
+}

@@ -1,0 +1,180 @@
+//! Run-time choice between the two pairs.
+//!
+//! [`Solver`] is a plain enum over the concrete solvers, so the method can come from a
+//! configuration file while every call still dispatches statically inside the step (one
+//! `match` per call, no trait objects).
+
+use super::{
+    DenseStep, Dop853, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem,
+    Stats, StepObserver, Stop, Tolerances,
+};
+
+/// Which Dormand–Prince pair to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// [`DormandPrince45`]: 5(4) pair, 4th-order dense output; the default choice for
+    /// moderate tolerances.
+    Dopri5,
+    /// [`Dop853`]: 8(5,3) pair, 7th-order dense output; cheaper at tight tolerances
+    /// (below about 1e-8).
+    Dop853,
+}
+
+impl Method {
+    /// Hairer's default options of this method with scalar tolerances.
+    #[must_use]
+    pub fn default_options(self, rtol: f64, atol: f64) -> DopriOptions {
+        match self {
+            Method::Dopri5 => DopriOptions::dopri5(rtol, atol),
+            Method::Dop853 => DopriOptions::dop853(rtol, atol),
+        }
+    }
+}
+
+/// Either solver, chosen at run time; every method dispatches to the wrapped solver.
+#[derive(Debug, Clone)]
+pub enum Solver {
+    /// A [`DormandPrince45`].
+    Dopri5(DormandPrince45),
+    /// A [`Dop853`].
+    Dop853(Dop853),
+}
+
+macro_rules! dispatch {
+    ($self:expr, $s:ident => $body:expr) => {
+        match $self {
+            Solver::Dopri5($s) => $body,
+            Solver::Dop853($s) => $body,
+        }
+    };
+}
+
+impl Solver {
+    /// A solver of `method` for dimension `dim` with that method's default options (Hairer's
+    /// `dopri5.f`/`dop853.f` defaults) and the given tolerances.
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] for invalid tolerances.
+    pub fn new(method: Method, dim: usize, tol: Tolerances) -> Result<Self, IntegrateError> {
+        let opts = DopriOptions {
+            tol,
+            ..method.default_options(1.0, 1.0)
+        };
+        Self::with_options(method, dim, opts)
+    }
+
+    /// A solver of `method` for dimension `dim` with explicit options.
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] if an option is out of range.
+    pub fn with_options(
+        method: Method,
+        dim: usize,
+        opts: DopriOptions,
+    ) -> Result<Self, IntegrateError> {
+        Ok(match method {
+            Method::Dopri5 => Solver::Dopri5(DormandPrince45::new(dim, opts)?),
+            Method::Dop853 => Solver::Dop853(Dop853::new(dim, opts)?),
+        })
+    }
+
+    /// The wrapped method.
+    #[must_use]
+    pub fn method(&self) -> Method {
+        match self {
+            Solver::Dopri5(_) => Method::Dopri5,
+            Solver::Dop853(_) => Method::Dop853,
+        }
+    }
+
+    /// See [`DormandPrince45::options`].
+    #[must_use]
+    pub fn options(&self) -> &DopriOptions {
+        dispatch!(self, s => s.options())
+    }
+
+    /// See [`DormandPrince45::set_tolerances`].
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] for invalid tolerances.
+    pub fn set_tolerances(&mut self, tol: Tolerances) -> Result<(), IntegrateError> {
+        dispatch!(self, s => s.set_tolerances(tol))
+    }
+
+    /// See [`DormandPrince45::reset`].
+    ///
+    /// # Errors
+    ///
+    /// As [`DormandPrince45::reset`].
+    pub fn reset(&mut self, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
+        dispatch!(self, s => s.reset(t0, y0))
+    }
+
+    /// See [`DormandPrince45::step`].
+    ///
+    /// # Errors
+    ///
+    /// As [`DormandPrince45::step`].
+    pub fn step<S: OdeSystem>(&mut self, sys: &mut S, t_end: f64) -> Result<(), IntegrateError> {
+        dispatch!(self, s => s.step(sys, t_end))
+    }
+
+    /// See [`DormandPrince45::dense`].
+    #[must_use]
+    pub fn dense(&self) -> DenseStep<'_> {
+        dispatch!(self, s => s.dense())
+    }
+
+    /// See [`DormandPrince45::integrate`].
+    ///
+    /// # Errors
+    ///
+    /// As [`DormandPrince45::integrate`].
+    pub fn integrate<S: OdeSystem, E: EventSet, O: StepObserver>(
+        &mut self,
+        sys: &mut S,
+        events: &mut E,
+        t_end: f64,
+        obs: &mut O,
+    ) -> Result<Stop, IntegrateError> {
+        dispatch!(self, s => s.integrate(sys, events, t_end, obs))
+    }
+
+    /// See [`DormandPrince45::state`].
+    #[must_use]
+    pub fn state(&self) -> (f64, &[f64]) {
+        dispatch!(self, s => s.state())
+    }
+
+    /// See [`DormandPrince45::stats`].
+    #[must_use]
+    pub fn stats(&self) -> Stats {
+        dispatch!(self, s => s.stats())
+    }
+
+    /// State dimension.
+    #[must_use]
+    pub fn dim(&self) -> usize {
+        dispatch!(self, s => s.dim())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_solver_new_uses_method_defaults() {
+        let s = Solver::new(Method::Dop853, 3, Tolerances::scalar(1e-9, 1e-10)).expect("valid");
+        assert_eq!(s.method(), Method::Dop853);
+        assert_eq!(s.options().fac_max, 6.0);
+        assert_eq!(s.options().tol, Tolerances::scalar(1e-9, 1e-10));
+        let s = Solver::new(Method::Dopri5, 3, Tolerances::scalar(1e-9, 1e-10)).expect("valid");
+        assert_eq!(s.options().beta, 0.04);
+        assert_eq!(s.dim(), 3);
+        assert!(Solver::new(Method::Dopri5, 3, Tolerances::scalar(-1.0, 0.0)).is_err());
+    }
+}

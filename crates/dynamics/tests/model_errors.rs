@@ -1,0 +1,203 @@
+//! Bad model files give errors that name the place and the cause; none panics.
+
+use gaitfind_dynamics::{Model, ModelError};
+
+const GOOD: &str = r#"
+name = "pendulum"
+[parameters]
+m = 1.5
+l = 0.5
+[root]
+body = "rod"
+kind = "pinned"
+[[body]]
+name = "rod"
+mass = "m"
+inertia = "m*l^2/12"
+com = "l/2"
+points = { tip = "l" }
+[[body]]
+name = "bob"
+parent = "rod"
+joint = "tip"
+mass = 0.2
+com = 0.1
+"#;
+
+fn err(src: &str) -> ModelError {
+    match Model::from_toml_str(src) {
+        Ok(_) => panic!("expected an error for:\n{src}"),
+        Err(e) => e,
+    }
+}
+
+#[test]
+fn good_model_loads() {
+    let m = Model::from_toml_str(GOOD).expect("valid model");
+    assert_eq!(m.coord_names(), vec!["rod", "bob"]);
+    assert_eq!(m.parameters().get("g"), Some(9.81));
+}
+
+#[test]
+fn malformed_toml_names_line() {
+    let e = err("name = \"x\"\n[root\nbody = 1\n");
+    let msg = e.to_string();
+    assert!(matches!(e, ModelError::Toml { line: 2, .. }), "{msg}");
+}
+
+#[test]
+fn wrong_type_names_line_and_key() {
+    let src = GOOD.replace("mass = 0.2", "mass = [1, 2]");
+    let e = err(&src);
+    let msg = e.to_string();
+    assert!(msg.starts_with("line 19:") && msg.contains("mass = [1, 2]"), "{msg}");
+}
+
+#[test]
+fn unknown_key_is_rejected() {
+    let src = GOOD.replace("mass = 0.2", "mass = 0.2\nmas = 3");
+    let msg = err(&src).to_string();
+    assert!(msg.contains("mas"), "{msg}");
+}
+
+#[test]
+fn unknown_parent_body() {
+    let src = GOOD.replace("parent = \"rod\"", "parent = \"rood\"");
+    match err(&src) {
+        ModelError::UnknownBody { name, toml_path, line } => {
+            assert_eq!((name.as_str(), toml_path.as_str(), line), ("rood", "body.bob.parent", 17));
+        }
+        e => panic!("wrong error {e}"),
+    }
+}
+
+#[test]
+fn unknown_joint_point_lists_known_points() {
+    let src = GOOD.replace("joint = \"tip\"", "joint = \"top\"");
+    let msg = err(&src).to_string();
+    assert!(msg.contains("no point `top`") && msg.contains("origin, com, tip"), "{msg}");
+}
+
+#[test]
+fn negative_mass() {
+    let src = GOOD.replace("mass = 0.2", "mass = -0.2");
+    match err(&src) {
+        ModelError::Negative { toml_path, value, line } => {
+            assert_eq!((toml_path.as_str(), value, line), ("body.bob.mass", -0.2, 19));
+        }
+        e => panic!("wrong error {e}"),
+    }
+}
+
+#[test]
+fn negative_inertia_from_expression() {
+    let src = GOOD.replace("inertia = \"m*l^2/12\"", "inertia = \"-m\"");
+    assert!(matches!(err(&src), ModelError::Negative { .. }));
+}
+
+#[test]
+fn unknown_parameter_in_expression() {
+    let src = GOOD.replace("com = \"l/2\"", "com = \"len/2\"");
+    let msg = err(&src).to_string();
+    assert!(msg.contains("body.rod.com") && msg.contains("`len`"), "{msg}");
+}
+
+#[test]
+fn nan_parameter_is_rejected() {
+    let src = GOOD.replace("m = 1.5", "m = nan");
+    let msg = err(&src).to_string();
+    assert!(msg.contains("parameters.m") || msg.contains("finite"), "{msg}");
+}
+
+#[test]
+fn cycle_in_tree() {
+    let src = GOOD.replace("parent = \"rod\"", "parent = \"bob\"");
+    let src = src.replace("joint = \"tip\"", "joint = \"origin\"");
+    let e = err(&src);
+    assert!(matches!(e, ModelError::BadParent { .. } | ModelError::NotATree { .. }), "{e}");
+    let two_cycle = format!(
+        "{}\n[[body]]\nname = \"c\"\nparent = \"d\"\njoint = \"origin\"\nmass = 1\n[[body]]\nname = \"d\"\nparent = \"c\"\njoint = \"origin\"\nmass = 1\n",
+        GOOD
+    );
+    match err(&two_cycle) {
+        ModelError::NotATree { bodies, root } => {
+            assert_eq!(bodies, vec!["c", "d"]);
+            assert_eq!(root, "rod");
+        }
+        e => panic!("wrong error {e}"),
+    }
+}
+
+#[test]
+fn parameter_cycle() {
+    let src = GOOD.replace("l = 0.5", "l = \"2*k\"\nk = \"l\"");
+    assert!(matches!(err(&src), ModelError::ParameterCycle { .. }));
+}
+
+#[test]
+fn all_massless_chain_is_singular() {
+    let src = GOOD
+        .replace("mass = \"m\"", "mass = 0")
+        .replace("inertia = \"m*l^2/12\"", "inertia = 0")
+        .replace("mass = 0.2", "mass = 0");
+    match err(&src) {
+        ModelError::SingularMassMatrix { bodies } => assert_eq!(bodies, vec!["rod", "bob"]),
+        e => panic!("wrong error {e}"),
+    }
+}
+
+#[test]
+fn massless_link_carrying_mass_is_fine() {
+    let src = GOOD
+        .replace("mass = \"m\"", "mass = 0")
+        .replace("inertia = \"m*l^2/12\"", "inertia = 0")
+        .replace("com = 0.1", "com = 0.1\ninertia = 0.01");
+    Model::from_toml_str(&src).expect("massless rod carrying a rigid bob is positive definite");
+}
+
+#[test]
+fn point_mass_on_massless_link_names_the_body() {
+    // The bob has no inertia of its own, so its angle is free: the matrix is singular.
+    let src = GOOD.replace("mass = \"m\"", "mass = 0").replace("inertia = \"m*l^2/12\"", "inertia = 0");
+    match err(&src) {
+        ModelError::SingularMassMatrix { bodies } => assert_eq!(bodies, vec!["bob"]),
+        e => panic!("wrong error {e}"),
+    }
+}
+
+#[test]
+fn unknown_override() {
+    match Model::from_toml_str_with(GOOD, &[("mass".into(), 1.0)]) {
+        Err(ModelError::UnknownParameter { name, known }) => {
+            assert_eq!(name, "mass");
+            assert!(known.contains('m') && known.contains('l'));
+        }
+        r => panic!("expected unknown parameter, got {r:?}"),
+    }
+}
+
+#[test]
+fn override_changes_derived_values() {
+    let m = Model::from_toml_str_with(GOOD, &[("l".into(), 1.0)]).expect("valid");
+    assert_eq!(m.bodies()[0].com, [0.5, 0.0]);
+    assert_eq!(m.bodies()[1].joint, [1.0, 0.0]);
+}
+
+#[test]
+fn root_with_parent_rejected() {
+    let src = GOOD.replace("body = \"rod\"\nkind", "body = \"bob\"\nkind");
+    assert!(matches!(err(&src), ModelError::BadParent { .. }));
+}
+
+#[test]
+fn duplicate_body() {
+    let src = GOOD.replace("name = \"bob\"", "name = \"rod\"");
+    assert!(matches!(err(&src), ModelError::DuplicateBody { line: 16, .. }));
+}
+
+#[test]
+fn garbage_never_panics() {
+    for src in ["", "[[body]]", "name = 1", "root = 3\n[[body]]\nname='a'\nmass=1", "\u{0}\u{1}"] {
+        assert!(Model::from_toml_str(src).is_err());
+    }
+}

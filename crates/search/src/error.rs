@@ -1,0 +1,48 @@
+//! Errors of search setup. A failing grid point or a non-converged Newton solve is not an
+//! error: those are data ([`PointFailure`](crate::PointFailure),
+//! [`NewtonStatus`](crate::NewtonStatus)).
+
+/// A search description that cannot be run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SearchError {
+    /// An expression that does not compile.
+    #[error("{place}: `{text}`: {reason}")]
+    Expression {
+        /// Where (`search.k1.conditions[1]`).
+        place: String,
+        /// The expression.
+        text: String,
+        /// Why.
+        reason: String,
+    },
+    /// More conditions than unknowns: no solutions are expected.
+    #[error("search `{search}` is over-determined: {conditions} conditions for {unknowns} unknowns; remove conditions or add unknowns")]
+    OverDetermined {
+        /// The search.
+        search: String,
+        /// Number of unknowns.
+        unknowns: usize,
+        /// Number of conditions.
+        conditions: usize,
+    },
+    /// A setting with an invalid value.
+    #[error("{place}: {reason}")]
+    Invalid {
+        /// Where.
+        place: String,
+        /// Why.
+        reason: String,
+    },
+    /// A vector of the wrong length passed to the API.
+    #[error("dimension mismatch: expected {expected}, found {found}")]
+    DimensionMismatch {
+        /// Expected length.
+        expected: usize,
+        /// Found length.
+        found: usize,
+    },
+    /// The integrator rejected its configuration.
+    #[error("integrator setup: {0}")]
+    Integrator(#[from] gaitfind_dynamics::ode::IntegrateError),
+}

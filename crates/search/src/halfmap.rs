@@ -1,0 +1,644 @@
+//! Symmetric half-maps: from a symmetric start state (a function of the unknowns) through
+//! the model's motion to the section event, where the conditions are evaluated.
+//!
+//! The Jacobian of the conditions with respect to the unknowns comes from the variational
+//! equations integrated alongside the state ([`VariationalSystem`]), corrected for the
+//! moving event time:
+//!
+//! ```text
+//! dy(t*)/dx = Φ(t*) + f(y*) · dt*/dx,     dt*/dx = −(∇g·Φ + ∂g/∂x) / ġ(y*)
+//! dr/dx     = ∇r · dy(t*)/dx + ∂r/∂t · dt*/dx + ∂r/∂x
+//! ```
+//!
+//! with every `∇(·)·v` an exact directional derivative ([`Compiled::eval_dual`]).
+//!
+//! ## Reference
+//! Parker & Chua, *Practical Numerical Algorithms for Chaotic Systems*, Springer 1989,
+//! §3.3 (shooting with variational equations and Poincaré sections).
+
+use std::sync::Arc;
+
+use gaitfind_dynamics::ode::{Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver, StepObserver, Stop, Tolerances};
+use gaitfind_dynamics::{Dual, Eom, Model, MultibodySystem, VariationalSystem, Workspace};
+
+use crate::quantity::{Compiled, Inputs, Scope};
+use crate::spec::{DirectionSpec, GridKind, SearchSpec};
+use crate::SearchError;
+
+/// Where a half-map ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crossing {
+    /// Section time (s): the half period of the gait.
+    pub t: f64,
+}
+
+/// Why a half-map could not be evaluated at a point. Recorded, not fatal.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PointFailure {
+    /// The section event did not occur before `t_max`.
+    #[error("section event not reached before t = {t_max} s")]
+    EventNotFound {
+        /// The time limit (s).
+        t_max: f64,
+    },
+    /// The integrator failed.
+    #[error("integration failed: {0}")]
+    Integration(#[from] IntegrateError),
+    /// The start state is not finite.
+    #[error("start state is not finite (coordinate {coord})")]
+    NonFiniteStart {
+        /// The coordinate index.
+        coord: usize,
+    },
+    /// A residual is NaN.
+    #[error("condition {index} is not finite at the section")]
+    NonFiniteResidual {
+        /// The condition index.
+        index: usize,
+    },
+    /// The grid point has no unknowns (e.g. zero kinetic energy direction).
+    #[error("grid point does not map to unknowns: {reason}")]
+    Grid {
+        /// Why.
+        reason: &'static str,
+    },
+    /// The section is crossed tangentially, so the Jacobian is undefined.
+    #[error("the section is crossed tangentially (dg/dt = {rate:e})")]
+    TangentialCrossing {
+        /// The event function's time derivative.
+        rate: f64,
+    },
+}
+
+/// A root-finding problem r(x) = 0 defined by integrating a model.
+pub trait HalfMap: Sync {
+    /// Per-thread scratch: integrators and buffers.
+    type Workspace: Send;
+    /// Number of unknowns n.
+    fn n_unknowns(&self) -> usize;
+    /// Number of conditions m ≤ n.
+    fn n_conditions(&self) -> usize;
+    /// A fresh workspace.
+    fn workspace(&self) -> Self::Workspace;
+    /// Residuals `r` (length m) at `x` (length n).
+    ///
+    /// # Errors
+    /// A [`PointFailure`] saying why this point has no value.
+    fn eval(&self, x: &[f64], r: &mut [f64], ws: &mut Self::Workspace) -> Result<Crossing, PointFailure>;
+    /// Residuals and Jacobian `jac` (m×n, row-major).
+    ///
+    /// # Errors
+    /// As [`HalfMap::eval`].
+    fn eval_jacobian(&self, x: &[f64], r: &mut [f64], jac: &mut [f64], ws: &mut Self::Workspace) -> Result<Crossing, PointFailure>;
+    /// Maps a grid point to unknowns (identity unless the grid uses other coordinates).
+    ///
+    /// # Errors
+    /// [`PointFailure::Grid`] when the grid point has no image.
+    fn grid_to_unknowns(&self, g: &[f64], x: &mut [f64], ws: &mut Self::Workspace) -> Result<(), PointFailure> {
+        let _ = ws;
+        x.copy_from_slice(g);
+        Ok(())
+    }
+}
+
+/// The section event as an [`EventSet`] over `[q, q̇, …]` (extra components ignored).
+#[derive(Debug, Clone)]
+pub struct SectionEvent {
+    eom: Arc<Eom>,
+    expr: Compiled,
+    spec: EventSpec,
+    x: Vec<f64>,
+    qdd: Vec<f64>,
+    buf: Vec<f64>,
+    ws: Workspace<f64>,
+}
+
+impl EventSet for SectionEvent {
+    fn len(&self) -> usize {
+        1
+    }
+    fn spec(&self, _i: usize) -> EventSpec {
+        self.spec
+    }
+    fn eval(&mut self, t: f64, y: &[f64], g: &mut [f64]) {
+        let n = self.eom.n_coords();
+        let qdd = if self.expr.needs_accel() {
+            let (q, qd) = y[..2 * n].split_at(n);
+            match self.eom.qdd_to(q, qd, &mut self.qdd, &mut self.ws) {
+                Ok(()) => Some(&self.qdd[..]),
+                Err(_) => None,
+            }
+        } else {
+            None
+        };
+        let inp = Inputs { t, x: &self.x, y, qdd };
+        g[0] = self.expr.eval(&self.eom, &inp, &mut self.buf);
+    }
+}
+
+/// A half-map described by a model file's search.
+#[derive(Debug, Clone)]
+pub struct ModelHalfMap {
+    name: String,
+    model: Model,
+    eom: Arc<Eom>,
+    unknown_names: Vec<String>,
+    spec: SearchSpec,
+    start_angles: Vec<Compiled>,
+    start_rates: Vec<Compiled>,
+    event: Compiled,
+    event_spec: EventSpec,
+    conditions: Vec<Compiled>,
+    spacing: Option<Compiled>,
+    energy_ref: Option<f64>,
+    tol: f64,
+    method: Method,
+    max_vars: usize,
+}
+
+/// Scratch of one thread for a [`ModelHalfMap`].
+#[derive(Debug)]
+pub struct HalfMapWorkspace {
+    solver: Solver,
+    sys: MultibodySystem,
+    vsolver: Option<(Solver, VariationalSystem)>,
+    event: SectionEvent,
+    y0: Vec<f64>,
+    yv: Vec<f64>,
+    grad: Vec<f64>,
+    buf: Vec<f64>,
+    dbuf: Vec<Dual>,
+    dy: Vec<Dual>,
+    dx: Vec<Dual>,
+    dqdd: Vec<Dual>,
+    qdd: Vec<f64>,
+    f: Vec<f64>,
+    end: Vec<f64>,
+    wsf: Workspace<f64>,
+    wsd: Workspace<Dual>,
+}
+
+impl HalfMapWorkspace {
+    /// The state `[q, q̇]` at the section after the last successful evaluation.
+    pub fn end_state(&self) -> &[f64] {
+        &self.end
+    }
+    /// The start state `[q, q̇]` of the last evaluation.
+    pub fn start_state(&self) -> &[f64] {
+        &self.y0
+    }
+}
+
+impl ModelHalfMap {
+    /// Compiles search `name` of `model`.
+    ///
+    /// # Errors
+    /// [`SearchError`] naming the key for any expression that does not compile, an
+    /// over-determined setup, or invalid settings.
+    pub fn new(model: &Model, name: &str, spec: &SearchSpec) -> Result<Self, SearchError> {
+        let place = |k: &str| format!("search.{name}.{k}");
+        let unknown_names: Vec<String> = spec.unknowns.iter().map(|u| u.name.clone()).collect();
+        if unknown_names.is_empty() {
+            return Err(SearchError::Invalid {
+                place: place("unknowns"),
+                reason: "a search needs at least one unknown".into(),
+            });
+        }
+        for (i, u) in unknown_names.iter().enumerate() {
+            if unknown_names[..i].contains(u) || model.parameters().get(u).is_some() {
+                return Err(SearchError::Invalid {
+                    place: place("unknowns"),
+                    reason: format!("unknown `{u}` is defined twice or shadows a parameter"),
+                });
+            }
+        }
+        let n = unknown_names.len();
+        let m = spec.conditions.len();
+        if m == 0 {
+            return Err(SearchError::Invalid {
+                place: place("conditions"),
+                reason: "a search needs at least one condition".into(),
+            });
+        }
+        if m > n {
+            return Err(SearchError::OverDetermined {
+                search: name.to_string(),
+                unknowns: n,
+                conditions: m,
+            });
+        }
+        let coords = model.coord_names();
+        let base = model.base_dofs();
+        let coord_of = |key: &str| -> Option<usize> {
+            if base == 2 && (key == "x" || key == "y") {
+                return Some(if key == "x" { 0 } else { 1 });
+            }
+            model.body_index(key).map(|b| model.angle_coord(b))
+        };
+        let mut angles = vec!["0".to_string(); coords.len()];
+        let mut rates = vec!["0".to_string(); coords.len()];
+        for (table, out, what) in [(&spec.start.angles, &mut angles, "angles"), (&spec.start.rates, &mut rates, "rates")] {
+            for (k, v) in table {
+                let i = coord_of(k).ok_or_else(|| SearchError::Invalid {
+                    place: place(&format!("start.{what}.{k}")),
+                    reason: format!("`{k}` is not a body of the model (bodies: {})", coords.join(", ")),
+                })?;
+                out[i] = v.clone();
+            }
+        }
+        let compile_all = |texts: &[String], what: &str, scope| -> Result<Vec<Compiled>, SearchError> {
+            texts
+                .iter()
+                .enumerate()
+                .map(|(i, t)| Compiled::new(model, &unknown_names, t, scope, &place(&format!("{what}.{}", coords.get(i).map_or("?", |s| s.as_str())))))
+                .collect()
+        };
+        let start_angles = compile_all(&angles, "start.angles", Scope::Start)?;
+        let start_rates = compile_all(&rates, "start.rates", Scope::Start)?;
+        let event = Compiled::new(model, &unknown_names, &spec.section.event, Scope::State, &place("section.event"))?;
+        if spec.section.occurrence == 0 {
+            return Err(SearchError::Invalid {
+                place: place("section.occurrence"),
+                reason: "must be at least 1".into(),
+            });
+        }
+        if !(spec.section.t_max > 0.0 && spec.section.t_max.is_finite()) {
+            return Err(SearchError::Invalid {
+                place: place("section.t_max"),
+                reason: "must be a positive time".into(),
+            });
+        }
+        let conditions = spec
+            .conditions
+            .iter()
+            .enumerate()
+            .map(|(i, t)| Compiled::new(model, &unknown_names, t, Scope::State, &place(&format!("conditions[{i}]"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        let spacing = spec
+            .spacing
+            .as_ref()
+            .map(|t| Compiled::new(model, &unknown_names, t, Scope::State, &place("spacing")))
+            .transpose()?;
+        let energy_ref = match &spec.energy_ref {
+            Some(t) => {
+                let c = Compiled::new(model, &unknown_names, t, Scope::Start, &place("energy_ref"))?;
+                let mut b = vec![0.0; c.vars().len()];
+                let mut g = vec![0.0; n];
+                let v = c.eval_start(&vec![0.0; n], &mut b, &mut g);
+                if !(v > 0.0 && v.is_finite()) {
+                    return Err(SearchError::Invalid {
+                        place: place("energy_ref"),
+                        reason: format!("must be a positive energy, is {v}"),
+                    });
+                }
+                Some(v)
+            }
+            None => None,
+        };
+        if spec.grid.kind == GridKind::PhaseEnergy && (n != 2 || energy_ref.is_none()) {
+            return Err(SearchError::Invalid {
+                place: place("grid.kind"),
+                reason: "the phase_energy grid needs exactly two unknowns (rates) and energy_ref".into(),
+            });
+        }
+        let tol = spec.tolerance.unwrap_or(1e-10);
+        if !(tol > 0.0 && tol < 1.0) {
+            return Err(SearchError::Invalid {
+                place: place("tolerance"),
+                reason: format!("must be in (0, 1), is {tol}"),
+            });
+        }
+        let max_vars = start_angles
+            .iter()
+            .chain(&start_rates)
+            .chain(&conditions)
+            .chain(std::iter::once(&event))
+            .chain(spacing.iter())
+            .map(|c| c.vars().len())
+            .max()
+            .unwrap_or(0)
+            .max(1);
+        let direction = match spec.section.direction {
+            DirectionSpec::Rising => Direction::Rising,
+            DirectionSpec::Falling => Direction::Falling,
+            DirectionSpec::Either => Direction::Either,
+        };
+        Ok(Self {
+            name: name.to_string(),
+            model: model.clone(),
+            eom: Arc::new(Eom::new(model)),
+            unknown_names,
+            spec: spec.clone(),
+            start_angles,
+            start_rates,
+            event,
+            event_spec: EventSpec {
+                direction,
+                occurrence: spec.section.occurrence,
+            },
+            conditions,
+            spacing,
+            energy_ref,
+            tol,
+            method: Method::Dopri5,
+            max_vars,
+        })
+    }
+
+    /// The same half-map at another integrator tolerance (relative = absolute).
+    pub fn with_tolerance(&self, tol: f64) -> Self {
+        let mut s = self.clone();
+        s.tol = tol;
+        s
+    }
+    /// The same half-map with another integration method.
+    pub fn with_method(&self, method: Method) -> Self {
+        let mut s = self.clone();
+        s.method = method;
+        s
+    }
+    /// The integrator tolerance.
+    pub fn tolerance(&self) -> f64 {
+        self.tol
+    }
+    /// The search's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+    /// The equations of motion.
+    pub fn eom(&self) -> &Arc<Eom> {
+        &self.eom
+    }
+    /// The search description.
+    pub fn spec(&self) -> &SearchSpec {
+        &self.spec
+    }
+    /// Names of the unknowns.
+    pub fn unknown_names(&self) -> &[String] {
+        &self.unknown_names
+    }
+    /// The conditions' texts.
+    pub fn condition_texts(&self) -> Vec<String> {
+        self.conditions.iter().map(|c| c.text().to_string()).collect()
+    }
+    /// The reference energy, if the search defines one (J).
+    pub fn energy_ref(&self) -> Option<f64> {
+        self.energy_ref
+    }
+    /// The spacing expression, if any.
+    pub(crate) fn spacing_expr(&self) -> Option<&Compiled> {
+        self.spacing.as_ref()
+    }
+
+    /// The counting argument: n unknowns, m conditions, expected family dimension n − m.
+    pub fn counting(&self) -> (usize, usize, usize) {
+        let (n, m) = (self.n_unknowns(), self.n_conditions());
+        (n, m, n - m)
+    }
+
+    /// The start state `[q, q̇]` at `x` into `y0` and, if given, its derivative
+    /// `dy0/dx` (2n_coords × n_unknowns, column-major: column c at `c·2n_coords`).
+    pub fn start_state_to(&self, x: &[f64], y0: &mut [f64], mut dy0: Option<&mut [f64]>, buf: &mut [f64], grad: &mut [f64]) -> Result<(), PointFailure> {
+        let nc = self.eom.n_coords();
+        let d = 2 * nc;
+        for (i, c) in self.start_angles.iter().chain(&self.start_rates).enumerate() {
+            let v = c.eval_start(x, buf, grad);
+            if !v.is_finite() {
+                return Err(PointFailure::NonFiniteStart { coord: i % nc });
+            }
+            y0[i] = v;
+            if let Some(dy) = dy0.as_deref_mut() {
+                for (col, g) in grad.iter().enumerate() {
+                    dy[col * d + i] = *g;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn run(&self, x: &[f64], ws: &mut HalfMapWorkspace) -> Result<Crossing, PointFailure> {
+        self.run_observed(x, ws, &mut ())
+    }
+
+    /// Runs the half-map at `x`, passing every accepted step to `obs`; the section state
+    /// is then in [`HalfMapWorkspace::end_state`].
+    ///
+    /// # Errors
+    /// As [`HalfMap::eval`].
+    pub fn run_observed<O: StepObserver>(&self, x: &[f64], ws: &mut HalfMapWorkspace, obs: &mut O) -> Result<Crossing, PointFailure> {
+        let d = 2 * self.eom.n_coords();
+        self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)?;
+        ws.event.x.copy_from_slice(x);
+        ws.solver.reset(0.0, &ws.y0)?;
+        match ws.solver.integrate(&mut ws.sys, &mut ws.event, self.spec.section.t_max, obs)? {
+            Stop::Event { t, .. } => {
+                let (_, y) = ws.solver.state();
+                ws.end.copy_from_slice(&y[..d]);
+                Ok(Crossing { t })
+            }
+            _ => Err(PointFailure::EventNotFound {
+                t_max: self.spec.section.t_max,
+            }),
+        }
+    }
+
+    fn residuals(&self, t: f64, x: &[f64], r: &mut [f64], ws: &mut HalfMapWorkspace) -> Result<(), PointFailure> {
+        let n = self.eom.n_coords();
+        let need_acc = self.conditions.iter().any(Compiled::needs_accel);
+        let qdd = if need_acc {
+            let (q, qd) = ws.end.split_at(n);
+            self.eom
+                .qdd_to(q, qd, &mut ws.qdd, &mut ws.wsf)
+                .map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
+            Some(&ws.qdd[..])
+        } else {
+            None
+        };
+        let inp = Inputs { t, x, y: &ws.end, qdd };
+        for (i, c) in self.conditions.iter().enumerate() {
+            r[i] = c.eval(&self.eom, &inp, &mut ws.buf);
+            if !r[i].is_finite() {
+                return Err(PointFailure::NonFiniteResidual { index: i });
+            }
+        }
+        Ok(())
+    }
+
+    /// Evaluates `c` at the section state of the last run, with `x` the unknowns.
+    pub(crate) fn eval_at_end(&self, c: &Compiled, t: f64, x: &[f64], ws: &mut HalfMapWorkspace) -> f64 {
+        let n = self.eom.n_coords();
+        let qdd = if c.needs_accel() {
+            let (q, qd) = ws.end.split_at(n);
+            self.eom.qdd_to(q, qd, &mut ws.qdd, &mut ws.wsf).ok().map(|_| &ws.qdd[..])
+        } else {
+            None
+        };
+        let inp = Inputs { t, x, y: &ws.end, qdd };
+        c.eval(&self.eom, &inp, &mut ws.buf)
+    }
+
+    /// Directional derivative of `c` at the section state along (`dy`, `dt`, `dx`).
+    fn derivative(&self, c: &Compiled, t: f64, x: &[f64], tangent_y: &[f64], dt: f64, dxcol: Option<usize>, ws: &mut HalfMapWorkspace) -> Result<f64, PointFailure> {
+        let n = self.eom.n_coords();
+        for i in 0..2 * n {
+            ws.dy[i] = Dual::new(ws.end[i], tangent_y[i]);
+        }
+        for (k, v) in x.iter().enumerate() {
+            ws.dx[k] = Dual::new(*v, if Some(k) == dxcol { 1.0 } else { 0.0 });
+        }
+        let qdd = if c.needs_accel() {
+            let (q, qd) = ws.dy.split_at(n);
+            self.eom
+                .qdd_to(q, &qd[..n], &mut ws.dqdd, &mut ws.wsd)
+                .map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
+            Some(&ws.dqdd[..])
+        } else {
+            None
+        };
+        let inp = Inputs {
+            t: Dual::new(t, dt),
+            x: &ws.dx,
+            y: &ws.dy,
+            qdd,
+        };
+        Ok(c.eval_dual(&self.eom, &inp, &mut ws.dbuf, &mut ws.buf).eps)
+    }
+}
+
+impl HalfMap for ModelHalfMap {
+    type Workspace = HalfMapWorkspace;
+
+    fn n_unknowns(&self) -> usize {
+        self.unknown_names.len()
+    }
+    fn n_conditions(&self) -> usize {
+        self.conditions.len()
+    }
+    fn workspace(&self) -> HalfMapWorkspace {
+        let nc = self.eom.n_coords();
+        let d = 2 * nc;
+        let nu = self.n_unknowns();
+        let tol = Tolerances::scalar(self.tol, self.tol);
+        HalfMapWorkspace {
+            solver: Solver::new(self.method, d, tol).expect("invariant: tolerance validated in new()"),
+            sys: MultibodySystem::new(self.eom.clone()),
+            vsolver: None,
+            event: SectionEvent {
+                eom: self.eom.clone(),
+                expr: self.event.clone(),
+                spec: self.event_spec,
+                x: vec![0.0; nu],
+                qdd: vec![0.0; nc],
+                buf: vec![0.0; self.max_vars],
+                ws: self.eom.workspace(),
+            },
+            y0: vec![0.0; d],
+            yv: vec![0.0; d * (1 + nu)],
+            grad: vec![0.0; nu],
+            buf: vec![0.0; self.max_vars],
+            dbuf: vec![Dual::default(); self.max_vars],
+            dy: vec![Dual::default(); d],
+            dx: vec![Dual::default(); nu],
+            dqdd: vec![Dual::default(); nc],
+            qdd: vec![0.0; nc],
+            f: vec![0.0; d],
+            end: vec![0.0; d],
+            wsf: self.eom.workspace(),
+            wsd: self.eom.workspace(),
+        }
+    }
+
+    fn eval(&self, x: &[f64], r: &mut [f64], ws: &mut HalfMapWorkspace) -> Result<Crossing, PointFailure> {
+        let c = self.run(x, ws)?;
+        self.residuals(c.t, x, r, ws)?;
+        Ok(c)
+    }
+
+    fn eval_jacobian(&self, x: &[f64], r: &mut [f64], jac: &mut [f64], ws: &mut HalfMapWorkspace) -> Result<Crossing, PointFailure> {
+        let nc = self.eom.n_coords();
+        let d = 2 * nc;
+        let nu = self.n_unknowns();
+        if ws.vsolver.is_none() {
+            let vs = VariationalSystem::new(self.eom.clone(), nu);
+            let tol = Tolerances::scalar(self.tol, self.tol);
+            let s = Solver::new(self.method, vs.dim(), tol)?;
+            ws.vsolver = Some((s, vs));
+        }
+        {
+            let (y0, phi0) = ws.yv.split_at_mut(d);
+            self.start_state_to(x, y0, Some(phi0), &mut ws.buf, &mut ws.grad)?;
+            ws.y0.copy_from_slice(y0);
+        }
+        ws.event.x.copy_from_slice(x);
+        let (solver, vsys) = ws.vsolver.as_mut().expect("invariant: created above");
+        solver.reset(0.0, &ws.yv)?;
+        let t = match solver.integrate(vsys, &mut ws.event, self.spec.section.t_max, &mut ())? {
+            Stop::Event { t, .. } => t,
+            _ => {
+                return Err(PointFailure::EventNotFound {
+                    t_max: self.spec.section.t_max,
+                })
+            }
+        };
+        ws.yv.copy_from_slice(solver.state().1);
+        ws.end.copy_from_slice(&ws.yv[..d]);
+        self.residuals(t, x, r, ws)?;
+        // f(y*) and the event's rate ġ = ∇g·f + ∂g/∂t.
+        let mut f = std::mem::take(&mut ws.f);
+        ws.sys.rhs(t, &ws.end.clone(), &mut f).map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
+        let event = self.event.clone();
+        let gdot = self.derivative(&event, t, x, &f, 1.0, None, ws)?;
+        if !(gdot.abs() > 1e-300) || !gdot.is_finite() {
+            ws.f = f;
+            return Err(PointFailure::TangentialCrossing { rate: gdot });
+        }
+        let mut tangent = vec![0.0; d];
+        for col in 0..nu {
+            let phi: Vec<f64> = ws.yv[d * (col + 1)..d * (col + 2)].to_vec();
+            let gphi = self.derivative(&event, t, x, &phi, 0.0, Some(col), ws)?;
+            let dt = -gphi / gdot;
+            for i in 0..d {
+                tangent[i] = phi[i] + f[i] * dt;
+            }
+            for (i, c) in self.conditions.iter().enumerate() {
+                jac[i * nu + col] = self.derivative(c, t, x, &tangent, dt, Some(col), ws)?;
+            }
+        }
+        ws.f = f;
+        Ok(Crossing { t })
+    }
+
+    fn grid_to_unknowns(&self, g: &[f64], x: &mut [f64], ws: &mut HalfMapWorkspace) -> Result<(), PointFailure> {
+        match self.spec.grid.kind {
+            GridKind::Unknowns => {
+                x.copy_from_slice(g);
+                Ok(())
+            }
+            GridKind::PhaseEnergy => {
+                let e_ref = self.energy_ref.expect("invariant: checked in new()");
+                let (phi, e) = (g[0], g[1]);
+                x[0] = phi.cos();
+                x[1] = phi.sin();
+                // Rates are linear in the unknowns: scale the direction to the energy.
+                self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)?;
+                let nc = self.eom.n_coords();
+                let (q, qd) = ws.y0.split_at(nc);
+                let ke = self.eom.energy(q, qd, &mut ws.wsf).kinetic;
+                if !(ke > 0.0) || !(e >= 0.0) {
+                    return Err(PointFailure::Grid {
+                        reason: "direction carries no kinetic energy or energy is negative",
+                    });
+                }
+                let s = (e * e_ref / ke).sqrt();
+                x[0] *= s;
+                x[1] *= s;
+                Ok(())
+            }
+        }
+    }
+}

@@ -1,0 +1,297 @@
+//! Named quantities of a state and the expressions over them that describe start states,
+//! section events and conditions.
+//!
+//! Names a model file can use (bodies and points by their names in the file):
+//!
+//! ```text
+//! th_<body>  dth_<body>  ddth_<body>            angle (rad), rate, angular acceleration
+//! x_<body>_<point>  y_…  vx_…  vy_…  ax_…  ay_…   point position (m), velocity, acceleration
+//! x_base  y_base  dx_base  dy_base               floating root point
+//! t                                              time since the start of the half-map (s)
+//! <parameter>  <unknown>                         model parameters and the search's unknowns
+//! ```
+//!
+//! Every expression is compiled once into the list of quantities it reads and the
+//! symbolic partial derivatives with respect to each, so that a directional derivative of
+//! the expression along a state-space tangent is exact: the quantities are evaluated on
+//! dual numbers and combined with the partials by the chain rule.
+
+use gaitfind_dynamics::model::Expr;
+use gaitfind_dynamics::{Dual, Eom, Model, Scalar, Vec2};
+
+use crate::SearchError;
+
+/// One named quantity, resolved against a model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Quantity {
+    /// A model parameter's value.
+    Const(f64),
+    /// The k-th unknown of the search.
+    Unknown(usize),
+    /// Time since the start of the half-map (s).
+    Time,
+    /// Generalized coordinate i.
+    Coord(usize),
+    /// Rate of generalized coordinate i.
+    Rate(usize),
+    /// Acceleration of generalized coordinate i.
+    Accel(usize),
+    /// A point's position (`axis` 0 = x, 1 = y).
+    Pos {
+        /// Body index.
+        body: usize,
+        /// Point in the body frame (m).
+        local: Vec2,
+        /// 0 = x, 1 = y.
+        axis: usize,
+    },
+    /// A point's velocity.
+    Vel {
+        /// Body index.
+        body: usize,
+        /// Point in the body frame (m).
+        local: Vec2,
+        /// 0 = x, 1 = y.
+        axis: usize,
+    },
+    /// A point's acceleration.
+    Acc {
+        /// Body index.
+        body: usize,
+        /// Point in the body frame (m).
+        local: Vec2,
+        /// 0 = x, 1 = y.
+        axis: usize,
+    },
+}
+
+impl Quantity {
+    /// Returns true if and only if evaluating this quantity needs the accelerations.
+    pub fn needs_accel(&self) -> bool {
+        matches!(self, Quantity::Accel(_) | Quantity::Acc { .. })
+    }
+    /// Returns true if and only if this quantity depends on the state.
+    pub fn needs_state(&self) -> bool {
+        !matches!(self, Quantity::Const(_) | Quantity::Unknown(_) | Quantity::Time)
+    }
+}
+
+/// Resolves a name to a quantity.
+pub fn resolve(model: &Model, unknowns: &[String], name: &str) -> Option<Quantity> {
+    if let Some(k) = unknowns.iter().position(|u| u == name) {
+        return Some(Quantity::Unknown(k));
+    }
+    if name == "t" {
+        return Some(Quantity::Time);
+    }
+    if let Some(v) = model.parameters().get(name) {
+        return Some(Quantity::Const(v));
+    }
+    let base = model.base_dofs();
+    if base == 2 {
+        match name {
+            "x_base" => return Some(Quantity::Coord(0)),
+            "y_base" => return Some(Quantity::Coord(1)),
+            "dx_base" => return Some(Quantity::Rate(0)),
+            "dy_base" => return Some(Quantity::Rate(1)),
+            _ => {}
+        }
+    }
+    for (prefix, make) in [
+        ("ddth_", Quantity::Accel as fn(usize) -> Quantity),
+        ("dth_", Quantity::Rate),
+        ("th_", Quantity::Coord),
+    ] {
+        if let Some(b) = name.strip_prefix(prefix) {
+            if let Some(i) = model.body_index(b) {
+                return Some(make(model.angle_coord(i)));
+            }
+        }
+    }
+    for (prefix, kind, axis) in [
+        ("vx_", 1, 0),
+        ("vy_", 1, 1),
+        ("ax_", 2, 0),
+        ("ay_", 2, 1),
+        ("x_", 0, 0),
+        ("y_", 0, 1),
+    ] {
+        if let Some(rest) = name.strip_prefix(prefix) {
+            // `<body>_<point>`: body names may contain underscores, so try every split.
+            for (i, _) in rest.match_indices('_') {
+                let (b, p) = (&rest[..i], &rest[i + 1..]);
+                if let Some((body, local)) = model.find_point(b, p) {
+                    return Some(match kind {
+                        0 => Quantity::Pos { body, local, axis },
+                        1 => Quantity::Vel { body, local, axis },
+                        _ => Quantity::Acc { body, local, axis },
+                    });
+                }
+            }
+        }
+    }
+    None
+}
+
+/// What an expression may refer to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scope {
+    /// Only parameters and unknowns (start states).
+    Start,
+    /// Parameters, unknowns, time and state quantities (events, conditions).
+    State,
+}
+
+/// An expression compiled against a model.
+#[derive(Debug, Clone)]
+pub struct Compiled {
+    text: String,
+    expr: Expr,
+    vars: Vec<Quantity>,
+    partials: Vec<Expr>,
+    needs_accel: bool,
+    /// `Some(i)` when the expression is the single variable `vars[i]` (fast path).
+    single: bool,
+}
+
+/// Values of the inputs of an evaluation: time, unknowns, state `[q, q̇]` and (if needed)
+/// accelerations.
+pub struct Inputs<'a, S> {
+    /// Time (s).
+    pub t: S,
+    /// The unknowns.
+    pub x: &'a [S],
+    /// The state `[q, q̇]`.
+    pub y: &'a [S],
+    /// The accelerations, when some quantity needs them.
+    pub qdd: Option<&'a [S]>,
+}
+
+impl Compiled {
+    /// Compiles `text`; `what` names the place for error messages (`search.k1.conditions[0]`).
+    ///
+    /// # Errors
+    /// [`SearchError::Expression`] for a parse error, an unknown name, or a state quantity
+    /// used where only parameters and unknowns are allowed.
+    pub fn new(model: &Model, unknowns: &[String], text: &str, scope: Scope, what: &str) -> Result<Self, SearchError> {
+        let err = |reason: String| SearchError::Expression {
+            place: what.to_string(),
+            text: text.to_string(),
+            reason,
+        };
+        let expr = Expr::parse(text).map_err(|e| err(e.to_string()))?;
+        let mut vars = Vec::new();
+        for n in expr.var_names() {
+            let q = resolve(model, unknowns, n).ok_or_else(|| {
+                err(format!(
+                    "unknown name `{n}` (not a parameter, unknown or quantity such as th_<body>, dth_<body>, y_<body>_<point>)"
+                ))
+            })?;
+            if scope == Scope::Start && (q.needs_state() || q == Quantity::Time) {
+                return Err(err(format!("`{n}` depends on the state; a start state may use only parameters and unknowns")));
+            }
+            vars.push(q);
+        }
+        let partials = (0..vars.len())
+            .map(|i| expr.partial(i).map_err(|e| err(e.to_string())))
+            .collect::<Result<Vec<_>, _>>()?;
+        let needs_accel = vars.iter().any(Quantity::needs_accel);
+        let single = vars.len() == 1 && text.trim() == expr.var_names()[0];
+        Ok(Self {
+            text: text.to_string(),
+            expr,
+            vars,
+            partials,
+            needs_accel,
+            single,
+        })
+    }
+
+    /// The source text.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+    /// Returns true if and only if evaluation needs the accelerations.
+    pub fn needs_accel(&self) -> bool {
+        self.needs_accel
+    }
+    /// The quantities read.
+    pub fn vars(&self) -> &[Quantity] {
+        &self.vars
+    }
+
+    /// Evaluates the quantities into `buf` (len ≥ `vars().len()`).
+    fn quantities<S: Scalar>(&self, eom: &Eom, inp: &Inputs<'_, S>, buf: &mut [S]) {
+        let n = eom.n_coords();
+        let (q, qd) = inp.y[..2 * n].split_at(n);
+        for (b, v) in buf.iter_mut().zip(&self.vars) {
+            *b = match *v {
+                Quantity::Const(c) => S::cst(c),
+                Quantity::Unknown(k) => inp.x[k],
+                Quantity::Time => inp.t,
+                Quantity::Coord(i) => q[i],
+                Quantity::Rate(i) => qd[i],
+                Quantity::Accel(i) => inp.qdd.map_or(S::cst(f64::NAN), |a| a[i]),
+                Quantity::Pos { body, local, axis } => eom.point_pva(body, local, q, qd, None)[0][axis],
+                Quantity::Vel { body, local, axis } => eom.point_pva(body, local, q, qd, None)[1][axis],
+                Quantity::Acc { body, local, axis } => match inp.qdd {
+                    Some(a) => eom.point_pva(body, local, q, qd, Some(a))[2][axis],
+                    None => S::cst(f64::NAN),
+                },
+            };
+        }
+    }
+
+    /// The value. `buf` is scratch of length ≥ `vars().len()`.
+    pub fn eval(&self, eom: &Eom, inp: &Inputs<'_, f64>, buf: &mut [f64]) -> f64 {
+        self.quantities(eom, inp, buf);
+        if self.single {
+            return buf[0];
+        }
+        self.expr.eval_slice(&buf[..self.vars.len()]).unwrap_or(f64::NAN)
+    }
+
+    /// Value and directional derivative: the inputs' tangents (`eps` parts) give the
+    /// direction. `buf` and `dbuf` are scratch of length ≥ `vars().len()`.
+    pub fn eval_dual(&self, eom: &Eom, inp: &Inputs<'_, Dual>, dbuf: &mut [Dual], buf: &mut [f64]) -> Dual {
+        self.quantities(eom, inp, dbuf);
+        let k = self.vars.len();
+        if self.single {
+            return dbuf[0];
+        }
+        for i in 0..k {
+            buf[i] = dbuf[i].re;
+        }
+        let v = self.expr.eval_slice(&buf[..k]).unwrap_or(f64::NAN);
+        let mut d = 0.0;
+        for i in 0..k {
+            if dbuf[i].eps != 0.0 {
+                d += self.partials[i].eval_slice(&buf[..k]).unwrap_or(f64::NAN) * dbuf[i].eps;
+            }
+        }
+        Dual::new(v, d)
+    }
+
+    /// Value and gradient with respect to the unknowns, for an expression of parameters
+    /// and unknowns only.
+    pub fn eval_start(&self, x: &[f64], buf: &mut [f64], grad: &mut [f64]) -> f64 {
+        let k = self.vars.len();
+        for (b, v) in buf.iter_mut().zip(&self.vars) {
+            *b = match *v {
+                Quantity::Const(c) => c,
+                Quantity::Unknown(u) => x[u],
+                _ => f64::NAN,
+            };
+        }
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        for (i, v) in self.vars.iter().enumerate() {
+            if let Quantity::Unknown(u) = *v {
+                grad[u] += self.partials[i].eval_slice(&buf[..k]).unwrap_or(f64::NAN);
+            }
+        }
+        if self.single {
+            return buf[0];
+        }
+        self.expr.eval_slice(&buf[..k]).unwrap_or(f64::NAN)
+    }
+}

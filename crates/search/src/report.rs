@@ -1,0 +1,350 @@
+//! The search pipeline (scan → seeds → Newton → de-duplication → convergence test) and
+//! the per-gait report.
+
+use std::ops::ControlFlow;
+
+use gaitfind_dynamics::ode::{DenseStep, StepObserver};
+use rayon::prelude::*;
+
+use crate::halfmap::{HalfMap, ModelHalfMap};
+use crate::newton::{Newton, NewtonReport};
+use crate::scan::{Axis, GridScan, Par, Progress, ScanReport};
+use crate::spec::GridKind;
+use crate::SearchError;
+
+/// Which way a gait travels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Travel {
+    /// The new support is ahead (+x).
+    Forward,
+    /// The new support is behind (−x).
+    Backward,
+    /// The swing hand or foot returns to the support (|spacing| < 1e-6 m).
+    Returns,
+}
+
+/// One solution of a search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GaitReport {
+    /// The unknowns.
+    pub x: Vec<f64>,
+    /// Residuals at `x`.
+    pub residual: Vec<f64>,
+    /// ‖r‖∞.
+    pub residual_norm: f64,
+    /// Newton converged.
+    pub converged: bool,
+    /// Newton iterations.
+    pub iterations: usize,
+    /// Digits of `x` that agree with a re-solve at ten times tighter integrator tolerance.
+    pub digits: f64,
+    /// Section time: half the period (s).
+    pub half_period: f64,
+    /// Start energy above the all-hanging rest state q = 0 (J).
+    pub energy: f64,
+    /// `energy / energy_ref`, when the search defines a reference.
+    pub energy_ratio: Option<f64>,
+    /// Handhold spacing or step length (m), when the search defines it.
+    pub spacing: Option<f64>,
+    /// Direction of travel, when the spacing is defined.
+    pub travel: Option<Travel>,
+    /// Sign reversals of each coordinate's rate over the half-map.
+    pub reversals: Vec<usize>,
+    /// Start state `[q, q̇]`.
+    pub start_state: Vec<f64>,
+    /// Section state `[q, q̇]`.
+    pub end_state: Vec<f64>,
+}
+
+/// Settings of a whole search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchOptions {
+    /// Newton settings.
+    pub newton: Newton,
+    /// Parallelism.
+    pub par: Par,
+    /// Solutions closer than this (relative, max-norm) are the same (default 1e-7).
+    pub dedup_tol: f64,
+    /// Run the convergence test (default true).
+    pub convergence_test: bool,
+}
+
+impl Default for SearchOptions {
+    fn default() -> Self {
+        Self {
+            newton: Newton::default(),
+            par: Par::all(),
+            dedup_tol: 1e-7,
+            convergence_test: true,
+        }
+    }
+}
+
+/// Everything a search found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchReport {
+    /// The scan, if one ran.
+    pub scan: Option<ScanReport>,
+    /// Newton starts (seeds from the scan, or the given starts).
+    pub starts: Vec<Vec<f64>>,
+    /// Newton results for every start, in order.
+    pub newton: Vec<NewtonReport>,
+    /// Distinct converged solutions, by increasing energy.
+    pub solutions: Vec<GaitReport>,
+}
+
+impl SearchReport {
+    /// Grid points whose evaluation failed, plus Newton starts that did not converge.
+    pub fn failures(&self) -> usize {
+        self.scan.as_ref().map_or(0, |s| s.failures())
+    }
+}
+
+/// The default grid of a search: the spec's axes, with `points` overriding the number of
+/// points per axis (one number for all axes, or one per axis).
+///
+/// # Errors
+/// [`SearchError::Invalid`] when an unknown has no range for an `unknowns` grid, or the
+/// point counts do not match the axes.
+pub fn default_grid(map: &ModelHalfMap, points: Option<&[usize]>) -> Result<GridScan, SearchError> {
+    let spec = map.spec();
+    let place = |k: &str| format!("search.{}.{k}", map.name());
+    let (ranges, default_points): (Vec<[f64; 2]>, Vec<usize>) = match spec.grid.kind {
+        GridKind::Unknowns => {
+            let mut v = Vec::new();
+            for u in &spec.unknowns {
+                v.push(u.range.ok_or_else(|| SearchError::Invalid {
+                    place: place("unknowns"),
+                    reason: format!("unknown `{}` needs a range = [lo, hi] to be scanned", u.name),
+                })?);
+            }
+            let n = v.len();
+            (v, vec![if n == 1 { 401 } else { 101 }; n])
+        }
+        GridKind::PhaseEnergy => (
+            vec![
+                spec.grid.phase.unwrap_or([-std::f64::consts::PI, std::f64::consts::PI]),
+                spec.grid.energy.unwrap_or([0.01, 2.0]),
+            ],
+            vec![181, 100],
+        ),
+    };
+    let pts: Vec<usize> = match points.or(spec.grid.points.as_deref()) {
+        None => default_points,
+        Some([one]) => vec![*one; ranges.len()],
+        Some(p) if p.len() == ranges.len() => p.to_vec(),
+        Some(p) => {
+            return Err(SearchError::Invalid {
+                place: place("grid.points"),
+                reason: format!("{} point counts for {} axes", p.len(), ranges.len()),
+            })
+        }
+    };
+    Ok(GridScan {
+        axes: ranges
+            .iter()
+            .zip(&pts)
+            .map(|(r, &p)| Axis { lo: r[0], hi: r[1], points: p })
+            .collect(),
+    })
+}
+
+struct Reversals {
+    n: usize,
+    sign: Vec<i8>,
+    count: Vec<usize>,
+    y: Vec<f64>,
+}
+
+impl StepObserver for Reversals {
+    fn on_step(&mut self, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        let (a, b) = (dense.t_start(), dense.t_end());
+        for k in 1..=4 {
+            let t = a + (b - a) * (k as f64) / 4.0;
+            for i in 0..self.n {
+                self.y[i] = dense.eval_component(t, self.n + i);
+                let s = if self.y[i] > 0.0 {
+                    1
+                } else if self.y[i] < 0.0 {
+                    -1
+                } else {
+                    0
+                };
+                if s != 0 {
+                    if self.sign[i] != 0 && s != self.sign[i] && t < b - 1e-12 {
+                        self.count[i] += 1;
+                    }
+                    self.sign[i] = s;
+                }
+            }
+        }
+        ControlFlow::Continue(())
+    }
+}
+
+fn same(a: &[f64], b: &[f64], periods: &[Option<f64>], tol: f64) -> bool {
+    a.iter().zip(b).zip(periods).all(|((u, v), p)| {
+        let mut d = (u - v).abs();
+        if let Some(p) = p {
+            d = d.rem_euclid(*p);
+            d = d.min(p - d);
+        }
+        d <= tol * u.abs().max(v.abs()).max(1.0)
+    })
+}
+
+/// Builds the report of one converged solution (and runs the convergence test).
+pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) -> GaitReport {
+    let mut ws = map.workspace();
+    let nc = map.eom().n_coords();
+    let mut obs = Reversals {
+        n: nc,
+        sign: vec![0; nc],
+        count: vec![0; nc],
+        y: vec![0.0; nc],
+    };
+    let (half_period, end_state, spacing) = match map.run_observed(&nr.x, &mut ws, &mut obs) {
+        Ok(c) => {
+            let sp = map.spacing_expr().map(|e| map.eval_at_end(e, c.t, &nr.x, &mut ws));
+            (c.t, ws.end_state().to_vec(), sp)
+        }
+        Err(_) => (f64::NAN, vec![f64::NAN; 2 * nc], None),
+    };
+    let start_state = ws.start_state().to_vec();
+    let eom = map.eom();
+    let mut wsf = eom.workspace();
+    let zero = vec![0.0; nc];
+    let e_rest = eom.energy(&zero, &zero, &mut wsf).total();
+    let energy = eom.energy(&start_state[..nc], &start_state[nc..], &mut wsf).total() - e_rest;
+    let digits = if opts.convergence_test {
+        let tight = map.with_tolerance(map.tolerance() / 10.0);
+        let mut wst = tight.workspace();
+        let again = opts.newton.solve(&tight, &nr.x, &mut wst);
+        let d = nr
+            .x
+            .iter()
+            .zip(&again.x)
+            .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
+            .fold(0.0f64, f64::max);
+        if again.converged() {
+            (-d.max(1e-16).log10()).clamp(0.0, 16.0)
+        } else {
+            0.0
+        }
+    } else {
+        f64::NAN
+    };
+    GaitReport {
+        x: nr.x.clone(),
+        residual: nr.residual.clone(),
+        residual_norm: nr.residual_norm,
+        converged: nr.converged(),
+        iterations: nr.iterations,
+        digits,
+        half_period,
+        energy,
+        energy_ratio: map.energy_ref().map(|e| energy / e),
+        travel: spacing.map(|s| {
+            if s.abs() < 1e-6 {
+                Travel::Returns
+            } else if s > 0.0 {
+                Travel::Forward
+            } else {
+                Travel::Backward
+            }
+        }),
+        spacing,
+        reversals: obs.count,
+        start_state,
+        end_state,
+    }
+}
+
+/// Runs a whole search: the scan (unless `starts` are given), Newton from every seed,
+/// de-duplication (mirror images and period copies included) and the per-solution
+/// reports.
+///
+/// # Errors
+/// [`SearchError`] for an invalid grid.
+pub fn search(map: &ModelHalfMap, grid: Option<&GridScan>, starts: &[Vec<f64>], opts: &SearchOptions, progress: &(dyn Fn(Progress) + Sync)) -> Result<SearchReport, SearchError> {
+    let n = map.n_unknowns();
+    for s in starts {
+        if s.len() != n {
+            return Err(SearchError::DimensionMismatch { expected: n, found: s.len() });
+        }
+    }
+    let (scan, starts) = match grid {
+        Some(g) if starts.is_empty() => {
+            let scan = g.run(map, opts.par, progress)?;
+            let mut ws = map.workspace();
+            let mut xs = Vec::new();
+            for gpt in scan.seeds() {
+                let mut x = vec![0.0; n];
+                if map.grid_to_unknowns(&gpt, &mut x, &mut ws).is_ok() {
+                    xs.push(x);
+                }
+            }
+            (Some(scan), xs)
+        }
+        _ => (None, starts.to_vec()),
+    };
+    let solve = |ws: &mut _, x: &Vec<f64>| opts.newton.solve(map, x, ws);
+    let newton: Vec<NewtonReport> = match opts.par {
+        Par::Seq => {
+            let mut ws = map.workspace();
+            starts.iter().map(|x| solve(&mut ws, x)).collect()
+        }
+        Par::Threads(t) => {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(t.get()).build().map_err(|e| SearchError::Invalid {
+                place: "threads".into(),
+                reason: e.to_string(),
+            })?;
+            pool.install(|| starts.par_iter().map_init(|| map.workspace(), solve).collect())
+        }
+    };
+    let periods: Vec<Option<f64>> = map.spec().unknowns.iter().map(|u| u.period).collect();
+    let mirror: Vec<f64> = map.spec().unknowns.iter().map(|u| u.mirror.unwrap_or(1.0)).collect();
+    let has_mirror = mirror.iter().any(|m| *m != 1.0);
+    let mut unique: Vec<&NewtonReport> = Vec::new();
+    for nr in newton.iter().filter(|r| r.converged()) {
+        let mirrored: Vec<f64> = nr.x.iter().zip(&mirror).map(|(v, m)| v * m).collect();
+        let dup = unique.iter().any(|u| same(&u.x, &nr.x, &periods, opts.dedup_tol) || (has_mirror && same(&u.x, &mirrored, &periods, opts.dedup_tol)));
+        if !dup {
+            unique.push(nr);
+        }
+    }
+    let reports = |nr: &&NewtonReport| gait_report(map, nr, opts);
+    let mut solutions: Vec<GaitReport> = match opts.par {
+        Par::Seq => unique.iter().map(reports).collect(),
+        Par::Threads(t) => {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(t.get()).build().map_err(|e| SearchError::Invalid {
+                place: "threads".into(),
+                reason: e.to_string(),
+            })?;
+            pool.install(|| unique.par_iter().map(reports).collect())
+        }
+    };
+    // Of a mirror pair, report the one that travels forward.
+    if has_mirror {
+        for s in solutions.iter_mut() {
+            if s.travel == Some(Travel::Backward) {
+                let mx: Vec<f64> = s.x.iter().zip(&mirror).map(|(v, m)| v * m).collect();
+                let mut ws = map.workspace();
+                let nr = opts.newton.solve(map, &mx, &mut ws);
+                if nr.converged() {
+                    let r = gait_report(map, &nr, opts);
+                    if r.travel == Some(Travel::Forward) {
+                        *s = r;
+                    }
+                }
+            }
+        }
+    }
+    solutions.sort_by(|a, b| a.energy.total_cmp(&b.energy).then_with(|| a.x[0].total_cmp(&b.x[0])));
+    Ok(SearchReport {
+        scan,
+        starts,
+        newton,
+        solutions,
+    })
+}

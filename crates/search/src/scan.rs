@@ -1,0 +1,286 @@
+//! Grid scans over the unknowns (or other grid coordinates), in parallel and
+//! deterministic: every point is computed independently from a reset integrator, and
+//! results are collected in grid order, so the output is bitwise identical for any
+//! thread count.
+//!
+//! From a scan come Newton seeds (cells in which every residual component changes sign)
+//! and, for two-dimensional grids, the zero sets of each residual component (points on
+//! grid edges by linear interpolation): the initial-condition curves of the dissertation.
+
+use std::num::NonZeroUsize;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
+
+use crate::halfmap::{HalfMap, PointFailure};
+use crate::SearchError;
+
+/// Parallelism of a scan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Par {
+    /// On the calling thread.
+    Seq,
+    /// In a local pool of this many threads.
+    Threads(NonZeroUsize),
+}
+
+impl Par {
+    /// All cores.
+    pub fn all() -> Self {
+        Par::Threads(std::thread::available_parallelism().unwrap_or(NonZeroUsize::MIN))
+    }
+}
+
+/// One grid axis: `points` equally spaced values from `lo` to `hi` inclusive.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Axis {
+    /// First value.
+    pub lo: f64,
+    /// Last value.
+    pub hi: f64,
+    /// Number of points (≥ 2).
+    pub points: usize,
+}
+
+impl Axis {
+    /// The i-th value.
+    pub fn value(&self, i: usize) -> f64 {
+        self.lo + (self.hi - self.lo) * (i as f64) / ((self.points - 1) as f64)
+    }
+}
+
+/// A grid scan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridScan {
+    /// The axes, one per grid coordinate (the first varies slowest).
+    pub axes: Vec<Axis>,
+}
+
+/// The outcome at one grid point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanPoint {
+    /// Linear index in grid order.
+    pub index: usize,
+    /// Grid coordinates.
+    pub grid: Vec<f64>,
+    /// Unknowns (empty if the grid point has none).
+    pub x: Vec<f64>,
+    /// Residuals and section time, or why there are none.
+    pub outcome: Result<(Vec<f64>, f64), PointFailure>,
+}
+
+/// Progress of a running scan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    /// Points done.
+    pub done: usize,
+    /// Points in all.
+    pub total: usize,
+}
+
+/// A point on the zero set of one residual component (2-D grids).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZeroPoint {
+    /// Grid coordinates (interpolated along a grid edge).
+    pub grid: Vec<f64>,
+    /// All residual components, interpolated the same way.
+    pub residuals: Vec<f64>,
+}
+
+/// Everything a scan computed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanReport {
+    /// The axes.
+    pub axes: Vec<Axis>,
+    /// Every point, in grid order.
+    pub points: Vec<ScanPoint>,
+}
+
+impl GridScan {
+    /// Total number of points.
+    pub fn len(&self) -> usize {
+        self.axes.iter().map(|a| a.points).product()
+    }
+    /// Returns true if and only if the grid has no points.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn coords(&self, mut index: usize, out: &mut [f64]) {
+        for (k, a) in self.axes.iter().enumerate().rev() {
+            out[k] = a.value(index % a.points);
+            index /= a.points;
+        }
+    }
+
+    /// Evaluates the map at every grid point.
+    ///
+    /// # Errors
+    /// [`SearchError::Invalid`] for an axis with fewer than 2 points or a grid whose
+    /// dimension differs from the map's number of unknowns.
+    pub fn run<M: HalfMap>(&self, map: &M, par: Par, progress: &(dyn Fn(Progress) + Sync)) -> Result<ScanReport, SearchError> {
+        if self.axes.len() != map.n_unknowns() {
+            return Err(SearchError::DimensionMismatch {
+                expected: map.n_unknowns(),
+                found: self.axes.len(),
+            });
+        }
+        if let Some(a) = self.axes.iter().find(|a| a.points < 2 || !a.lo.is_finite() || !a.hi.is_finite()) {
+            return Err(SearchError::Invalid {
+                place: "grid".into(),
+                reason: format!("axis {a:?} needs at least 2 points and finite bounds"),
+            });
+        }
+        let total = self.len();
+        let done = AtomicUsize::new(0);
+        let step = (total / 200).max(1);
+        let dim = self.axes.len();
+        let m = map.n_conditions();
+        let eval = |ws: &mut M::Workspace, index: usize| -> ScanPoint {
+            let mut grid = vec![0.0; dim];
+            self.coords(index, &mut grid);
+            let mut x = vec![0.0; dim];
+            let outcome = match map.grid_to_unknowns(&grid, &mut x, ws) {
+                Err(e) => {
+                    x.clear();
+                    Err(e)
+                }
+                Ok(()) => {
+                    let mut r = vec![0.0; m];
+                    map.eval(&x, &mut r, ws).map(|c| (r, c.t))
+                }
+            };
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if d % step == 0 || d == total {
+                progress(Progress { done: d, total });
+            }
+            ScanPoint { index, grid, x, outcome }
+        };
+        let points: Vec<ScanPoint> = match par {
+            Par::Seq => {
+                let mut ws = map.workspace();
+                (0..total).map(|i| eval(&mut ws, i)).collect()
+            }
+            Par::Threads(t) => {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(t.get()).build().map_err(|e| SearchError::Invalid {
+                    place: "threads".into(),
+                    reason: e.to_string(),
+                })?;
+                pool.install(|| (0..total).into_par_iter().map_init(|| map.workspace(), |ws, i| eval(ws, i)).collect())
+            }
+        };
+        Ok(ScanReport {
+            axes: self.axes.clone(),
+            points,
+        })
+    }
+}
+
+impl ScanReport {
+    /// Number of points whose evaluation failed.
+    pub fn failures(&self) -> usize {
+        self.points.iter().filter(|p| p.outcome.is_err()).count()
+    }
+
+    fn strides(&self) -> Vec<usize> {
+        let mut s = vec![1; self.axes.len()];
+        for k in (0..self.axes.len().saturating_sub(1)).rev() {
+            s[k] = s[k + 1] * self.axes[k + 1].points;
+        }
+        s
+    }
+
+    /// Newton seeds: the centres (in grid coordinates) of cells whose corners all have
+    /// values and in which every residual component takes both signs. For more unknowns
+    /// than conditions the same test applies to the conditions there are.
+    pub fn seeds(&self) -> Vec<Vec<f64>> {
+        let dim = self.axes.len();
+        let strides = self.strides();
+        let mut out = Vec::new();
+        let cells: usize = self.axes.iter().map(|a| a.points - 1).product();
+        let mut corner_idx = vec![0usize; dim];
+        for cell in 0..cells {
+            let mut c = cell;
+            for k in (0..dim).rev() {
+                let n = self.axes[k].points - 1;
+                corner_idx[k] = c % n;
+                c /= n;
+            }
+            let base: usize = corner_idx.iter().zip(&strides).map(|(i, s)| i * s).sum();
+            let mut lo: Vec<f64> = Vec::new();
+            let mut hi: Vec<f64> = Vec::new();
+            let mut ok = true;
+            for corner in 0..(1usize << dim) {
+                let mut idx = base;
+                for k in 0..dim {
+                    if corner >> k & 1 == 1 {
+                        idx += strides[k];
+                    }
+                }
+                match &self.points[idx].outcome {
+                    Ok((r, _)) => {
+                        if lo.is_empty() {
+                            lo = r.clone();
+                            hi = r.clone();
+                        } else {
+                            for i in 0..r.len() {
+                                lo[i] = lo[i].min(r[i]);
+                                hi[i] = hi[i].max(r[i]);
+                            }
+                        }
+                    }
+                    Err(_) => {
+                        ok = false;
+                        break;
+                    }
+                }
+            }
+            if ok && lo.iter().zip(&hi).all(|(l, h)| *l <= 0.0 && *h >= 0.0) {
+                let centre = (0..dim)
+                    .map(|k| {
+                        let a = &self.axes[k];
+                        0.5 * (a.value(corner_idx[k]) + a.value(corner_idx[k] + 1))
+                    })
+                    .collect();
+                out.push(centre);
+            }
+        }
+        out
+    }
+
+    /// The zero set of residual component `component` on a 2-D grid: one point on every
+    /// grid edge (both ends valid) where the component changes sign, at the linear
+    /// interpolate. Edges across which the section time jumps by more than `max_jump`
+    /// seconds are skipped: the sign change there comes from the event switching to
+    /// another crossing, not from a zero.
+    pub fn zero_set(&self, component: usize, max_jump: f64) -> Vec<ZeroPoint> {
+        let mut out = Vec::new();
+        if self.axes.len() != 2 {
+            return out;
+        }
+        let (n0, n1) = (self.axes[0].points, self.axes[1].points);
+        let at = |i: usize, j: usize| &self.points[i * n1 + j];
+        for i in 0..n0 {
+            for j in 0..n1 {
+                let p = at(i, j);
+                for (di, dj) in [(1, 0), (0, 1)] {
+                    if i + di >= n0 || j + dj >= n1 {
+                        continue;
+                    }
+                    let q = at(i + di, j + dj);
+                    if let (Ok((ra, ta)), Ok((rb, tb))) = (&p.outcome, &q.outcome) {
+                        let (a, b) = (ra[component], rb[component]);
+                        if (a <= 0.0) != (b <= 0.0) && (ta - tb).abs() <= max_jump {
+                            let s = a / (a - b);
+                            out.push(ZeroPoint {
+                                grid: p.grid.iter().zip(&q.grid).map(|(u, v)| u + s * (v - u)).collect(),
+                                residuals: ra.iter().zip(rb).map(|(u, v)| u + s * (v - u)).collect(),
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+}

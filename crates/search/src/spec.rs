@@ -1,0 +1,134 @@
+//! The wire form of a search, as written in a model file's `[search.NAME]` table.
+//! (De)serialisable with serde; reading TOML is the caller's business.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// One unknown of a half-map.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnknownSpec {
+    /// Name used in the start expressions.
+    pub name: String,
+    /// Scan range `[lo, hi]` (for the `unknowns` grid kind).
+    #[serde(default)]
+    pub range: Option<[f64; 2]>,
+    /// Sign of this unknown in the mirror image of a solution (±1); solutions that are
+    /// mirror images of each other are reported once. Default: +1 (no mirror identity).
+    #[serde(default)]
+    pub mirror: Option<f64>,
+    /// Period of this unknown (e.g. 2π for an angle); copies are reported once.
+    #[serde(default)]
+    pub period: Option<f64>,
+}
+
+/// The symmetric start state: expressions of parameters and unknowns. Missing
+/// coordinates start at 0.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartSpec {
+    /// Body angles (rad), by body name (`x`, `y` for a floating root point).
+    #[serde(default)]
+    pub angles: BTreeMap<String, String>,
+    /// Body rates (rad/s), by body name (`x`, `y` for a floating root point).
+    #[serde(default)]
+    pub rates: BTreeMap<String, String>,
+}
+
+/// Which sign changes of an event function count.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DirectionSpec {
+    /// − to +.
+    Rising,
+    /// + to −.
+    Falling,
+    /// Either way.
+    #[default]
+    Either,
+}
+
+/// The Poincaré section that ends the half-map.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SectionSpec {
+    /// Event function (expression of state quantities); the section is where it crosses 0.
+    pub event: String,
+    /// Which crossings count.
+    #[serde(default)]
+    pub direction: DirectionSpec,
+    /// Stop at the k-th qualifying crossing (k ≥ 1; default 1).
+    #[serde(default = "one")]
+    pub occurrence: usize,
+    /// Give up if the section is not reached by this time (s; default 10).
+    #[serde(default = "ten")]
+    pub t_max: f64,
+}
+
+fn one() -> usize {
+    1
+}
+fn ten() -> f64 {
+    10.0
+}
+
+/// How grid points map to unknowns.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GridKind {
+    /// A rectangular grid over the unknowns' ranges.
+    #[default]
+    Unknowns,
+    /// Two rate unknowns in polar form: phase φ (tan φ = u₂/u₁) and start kinetic energy
+    /// as a multiple of `energy_ref`.
+    PhaseEnergy,
+}
+
+/// The scan grid.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridSpec {
+    /// Grid kind.
+    #[serde(default)]
+    pub kind: GridKind,
+    /// Points per axis (default 101 per axis).
+    #[serde(default)]
+    pub points: Option<Vec<usize>>,
+    /// Phase range for `phase_energy` (rad; default [−π, π]).
+    #[serde(default)]
+    pub phase: Option<[f64; 2]>,
+    /// Energy range for `phase_energy`, in units of `energy_ref` (default [0.01, 2]).
+    #[serde(default)]
+    pub energy: Option<[f64; 2]>,
+}
+
+/// A whole search.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchSpec {
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// The unknowns.
+    pub unknowns: Vec<UnknownSpec>,
+    /// The start state.
+    pub start: StartSpec,
+    /// The section event.
+    pub section: SectionSpec,
+    /// Conditions r(x) = 0 at the section state.
+    pub conditions: Vec<String>,
+    /// The scan grid.
+    #[serde(default)]
+    pub grid: GridSpec,
+    /// Reference energy (an expression of parameters) for E/E_ref in reports and the
+    /// `phase_energy` grid.
+    #[serde(default)]
+    pub energy_ref: Option<String>,
+    /// Expression (at the section) for the handhold spacing / step length (m).
+    #[serde(default)]
+    pub spacing: Option<String>,
+    /// Integrator tolerance, relative and absolute (default 1e-10).
+    #[serde(default)]
+    pub tolerance: Option<f64>,
+}
