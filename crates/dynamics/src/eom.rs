@@ -300,7 +300,13 @@ impl Eom {
     /// [`RhsError::SingularMassMatrix`] when the mass matrix is not positive definite
     /// (for example a negative inertial coupling).
     #[inline]
-    pub fn qdd_to<S: Scalar>(&self, q: &[S], qd: &[S], qdd: &mut [S], ws: &mut Workspace<S>) -> Result<(), RhsError> {
+    pub fn qdd_to<S: Scalar>(
+        &self,
+        q: &[S],
+        qd: &[S],
+        qdd: &mut [S],
+        ws: &mut Workspace<S>,
+    ) -> Result<(), RhsError> {
         self.assemble(q, qd, ws);
         ldlt_solve(self.n, &mut ws.m, &mut ws.b)?;
         qdd[..self.n].copy_from_slice(&ws.b[..self.n]);
@@ -319,7 +325,14 @@ impl Eom {
     ///
     /// # Errors
     /// As [`Eom::qdd_to`].
-    pub fn qddd_to(&self, q: &[f64], qd: &[f64], qdd: &[f64], qddd: &mut [f64], ws: &mut Workspace<Dual>) -> Result<(), RhsError> {
+    pub fn qddd_to(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        qddd: &mut [f64],
+        ws: &mut Workspace<Dual>,
+    ) -> Result<(), RhsError> {
         let n = self.n;
         let mut qq = [Dual::default(); 32];
         let mut qv = [Dual::default(); 32];
@@ -338,9 +351,22 @@ impl Eom {
 
     /// Kinematics of the point `local` (body frame) of body `body`. Pass `qdd` (and
     /// `qddd`) to get acceleration (and jerk); otherwise those are zero.
-    pub fn point(&self, body: usize, local: Vec2, q: &[f64], qd: &[f64], qdd: Option<&[f64]>, qddd: Option<&[f64]>) -> PointKinematics {
+    pub fn point(
+        &self,
+        body: usize,
+        local: Vec2,
+        q: &[f64],
+        qd: &[f64],
+        qdd: Option<&[f64]>,
+        qddd: Option<&[f64]>,
+    ) -> PointKinematics {
         let [pos, vel, acc] = self.point_pva(body, local, q, qd, qdd);
-        let mut k = PointKinematics { pos, vel, acc, jerk: [0.0; 2] };
+        let mut k = PointKinematics {
+            pos,
+            vel,
+            acc,
+            jerk: [0.0; 2],
+        };
         if let (Some(a), Some(jk)) = (qdd, qddd) {
             let base = self.base;
             if base == 2 {
@@ -361,13 +387,28 @@ impl Eom {
 
     /// Position, velocity and acceleration (zero without `qdd`) of a body point, in any
     /// scalar type: with [`Dual`] inputs the tangents are directional derivatives.
-    pub fn point_pva<S: Scalar>(&self, body: usize, local: Vec2, q: &[S], qd: &[S], qdd: Option<&[S]>) -> [[S; 2]; 3] {
+    pub fn point_pva<S: Scalar>(
+        &self,
+        body: usize,
+        local: Vec2,
+        q: &[S],
+        qd: &[S],
+        qdd: Option<&[S]>,
+    ) -> [[S; 2]; 3] {
         let base = self.base;
         let z = S::cst(0.0);
         let (mut pos, mut vel, mut acc) = if base == 2 {
-            ([q[0], q[1]], [qd[0], qd[1]], qdd.map_or([z; 2], |a| [a[0], a[1]]))
+            (
+                [q[0], q[1]],
+                [qd[0], qd[1]],
+                qdd.map_or([z; 2], |a| [a[0], a[1]]),
+            )
         } else {
-            ([S::cst(self.root_at[0]), S::cst(self.root_at[1])], [z; 2], [z; 2])
+            (
+                [S::cst(self.root_at[0]), S::cst(self.root_at[1])],
+                [z; 2],
+                [z; 2],
+            )
         };
         let last = (body, local);
         for &(j, v) in self.chains[body].iter().chain(std::iter::once(&last)) {
@@ -399,7 +440,11 @@ impl Eom {
                 ke += qd[i] * ws.m[i * n + j] * qd[j];
             }
         }
-        let y_root = if self.base == 2 { q[1] } else { self.root_at[1] };
+        let y_root = if self.base == 2 {
+            q[1]
+        } else {
+            self.root_at[1]
+        };
         let mut moment_y = self.m_tot * y_root;
         for j in 0..self.nb {
             moment_y += ws.hw[j][1];

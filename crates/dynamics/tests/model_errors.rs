@@ -50,7 +50,10 @@ fn wrong_type_names_line_and_key() {
     let src = GOOD.replace("mass = 0.2", "mass = [1, 2]");
     let e = err(&src);
     let msg = e.to_string();
-    assert!(msg.starts_with("line 19:") && msg.contains("mass = [1, 2]"), "{msg}");
+    assert!(
+        msg.starts_with("line 19:") && msg.contains("mass = [1, 2]"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -64,8 +67,15 @@ fn unknown_key_is_rejected() {
 fn unknown_parent_body() {
     let src = GOOD.replace("parent = \"rod\"", "parent = \"rood\"");
     match err(&src) {
-        ModelError::UnknownBody { name, toml_path, line } => {
-            assert_eq!((name.as_str(), toml_path.as_str(), line), ("rood", "body.bob.parent", 17));
+        ModelError::UnknownBody {
+            name,
+            toml_path,
+            line,
+        } => {
+            assert_eq!(
+                (name.as_str(), toml_path.as_str(), line),
+                ("rood", "body.bob.parent", 17)
+            );
         }
         e => panic!("wrong error {e}"),
     }
@@ -75,15 +85,25 @@ fn unknown_parent_body() {
 fn unknown_joint_point_lists_known_points() {
     let src = GOOD.replace("joint = \"tip\"", "joint = \"top\"");
     let msg = err(&src).to_string();
-    assert!(msg.contains("no point `top`") && msg.contains("origin, com, tip"), "{msg}");
+    assert!(
+        msg.contains("no point `top`") && msg.contains("origin, com, tip"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn negative_mass() {
     let src = GOOD.replace("mass = 0.2", "mass = -0.2");
     match err(&src) {
-        ModelError::Negative { toml_path, value, line } => {
-            assert_eq!((toml_path.as_str(), value, line), ("body.bob.mass", -0.2, 19));
+        ModelError::Negative {
+            toml_path,
+            value,
+            line,
+        } => {
+            assert_eq!(
+                (toml_path.as_str(), value, line),
+                ("body.bob.mass", -0.2, 19)
+            );
         }
         e => panic!("wrong error {e}"),
     }
@@ -99,14 +119,20 @@ fn negative_inertia_from_expression() {
 fn unknown_parameter_in_expression() {
     let src = GOOD.replace("com = \"l/2\"", "com = \"len/2\"");
     let msg = err(&src).to_string();
-    assert!(msg.contains("body.rod.com") && msg.contains("`len`"), "{msg}");
+    assert!(
+        msg.contains("body.rod.com") && msg.contains("`len`"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn nan_parameter_is_rejected() {
     let src = GOOD.replace("m = 1.5", "m = nan");
     let msg = err(&src).to_string();
-    assert!(msg.contains("parameters.m") || msg.contains("finite"), "{msg}");
+    assert!(
+        msg.contains("parameters.m") || msg.contains("finite"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -114,7 +140,13 @@ fn cycle_in_tree() {
     let src = GOOD.replace("parent = \"rod\"", "parent = \"bob\"");
     let src = src.replace("joint = \"tip\"", "joint = \"origin\"");
     let e = err(&src);
-    assert!(matches!(e, ModelError::BadParent { .. } | ModelError::NotATree { .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            ModelError::BadParent { .. } | ModelError::NotATree { .. }
+        ),
+        "{e}"
+    );
     let two_cycle = format!(
         "{}\n[[body]]\nname = \"c\"\nparent = \"d\"\njoint = \"origin\"\nmass = 1\n[[body]]\nname = \"d\"\nparent = \"c\"\njoint = \"origin\"\nmass = 1\n",
         GOOD
@@ -158,7 +190,9 @@ fn massless_link_carrying_mass_is_fine() {
 #[test]
 fn point_mass_on_massless_link_names_the_body() {
     // The bob has no inertia of its own, so its angle is free: the matrix is singular.
-    let src = GOOD.replace("mass = \"m\"", "mass = 0").replace("inertia = \"m*l^2/12\"", "inertia = 0");
+    let src = GOOD
+        .replace("mass = \"m\"", "mass = 0")
+        .replace("inertia = \"m*l^2/12\"", "inertia = 0");
     match err(&src) {
         ModelError::SingularMassMatrix { bodies } => assert_eq!(bodies, vec!["bob"]),
         e => panic!("wrong error {e}"),
@@ -192,12 +226,21 @@ fn root_with_parent_rejected() {
 #[test]
 fn duplicate_body() {
     let src = GOOD.replace("name = \"bob\"", "name = \"rod\"");
-    assert!(matches!(err(&src), ModelError::DuplicateBody { line: 16, .. }));
+    assert!(matches!(
+        err(&src),
+        ModelError::DuplicateBody { line: 16, .. }
+    ));
 }
 
 #[test]
 fn garbage_never_panics() {
-    for src in ["", "[[body]]", "name = 1", "root = 3\n[[body]]\nname='a'\nmass=1", "\u{0}\u{1}"] {
+    for src in [
+        "",
+        "[[body]]",
+        "name = 1",
+        "root = 3\n[[body]]\nname='a'\nmass=1",
+        "\u{0}\u{1}",
+    ] {
         assert!(Model::from_toml_str(src).is_err());
     }
 }

@@ -70,7 +70,10 @@ fn period_error(y: &[f64; 4]) -> f64 {
 
 /// Largest component of the state error after one period.
 fn max_error(y: &[f64; 4]) -> f64 {
-    y.iter().zip(Y0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
+    y.iter()
+        .zip(Y0)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -108,7 +111,10 @@ fn dopri5_arenstorf_1e7_matches_dopri5_f() {
 fn dopri5_arenstorf_1e10_counts() {
     let (st, y) = run_dopri5(1e-10);
     eprintln!("DOPRI5 1e-10: {st:?}, error {:.3e}", period_error(&y));
-    assert_eq!(st.n_rhs, 5060, "SPEC §7: 5060 evaluations at 1e-10 ({st:?})");
+    assert_eq!(
+        st.n_rhs, 5060,
+        "SPEC §7: 5060 evaluations at 1e-10 ({st:?})"
+    );
     assert_eq!(st.n_steps, 843, "SPEC §7: 843 steps at 1e-10 ({st:?})");
 }
 
@@ -117,7 +123,10 @@ fn dopri5_arenstorf_1e12_counts() {
     let (st, y) = run_dopri5(1e-12);
     let err = period_error(&y);
     eprintln!("DOPRI5 1e-12: {st:?}, error {err:.3e}");
-    assert_eq!(st.n_rhs, 12692, "SPEC §7: 12692 evaluations at 1e-12 ({st:?})");
+    assert_eq!(
+        st.n_rhs, 12692,
+        "SPEC §7: 12692 evaluations at 1e-12 ({st:?})"
+    );
 }
 
 #[test]
@@ -135,6 +144,13 @@ fn dop853_arenstorf_1e12_closes_orbit() {
     // dop853.f without dense output counts 2 + 11 per attempted step + 1 per accepted step
     // (SPEC §7: about 4249); our dense output adds 3 calls per accepted step.
     let without_dense = 2 + 11 * st.n_steps + st.n_accepted;
-    assert_eq!(without_dense, 4249, "dop853.f count without dense output ({st:?})");
-    assert_eq!(st.n_rhs, without_dense + 3 * st.n_accepted, "dense output costs 3 per step");
+    assert_eq!(
+        without_dense, 4249,
+        "dop853.f count without dense output ({st:?})"
+    );
+    assert_eq!(
+        st.n_rhs,
+        without_dense + 3 * st.n_accepted,
+        "dense output costs 3 per step"
+    );
 }

@@ -52,7 +52,11 @@ impl StepObserver for MidStepError {
             d.eval_to(t, &mut y).expect("interior point");
             let e = (y[0] - t.cos()).abs().max((y[1] + t.sin()).abs());
             self.worst = self.worst.max(e);
-            assert_eq!(d.eval_component(t, 1), y[1], "component and full eval agree");
+            assert_eq!(
+                d.eval_component(t, 1),
+                y[1],
+                "component and full eval agree"
+            );
         }
         self.steps += 1;
         ControlFlow::Continue(())
@@ -112,7 +116,11 @@ fn dopri5_once(h: f64) -> (f64, f64, f64) {
     let d = s.dense();
     assert_eq!(d.t_start(), 0.0);
     assert_eq!(d.t_end(), h);
-    assert_eq!(d.eval_component(0.0, 0), 1.0, "dense starts at the old state");
+    assert_eq!(
+        d.eval_component(0.0, 0),
+        1.0,
+        "dense starts at the old state"
+    );
     let (t, y) = s.state();
     assert!((d.eval_component(h, 0) - y[0]).abs() <= 4.0 * f64::EPSILON * y[0]);
     (d.eval_component(0.5 * h, 0), y[0], t)
@@ -127,7 +135,11 @@ fn dop853_once(h: f64) -> (f64, f64, f64) {
     s.reset(0.0, &[1.0]).expect("valid");
     s.step(&mut Growth, h).expect("step succeeds");
     assert_eq!(s.stats().n_accepted, 1);
-    assert_eq!(s.stats().n_rhs, 1 + 11 + 1 + 3, "k1, 11 stages, FSAL, 3 dense");
+    assert_eq!(
+        s.stats().n_rhs,
+        1 + 11 + 1 + 3,
+        "k1, 11 stages, FSAL, 3 dense"
+    );
     let d = s.dense();
     let (t, y) = s.state();
     assert!((d.eval_component(h, 0) - y[0]).abs() <= 4.0 * f64::EPSILON * y[0]);

@@ -114,6 +114,24 @@ pub struct SectionEvent {
     ws: Workspace<f64>,
 }
 
+impl SectionEvent {
+    /// An event at the zeros of `expr`, which may read the unknowns `x`.
+    pub fn new(eom: Arc<Eom>, expr: Compiled, spec: EventSpec, x: &[f64]) -> Self {
+        let n = eom.n_coords();
+        let k = expr.vars().len().max(1);
+        let ws = eom.workspace();
+        Self {
+            eom,
+            expr,
+            spec,
+            x: x.to_vec(),
+            qdd: vec![0.0; n],
+            buf: vec![0.0; k],
+            ws,
+        }
+    }
+}
+
 impl EventSet for SectionEvent {
     fn len(&self) -> usize {
         1
@@ -395,6 +413,16 @@ impl ModelHalfMap {
         self.spacing.as_ref()
     }
 
+    /// The section event of this search, for unknowns `x`.
+    pub fn section_event(&self, x: &[f64]) -> SectionEvent {
+        SectionEvent::new(self.eom.clone(), self.event.clone(), self.event_spec, x)
+    }
+
+    /// The section's time limit (s).
+    pub fn t_max(&self) -> f64 {
+        self.spec.section.t_max
+    }
+
     /// The counting argument: n unknowns, m conditions, expected family dimension n − m.
     pub fn counting(&self) -> (usize, usize, usize) {
         let (n, m) = (self.n_unknowns(), self.n_conditions());
@@ -528,15 +556,7 @@ impl HalfMap for ModelHalfMap {
             solver: Solver::new(self.method, d, tol).expect("invariant: tolerance validated in new()"),
             sys: MultibodySystem::new(self.eom.clone()),
             vsolver: None,
-            event: SectionEvent {
-                eom: self.eom.clone(),
-                expr: self.event.clone(),
-                spec: self.event_spec,
-                x: vec![0.0; nu],
-                qdd: vec![0.0; nc],
-                buf: vec![0.0; self.max_vars],
-                ws: self.eom.workspace(),
-            },
+            event: self.section_event(&vec![0.0; nu]),
             y0: vec![0.0; d],
             yv: vec![0.0; d * (1 + nu)],
             grad: vec![0.0; nu],

@@ -250,9 +250,9 @@ impl ScanReport {
 
     /// The zero set of residual component `component` on a 2-D grid: one point on every
     /// grid edge (both ends valid) where the component changes sign, at the linear
-    /// interpolate. Edges across which the section time jumps by more than `max_jump`
-    /// seconds are skipped: the sign change there comes from the event switching to
-    /// another crossing, not from a zero.
+    /// interpolate. Edges across which the section time jumps by more than the fraction
+    /// `max_jump` of the larger time are skipped: the sign change there comes from the
+    /// event switching to another crossing, not from a zero.
     pub fn zero_set(&self, component: usize, max_jump: f64) -> Vec<ZeroPoint> {
         let mut out = Vec::new();
         if self.axes.len() != 2 {
@@ -270,7 +270,7 @@ impl ScanReport {
                     let q = at(i + di, j + dj);
                     if let (Ok((ra, ta)), Ok((rb, tb))) = (&p.outcome, &q.outcome) {
                         let (a, b) = (ra[component], rb[component]);
-                        if (a <= 0.0) != (b <= 0.0) && (ta - tb).abs() <= max_jump {
+                        if (a <= 0.0) != (b <= 0.0) && (ta - tb).abs() <= max_jump * ta.max(*tb) {
                             let s = a / (a - b);
                             out.push(ZeroPoint {
                                 grid: p.grid.iter().zip(&q.grid).map(|(u, v)| u + s * (v - u)).collect(),

@@ -103,7 +103,11 @@ struct Lines<'a>(&'a str);
 impl Lines<'_> {
     fn of(&self, offset: usize) -> usize {
         let end = offset.min(self.0.len());
-        self.0.as_bytes()[..end].iter().filter(|&&b| b == b'\n').count() + 1
+        self.0.as_bytes()[..end]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1
     }
 }
 
@@ -143,7 +147,9 @@ impl Ctx<'_> {
         let line = self.lines.of(v.span().start);
         match v.get_ref() {
             PointSpec::Along(s) => Ok([self.num_at(s, path, line)?, 0.0]),
-            PointSpec::Pair([s, p]) => Ok([self.num_at(s, path, line)?, self.num_at(p, path, line)?]),
+            PointSpec::Pair([s, p]) => {
+                Ok([self.num_at(s, path, line)?, self.num_at(p, path, line)?])
+            }
         }
     }
 
@@ -254,7 +260,11 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
                     line: ctx.lines.of(pv.span().start),
                 });
             }
-            user.push((pv.span().start, pn.clone(), ctx.point(pv, &path(&format!("points.{pn}")))?));
+            user.push((
+                pv.span().start,
+                pn.clone(),
+                ctx.point(pv, &path(&format!("points.{pn}")))?,
+            ));
         }
         user.sort_by_key(|u| u.0);
         points.extend(user.into_iter().map(|(_, n, p)| (n, p)));
@@ -285,13 +295,19 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
                 line: ctx.lines.of(name.span().start),
             })
     };
-    let unknown_point = |body: &Body, point: &Spanned<String>, path: &str| ModelError::UnknownPoint {
-        body: body.name.clone(),
-        point: point.get_ref().clone(),
-        known: body.points.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", "),
-        toml_path: path.to_string(),
-        line: ctx.lines.of(point.span().start),
-    };
+    let unknown_point =
+        |body: &Body, point: &Spanned<String>, path: &str| ModelError::UnknownPoint {
+            body: body.name.clone(),
+            point: point.get_ref().clone(),
+            known: body
+                .points
+                .iter()
+                .map(|(n, _)| n.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            toml_path: path.to_string(),
+            line: ctx.lines.of(point.span().start),
+        };
 
     // Root.
     let root_body = find_body(&spec.root.body, "root.body")?;
@@ -333,13 +349,16 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
                     });
                 }
                 let joint = match &b.joint {
-                    Some(j) => bodies[pi]
-                        .point(j.get_ref())
-                        .ok_or_else(|| unknown_point(&bodies[pi], j, &format!("body.{name}.joint")))?,
+                    Some(j) => bodies[pi].point(j.get_ref()).ok_or_else(|| {
+                        unknown_point(&bodies[pi], j, &format!("body.{name}.joint"))
+                    })?,
                     None => {
                         return Err(ModelError::Invalid {
                             toml_path: format!("body.{name}.joint"),
-                            reason: format!("missing: name the point of `{}` this body hangs from", bodies[pi].name),
+                            reason: format!(
+                                "missing: name the point of `{}` this body hangs from",
+                                bodies[pi].name
+                            ),
                             line,
                         })
                     }
@@ -397,7 +416,10 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
                 Some(a) => {
                     let line = ctx.lines.of(a.span().start);
                     let [x, y] = a.get_ref();
-                    [ctx.num_at(x, "root.at", line)?, ctx.num_at(y, "root.at", line)?]
+                    [
+                        ctx.num_at(x, "root.at", line)?,
+                        ctx.num_at(y, "root.at", line)?,
+                    ]
                 }
                 None => [0.0, 0.0],
             };
@@ -406,15 +428,21 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
     };
 
     // Force elements.
-    let pair = |bs: &Spanned<Vec<String>>, path: &str, allow_world: bool| -> Result<(usize, Option<usize>), ModelError> {
+    let pair = |bs: &Spanned<Vec<String>>,
+                path: &str,
+                allow_world: bool|
+     -> Result<(usize, Option<usize>), ModelError> {
         let line = ctx.lines.of(bs.span().start);
         let names = bs.get_ref();
         let look = |n: &String| {
-            bodies.iter().position(|b| &b.name == n).ok_or_else(|| ModelError::UnknownBody {
-                name: n.clone(),
-                toml_path: path.to_string(),
-                line,
-            })
+            bodies
+                .iter()
+                .position(|b| &b.name == n)
+                .ok_or_else(|| ModelError::UnknownBody {
+                    name: n.clone(),
+                    toml_path: path.to_string(),
+                    line,
+                })
         };
         match names.as_slice() {
             [a] if allow_world => Ok((look(a)?, None)),
@@ -439,7 +467,12 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
             Some(r) => ctx.num(r, &format!("{path}.rest"))?,
             None => 0.0,
         };
-        forces.push(Force::Spring { a, b, stiffness, rest });
+        forces.push(Force::Spring {
+            a,
+            b,
+            stiffness,
+            rest,
+        });
     }
     for (i, d) in spec.dampers.iter().enumerate() {
         let path = format!("damper[{i}]");

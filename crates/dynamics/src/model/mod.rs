@@ -128,7 +128,10 @@ impl Model {
     /// As [`Model::from_toml_str`], and
     /// [`ModelError::UnknownParameter`](crate::ModelError::UnknownParameter) for an
     /// override of a name the file does not define.
-    pub fn from_toml_str_with(src: &str, overrides: &[(String, f64)]) -> Result<Self, crate::ModelError> {
+    pub fn from_toml_str_with(
+        src: &str,
+        overrides: &[(String, f64)],
+    ) -> Result<Self, crate::ModelError> {
         file::load(src, overrides)
     }
 

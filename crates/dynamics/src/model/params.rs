@@ -254,7 +254,10 @@ pub(crate) fn evaluate(
         if state[i] == 1 {
             let start = stack.iter().position(|&s| s == i).unwrap_or(0);
             return Err(ParamFailure::Cycle {
-                names: stack[start..].iter().map(|&s| raw[s].name.clone()).collect(),
+                names: stack[start..]
+                    .iter()
+                    .map(|&s| raw[s].name.clone())
+                    .collect(),
             });
         }
         state[i] = 1;
@@ -298,14 +301,7 @@ pub(crate) fn evaluate(
     let mut stack = Vec::new();
     for i in 0..raw.len() {
         visit(
-            i,
-            raw,
-            &parsed,
-            &defined,
-            overrides,
-            &mut state,
-            &mut stack,
-            &mut out,
+            i, raw, &parsed, &defined, overrides, &mut state, &mut stack, &mut out,
         )?;
     }
     // Keep definition order for reporting: rebuild in file order after builtins.

@@ -8,7 +8,9 @@
 
 use super::dense::DenseStep;
 use super::events::{EventSet, EventTracker};
-use super::{AbsTol, DopriOptions, IntegrateError, OdeSystem, Stats, StepObserver, Stop, Tolerances};
+use super::{
+    AbsTol, DopriOptions, IntegrateError, OdeSystem, Stats, StepObserver, Stop, Tolerances,
+};
 
 /// Unit round-off used in the step-size underflow test (the `dopri5.f` default `UROUND`).
 pub(crate) const UROUND: f64 = 2.3e-16;
@@ -107,7 +109,10 @@ pub(crate) fn validate_tolerances(tol: &Tolerances, dim: usize) -> Result<(), In
 /// Checks all options for a system of dimension `dim`.
 pub(crate) fn validate_options(opts: &DopriOptions, dim: usize) -> Result<(), IntegrateError> {
     validate_tolerances(&opts.tol, dim)?;
-    let pos = |h: Option<f64>| h.map_or(true, |h| h.is_finite() && h > 0.0);
+    let pos = |h: Option<f64>| match h {
+        None => true,
+        Some(h) => h.is_finite() && h > 0.0,
+    };
     if !pos(opts.initial_step) {
         return Err(bad("initial_step must be finite and > 0"));
     }
@@ -141,7 +146,11 @@ fn expand_atol(abs_tol: &AbsTol, atol: &mut [f64]) {
 
 impl Core {
     /// Validated state for dimension `dim`, `n_coef` dense coefficients per component.
-    pub(crate) fn new(dim: usize, opts: DopriOptions, n_coef: usize) -> Result<Self, IntegrateError> {
+    pub(crate) fn new(
+        dim: usize,
+        opts: DopriOptions,
+        n_coef: usize,
+    ) -> Result<Self, IntegrateError> {
         validate_options(&opts, dim)?;
         let mut atol = vec![0.0; dim];
         expand_atol(&opts.tol.abs_tol, &mut atol);
@@ -546,7 +555,11 @@ macro_rules! solver_api {
             /// `DimensionMismatch` if `y0.len()` differs from the dimension,
             /// `InvalidTime` if `t0` is not finite, `NonFiniteState` if `y0` has a NaN or
             /// infinite entry.
-            pub fn reset(&mut self, t0: f64, y0: &[f64]) -> Result<(), $crate::ode::IntegrateError> {
+            pub fn reset(
+                &mut self,
+                t0: f64,
+                y0: &[f64],
+            ) -> Result<(), $crate::ode::IntegrateError> {
                 self.core.reset(t0, y0)
             }
 
@@ -643,10 +656,22 @@ mod tests {
         let base = DopriOptions::dopri5(1e-6, 1e-6);
         assert!(validate_options(&base, 3).is_ok());
         let cases: Vec<(DopriOptions, &str)> = vec![
-            (DopriOptions::dopri5(0.0, 1e-6), "rel_tol must be finite and > 0"),
-            (DopriOptions::dopri5(f64::NAN, 1e-6), "rel_tol must be finite and > 0"),
-            (DopriOptions::dopri5(1e-6, -1.0), "abs_tol must be finite and >= 0"),
-            (DopriOptions::dopri5(1e-6, f64::NAN), "abs_tol must be finite and >= 0"),
+            (
+                DopriOptions::dopri5(0.0, 1e-6),
+                "rel_tol must be finite and > 0",
+            ),
+            (
+                DopriOptions::dopri5(f64::NAN, 1e-6),
+                "rel_tol must be finite and > 0",
+            ),
+            (
+                DopriOptions::dopri5(1e-6, -1.0),
+                "abs_tol must be finite and >= 0",
+            ),
+            (
+                DopriOptions::dopri5(1e-6, f64::NAN),
+                "abs_tol must be finite and >= 0",
+            ),
             (
                 DopriOptions {
                     tol: Tolerances::per_component(1e-6, vec![1e-6; 2]),

@@ -4,6 +4,10 @@
 //! accepted step costs one more call for `f(t+h, y_new)` (reused as the next step's first
 //! stage) and three more for the dense output. See [`Dop853`].
 
+// The coefficients keep all the digits Hairer publishes, so that they can be compared with
+// dop853.f line by line; the compiler rounds them to the nearest double.
+#![allow(clippy::excessive_precision)]
+
 use super::control::{all_finite, call_rhs, solver_api, Core, Scheme};
 use super::{DopriOptions, IntegrateError, OdeSystem, RhsError};
 
@@ -319,8 +323,8 @@ impl Scheme for Dop853 {
         }
         call_rhs(sys, stats, t + C7 * h, ys, k7)?;
         for i in 0..n {
-            ys[i] = y[i]
-                + h * (A81 * k1[i] + A84 * k4[i] + A85 * k5[i] + A86 * k6[i] + A87 * k7[i]);
+            ys[i] =
+                y[i] + h * (A81 * k1[i] + A84 * k4[i] + A85 * k5[i] + A86 * k6[i] + A87 * k7[i]);
         }
         call_rhs(sys, stats, t + C8 * h, ys, k8)?;
         for i in 0..n {

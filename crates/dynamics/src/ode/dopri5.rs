@@ -193,14 +193,14 @@ impl Scheme for DormandPrince45 {
         }
         call_rhs(sys, stats, t + C5 * h, ys, k5)?;
         for i in 0..n {
-            ys[i] = y[i]
-                + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
+            ys[i] =
+                y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
         }
         let tph = t + h;
         call_rhs(sys, stats, tph, ys, k6)?;
         for i in 0..n {
-            yn[i] = y[i]
-                + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
+            yn[i] =
+                y[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
         }
         call_rhs(sys, stats, tph, yn, k7)?;
 
@@ -208,8 +208,8 @@ impl Scheme for DormandPrince45 {
         let atol = &atol[..n];
         let mut err = 0.0;
         for i in 0..n {
-            let e = (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
-                * h;
+            let e =
+                (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) * h;
             let sk = atol[i] + rtol * y[i].abs().max(yn[i].abs());
             let r = e / sk;
             err += r * r;

@@ -196,8 +196,9 @@ impl EventTracker {
                     continue;
                 }
                 let te = self.locate(events, dense, i, self.t_prev, tj);
-                if best.map_or(true, |(_, tb)| te < tb) {
-                    best = Some((i, te));
+                match best {
+                    Some((_, tb)) if tb <= te => {}
+                    _ => best = Some((i, te)),
                 }
             }
             if best.is_some() {

@@ -345,11 +345,17 @@ mod tests {
     #[test]
     fn test_defaults_match_hairer() {
         let o = DopriOptions::dopri5(1e-7, 1e-8);
-        assert_eq!((o.safety, o.fac_min, o.fac_max, o.beta), (0.9, 0.2, 10.0, 0.04));
+        assert_eq!(
+            (o.safety, o.fac_min, o.fac_max, o.beta),
+            (0.9, 0.2, 10.0, 0.04)
+        );
         assert_eq!(o.max_steps, 100_000);
         assert_eq!(o.tol, Tolerances::scalar(1e-7, 1e-8));
         let o = DopriOptions::dop853(1e-7, 1e-8);
-        assert_eq!((o.safety, o.fac_min, o.fac_max, o.beta), (0.9, 1.0 / 3.0, 6.0, 0.0));
+        assert_eq!(
+            (o.safety, o.fac_min, o.fac_max, o.beta),
+            (0.9, 1.0 / 3.0, 6.0, 0.0)
+        );
     }
 
     #[test]

@@ -64,8 +64,10 @@ pub fn find_root<F: FnMut(f64) -> f64>(
         }
         let mid = 0.5 * (a + b);
         let mut c = (a * fb - b * fa) / (fb - fa);
-        // Secant point must lie strictly inside; otherwise, or when Illinois stalls, bisect.
-        if stalls >= 3 || !((c - a) * (c - b) < 0.0) {
+        // Secant point must lie strictly inside (false for NaN too); otherwise, or when
+        // Illinois stalls, bisect.
+        let inside = (c - a) * (c - b) < 0.0;
+        if stalls >= 3 || !inside {
             c = mid;
             stalls = 0;
         }
@@ -125,7 +127,10 @@ mod tests {
             1e-14,
         );
         let exact = 2f64.cbrt();
-        assert!((r - exact).abs() <= 1e-14, "r = {r}, |err| must be <= 1e-14");
+        assert!(
+            (r - exact).abs() <= 1e-14,
+            "r = {r}, |err| must be <= 1e-14"
+        );
         assert!(r >= exact - 1e-15, "result on b's (positive) side");
         assert!(calls < 40, "calls = {calls}");
     }

@@ -5,8 +5,8 @@
 //! `match` per call, no trait objects).
 
 use super::{
-    DenseStep, Dop853, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem,
-    Stats, StepObserver, Stop, Tolerances,
+    DenseStep, Dop853, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem, Stats,
+    StepObserver, Stop, Tolerances,
 };
 
 /// Which Dormand–Prince pair to use.
@@ -32,6 +32,9 @@ impl Method {
 }
 
 /// Either solver, chosen at run time; every method dispatches to the wrapped solver.
+// A solver is built once per worker and reused, so the few hundred bytes between the
+// variants cost nothing, while boxing would put an indirection in front of every step.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Solver {
     /// A [`DormandPrince45`].

@@ -1,0 +1,115 @@
+//! Command-line arguments as parsed by clap ("low args"); `config.rs` validates them.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+/// Find collisionless periodic gaits of passive planar locomotion models.
+#[derive(Debug, Parser)]
+#[command(name = "gaitfind", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Validate a model file; print its bodies, coordinates, mass matrix at rest and searches.
+    Check(CheckOpts),
+    /// Integrate a model from a start state and write the trajectory.
+    Simulate(SimulateOpts),
+    /// Find the solutions of a search: grid scan, Newton, convergence test.
+    Search(SearchOpts),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    Table,
+    Json,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MethodArg {
+    Dopri5,
+    Dop853,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CheckOpts {
+    /// Model file (TOML).
+    pub model: PathBuf,
+    /// Override a parameter: name=value (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SimulateOpts {
+    /// Model file (TOML).
+    pub model: PathBuf,
+    /// Override a parameter: name=value (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
+    /// Start rates (rad/s), comma separated, one per coordinate; with --search: the
+    /// search's unknowns instead.
+    #[arg(long, value_name = "V1,V2,…", allow_hyphen_values = true)]
+    pub start: Option<String>,
+    /// Start angles (rad), comma separated (default all 0; ignored with --search).
+    #[arg(long, value_name = "A1,A2,…", allow_hyphen_values = true)]
+    pub angles: Option<String>,
+    /// Take the start state and the section event from this search of the model file.
+    #[arg(long)]
+    pub search: Option<String>,
+    /// Stop at the first zero of this expression (e.g. `dth_support`), or `section` for
+    /// the search's section event.
+    #[arg(long, value_name = "EVENT")]
+    pub until: Option<String>,
+    /// Stop at this time if no event fires first (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub t_end: f64,
+    /// Integrator tolerance (relative = absolute).
+    #[arg(long, default_value_t = 1e-10)]
+    pub tol: f64,
+    /// Integration method.
+    #[arg(long, value_enum, default_value_t = MethodArg::Dopri5)]
+    pub method: MethodArg,
+    /// Trajectory sample interval for the CSV (s).
+    #[arg(long, default_value_t = 1e-3)]
+    pub dt: f64,
+    /// Write the trajectory as CSV to this file (`-` for stdout).
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SearchOpts {
+    /// Model file (TOML).
+    pub model: PathBuf,
+    /// Which [search.NAME] of the file (default: the first).
+    #[arg(long)]
+    pub search: Option<String>,
+    /// Override a parameter: name=value (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
+    /// Grid points per axis: one number for all axes or one per axis.
+    #[arg(long, value_name = "N[,M…]")]
+    pub grid: Option<String>,
+    /// Skip the scan and run Newton from these unknowns.
+    #[arg(long, value_name = "V1,V2,…", allow_hyphen_values = true)]
+    pub start: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Integrator tolerance (default: the search's, else 1e-10).
+    #[arg(long)]
+    pub tol: Option<f64>,
+    /// Output format on stdout.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    pub format: Format,
+    /// Write scan.csv, zeros_<condition>.csv and solutions.json into this directory.
+    #[arg(short = 'o', long = "out", value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// No progress on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+}

@@ -1,0 +1,61 @@
+//! `gaitfind check`: validate a model file and show what it describes.
+
+use std::io::Write;
+
+use anyhow::Result;
+use gaitfind_dynamics::{Eom, Root};
+
+use crate::args::CheckOpts;
+use crate::config;
+use crate::error::SUCCESS;
+
+pub fn run(o: &CheckOpts) -> Result<u8> {
+    let l = config::load(&o.model, &o.set)?;
+    let m = &l.model;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "model `{}`: {} bodies, {} coordinates", m.name(), m.bodies().len(), m.n_coords())?;
+    match m.root() {
+        Root::Pinned { at } => writeln!(out, "root: `{}` pinned at ({}, {})", m.bodies()[m.root_body()].name, at[0], at[1])?,
+        Root::Floating => writeln!(out, "root: `{}` floating", m.bodies()[m.root_body()].name)?,
+    }
+    writeln!(out, "\nbodies (frame: [along axis, perpendicular], m):")?;
+    for b in m.bodies() {
+        let parent = b.parent.map_or("-".to_string(), |p| m.bodies()[p].name.clone());
+        writeln!(out, "  {:<14} parent {:<14} mass {:<12.6} I_cm {:<12.6e} com [{:.6}, {:.6}]", b.name, parent, b.mass, b.inertia, b.com[0], b.com[1])?;
+        for (pn, p) in b.points.iter().filter(|(n, _)| n != "origin" && n != "com") {
+            writeln!(out, "  {:<14}   point {:<10} [{:.6}, {:.6}]", "", pn, p[0], p[1])?;
+        }
+    }
+    writeln!(out, "\ncoordinates: {}", m.coord_names().join(", "))?;
+    let eom = Eom::new(m);
+    let n = m.n_coords();
+    let mut mm = vec![0.0; n * n];
+    eom.mass_matrix_to(&vec![0.0; n], &mut mm, &mut eom.workspace());
+    writeln!(out, "\nmass matrix at q = 0:")?;
+    for i in 0..n {
+        let row: Vec<String> = (0..n).map(|j| format!("{:>14.8}", mm[i * n + j])).collect();
+        writeln!(out, "  {}", row.join(" "))?;
+    }
+    writeln!(out, "\nparameters:")?;
+    for (k, v) in m.parameters().iter() {
+        writeln!(out, "  {k} = {v}")?;
+    }
+    if !l.searches.is_empty() {
+        writeln!(out, "\nsearches:")?;
+        for (name, _) in &l.searches {
+            let map = l.half_map(&o.model, Some(name))?;
+            let (nu, nc, fam) = map.counting();
+            writeln!(out, "  {name}: {nu} unknowns ({}), {nc} conditions -> {}", map.unknown_names().join(", "), family(fam))?;
+        }
+    }
+    Ok(SUCCESS)
+}
+
+/// The counting argument in words.
+pub fn family(dim: usize) -> String {
+    match dim {
+        0 => "isolated solutions".into(),
+        1 => "a one-parameter family".into(),
+        d => format!("a {d}-parameter family"),
+    }
+}

@@ -1,0 +1,18 @@
+//! One module per subcommand; each receives validated options and returns an exit code.
+
+pub mod check;
+mod search;
+mod simulate;
+
+use anyhow::Result;
+
+use crate::args::{Cli, Command};
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> Result<u8> {
+    match cli.command {
+        Command::Check(o) => check::run(&o),
+        Command::Simulate(o) => simulate::run(&o),
+        Command::Search(o) => search::run(&o),
+    }
+}

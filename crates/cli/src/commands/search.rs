@@ -1,0 +1,194 @@
+//! `gaitfind search`: scan, Newton, convergence test, reports.
+
+use std::fs::File;
+use std::io::{BufWriter, IsTerminal, Write};
+use std::num::NonZeroUsize;
+use std::time::Instant;
+
+use anyhow::{anyhow, Context, Result};
+use gaitfind_search::{default_grid, search, GridKind, Newton, Par, Progress, SearchOptions, Travel};
+
+use crate::args::{Format, SearchOpts};
+use crate::commands::check::family;
+use crate::config;
+use crate::error::{coded, INVALID_INPUT, NO_SOLUTION, SUCCESS};
+use crate::output::csv::{write_scan, write_zeros};
+use crate::output::schema::{Counting, SearchOutput, SolutionOut};
+
+pub fn run(o: &SearchOpts) -> Result<u8> {
+    let started = Instant::now();
+    let l = config::load(&o.model, &o.set)?;
+    let mut map = l.half_map(&o.model, o.search.as_deref())?;
+    if let Some(t) = o.tol {
+        if !(t > 0.0 && t < 1.0) {
+            return Err(coded(INVALID_INPUT, anyhow!("--tol must be in (0, 1)")));
+        }
+        map = map.with_tolerance(t);
+    }
+    let (n, m, fam) = map.counting();
+    let quiet = o.quiet || !std::io::stderr().is_terminal();
+    eprintln!(
+        "search `{}` of `{}`: {n} unknowns ({}), {m} conditions ({}) -> expect {}",
+        map.name(),
+        l.model.name(),
+        map.unknown_names().join(", "),
+        map.condition_texts().join(", "),
+        family(fam)
+    );
+    let par = match o.threads {
+        Some(0) => return Err(coded(INVALID_INPUT, anyhow!("--threads must be at least 1"))),
+        Some(1) => Par::Seq,
+        Some(t) => Par::Threads(NonZeroUsize::new(t).expect("invariant: t > 1")),
+        None => Par::all(),
+    };
+    let opts = SearchOptions {
+        newton: Newton::default(),
+        par,
+        ..SearchOptions::default()
+    };
+    let starts: Vec<Vec<f64>> = match &o.start {
+        Some(s) => {
+            let x = config::parse_list("--start", s)?;
+            if x.len() != n {
+                return Err(coded(INVALID_INPUT, anyhow!("--start: {} values for {n} unknowns ({})", x.len(), map.unknown_names().join(", "))));
+            }
+            vec![x]
+        }
+        None => Vec::new(),
+    };
+    let points = match &o.grid {
+        Some(g) => Some(
+            g.split(',')
+                .map(|t| t.trim().parse::<usize>().map_err(|_| coded(INVALID_INPUT, anyhow!("--grid: `{t}` is not a count"))))
+                .collect::<Result<Vec<_>>>()?,
+        ),
+        None => None,
+    };
+    let grid = if starts.is_empty() {
+        Some(default_grid(&map, points.as_deref()).map_err(|e| coded(INVALID_INPUT, e))?)
+    } else {
+        None
+    };
+    if let Some(g) = &grid {
+        eprintln!("scanning {} grid points ({}) at tol {:e}", g.len(), g.axes.iter().map(|a| a.points.to_string()).collect::<Vec<_>>().join(" x "), map.tolerance());
+    }
+    let t0 = Instant::now();
+    let progress = |p: Progress| {
+        if !quiet {
+            let el = t0.elapsed().as_secs_f64();
+            let rate = p.done as f64 / el.max(1e-9);
+            let eta = (p.total - p.done) as f64 / rate.max(1e-9);
+            eprint!("\r  {:>7}/{:<7} points  {:>8.0} maps/s  ETA {:>5.1} s ", p.done, p.total, rate, eta);
+            if p.done == p.total {
+                eprintln!();
+            }
+        }
+    };
+    let report = search(&map, grid.as_ref(), &starts, &opts, &progress).map_err(|e| coded(INVALID_INPUT, e))?;
+    let converged = report.newton.iter().filter(|r| r.converged()).count();
+    eprintln!(
+        "{} Newton starts, {} converged, {} distinct solutions; {} grid points failed",
+        report.starts.len(),
+        converged,
+        report.solutions.len(),
+        report.failures()
+    );
+    let grid_names: Vec<String> = match map.spec().grid.kind {
+        GridKind::PhaseEnergy if grid.is_some() => vec!["phase".into(), "energy_ratio".into()],
+        _ => map.unknown_names().to_vec(),
+    };
+    let out = SearchOutput {
+        schema_version: 1,
+        model: l.model.name().to_string(),
+        search: map.name().to_string(),
+        unknowns: map.unknown_names().to_vec(),
+        conditions: map.condition_texts(),
+        counting: Counting {
+            unknowns: n,
+            conditions: m,
+            family_dimension: fam,
+        },
+        parameters_set: config::parse_sets(&o.set)?,
+        tolerance: map.tolerance(),
+        grid_points: grid.as_ref().map(|g| g.axes.iter().map(|a| a.points).collect()),
+        newton_starts: report.starts.len(),
+        newton_converged: converged,
+        solutions: report
+            .solutions
+            .iter()
+            .map(|s| SolutionOut {
+                x: s.x.clone(),
+                residual: s.residual.clone(),
+                residual_norm: s.residual_norm,
+                converged: s.converged,
+                iterations: s.iterations,
+                digits: s.digits,
+                half_period: s.half_period,
+                energy: s.energy,
+                energy_ratio: s.energy_ratio,
+                spacing: s.spacing,
+                travel: s.travel.map(|t| match t {
+                    Travel::Forward => "forward".into(),
+                    Travel::Backward => "backward".into(),
+                    Travel::Returns => "returns".into(),
+                }),
+                reversals: s.reversals.clone(),
+                start_state: s.start_state.clone(),
+                end_state: s.end_state.clone(),
+            })
+            .collect(),
+        failures: report.failures(),
+        wall_seconds: started.elapsed().as_secs_f64(),
+    };
+    if let Some(dir) = &o.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let create = |name: &str| -> Result<BufWriter<File>> {
+            let p = dir.join(name);
+            Ok(BufWriter::new(File::create(&p).with_context(|| format!("creating {}", p.display()))?))
+        };
+        if let Some(scan) = &report.scan {
+            let mut w = create("scan.csv")?;
+            write_scan(&mut w, &grid_names, map.unknown_names(), m, scan)?;
+            w.flush()?;
+            if scan.axes.len() == 2 {
+                for c in 0..m {
+                    let mut w = create(&format!("zeros_r{c}.csv"))?;
+                    write_zeros(&mut w, &grid_names, m, &scan.zero_set(c, 0.1))?;
+                    w.flush()?;
+                }
+            }
+        }
+        let mut w = create("solutions.json")?;
+        serde_json::to_writer_pretty(&mut w, &out)?;
+        writeln!(w)?;
+        w.flush()?;
+        eprintln!("wrote {}", dir.display());
+    }
+    let mut stdout = std::io::stdout().lock();
+    match o.format {
+        Format::Json => {
+            serde_json::to_writer_pretty(&mut stdout, &out)?;
+            writeln!(stdout)?;
+        }
+        Format::Table => {
+            let names = map.unknown_names();
+            let mut h: Vec<String> = vec!["#".into()];
+            h.extend(names.iter().map(|s| format!("{s:>20}")));
+            h.extend(["|r|".into(), "digits".into(), "T/2 (s)".into(), "E/E_ref".into(), "spacing".into(), "travel".into(), "reversals".into()]);
+            writeln!(stdout, "{}", h.join("  "))?;
+            for (i, s) in out.solutions.iter().enumerate() {
+                let mut row = vec![format!("{i}")];
+                row.extend(s.x.iter().map(|v| format!("{v:>20.15}")));
+                row.push(format!("{:.1e}", s.residual_norm));
+                row.push(format!("{:.1}", s.digits));
+                row.push(format!("{:.6}", s.half_period));
+                row.push(s.energy_ratio.map_or("-".into(), |e| format!("{e:.4}")));
+                row.push(s.spacing.map_or("-".into(), |d| format!("{d:.4}")));
+                row.push(s.travel.clone().unwrap_or_else(|| "-".into()));
+                row.push(format!("{:?}", s.reversals));
+                writeln!(stdout, "{}", row.join("  "))?;
+            }
+        }
+    }
+    Ok(if out.solutions.is_empty() { NO_SOLUTION } else { SUCCESS })
+}

@@ -1,0 +1,222 @@
+//! `gaitfind simulate`: integrate a model from a start state.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::ops::ControlFlow;
+use std::sync::Arc;
+
+use anyhow::{anyhow, Context, Result};
+use gaitfind_dynamics::ode::{DenseStep, Direction, EventSpec, Method, Solver, StepObserver, Stop, Tolerances};
+use gaitfind_dynamics::{Eom, MultibodySystem};
+use gaitfind_search::quantity::{Compiled, Scope};
+use gaitfind_search::SectionEvent;
+
+use crate::args::{MethodArg, SimulateOpts};
+use crate::config;
+use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
+use crate::output::schema::{SimulateOutput, StatsOut};
+
+struct Sampler<'a> {
+    eom: &'a Eom,
+    points: Vec<(usize, [f64; 2])>,
+    dt: f64,
+    next: f64,
+    y: Vec<f64>,
+    out: Option<Box<dyn Write + 'a>>,
+    ws: gaitfind_dynamics::Workspace<f64>,
+    err: Option<std::io::Error>,
+    rows: usize,
+}
+
+impl Sampler<'_> {
+    fn row(&mut self, t: f64) {
+        let n = self.eom.n_coords();
+        let (q, qd) = self.y.split_at(n);
+        let e = self.eom.energy(q, qd, &mut self.ws).total();
+        let mut line = format!("{t}");
+        for v in &self.y {
+            line.push_str(&format!(",{v}"));
+        }
+        line.push_str(&format!(",{e}"));
+        for &(b, p) in &self.points {
+            let k = self.eom.point(b, p, q, qd, None, None);
+            line.push_str(&format!(",{},{}", k.pos[0], k.pos[1]));
+        }
+        if let Some(w) = self.out.as_mut() {
+            if let Err(e) = writeln!(w, "{line}") {
+                self.err = Some(e);
+            }
+        }
+        self.rows += 1;
+    }
+}
+
+impl StepObserver for Sampler<'_> {
+    fn on_step(&mut self, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        while self.next <= dense.t_end() {
+            if dense.eval_to(self.next, &mut self.y).is_ok() {
+                self.row(self.next);
+            }
+            self.next += self.dt;
+        }
+        if self.err.is_some() {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+}
+
+pub fn run(o: &SimulateOpts) -> Result<u8> {
+    let l = config::load(&o.model, &o.set)?;
+    let m = &l.model;
+    let n = m.n_coords();
+    let eom = Arc::new(Eom::new(m));
+    let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
+    if !(o.tol > 0.0 && o.tol < 1.0) || !(o.dt > 0.0) || !(o.t_end > 0.0 && o.t_end.is_finite()) {
+        return Err(bad(anyhow!("--tol must be in (0, 1), --dt and --t-end positive")));
+    }
+    let mut y0 = vec![0.0; 2 * n];
+    let mut event: Option<SectionEvent> = None;
+    let map = match &o.search {
+        Some(name) => Some(l.half_map(&o.model, Some(name))?),
+        None => None,
+    };
+    let x = match &map {
+        Some(map) => {
+            let x = config::parse_list("--start", o.start.as_deref().ok_or_else(|| bad(anyhow!("--search needs --start with the search's unknowns ({})", map.unknown_names().join(", "))))?)?;
+            if x.len() != map.unknown_names().len() {
+                return Err(bad(anyhow!("--start: {} values for {} unknowns ({})", x.len(), map.unknown_names().len(), map.unknown_names().join(", "))));
+            }
+            let mut buf = vec![0.0; 64];
+            let mut grad = vec![0.0; x.len()];
+            map.start_state_to(&x, &mut y0, None, &mut buf, &mut grad).map_err(|e| bad(anyhow!("start state: {e}")))?;
+            x
+        }
+        None => {
+            if let Some(s) = &o.start {
+                let v = config::parse_list("--start", s)?;
+                if v.len() != n {
+                    return Err(bad(anyhow!("--start: {} rates for {} coordinates ({})", v.len(), n, m.coord_names().join(", "))));
+                }
+                y0[n..].copy_from_slice(&v);
+            }
+            if let Some(s) = &o.angles {
+                let v = config::parse_list("--angles", s)?;
+                if v.len() != n {
+                    return Err(bad(anyhow!("--angles: {} values for {} coordinates ({})", v.len(), n, m.coord_names().join(", "))));
+                }
+                y0[..n].copy_from_slice(&v);
+            }
+            Vec::new()
+        }
+    };
+    match (o.until.as_deref(), &map) {
+        (Some("section"), Some(map)) => event = Some(map.section_event(&x)),
+        (Some("section"), None) => return Err(bad(anyhow!("--until section needs --search"))),
+        (Some(expr), _) => {
+            let names = map.as_ref().map(|mp| mp.unknown_names().to_vec()).unwrap_or_default();
+            let c = Compiled::new(m, &names, expr, Scope::State, "--until").map_err(|e| bad(e.into()))?;
+            event = Some(SectionEvent::new(eom.clone(), c, EventSpec { direction: Direction::Either, occurrence: 1 }, &x));
+        }
+        (None, Some(map)) => event = Some(map.section_event(&x)),
+        (None, None) => {}
+    }
+    let t_end = o.t_end;
+    let method = match o.method {
+        MethodArg::Dopri5 => Method::Dopri5,
+        MethodArg::Dop853 => Method::Dop853,
+    };
+    let mut solver = Solver::new(method, 2 * n, Tolerances::scalar(o.tol, o.tol)).map_err(|e| bad(e.into()))?;
+    solver.reset(0.0, &y0).map_err(|e| bad(e.into()))?;
+    let mut sys = MultibodySystem::new(eom.clone());
+    let points: Vec<(String, usize, [f64; 2])> = m
+        .bodies()
+        .iter()
+        .enumerate()
+        .flat_map(|(i, b)| b.points.iter().filter(|(pn, _)| pn != "origin").map(move |(pn, p)| (format!("{}_{}", b.name, pn), i, *p)))
+        .collect();
+    let out: Option<Box<dyn Write>> = match &o.csv {
+        None => None,
+        Some(p) if p.as_os_str() == "-" => Some(Box::new(BufWriter::new(std::io::stdout().lock()))),
+        Some(p) => Some(Box::new(BufWriter::new(File::create(p).with_context(|| format!("creating {}", p.display()))?))),
+    };
+    let mut sampler = Sampler {
+        eom: &eom,
+        points: points.iter().map(|(_, b, p)| (*b, *p)).collect(),
+        dt: o.dt,
+        next: 0.0,
+        y: vec![0.0; 2 * n],
+        out,
+        ws: eom.workspace(),
+        err: None,
+        rows: 0,
+    };
+    if let Some(w) = sampler.out.as_mut() {
+        let names = m.coord_names();
+        let mut h = vec!["t".to_string()];
+        h.extend(names.iter().map(|c| format!("th_{c}")));
+        h.extend(names.iter().map(|c| format!("dth_{c}")));
+        h.push("energy".into());
+        for (pn, _, _) in &points {
+            h.push(format!("x_{pn}"));
+            h.push(format!("y_{pn}"));
+        }
+        writeln!(w, "{}", h.join(","))?;
+    }
+    let e0 = eom.energy(&y0[..n], &y0[n..], &mut eom.workspace()).total();
+    let result = match event.as_mut() {
+        Some(ev) => solver.integrate(&mut sys, ev, t_end, &mut sampler),
+        None => solver.integrate(&mut sys, &mut (), t_end, &mut sampler),
+    };
+    if let Some(e) = sampler.err.take() {
+        return Err(e.into());
+    }
+    let stop = result.map_err(|e| coded(INTEGRATION_FAILED, anyhow!("{}: {e}", o.model.display())))?;
+    let (t, y) = solver.state();
+    let y = y.to_vec();
+    // the final state as the last CSV row, unless it was just written
+    sampler.y.copy_from_slice(&y);
+    sampler.row(t);
+    if let Some(w) = sampler.out.as_mut() {
+        w.flush()?;
+    }
+    let e1 = eom.energy(&y[..n], &y[n..], &mut eom.workspace()).total();
+    let st = solver.stats();
+    let (stop_reason, event_time) = match stop {
+        Stop::Event { t, .. } => ("event", Some(t)),
+        Stop::Reached { .. } => ("t_end", None),
+        _ => ("observer", None),
+    };
+    let summary = SimulateOutput {
+        schema_version: 1,
+        model: m.name().to_string(),
+        coordinates: m.coord_names(),
+        stop: stop_reason.into(),
+        t_final: t,
+        event_time,
+        q: y[..n].to_vec(),
+        qd: y[n..].to_vec(),
+        energy_start: e0,
+        energy_end: e1,
+        energy_drift: (e1 - e0) / e0.abs().max(1e-300),
+        stats: StatsOut {
+            n_rhs: st.n_rhs,
+            n_steps: st.n_steps,
+            n_accepted: st.n_accepted,
+            n_rejected: st.n_rejected,
+        },
+        rows: sampler.rows,
+    };
+    let to_stdout = o.csv.as_ref().is_some_and(|p| p.as_os_str() == "-");
+    let json = serde_json::to_string_pretty(&summary)?;
+    if to_stdout {
+        eprintln!("{json}");
+    } else {
+        println!("{json}");
+    }
+    if o.until.is_some() && event_time.is_none() {
+        return Err(coded(INTEGRATION_FAILED, anyhow!("the event `{}` never fired before t = {t_end} s", o.until.as_deref().unwrap_or(""))));
+    }
+    Ok(SUCCESS)
+}

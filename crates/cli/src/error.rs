@@ -1,0 +1,44 @@
+//! Exit codes (documented in README.md, "Exit codes").
+
+/// The run did what was asked.
+pub const SUCCESS: u8 = 0;
+/// A search ran but no solution converged.
+pub const NO_SOLUTION: u8 = 1;
+/// The model file, a search description or the arguments are invalid.
+pub const INVALID_INPUT: u8 = 2;
+/// The integration failed (simulate), or the requested event never fired.
+pub const INTEGRATION_FAILED: u8 = 3;
+/// Writing output failed.
+pub const IO_ERROR: u8 = 4;
+
+/// An error with its exit code attached.
+#[derive(Debug)]
+pub struct Coded(pub u8, pub anyhow::Error);
+
+impl std::fmt::Display for Coded {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:#}", self.1)
+    }
+}
+impl std::error::Error for Coded {}
+
+/// Wraps `e` with exit code `code`.
+pub fn coded(code: u8, e: impl Into<anyhow::Error>) -> anyhow::Error {
+    anyhow::Error::new(Coded(code, e.into()))
+}
+
+/// The exit code of an error.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if let Some(c) = e.downcast_ref::<Coded>() {
+        return c.0;
+    }
+    if e.downcast_ref::<std::io::Error>().is_some() {
+        return IO_ERROR;
+    }
+    INVALID_INPUT
+}
+
+/// Returns true if and only if the error is a broken pipe (`gaitfind … | head`).
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
+}

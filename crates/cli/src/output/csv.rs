@@ -1,0 +1,51 @@
+//! CSV writers for scans and zero sets.
+
+use std::io::Write;
+
+use gaitfind_search::{ScanReport, ZeroPoint};
+
+/// One row per grid point: index, grid coordinates, unknowns, residuals, section time and
+/// failure reason (empty when the point has values).
+pub fn write_scan(w: &mut impl Write, grid_names: &[String], unknowns: &[String], conditions: usize, scan: &ScanReport) -> std::io::Result<()> {
+    let mut h = vec!["index".to_string()];
+    h.extend(grid_names.iter().cloned());
+    h.extend(unknowns.iter().cloned());
+    h.extend((0..conditions).map(|i| format!("r{i}")));
+    h.push("t".into());
+    h.push("failure".into());
+    writeln!(w, "{}", h.join(","))?;
+    for p in &scan.points {
+        let mut row = vec![p.index.to_string()];
+        row.extend(p.grid.iter().map(|v| v.to_string()));
+        if p.x.is_empty() {
+            row.extend(unknowns.iter().map(|_| String::new()));
+        } else {
+            row.extend(p.x.iter().map(|v| v.to_string()));
+        }
+        match &p.outcome {
+            Ok((r, t)) => {
+                row.extend(r.iter().map(|v| v.to_string()));
+                row.push(t.to_string());
+                row.push(String::new());
+            }
+            Err(e) => {
+                row.extend((0..conditions + 1).map(|_| String::new()));
+                row.push(format!("\"{}\"", e.to_string().replace('"', "'")));
+            }
+        }
+        writeln!(w, "{}", row.join(","))?;
+    }
+    Ok(())
+}
+
+/// The zero set of one residual: grid coordinates and all residuals at each point.
+pub fn write_zeros(w: &mut impl Write, grid_names: &[String], conditions: usize, pts: &[ZeroPoint]) -> std::io::Result<()> {
+    let mut h: Vec<String> = grid_names.to_vec();
+    h.extend((0..conditions).map(|i| format!("r{i}")));
+    writeln!(w, "{}", h.join(","))?;
+    for p in pts {
+        let row: Vec<String> = p.grid.iter().chain(&p.residuals).map(|v| v.to_string()).collect();
+        writeln!(w, "{}", row.join(","))?;
+    }
+    Ok(())
+}

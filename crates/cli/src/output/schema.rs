@@ -1,0 +1,79 @@
+//! JSON wire types (schema_version 1). Scripts depend on these field names; add fields,
+//! never rename them without bumping `schema_version`.
+
+use serde::Serialize;
+
+#[derive(Debug, Serialize)]
+pub struct StatsOut {
+    pub n_rhs: usize,
+    pub n_steps: usize,
+    pub n_accepted: usize,
+    pub n_rejected: usize,
+}
+
+/// `gaitfind simulate` summary.
+#[derive(Debug, Serialize)]
+pub struct SimulateOutput {
+    pub schema_version: u32,
+    pub model: String,
+    pub coordinates: Vec<String>,
+    /// `event`, `t_end` or `observer`.
+    pub stop: String,
+    pub t_final: f64,
+    pub event_time: Option<f64>,
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub energy_start: f64,
+    pub energy_end: f64,
+    /// (E_end − E_start) / |E_start|.
+    pub energy_drift: f64,
+    pub stats: StatsOut,
+    /// Rows written to the trajectory CSV.
+    pub rows: usize,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Counting {
+    pub unknowns: usize,
+    pub conditions: usize,
+    pub family_dimension: usize,
+}
+
+#[derive(Debug, Serialize)]
+pub struct SolutionOut {
+    pub x: Vec<f64>,
+    pub residual: Vec<f64>,
+    pub residual_norm: f64,
+    pub converged: bool,
+    pub iterations: usize,
+    pub digits: f64,
+    pub half_period: f64,
+    pub energy: f64,
+    pub energy_ratio: Option<f64>,
+    pub spacing: Option<f64>,
+    /// `forward`, `backward` or `returns`.
+    pub travel: Option<String>,
+    pub reversals: Vec<usize>,
+    pub start_state: Vec<f64>,
+    pub end_state: Vec<f64>,
+}
+
+/// `gaitfind search --format json`.
+#[derive(Debug, Serialize)]
+pub struct SearchOutput {
+    pub schema_version: u32,
+    pub model: String,
+    pub search: String,
+    pub unknowns: Vec<String>,
+    pub conditions: Vec<String>,
+    pub counting: Counting,
+    pub parameters_set: Vec<(String, f64)>,
+    pub tolerance: f64,
+    pub grid_points: Option<Vec<usize>>,
+    pub newton_starts: usize,
+    pub newton_converged: usize,
+    pub solutions: Vec<SolutionOut>,
+    /// Grid points whose half-map could not be evaluated.
+    pub failures: usize,
+    pub wall_seconds: f64,
+}

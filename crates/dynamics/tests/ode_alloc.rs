@@ -1,0 +1,147 @@
+//! Zero heap allocation per step: a counting global allocator (in this test binary only)
+//! watches `integrate()` of a reset solver with events and an observer.
+//!
+//! The counter is thread-local, so allocations made by the test harness on other threads
+//! cannot leak into the count.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::ops::ControlFlow;
+
+use gaitfind_dynamics::ode::{
+    DenseStep, Direction, EventSet, EventSpec, Method, OdeSystem, RhsError, Solver, StepObserver,
+    Stop, Tolerances,
+};
+
+struct Counting;
+
+thread_local! {
+    static COUNT: Cell<usize> = const { Cell::new(0) };
+}
+
+fn bump() {
+    // try_with: the slot may already be gone while a thread is being torn down
+    let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+}
+
+// SAFETY: every method forwards to `System` unchanged; the counter is a thread-local `Cell`
+// with const initialisation, whose access never allocates.
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        bump();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        bump();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        bump();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> usize {
+    COUNT.with(Cell::get)
+}
+
+/// Planar pendulum with a linear spring on a second coordinate (4 states).
+struct Pendulum;
+
+impl OdeSystem for Pendulum {
+    fn dim(&self) -> usize {
+        4
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        dydt[0] = y[2];
+        dydt[1] = y[3];
+        dydt[2] = -9.81 * y[0].sin() + 0.1 * (y[1] - y[0]);
+        dydt[3] = -4.0 * y[1] - 0.1 * (y[1] - y[0]);
+        Ok(())
+    }
+}
+
+/// Angle crossings and a rate crossing, stopping at the 3rd rate zero.
+struct Events;
+
+impl EventSet for Events {
+    fn len(&self) -> usize {
+        2
+    }
+    fn spec(&self, i: usize) -> EventSpec {
+        match i {
+            0 => EventSpec {
+                direction: Direction::Either,
+                occurrence: 0,
+            },
+            _ => EventSpec {
+                direction: Direction::Falling,
+                occurrence: 3,
+            },
+        }
+    }
+    fn eval(&mut self, _t: f64, y: &[f64], g: &mut [f64]) {
+        g[0] = y[0];
+        g[1] = y[2];
+    }
+}
+
+struct Energy(f64);
+
+impl StepObserver for Energy {
+    fn on_step(&mut self, d: &DenseStep<'_>) -> ControlFlow<()> {
+        let t = 0.5 * (d.t_start() + d.t_end());
+        self.0 += d.eval_component(t, 2).powi(2);
+        ControlFlow::Continue(())
+    }
+}
+
+fn run(s: &mut Solver) -> Stop {
+    s.reset(0.0, &[1.0, 0.2, 0.0, 0.0]).expect("valid");
+    let mut obs = Energy(0.0);
+    let stop = s
+        .integrate(&mut Pendulum, &mut Events, 50.0, &mut obs)
+        .expect("integration succeeds");
+    // continue past the event too: the restart path must not allocate either
+    s.integrate(&mut Pendulum, &mut Events, 50.0, &mut obs)
+        .expect("integration succeeds");
+    stop
+}
+
+#[test]
+fn integrate_with_events_does_not_allocate() {
+    for method in [Method::Dopri5, Method::Dop853] {
+        let mut s = Solver::new(method, 4, Tolerances::scalar(1e-10, 1e-10)).expect("valid");
+        let first = run(&mut s); // warm-up sizes the event buffers
+        let before = allocations();
+        let again = run(&mut s);
+        let n = allocations() - before;
+        assert!(matches!(first, Stop::Event { index: 1, .. }), "{first:?}");
+        assert_eq!(first, again, "reset makes runs identical");
+        assert!(
+            s.stats().n_accepted > 20,
+            "a non-trivial run: {:?}",
+            s.stats()
+        );
+        assert_eq!(n, 0, "{method:?}: {n} heap allocations during integrate()");
+    }
+}
+
+#[test]
+fn counter_sees_allocations() {
+    let before = allocations();
+    let v = std::hint::black_box(vec![1.0f64; 16]);
+    assert!(allocations() > before, "the counting allocator is active");
+    drop(v);
+}
