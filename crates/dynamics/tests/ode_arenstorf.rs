@@ -11,7 +11,9 @@ use gaitfind_dynamics::ode::{
 };
 
 const MU: f64 = 0.012277471;
+#[allow(clippy::excessive_precision)] // all digits of SPEC §7
 const PERIOD: f64 = 17.065_216_560_157_962_558_891_720_624_9;
+#[allow(clippy::excessive_precision)] // all digits of SPEC §7
 const Y0: [f64; 4] = [0.994, 0.0, 0.0, -2.001_585_106_379_082_522_405_378_622_24];
 
 /// Restricted three-body problem in rotating coordinates, state (y1, y2, y1', y2').

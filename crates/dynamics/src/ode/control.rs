@@ -422,7 +422,12 @@ fn accepted_step<M: Scheme, S: OdeSystem>(
         let c = m.core_mut();
         let fac11 = err.powf(expo1);
         // Lund stabilisation, then keep fac_min <= h_new/h <= fac_max
-        let fac = fac11 / c.facold.powf(beta);
+        // x^0 is exactly 1: skipping the pow for β = 0 (DOP853) changes no bits
+        let fac = if beta == 0.0 {
+            fac11
+        } else {
+            fac11 / c.facold.powf(beta)
+        };
         let fac = facc2.max(facc1.min(fac / safety));
         let mut hnew = h / fac;
         if err <= 1.0 {

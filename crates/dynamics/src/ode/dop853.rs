@@ -460,46 +460,6 @@ impl Scheme for Dop853 {
             &k12[..n],
             &k13[..n],
         );
-        for (i, cc) in cont.chunks_exact_mut(8).enumerate().take(n) {
-            let ydiff = yn[i] - y[i];
-            let bspl = h * k1[i] - ydiff;
-            cc[0] = y[i];
-            cc[1] = ydiff;
-            cc[2] = bspl;
-            cc[3] = ydiff - h * k13[i] - bspl;
-            cc[4] = D41 * k1[i]
-                + D46 * k6[i]
-                + D47 * k7[i]
-                + D48 * k8[i]
-                + D49 * k9[i]
-                + D410 * k10[i]
-                + D411 * k11[i]
-                + D412 * k12[i];
-            cc[5] = D51 * k1[i]
-                + D56 * k6[i]
-                + D57 * k7[i]
-                + D58 * k8[i]
-                + D59 * k9[i]
-                + D510 * k10[i]
-                + D511 * k11[i]
-                + D512 * k12[i];
-            cc[6] = D61 * k1[i]
-                + D66 * k6[i]
-                + D67 * k7[i]
-                + D68 * k8[i]
-                + D69 * k9[i]
-                + D610 * k10[i]
-                + D611 * k11[i]
-                + D612 * k12[i];
-            cc[7] = D71 * k1[i]
-                + D76 * k6[i]
-                + D77 * k7[i]
-                + D78 * k8[i]
-                + D79 * k9[i]
-                + D710 * k10[i]
-                + D711 * k11[i]
-                + D712 * k12[i];
-        }
         for i in 0..n {
             ys[i] = y[i]
                 + h * (A141 * k1[i]
@@ -539,11 +499,51 @@ impl Scheme for Dop853 {
         }
         call_rhs(sys, stats, t + C16 * h, ys, k16)?;
         let k16 = &k16[..n];
+        // All stages succeeded: only now overwrite the previous step's dense output. The
+        // sums are grouped as in dop853.f (stages 1–12 first, then 13–16), so the bits match.
         for (i, cc) in cont.chunks_exact_mut(8).enumerate().take(n) {
-            cc[4] = h * (cc[4] + D413 * k13[i] + D414 * k14[i] + D415 * k15[i] + D416 * k16[i]);
-            cc[5] = h * (cc[5] + D513 * k13[i] + D514 * k14[i] + D515 * k15[i] + D516 * k16[i]);
-            cc[6] = h * (cc[6] + D613 * k13[i] + D614 * k14[i] + D615 * k15[i] + D616 * k16[i]);
-            cc[7] = h * (cc[7] + D713 * k13[i] + D714 * k14[i] + D715 * k15[i] + D716 * k16[i]);
+            let ydiff = yn[i] - y[i];
+            let bspl = h * k1[i] - ydiff;
+            cc[0] = y[i];
+            cc[1] = ydiff;
+            cc[2] = bspl;
+            cc[3] = ydiff - h * k13[i] - bspl;
+            let p4 = D41 * k1[i]
+                + D46 * k6[i]
+                + D47 * k7[i]
+                + D48 * k8[i]
+                + D49 * k9[i]
+                + D410 * k10[i]
+                + D411 * k11[i]
+                + D412 * k12[i];
+            let p5 = D51 * k1[i]
+                + D56 * k6[i]
+                + D57 * k7[i]
+                + D58 * k8[i]
+                + D59 * k9[i]
+                + D510 * k10[i]
+                + D511 * k11[i]
+                + D512 * k12[i];
+            let p6 = D61 * k1[i]
+                + D66 * k6[i]
+                + D67 * k7[i]
+                + D68 * k8[i]
+                + D69 * k9[i]
+                + D610 * k10[i]
+                + D611 * k11[i]
+                + D612 * k12[i];
+            let p7 = D71 * k1[i]
+                + D76 * k6[i]
+                + D77 * k7[i]
+                + D78 * k8[i]
+                + D79 * k9[i]
+                + D710 * k10[i]
+                + D711 * k11[i]
+                + D712 * k12[i];
+            cc[4] = h * (p4 + D413 * k13[i] + D414 * k14[i] + D415 * k15[i] + D416 * k16[i]);
+            cc[5] = h * (p5 + D513 * k13[i] + D514 * k14[i] + D515 * k15[i] + D516 * k16[i]);
+            cc[6] = h * (p6 + D613 * k13[i] + D614 * k14[i] + D615 * k15[i] + D616 * k16[i]);
+            cc[7] = h * (p7 + D713 * k13[i] + D714 * k14[i] + D715 * k15[i] + D716 * k16[i]);
         }
         let c = &mut self.core;
         std::mem::swap(&mut c.k1, &mut self.work.k[11]);

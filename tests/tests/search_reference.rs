@@ -1,0 +1,136 @@
+//! Search acceptance tests (issue 3): gaits of SPEC §4.2–§4.3 found from the model files.
+
+use std::num::NonZeroUsize;
+
+use gaitfind_acceptance::{half_map, model, model_with};
+use gaitfind_search::{default_grid, search, HalfMap, Newton, Par, SearchOptions, Travel};
+
+const GAIT_A: [f64; 2] = [1.5505189108054311, 11.73304389640534];
+
+fn opts(par: Par) -> SearchOptions {
+    SearchOptions { par, ..SearchOptions::default() }
+}
+
+#[test]
+fn two_link_k1_scan_finds_gait_a_and_the_other_gaits() {
+    let m = model("two_link");
+    let map = half_map("two_link", &m, "k1");
+    let grid = default_grid(&map, None).unwrap();
+    let rep = search(&map, Some(&grid), &[], &opts(Par::all()), &|_| {}).unwrap();
+    let below = rep.solutions.iter().filter(|s| s.energy_ratio.unwrap() < 2.0).count();
+    // The dissertation shows four at ceiling height; we find at least those.
+    assert!(below >= 4, "{below} solutions with E < 2 E_ref");
+    let a = rep
+        .solutions
+        .iter()
+        .find(|s| (s.x[0] - GAIT_A[0]).abs() < 1e-9 && (s.x[1] - GAIT_A[1]).abs() < 1e-9)
+        .unwrap_or_else(|| panic!("gait A not found to 1e-9: {:?}", rep.solutions.iter().map(|s| &s.x).collect::<Vec<_>>()));
+    assert!(a.residual_norm < 1e-12 && a.digits >= 9.0, "residual {:e}, digits {}", a.residual_norm, a.digits);
+    assert_eq!(a.travel, Some(Travel::Forward));
+    assert!((a.half_period - 0.4321).abs() < 1e-4);
+    assert!(rep.solutions.iter().any(|s| s.travel == Some(Travel::Returns)), "some gaits return to the support hand");
+}
+
+#[test]
+fn two_link_k2_and_k3_find_solutions() {
+    let m = model("two_link");
+    for (k, name) in [(2, "k2"), (3, "k3")] {
+        let map = half_map("two_link", &m, name);
+        let grid = default_grid(&map, None).unwrap();
+        let rep = search(&map, Some(&grid), &[], &opts(Par::all()), &|_| {}).unwrap();
+        assert!(!rep.solutions.is_empty(), "k = {k}: no solutions");
+        for s in &rep.solutions {
+            assert!(s.residual_norm < 1e-10, "k = {k}: residual {:e}", s.residual_norm);
+        }
+    }
+}
+
+#[test]
+fn newton_from_a_grid_seed_converges_fast_on_gait_a() {
+    let m = model("two_link");
+    let map = half_map("two_link", &m, "k1");
+    let mut ws = map.workspace();
+    // A seed as a scan would give it: gait A rounded to the grid spacing.
+    let seed = [1.6, 11.7];
+    let nr = Newton::default().solve(&map, &seed, &mut ws);
+    assert!(nr.converged() && nr.residual_norm < 1e-12, "{nr:?}");
+    assert!(nr.iterations <= 8, "{} iterations", nr.iterations);
+    assert!((nr.x[0] - GAIT_A[0]).abs() < 1e-9 && (nr.x[1] - GAIT_A[1]).abs() < 1e-9, "{:?}", nr.x);
+}
+
+#[test]
+fn variational_jacobian_matches_central_differences() {
+    let m = model("two_link");
+    let map = half_map("two_link", &m, "k1").with_tolerance(1e-12);
+    let mut ws = map.workspace();
+    let x = [2.0, 9.0];
+    let mut r = [0.0; 2];
+    let mut jac = [0.0; 4];
+    map.eval_jacobian(&x, &mut r, &mut jac, &mut ws).unwrap();
+    let h = 1e-5;
+    for c in 0..2 {
+        let (mut xp, mut xm) = (x, x);
+        xp[c] += h;
+        xm[c] -= h;
+        let (mut rp, mut rm) = ([0.0; 2], [0.0; 2]);
+        map.eval(&xp, &mut rp, &mut ws).unwrap();
+        map.eval(&xm, &mut rm, &mut ws).unwrap();
+        for i in 0..2 {
+            let fd = (rp[i] - rm[i]) / (2.0 * h);
+            let rel = (jac[i * 2 + c] - fd).abs() / fd.abs().max(1e-3);
+            assert!(rel < 1e-6, "dr{i}/dx{c}: variational {} vs central difference {fd} (rel {rel:e}, tol 1e-6)", jac[i * 2 + c]);
+        }
+    }
+}
+
+#[test]
+fn scan_is_bitwise_identical_for_one_and_two_threads() {
+    let m = model("two_link");
+    let map = half_map("two_link", &m, "k1");
+    let grid = default_grid(&map, Some(&[37, 23])).unwrap();
+    let a = grid.run(&map, Par::Seq, &|_| {}).unwrap();
+    let b = grid.run(&map, Par::Threads(NonZeroUsize::new(2).unwrap()), &|_| {}).unwrap();
+    assert_eq!(a.points.len(), b.points.len());
+    for (p, q) in a.points.iter().zip(&b.points) {
+        assert_eq!(format!("{:?}", p), format!("{:?}", q), "point {}", p.index);
+        if let (Ok((r1, t1)), Ok((r2, t2))) = (&p.outcome, &q.outcome) {
+            assert_eq!(t1.to_bits(), t2.to_bits());
+            assert!(r1.iter().zip(r2).all(|(u, v)| u.to_bits() == v.to_bits()));
+        }
+    }
+}
+
+#[test]
+fn rigid_body_continuous_contact_reference() {
+    // SPEC §4.2: θ̇_arm = 9 → θ̇_body = −8.946938654017783 (to 1e-9), half period 0.2906610955 s.
+    let m = model_with("rigid_body_arm", &[("w_arm_start", 9.0)]);
+    let map = half_map("rigid_body_arm", &m, "continuous");
+    let mut ws = map.workspace();
+    let nr = Newton::default().solve(&map, &[-8.0], &mut ws);
+    assert!(nr.converged(), "{nr:?}");
+    assert!((nr.x[0] + 8.946938654017783).abs() < 1e-9, "theta_body rate {} (tol 1e-9)", nr.x[0]);
+    let mut r = [0.0];
+    let c = map.eval(&nr.x, &mut r, &mut ws).unwrap();
+    assert!((c.t - 0.2906610955).abs() < 1e-9, "half period {}", c.t);
+}
+
+#[test]
+fn rigid_body_family_scan_traces_the_family() {
+    let m = model("rigid_body_arm");
+    let map = half_map("rigid_body_arm", &m, "continuous_family");
+    assert_eq!(map.counting(), (2, 1, 1));
+    let grid = default_grid(&map, Some(&[24, 48])).unwrap();
+    let scan = grid.run(&map, Par::all(), &|_| {}).unwrap();
+    let zeros = scan.zero_set(0, 0.1);
+    assert!(zeros.len() > 20, "{} points on the family", zeros.len());
+    // Points of the traced family refine onto it with the minimum-norm Newton step; the
+    // one near w_arm = 9 is the reference gait.
+    let mut ws = map.workspace();
+    let near = zeros
+        .iter()
+        .filter(|z| (z.grid[1] + 9.0).abs() < 2.0)
+        .min_by(|a, b| (a.grid[0] - 9.0).abs().total_cmp(&(b.grid[0] - 9.0).abs()))
+        .expect("a family point near (9, -9)");
+    let nr = Newton::default().solve(&map, &near.grid, &mut ws);
+    assert!(nr.converged(), "{nr:?}");
+}
