@@ -33,10 +33,12 @@ fn two_link_k1_scan_finds_gait_a_and_the_other_gaits() {
 
 #[test]
 fn two_link_k2_and_k3_find_solutions() {
+    // A coarser grid than the default keeps this test short; the full default-grid runs
+    // are `gaitfind search models/two_link.toml --search k2` (see the closing notes).
     let m = model("two_link");
     for (k, name) in [(2, "k2"), (3, "k3")] {
         let map = half_map("two_link", &m, name);
-        let grid = default_grid(&map, None).unwrap();
+        let grid = default_grid(&map, Some(&[61, 30])).unwrap();
         let rep = search(&map, Some(&grid), &[], &opts(Par::all()), &|_| {}).unwrap();
         assert!(!rep.solutions.is_empty(), "k = {k}: no solutions");
         for s in &rep.solutions {
