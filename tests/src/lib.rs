@@ -8,12 +8,16 @@ use gaitfind_search::{ModelHalfMap, SearchSpec};
 
 /// Path of `models/<name>.toml`.
 pub fn model_path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("models").join(format!("{name}.toml"))
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("models")
+        .join(format!("{name}.toml"))
 }
 
 /// The text of `models/<name>.toml`.
 pub fn model_source(name: &str) -> String {
-    std::fs::read_to_string(model_path(name)).unwrap_or_else(|e| panic!("reading models/{name}.toml: {e}"))
+    std::fs::read_to_string(model_path(name))
+        .unwrap_or_else(|e| panic!("reading models/{name}.toml: {e}"))
 }
 
 /// Loads `models/<name>.toml`.
@@ -24,7 +28,8 @@ pub fn model(name: &str) -> Model {
 /// Loads `models/<name>.toml` with parameter overrides.
 pub fn model_with(name: &str, set: &[(&str, f64)]) -> Model {
     let o: Vec<(String, f64)> = set.iter().map(|(n, v)| (n.to_string(), *v)).collect();
-    Model::from_toml_str_with(&model_source(name), &o).unwrap_or_else(|e| panic!("models/{name}.toml: {e}"))
+    Model::from_toml_str_with(&model_source(name), &o)
+        .unwrap_or_else(|e| panic!("models/{name}.toml: {e}"))
 }
 
 /// The search `search` of `models/<name>.toml`, compiled against `model`.
@@ -35,6 +40,8 @@ pub fn half_map(name: &str, model: &Model, search: &str) -> ModelHalfMap {
         .and_then(|s| s.get(search))
         .unwrap_or_else(|| panic!("models/{name}.toml has no [search.{search}]"))
         .clone();
-    let spec: SearchSpec = spec.try_into().unwrap_or_else(|e| panic!("search.{search}: {e}"));
+    let spec: SearchSpec = spec
+        .try_into()
+        .unwrap_or_else(|e| panic!("search.{search}: {e}"));
     ModelHalfMap::new(model, search, &spec).unwrap_or_else(|e| panic!("{e}"))
 }

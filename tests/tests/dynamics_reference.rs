@@ -16,7 +16,10 @@ impl EventSet for RateZero {
         1
     }
     fn spec(&self, _: usize) -> EventSpec {
-        EventSpec { direction: Direction::Either, occurrence: 1 }
+        EventSpec {
+            direction: Direction::Either,
+            occurrence: 1,
+        }
     }
     fn eval(&mut self, _t: f64, y: &[f64], g: &mut [f64]) {
         g[0] = y[self.index];
@@ -24,14 +27,21 @@ impl EventSet for RateZero {
 }
 
 fn param(m: &Model, name: &str) -> f64 {
-    m.parameters().get(name).unwrap_or_else(|| panic!("parameter {name}"))
+    m.parameters()
+        .get(name)
+        .unwrap_or_else(|| panic!("parameter {name}"))
 }
 
 #[test]
 fn composite_bodies_match_spec_table() {
     // SPEC §3 table (unrounded derivations), to 1e-15 relative.
     let m = model("five_link");
-    let close = |a: f64, b: f64, what: &str| assert!((a - b).abs() <= 1e-15 * b.abs().max(1.0), "{what}: {a} vs {b}");
+    let close = |a: f64, b: f64, what: &str| {
+        assert!(
+            (a - b).abs() <= 1e-15 * b.abs().max(1.0),
+            "{what}: {a} vs {b}"
+        )
+    };
     close(param(&m, "m_arm"), 0.8325220532012952, "whole arm mass");
     close(param(&m, "c_arm"), 0.23616981132075474, "whole arm COM");
     close(param(&m, "I_arm"), 0.019968774039753907, "whole arm I");
@@ -56,9 +66,15 @@ fn gait_a_reaches_the_ceiling_at_rest() {
     let eom = Arc::new(Eom::new(&m));
     let mut sys = MultibodySystem::new(eom.clone());
     let mut solver = Solver::new(Method::Dopri5, 4, Tolerances::scalar(1e-12, 1e-12)).unwrap();
-    solver.reset(0.0, &[0.0, 0.0, 1.5505189108054311, 11.73304389640534]).unwrap();
-    let stop = solver.integrate(&mut sys, &mut RateZero { index: 2 }, 5.0, &mut ()).unwrap();
-    let Stop::Event { t, .. } = stop else { panic!("no zero of the support rate: {stop:?}") };
+    solver
+        .reset(0.0, &[0.0, 0.0, 1.5505189108054311, 11.73304389640534])
+        .unwrap();
+    let stop = solver
+        .integrate(&mut sys, &mut RateZero { index: 2 }, 5.0, &mut ())
+        .unwrap();
+    let Stop::Event { t, .. } = stop else {
+        panic!("no zero of the support rate: {stop:?}")
+    };
     let (_, y) = solver.state();
     let (b, hand) = m.find_point("swing", "hand").unwrap();
     let k = eom.point(b, hand, &y[..2], &y[2..4], None, None);
@@ -80,7 +96,9 @@ fn drift_over_10s(m: &Model, y0: &[f64]) -> f64 {
     let (_, y) = solver.state();
     let e1 = eom.energy(&y[..n], &y[n..], &mut ws).total();
     // relative to the energy scale of the motion (kinetic + |potential|)
-    let scale = e0.abs().max(eom.energy(&y0[..n], &y0[n..], &mut ws).kinetic);
+    let scale = e0
+        .abs()
+        .max(eom.energy(&y0[..n], &y0[n..], &mut ws).kinetic);
     (e1 - e0).abs() / scale
 }
 
@@ -88,7 +106,10 @@ fn drift_over_10s(m: &Model, y0: &[f64]) -> f64 {
 fn energy_drift_two_link() {
     let m = model("two_link");
     let d = drift_over_10s(&m, &[0.3, -0.5, 1.5505189108054311, 11.73304389640534]);
-    assert!(d < 1e-10, "relative energy drift {d:e} over 10 s at tol 1e-12 (bound 1e-10)");
+    assert!(
+        d < 1e-10,
+        "relative energy drift {d:e} over 10 s at tol 1e-12 (bound 1e-10)"
+    );
 }
 
 #[test]
@@ -96,9 +117,14 @@ fn energy_drift_floating_five_body_tree() {
     // The five-link brachiator released into flight: a floating tree of five bodies.
     let m = model("five_link").with_root(Root::Floating);
     assert_eq!(m.n_coords(), 7);
-    let y0 = [0.0, 0.0, 0.2, -0.1, 0.4, 0.3, -0.2, 1.0, 2.0, 3.0, -4.0, 5.0, -6.0, 2.5];
+    let y0 = [
+        0.0, 0.0, 0.2, -0.1, 0.4, 0.3, -0.2, 1.0, 2.0, 3.0, -4.0, 5.0, -6.0, 2.5,
+    ];
     let d = drift_over_10s(&m, &y0);
-    assert!(d < 1e-10, "relative energy drift {d:e} over 10 s at tol 1e-12 (bound 1e-10)");
+    assert!(
+        d < 1e-10,
+        "relative energy drift {d:e} over 10 s at tol 1e-12 (bound 1e-10)"
+    );
 }
 
 #[test]
@@ -116,14 +142,24 @@ fn pin_force_is_momentum_rate_minus_gravity() {
     let h = 1e-5;
     let mut p = [[0.0; 2]; 2];
     for (k, s) in [(0, -1.0), (1, 1.0)] {
-        let qs: Vec<f64> = (0..n).map(|i| q[i] + s * h * qd[i] + 0.5 * h * h * qdd[i]).collect();
+        let qs: Vec<f64> = (0..n)
+            .map(|i| q[i] + s * h * qd[i] + 0.5 * h * h * qdd[i])
+            .collect();
         let qds: Vec<f64> = (0..n).map(|i| qd[i] + s * h * qdd[i]).collect();
         p[k] = eom.momentum(&qs, &qds);
     }
     let mg = m.total_mass() * m.gravity();
-    let want = [(p[1][0] - p[0][0]) / (2.0 * h), (p[1][1] - p[0][1]) / (2.0 * h) + mg];
+    let want = [
+        (p[1][0] - p[0][0]) / (2.0 * h),
+        (p[1][1] - p[0][1]) / (2.0 * h) + mg,
+    ];
     for i in 0..2 {
-        assert!((f[i] - want[i]).abs() < 1e-8 * mg, "component {i}: {} vs {} (tol 1e-8 m g)", f[i], want[i]);
+        assert!(
+            (f[i] - want[i]).abs() < 1e-8 * mg,
+            "component {i}: {} vs {} (tol 1e-8 m g)",
+            f[i],
+            want[i]
+        );
     }
 }
 
@@ -133,7 +169,9 @@ fn omega2(m: &Model) -> (f64, f64) {
     let mut ws = eom.workspace::<Dual>();
     let mut a = [[0.0; 2]; 2];
     for j in 0..2 {
-        let q: Vec<Dual> = (0..2).map(|i| Dual::new(0.0, if i == j { 1.0 } else { 0.0 })).collect();
+        let q: Vec<Dual> = (0..2)
+            .map(|i| Dual::new(0.0, if i == j { 1.0 } else { 0.0 }))
+            .collect();
         let qd = [Dual::default(); 2];
         let mut qdd = [Dual::default(); 2];
         eom.qdd_to(&q, &qd, &mut qdd, &mut ws).unwrap();
@@ -162,8 +200,14 @@ fn spring_coupled_split_pendulum_frequencies() {
         let r = 6.0 * (7.0 * eps * eps + 42.0 * eps + 64.0f64).sqrt();
         let w_lo = -(r - 21.0 * eps - 48.0) / (7.0 * eps);
         let w_hi = -(-r - 21.0 * eps - 48.0) / (7.0 * eps);
-        assert!((lo - w_lo).abs() < 1e-9 * w_lo.max(1.0), "eps {eps}: {lo} vs {w_lo}");
-        assert!((hi - w_hi).abs() < 1e-9 * w_hi.max(1.0), "eps {eps}: {hi} vs {w_hi}");
+        assert!(
+            (lo - w_lo).abs() < 1e-9 * w_lo.max(1.0),
+            "eps {eps}: {lo} vs {w_lo}"
+        );
+        assert!(
+            (hi - w_hi).abs() < 1e-9 * w_hi.max(1.0),
+            "eps {eps}: {hi} vs {w_hi}"
+        );
     }
 }
 
@@ -174,7 +218,13 @@ fn inertially_coupled_split_pendulum_frequencies() {
         let r = 3.0 * (448.0 * eps * eps - 40.0 * eps + 1.0f64).sqrt();
         let w_lo = -(r - 84.0 * eps - 3.0) / (28.0 * eps + 8.0);
         let w_hi = -(-r - 84.0 * eps - 3.0) / (28.0 * eps + 8.0);
-        assert!((lo - w_lo).abs() < 1e-9 * w_lo.max(1.0), "eps {eps}: {lo} vs {w_lo}");
-        assert!((hi - w_hi).abs() < 1e-9 * w_hi.max(1.0), "eps {eps}: {hi} vs {w_hi}");
+        assert!(
+            (lo - w_lo).abs() < 1e-9 * w_lo.max(1.0),
+            "eps {eps}: {lo} vs {w_lo}"
+        );
+        assert!(
+            (hi - w_hi).abs() < 1e-9 * w_hi.max(1.0),
+            "eps {eps}: {hi} vs {w_hi}"
+        );
     }
 }

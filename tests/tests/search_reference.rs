@@ -8,7 +8,10 @@ use gaitfind_search::{default_grid, search, HalfMap, Newton, Par, SearchOptions,
 const GAIT_A: [f64; 2] = [1.5505189108054311, 11.73304389640534];
 
 fn opts(par: Par) -> SearchOptions {
-    SearchOptions { par, ..SearchOptions::default() }
+    SearchOptions {
+        par,
+        ..SearchOptions::default()
+    }
 }
 
 #[test]
@@ -17,18 +20,37 @@ fn two_link_k1_scan_finds_gait_a_and_the_other_gaits() {
     let map = half_map("two_link", &m, "k1");
     let grid = default_grid(&map, None).unwrap();
     let rep = search(&map, Some(&grid), &[], &opts(Par::all()), &|_| {}).unwrap();
-    let below = rep.solutions.iter().filter(|s| s.energy_ratio.unwrap() < 2.0).count();
+    let below = rep
+        .solutions
+        .iter()
+        .filter(|s| s.energy_ratio.unwrap() < 2.0)
+        .count();
     // The dissertation shows four at ceiling height; we find at least those.
     assert!(below >= 4, "{below} solutions with E < 2 E_ref");
     let a = rep
         .solutions
         .iter()
         .find(|s| (s.x[0] - GAIT_A[0]).abs() < 1e-9 && (s.x[1] - GAIT_A[1]).abs() < 1e-9)
-        .unwrap_or_else(|| panic!("gait A not found to 1e-9: {:?}", rep.solutions.iter().map(|s| &s.x).collect::<Vec<_>>()));
-    assert!(a.residual_norm < 1e-12 && a.digits >= 9.0, "residual {:e}, digits {}", a.residual_norm, a.digits);
+        .unwrap_or_else(|| {
+            panic!(
+                "gait A not found to 1e-9: {:?}",
+                rep.solutions.iter().map(|s| &s.x).collect::<Vec<_>>()
+            )
+        });
+    assert!(
+        a.residual_norm < 1e-12 && a.digits >= 9.0,
+        "residual {:e}, digits {}",
+        a.residual_norm,
+        a.digits
+    );
     assert_eq!(a.travel, Some(Travel::Forward));
     assert!((a.half_period - 0.4321).abs() < 1e-4);
-    assert!(rep.solutions.iter().any(|s| s.travel == Some(Travel::Returns)), "some gaits return to the support hand");
+    assert!(
+        rep.solutions
+            .iter()
+            .any(|s| s.travel == Some(Travel::Returns)),
+        "some gaits return to the support hand"
+    );
 }
 
 #[test]
@@ -42,7 +64,11 @@ fn two_link_k2_and_k3_find_solutions() {
         let rep = search(&map, Some(&grid), &[], &opts(Par::all()), &|_| {}).unwrap();
         assert!(!rep.solutions.is_empty(), "k = {k}: no solutions");
         for s in &rep.solutions {
-            assert!(s.residual_norm < 1e-10, "k = {k}: residual {:e}", s.residual_norm);
+            assert!(
+                s.residual_norm < 1e-10,
+                "k = {k}: residual {:e}",
+                s.residual_norm
+            );
         }
     }
 }
@@ -57,7 +83,11 @@ fn newton_from_a_grid_seed_converges_fast_on_gait_a() {
     let nr = Newton::default().solve(&map, &seed, &mut ws);
     assert!(nr.converged() && nr.residual_norm < 1e-12, "{nr:?}");
     assert!(nr.iterations <= 8, "{} iterations", nr.iterations);
-    assert!((nr.x[0] - GAIT_A[0]).abs() < 1e-9 && (nr.x[1] - GAIT_A[1]).abs() < 1e-9, "{:?}", nr.x);
+    assert!(
+        (nr.x[0] - GAIT_A[0]).abs() < 1e-9 && (nr.x[1] - GAIT_A[1]).abs() < 1e-9,
+        "{:?}",
+        nr.x
+    );
 }
 
 #[test]
@@ -80,7 +110,11 @@ fn variational_jacobian_matches_central_differences() {
         for i in 0..2 {
             let fd = (rp[i] - rm[i]) / (2.0 * h);
             let rel = (jac[i * 2 + c] - fd).abs() / fd.abs().max(1e-3);
-            assert!(rel < 1e-6, "dr{i}/dx{c}: variational {} vs central difference {fd} (rel {rel:e}, tol 1e-6)", jac[i * 2 + c]);
+            assert!(
+                rel < 1e-6,
+                "dr{i}/dx{c}: variational {} vs central difference {fd} (rel {rel:e}, tol 1e-6)",
+                jac[i * 2 + c]
+            );
         }
     }
 }
@@ -91,7 +125,9 @@ fn scan_is_bitwise_identical_for_one_and_two_threads() {
     let map = half_map("two_link", &m, "k1");
     let grid = default_grid(&map, Some(&[37, 23])).unwrap();
     let a = grid.run(&map, Par::Seq, &|_| {}).unwrap();
-    let b = grid.run(&map, Par::Threads(NonZeroUsize::new(2).unwrap()), &|_| {}).unwrap();
+    let b = grid
+        .run(&map, Par::Threads(NonZeroUsize::new(2).unwrap()), &|_| {})
+        .unwrap();
     assert_eq!(a.points.len(), b.points.len());
     for (p, q) in a.points.iter().zip(&b.points) {
         assert_eq!(format!("{:?}", p), format!("{:?}", q), "point {}", p.index);
@@ -110,7 +146,11 @@ fn rigid_body_continuous_contact_reference() {
     let mut ws = map.workspace();
     let nr = Newton::default().solve(&map, &[-8.0], &mut ws);
     assert!(nr.converged(), "{nr:?}");
-    assert!((nr.x[0] + 8.946938654017783).abs() < 1e-9, "theta_body rate {} (tol 1e-9)", nr.x[0]);
+    assert!(
+        (nr.x[0] + 8.946938654017783).abs() < 1e-9,
+        "theta_body rate {} (tol 1e-9)",
+        nr.x[0]
+    );
     let mut r = [0.0];
     let c = map.eval(&nr.x, &mut r, &mut ws).unwrap();
     assert!((c.t - 0.2906610955).abs() < 1e-9, "half period {}", c.t);

@@ -106,7 +106,7 @@ pub struct SearchOpts {
     /// Output format on stdout.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     pub format: Format,
-    /// Write scan.csv, zeros_<condition>.csv and solutions.json into this directory.
+    /// Write scan.csv, zeros_r{i}.csv and solutions.json into this directory.
     #[arg(short = 'o', long = "out", value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// No progress on stderr.

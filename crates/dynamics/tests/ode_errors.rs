@@ -111,7 +111,10 @@ fn rhs_error_is_wrapped_with_its_time() {
             .expect_err("rhs fails");
         match err {
             IntegrateError::Rhs { t, source } => {
-                assert!((0.5..1.0).contains(&t), "{method:?}: failing stage time {t}");
+                assert!(
+                    (0.5..1.0).contains(&t),
+                    "{method:?}: failing stage time {t}"
+                );
                 assert_eq!(source, RhsError::SingularMassMatrix { pivot: 1 });
             }
             other => panic!("{method:?}: unexpected {other:?}"),

@@ -18,7 +18,10 @@
 
 use std::sync::Arc;
 
-use gaitfind_dynamics::ode::{Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver, StepObserver, Stop, Tolerances};
+use gaitfind_dynamics::ode::{
+    Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver, StepObserver, Stop,
+    Tolerances,
+};
 use gaitfind_dynamics::{Dual, Eom, Model, MultibodySystem, VariationalSystem, Workspace};
 
 use crate::quantity::{Compiled, Inputs, Scope};
@@ -85,17 +88,33 @@ pub trait HalfMap: Sync {
     ///
     /// # Errors
     /// A [`PointFailure`] saying why this point has no value.
-    fn eval(&self, x: &[f64], r: &mut [f64], ws: &mut Self::Workspace) -> Result<Crossing, PointFailure>;
+    fn eval(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut Self::Workspace,
+    ) -> Result<Crossing, PointFailure>;
     /// Residuals and Jacobian `jac` (m×n, row-major).
     ///
     /// # Errors
     /// As [`HalfMap::eval`].
-    fn eval_jacobian(&self, x: &[f64], r: &mut [f64], jac: &mut [f64], ws: &mut Self::Workspace) -> Result<Crossing, PointFailure>;
+    fn eval_jacobian(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        jac: &mut [f64],
+        ws: &mut Self::Workspace,
+    ) -> Result<Crossing, PointFailure>;
     /// Maps a grid point to unknowns (identity unless the grid uses other coordinates).
     ///
     /// # Errors
     /// [`PointFailure::Grid`] when the grid point has no image.
-    fn grid_to_unknowns(&self, g: &[f64], x: &mut [f64], ws: &mut Self::Workspace) -> Result<(), PointFailure> {
+    fn grid_to_unknowns(
+        &self,
+        g: &[f64],
+        x: &mut [f64],
+        ws: &mut Self::Workspace,
+    ) -> Result<(), PointFailure> {
         let _ = ws;
         x.copy_from_slice(g);
         Ok(())
@@ -150,7 +169,12 @@ impl EventSet for SectionEvent {
         } else {
             None
         };
-        let inp = Inputs { t, x: &self.x, y, qdd };
+        let inp = Inputs {
+            t,
+            x: &self.x,
+            y,
+            qdd,
+        };
         g[0] = self.expr.eval(&self.eom, &inp, &mut self.buf);
     }
 }
@@ -256,25 +280,49 @@ impl ModelHalfMap {
         };
         let mut angles = vec!["0".to_string(); coords.len()];
         let mut rates = vec!["0".to_string(); coords.len()];
-        for (table, out, what) in [(&spec.start.angles, &mut angles, "angles"), (&spec.start.rates, &mut rates, "rates")] {
+        for (table, out, what) in [
+            (&spec.start.angles, &mut angles, "angles"),
+            (&spec.start.rates, &mut rates, "rates"),
+        ] {
             for (k, v) in table {
                 let i = coord_of(k).ok_or_else(|| SearchError::Invalid {
                     place: place(&format!("start.{what}.{k}")),
-                    reason: format!("`{k}` is not a body of the model (bodies: {})", coords.join(", ")),
+                    reason: format!(
+                        "`{k}` is not a body of the model (bodies: {})",
+                        coords.join(", ")
+                    ),
                 })?;
                 out[i] = v.clone();
             }
         }
-        let compile_all = |texts: &[String], what: &str, scope| -> Result<Vec<Compiled>, SearchError> {
-            texts
-                .iter()
-                .enumerate()
-                .map(|(i, t)| Compiled::new(model, &unknown_names, t, scope, &place(&format!("{what}.{}", coords.get(i).map_or("?", |s| s.as_str())))))
-                .collect()
-        };
+        let compile_all =
+            |texts: &[String], what: &str, scope| -> Result<Vec<Compiled>, SearchError> {
+                texts
+                    .iter()
+                    .enumerate()
+                    .map(|(i, t)| {
+                        Compiled::new(
+                            model,
+                            &unknown_names,
+                            t,
+                            scope,
+                            &place(&format!(
+                                "{what}.{}",
+                                coords.get(i).map_or("?", |s| s.as_str())
+                            )),
+                        )
+                    })
+                    .collect()
+            };
         let start_angles = compile_all(&angles, "start.angles", Scope::Start)?;
         let start_rates = compile_all(&rates, "start.rates", Scope::Start)?;
-        let event = Compiled::new(model, &unknown_names, &spec.section.event, Scope::State, &place("section.event"))?;
+        let event = Compiled::new(
+            model,
+            &unknown_names,
+            &spec.section.event,
+            Scope::State,
+            &place("section.event"),
+        )?;
         if spec.section.occurrence == 0 {
             return Err(SearchError::Invalid {
                 place: place("section.occurrence"),
@@ -291,7 +339,15 @@ impl ModelHalfMap {
             .conditions
             .iter()
             .enumerate()
-            .map(|(i, t)| Compiled::new(model, &unknown_names, t, Scope::State, &place(&format!("conditions[{i}]"))))
+            .map(|(i, t)| {
+                Compiled::new(
+                    model,
+                    &unknown_names,
+                    t,
+                    Scope::State,
+                    &place(&format!("conditions[{i}]")),
+                )
+            })
             .collect::<Result<Vec<_>, _>>()?;
         let spacing = spec
             .spacing
@@ -300,7 +356,8 @@ impl ModelHalfMap {
             .transpose()?;
         let energy_ref = match &spec.energy_ref {
             Some(t) => {
-                let c = Compiled::new(model, &unknown_names, t, Scope::Start, &place("energy_ref"))?;
+                let c =
+                    Compiled::new(model, &unknown_names, t, Scope::Start, &place("energy_ref"))?;
                 let mut b = vec![0.0; c.vars().len()];
                 let mut g = vec![0.0; n];
                 let v = c.eval_start(&vec![0.0; n], &mut b, &mut g);
@@ -317,7 +374,8 @@ impl ModelHalfMap {
         if spec.grid.kind == GridKind::PhaseEnergy && (n != 2 || energy_ref.is_none()) {
             return Err(SearchError::Invalid {
                 place: place("grid.kind"),
-                reason: "the phase_energy grid needs exactly two unknowns (rates) and energy_ref".into(),
+                reason: "the phase_energy grid needs exactly two unknowns (rates) and energy_ref"
+                    .into(),
             });
         }
         let tol = spec.tolerance.unwrap_or(1e-10);
@@ -402,7 +460,10 @@ impl ModelHalfMap {
     }
     /// The conditions' texts.
     pub fn condition_texts(&self) -> Vec<String> {
-        self.conditions.iter().map(|c| c.text().to_string()).collect()
+        self.conditions
+            .iter()
+            .map(|c| c.text().to_string())
+            .collect()
     }
     /// The reference energy, if the search defines one (J).
     pub fn energy_ref(&self) -> Option<f64> {
@@ -431,10 +492,22 @@ impl ModelHalfMap {
 
     /// The start state `[q, q̇]` at `x` into `y0` and, if given, its derivative
     /// `dy0/dx` (2n_coords × n_unknowns, column-major: column c at `c·2n_coords`).
-    pub fn start_state_to(&self, x: &[f64], y0: &mut [f64], mut dy0: Option<&mut [f64]>, buf: &mut [f64], grad: &mut [f64]) -> Result<(), PointFailure> {
+    pub fn start_state_to(
+        &self,
+        x: &[f64],
+        y0: &mut [f64],
+        mut dy0: Option<&mut [f64]>,
+        buf: &mut [f64],
+        grad: &mut [f64],
+    ) -> Result<(), PointFailure> {
         let nc = self.eom.n_coords();
         let d = 2 * nc;
-        for (i, c) in self.start_angles.iter().chain(&self.start_rates).enumerate() {
+        for (i, c) in self
+            .start_angles
+            .iter()
+            .chain(&self.start_rates)
+            .enumerate()
+        {
             let v = c.eval_start(x, buf, grad);
             if !v.is_finite() {
                 return Err(PointFailure::NonFiniteStart { coord: i % nc });
@@ -458,12 +531,20 @@ impl ModelHalfMap {
     ///
     /// # Errors
     /// As [`HalfMap::eval`].
-    pub fn run_observed<O: StepObserver>(&self, x: &[f64], ws: &mut HalfMapWorkspace, obs: &mut O) -> Result<Crossing, PointFailure> {
+    pub fn run_observed<O: StepObserver>(
+        &self,
+        x: &[f64],
+        ws: &mut HalfMapWorkspace,
+        obs: &mut O,
+    ) -> Result<Crossing, PointFailure> {
         let d = 2 * self.eom.n_coords();
         self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)?;
         ws.event.x.copy_from_slice(x);
         ws.solver.reset(0.0, &ws.y0)?;
-        match ws.solver.integrate(&mut ws.sys, &mut ws.event, self.spec.section.t_max, obs)? {
+        match ws
+            .solver
+            .integrate(&mut ws.sys, &mut ws.event, self.spec.section.t_max, obs)?
+        {
             Stop::Event { t, .. } => {
                 let (_, y) = ws.solver.state();
                 ws.end.copy_from_slice(&y[..d]);
@@ -475,7 +556,13 @@ impl ModelHalfMap {
         }
     }
 
-    fn residuals(&self, t: f64, x: &[f64], r: &mut [f64], ws: &mut HalfMapWorkspace) -> Result<(), PointFailure> {
+    fn residuals(
+        &self,
+        t: f64,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<(), PointFailure> {
         let n = self.eom.n_coords();
         let need_acc = self.conditions.iter().any(Compiled::needs_accel);
         let qdd = if need_acc {
@@ -487,7 +574,12 @@ impl ModelHalfMap {
         } else {
             None
         };
-        let inp = Inputs { t, x, y: &ws.end, qdd };
+        let inp = Inputs {
+            t,
+            x,
+            y: &ws.end,
+            qdd,
+        };
         for (i, c) in self.conditions.iter().enumerate() {
             r[i] = c.eval(&self.eom, &inp, &mut ws.buf);
             if !r[i].is_finite() {
@@ -498,20 +590,43 @@ impl ModelHalfMap {
     }
 
     /// Evaluates `c` at the section state of the last run, with `x` the unknowns.
-    pub(crate) fn eval_at_end(&self, c: &Compiled, t: f64, x: &[f64], ws: &mut HalfMapWorkspace) -> f64 {
+    pub(crate) fn eval_at_end(
+        &self,
+        c: &Compiled,
+        t: f64,
+        x: &[f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> f64 {
         let n = self.eom.n_coords();
         let qdd = if c.needs_accel() {
             let (q, qd) = ws.end.split_at(n);
-            self.eom.qdd_to(q, qd, &mut ws.qdd, &mut ws.wsf).ok().map(|_| &ws.qdd[..])
+            self.eom
+                .qdd_to(q, qd, &mut ws.qdd, &mut ws.wsf)
+                .ok()
+                .map(|_| &ws.qdd[..])
         } else {
             None
         };
-        let inp = Inputs { t, x, y: &ws.end, qdd };
+        let inp = Inputs {
+            t,
+            x,
+            y: &ws.end,
+            qdd,
+        };
         c.eval(&self.eom, &inp, &mut ws.buf)
     }
 
     /// Directional derivative of `c` at the section state along (`dy`, `dt`, `dx`).
-    fn derivative(&self, c: &Compiled, t: f64, x: &[f64], tangent_y: &[f64], dt: f64, dxcol: Option<usize>, ws: &mut HalfMapWorkspace) -> Result<f64, PointFailure> {
+    fn derivative(
+        &self,
+        c: &Compiled,
+        t: f64,
+        x: &[f64],
+        tangent_y: &[f64],
+        dt: f64,
+        dxcol: Option<usize>,
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<f64, PointFailure> {
         let n = self.eom.n_coords();
         for i in 0..2 * n {
             ws.dy[i] = Dual::new(ws.end[i], tangent_y[i]);
@@ -553,7 +668,8 @@ impl HalfMap for ModelHalfMap {
         let nu = self.n_unknowns();
         let tol = Tolerances::scalar(self.tol, self.tol);
         HalfMapWorkspace {
-            solver: Solver::new(self.method, d, tol).expect("invariant: tolerance validated in new()"),
+            solver: Solver::new(self.method, d, tol)
+                .expect("invariant: tolerance validated in new()"),
             sys: MultibodySystem::new(self.eom.clone()),
             vsolver: None,
             event: self.section_event(&vec![0.0; nu]),
@@ -573,13 +689,24 @@ impl HalfMap for ModelHalfMap {
         }
     }
 
-    fn eval(&self, x: &[f64], r: &mut [f64], ws: &mut HalfMapWorkspace) -> Result<Crossing, PointFailure> {
+    fn eval(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<Crossing, PointFailure> {
         let c = self.run(x, ws)?;
         self.residuals(c.t, x, r, ws)?;
         Ok(c)
     }
 
-    fn eval_jacobian(&self, x: &[f64], r: &mut [f64], jac: &mut [f64], ws: &mut HalfMapWorkspace) -> Result<Crossing, PointFailure> {
+    fn eval_jacobian(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        jac: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<Crossing, PointFailure> {
         let nc = self.eom.n_coords();
         let d = 2 * nc;
         let nu = self.n_unknowns();
@@ -610,7 +737,9 @@ impl HalfMap for ModelHalfMap {
         self.residuals(t, x, r, ws)?;
         // f(y*) and the event's rate ġ = ∇g·f + ∂g/∂t.
         let mut f = std::mem::take(&mut ws.f);
-        ws.sys.rhs(t, &ws.end.clone(), &mut f).map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
+        ws.sys
+            .rhs(t, &ws.end.clone(), &mut f)
+            .map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
         let event = self.event.clone();
         let gdot = self.derivative(&event, t, x, &f, 1.0, None, ws)?;
         if !(gdot.abs() > 1e-300) || !gdot.is_finite() {
@@ -633,7 +762,12 @@ impl HalfMap for ModelHalfMap {
         Ok(Crossing { t })
     }
 
-    fn grid_to_unknowns(&self, g: &[f64], x: &mut [f64], ws: &mut HalfMapWorkspace) -> Result<(), PointFailure> {
+    fn grid_to_unknowns(
+        &self,
+        g: &[f64],
+        x: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<(), PointFailure> {
         match self.spec.grid.kind {
             GridKind::Unknowns => {
                 x.copy_from_slice(g);

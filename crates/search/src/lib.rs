@@ -31,6 +31,10 @@ pub mod spec;
 pub use error::SearchError;
 pub use halfmap::{Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PointFailure, SectionEvent};
 pub use newton::{Newton, NewtonReport, NewtonStatus};
-pub use report::{default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Travel};
+pub use report::{
+    default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Travel,
+};
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, ZeroPoint};
-pub use spec::{DirectionSpec, GridKind, GridSpec, SearchSpec, SectionSpec, StartSpec, UnknownSpec};
+pub use spec::{
+    DirectionSpec, GridKind, GridSpec, SearchSpec, SectionSpec, StartSpec, UnknownSpec,
+};

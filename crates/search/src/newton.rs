@@ -3,7 +3,7 @@
 //! Square systems take the Newton step `J dx = −r` (LU with partial pivoting); systems
 //! with more unknowns than conditions (families) take the minimum-norm step
 //! `dx = −Jᵀ (J Jᵀ)⁻¹ r`, which moves to the nearest point of the solution set. The step
-//! is damped by backtracking on ‖r‖ (halving up to 12 times), which also retreats from
+//! is damped by backtracking on ‖r‖ (halving up to 8 times), which also retreats from
 //! points where the half-map fails.
 //!
 //! ## Reference
@@ -36,13 +36,17 @@ pub enum NewtonStatus {
 pub struct Newton {
     /// Convergence tolerance on ‖r‖∞ (default 1e-12).
     pub tol: f64,
-    /// Maximum iterations (default 30).
+    /// Maximum iterations (default 20: from a scan seed Newton converges in well under
+    /// ten; seeds on discontinuities of the map never do and should not cost more).
     pub max_iter: usize,
 }
 
 impl Default for Newton {
     fn default() -> Self {
-        Self { tol: 1e-12, max_iter: 30 }
+        Self {
+            tol: 1e-12,
+            max_iter: 20,
+        }
     }
 }
 
@@ -120,7 +124,7 @@ impl Newton {
             };
             let mut lambda = 1.0;
             let mut accepted = false;
-            for _ in 0..12 {
+            for _ in 0..8 {
                 for i in 0..n {
                     trial[i] = x[i] + lambda * dx[i];
                 }

@@ -72,7 +72,10 @@ impl Quantity {
     }
     /// Returns true if and only if this quantity depends on the state.
     pub fn needs_state(&self) -> bool {
-        !matches!(self, Quantity::Const(_) | Quantity::Unknown(_) | Quantity::Time)
+        !matches!(
+            self,
+            Quantity::Const(_) | Quantity::Unknown(_) | Quantity::Time
+        )
     }
 }
 
@@ -173,7 +176,13 @@ impl Compiled {
     /// # Errors
     /// [`SearchError::Expression`] for a parse error, an unknown name, or a state quantity
     /// used where only parameters and unknowns are allowed.
-    pub fn new(model: &Model, unknowns: &[String], text: &str, scope: Scope, what: &str) -> Result<Self, SearchError> {
+    pub fn new(
+        model: &Model,
+        unknowns: &[String],
+        text: &str,
+        scope: Scope,
+        what: &str,
+    ) -> Result<Self, SearchError> {
         let err = |reason: String| SearchError::Expression {
             place: what.to_string(),
             text: text.to_string(),
@@ -232,8 +241,12 @@ impl Compiled {
                 Quantity::Coord(i) => q[i],
                 Quantity::Rate(i) => qd[i],
                 Quantity::Accel(i) => inp.qdd.map_or(S::cst(f64::NAN), |a| a[i]),
-                Quantity::Pos { body, local, axis } => eom.point_pva(body, local, q, qd, None)[0][axis],
-                Quantity::Vel { body, local, axis } => eom.point_pva(body, local, q, qd, None)[1][axis],
+                Quantity::Pos { body, local, axis } => {
+                    eom.point_pva(body, local, q, qd, None)[0][axis]
+                }
+                Quantity::Vel { body, local, axis } => {
+                    eom.point_pva(body, local, q, qd, None)[1][axis]
+                }
                 Quantity::Acc { body, local, axis } => match inp.qdd {
                     Some(a) => eom.point_pva(body, local, q, qd, Some(a))[2][axis],
                     None => S::cst(f64::NAN),
@@ -248,12 +261,20 @@ impl Compiled {
         if self.single {
             return buf[0];
         }
-        self.expr.eval_slice(&buf[..self.vars.len()]).unwrap_or(f64::NAN)
+        self.expr
+            .eval_slice(&buf[..self.vars.len()])
+            .unwrap_or(f64::NAN)
     }
 
     /// Value and directional derivative: the inputs' tangents (`eps` parts) give the
     /// direction. `buf` and `dbuf` are scratch of length ≥ `vars().len()`.
-    pub fn eval_dual(&self, eom: &Eom, inp: &Inputs<'_, Dual>, dbuf: &mut [Dual], buf: &mut [f64]) -> Dual {
+    pub fn eval_dual(
+        &self,
+        eom: &Eom,
+        inp: &Inputs<'_, Dual>,
+        dbuf: &mut [Dual],
+        buf: &mut [f64],
+    ) -> Dual {
         self.quantities(eom, inp, dbuf);
         let k = self.vars.len();
         if self.single {

@@ -115,7 +115,10 @@ pub fn default_grid(map: &ModelHalfMap, points: Option<&[usize]>) -> Result<Grid
             for u in &spec.unknowns {
                 v.push(u.range.ok_or_else(|| SearchError::Invalid {
                     place: place("unknowns"),
-                    reason: format!("unknown `{}` needs a range = [lo, hi] to be scanned", u.name),
+                    reason: format!(
+                        "unknown `{}` needs a range = [lo, hi] to be scanned",
+                        u.name
+                    ),
                 })?);
             }
             let n = v.len();
@@ -123,7 +126,9 @@ pub fn default_grid(map: &ModelHalfMap, points: Option<&[usize]>) -> Result<Grid
         }
         GridKind::PhaseEnergy => (
             vec![
-                spec.grid.phase.unwrap_or([-std::f64::consts::PI, std::f64::consts::PI]),
+                spec.grid
+                    .phase
+                    .unwrap_or([-std::f64::consts::PI, std::f64::consts::PI]),
                 spec.grid.energy.unwrap_or([0.01, 2.0]),
             ],
             vec![181, 100],
@@ -144,7 +149,11 @@ pub fn default_grid(map: &ModelHalfMap, points: Option<&[usize]>) -> Result<Grid
         axes: ranges
             .iter()
             .zip(&pts)
-            .map(|(r, &p)| Axis { lo: r[0], hi: r[1], points: p })
+            .map(|(r, &p)| Axis {
+                lo: r[0],
+                hi: r[1],
+                points: p,
+            })
             .collect(),
     })
 }
@@ -205,7 +214,9 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
     };
     let (half_period, end_state, spacing) = match map.run_observed(&nr.x, &mut ws, &mut obs) {
         Ok(c) => {
-            let sp = map.spacing_expr().map(|e| map.eval_at_end(e, c.t, &nr.x, &mut ws));
+            let sp = map
+                .spacing_expr()
+                .map(|e| map.eval_at_end(e, c.t, &nr.x, &mut ws));
             (c.t, ws.end_state().to_vec(), sp)
         }
         Err(_) => (f64::NAN, vec![f64::NAN; 2 * nc], None),
@@ -215,17 +226,19 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
     let mut wsf = eom.workspace();
     let zero = vec![0.0; nc];
     let e_rest = eom.energy(&zero, &zero, &mut wsf).total();
-    let energy = eom.energy(&start_state[..nc], &start_state[nc..], &mut wsf).total() - e_rest;
+    let energy = eom
+        .energy(&start_state[..nc], &start_state[nc..], &mut wsf)
+        .total()
+        - e_rest;
     let digits = if opts.convergence_test {
         let tight = map.with_tolerance(map.tolerance() / 10.0);
         let mut wst = tight.workspace();
         let again = opts.newton.solve(&tight, &nr.x, &mut wst);
-        let d = nr
-            .x
-            .iter()
-            .zip(&again.x)
-            .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
-            .fold(0.0f64, f64::max);
+        let d =
+            nr.x.iter()
+                .zip(&again.x)
+                .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
+                .fold(0.0f64, f64::max);
         if again.converged() {
             (-d.max(1e-16).log10()).clamp(0.0, 16.0)
         } else {
@@ -266,11 +279,20 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
 ///
 /// # Errors
 /// [`SearchError`] for an invalid grid.
-pub fn search(map: &ModelHalfMap, grid: Option<&GridScan>, starts: &[Vec<f64>], opts: &SearchOptions, progress: &(dyn Fn(Progress) + Sync)) -> Result<SearchReport, SearchError> {
+pub fn search(
+    map: &ModelHalfMap,
+    grid: Option<&GridScan>,
+    starts: &[Vec<f64>],
+    opts: &SearchOptions,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<SearchReport, SearchError> {
     let n = map.n_unknowns();
     for s in starts {
         if s.len() != n {
-            return Err(SearchError::DimensionMismatch { expected: n, found: s.len() });
+            return Err(SearchError::DimensionMismatch {
+                expected: n,
+                found: s.len(),
+            });
         }
     }
     let (scan, starts) = match grid {
@@ -295,20 +317,36 @@ pub fn search(map: &ModelHalfMap, grid: Option<&GridScan>, starts: &[Vec<f64>], 
             starts.iter().map(|x| solve(&mut ws, x)).collect()
         }
         Par::Threads(t) => {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(t.get()).build().map_err(|e| SearchError::Invalid {
-                place: "threads".into(),
-                reason: e.to_string(),
-            })?;
-            pool.install(|| starts.par_iter().map_init(|| map.workspace(), solve).collect())
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(t.get())
+                .build()
+                .map_err(|e| SearchError::Invalid {
+                    place: "threads".into(),
+                    reason: e.to_string(),
+                })?;
+            pool.install(|| {
+                starts
+                    .par_iter()
+                    .map_init(|| map.workspace(), solve)
+                    .collect()
+            })
         }
     };
     let periods: Vec<Option<f64>> = map.spec().unknowns.iter().map(|u| u.period).collect();
-    let mirror: Vec<f64> = map.spec().unknowns.iter().map(|u| u.mirror.unwrap_or(1.0)).collect();
+    let mirror: Vec<f64> = map
+        .spec()
+        .unknowns
+        .iter()
+        .map(|u| u.mirror.unwrap_or(1.0))
+        .collect();
     let has_mirror = mirror.iter().any(|m| *m != 1.0);
     let mut unique: Vec<&NewtonReport> = Vec::new();
     for nr in newton.iter().filter(|r| r.converged()) {
         let mirrored: Vec<f64> = nr.x.iter().zip(&mirror).map(|(v, m)| v * m).collect();
-        let dup = unique.iter().any(|u| same(&u.x, &nr.x, &periods, opts.dedup_tol) || (has_mirror && same(&u.x, &mirrored, &periods, opts.dedup_tol)));
+        let dup = unique.iter().any(|u| {
+            same(&u.x, &nr.x, &periods, opts.dedup_tol)
+                || (has_mirror && same(&u.x, &mirrored, &periods, opts.dedup_tol))
+        });
         if !dup {
             unique.push(nr);
         }
@@ -317,16 +355,19 @@ pub fn search(map: &ModelHalfMap, grid: Option<&GridScan>, starts: &[Vec<f64>], 
     let mut solutions: Vec<GaitReport> = match opts.par {
         Par::Seq => unique.iter().map(reports).collect(),
         Par::Threads(t) => {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(t.get()).build().map_err(|e| SearchError::Invalid {
-                place: "threads".into(),
-                reason: e.to_string(),
-            })?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(t.get())
+                .build()
+                .map_err(|e| SearchError::Invalid {
+                    place: "threads".into(),
+                    reason: e.to_string(),
+                })?;
             pool.install(|| unique.par_iter().map(reports).collect())
         }
     };
     // Of a mirror pair, report the one that travels forward.
     if has_mirror {
-        for s in solutions.iter_mut() {
+        let flip = |s: &mut GaitReport| {
             if s.travel == Some(Travel::Backward) {
                 let mx: Vec<f64> = s.x.iter().zip(&mirror).map(|(v, m)| v * m).collect();
                 let mut ws = map.workspace();
@@ -338,9 +379,26 @@ pub fn search(map: &ModelHalfMap, grid: Option<&GridScan>, starts: &[Vec<f64>], 
                     }
                 }
             }
+        };
+        match opts.par {
+            Par::Seq => solutions.iter_mut().for_each(flip),
+            Par::Threads(t) => {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(t.get())
+                    .build()
+                    .map_err(|e| SearchError::Invalid {
+                        place: "threads".into(),
+                        reason: e.to_string(),
+                    })?;
+                pool.install(|| solutions.par_iter_mut().for_each(flip));
+            }
         }
     }
-    solutions.sort_by(|a, b| a.energy.total_cmp(&b.energy).then_with(|| a.x[0].total_cmp(&b.x[0])));
+    solutions.sort_by(|a, b| {
+        a.energy
+            .total_cmp(&b.energy)
+            .then_with(|| a.x[0].total_cmp(&b.x[0]))
+    });
     Ok(SearchReport {
         scan,
         starts,

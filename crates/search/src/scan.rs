@@ -118,14 +118,23 @@ impl GridScan {
     /// # Errors
     /// [`SearchError::Invalid`] for an axis with fewer than 2 points or a grid whose
     /// dimension differs from the map's number of unknowns.
-    pub fn run<M: HalfMap>(&self, map: &M, par: Par, progress: &(dyn Fn(Progress) + Sync)) -> Result<ScanReport, SearchError> {
+    pub fn run<M: HalfMap>(
+        &self,
+        map: &M,
+        par: Par,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<ScanReport, SearchError> {
         if self.axes.len() != map.n_unknowns() {
             return Err(SearchError::DimensionMismatch {
                 expected: map.n_unknowns(),
                 found: self.axes.len(),
             });
         }
-        if let Some(a) = self.axes.iter().find(|a| a.points < 2 || !a.lo.is_finite() || !a.hi.is_finite()) {
+        if let Some(a) = self
+            .axes
+            .iter()
+            .find(|a| a.points < 2 || !a.lo.is_finite() || !a.hi.is_finite())
+        {
             return Err(SearchError::Invalid {
                 place: "grid".into(),
                 reason: format!("axis {a:?} needs at least 2 points and finite bounds"),
@@ -151,10 +160,15 @@ impl GridScan {
                 }
             };
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-            if d % step == 0 || d == total {
+            if d.is_multiple_of(step) || d == total {
                 progress(Progress { done: d, total });
             }
-            ScanPoint { index, grid, x, outcome }
+            ScanPoint {
+                index,
+                grid,
+                x,
+                outcome,
+            }
         };
         let points: Vec<ScanPoint> = match par {
             Par::Seq => {
@@ -162,11 +176,19 @@ impl GridScan {
                 (0..total).map(|i| eval(&mut ws, i)).collect()
             }
             Par::Threads(t) => {
-                let pool = rayon::ThreadPoolBuilder::new().num_threads(t.get()).build().map_err(|e| SearchError::Invalid {
-                    place: "threads".into(),
-                    reason: e.to_string(),
-                })?;
-                pool.install(|| (0..total).into_par_iter().map_init(|| map.workspace(), |ws, i| eval(ws, i)).collect())
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(t.get())
+                    .build()
+                    .map_err(|e| SearchError::Invalid {
+                        place: "threads".into(),
+                        reason: e.to_string(),
+                    })?;
+                pool.install(|| {
+                    (0..total)
+                        .into_par_iter()
+                        .map_init(|| map.workspace(), |ws, i| eval(ws, i))
+                        .collect()
+                })
             }
         };
         Ok(ScanReport {
@@ -273,8 +295,17 @@ impl ScanReport {
                         if (a <= 0.0) != (b <= 0.0) && (ta - tb).abs() <= max_jump * ta.max(*tb) {
                             let s = a / (a - b);
                             out.push(ZeroPoint {
-                                grid: p.grid.iter().zip(&q.grid).map(|(u, v)| u + s * (v - u)).collect(),
-                                residuals: ra.iter().zip(rb).map(|(u, v)| u + s * (v - u)).collect(),
+                                grid: p
+                                    .grid
+                                    .iter()
+                                    .zip(&q.grid)
+                                    .map(|(u, v)| u + s * (v - u))
+                                    .collect(),
+                                residuals: ra
+                                    .iter()
+                                    .zip(rb)
+                                    .map(|(u, v)| u + s * (v - u))
+                                    .collect(),
                             });
                         }
                     }

@@ -13,17 +13,39 @@ pub fn run(o: &CheckOpts) -> Result<u8> {
     let l = config::load(&o.model, &o.set)?;
     let m = &l.model;
     let mut out = std::io::stdout().lock();
-    writeln!(out, "model `{}`: {} bodies, {} coordinates", m.name(), m.bodies().len(), m.n_coords())?;
+    writeln!(
+        out,
+        "model `{}`: {} bodies, {} coordinates",
+        m.name(),
+        m.bodies().len(),
+        m.n_coords()
+    )?;
     match m.root() {
-        Root::Pinned { at } => writeln!(out, "root: `{}` pinned at ({}, {})", m.bodies()[m.root_body()].name, at[0], at[1])?,
+        Root::Pinned { at } => writeln!(
+            out,
+            "root: `{}` pinned at ({}, {})",
+            m.bodies()[m.root_body()].name,
+            at[0],
+            at[1]
+        )?,
         Root::Floating => writeln!(out, "root: `{}` floating", m.bodies()[m.root_body()].name)?,
     }
     writeln!(out, "\nbodies (frame: [along axis, perpendicular], m):")?;
     for b in m.bodies() {
-        let parent = b.parent.map_or("-".to_string(), |p| m.bodies()[p].name.clone());
-        writeln!(out, "  {:<14} parent {:<14} mass {:<12.6} I_cm {:<12.6e} com [{:.6}, {:.6}]", b.name, parent, b.mass, b.inertia, b.com[0], b.com[1])?;
+        let parent = b
+            .parent
+            .map_or("-".to_string(), |p| m.bodies()[p].name.clone());
+        writeln!(
+            out,
+            "  {:<14} parent {:<14} mass {:<12.6} I_cm {:<12.6e} com [{:.6}, {:.6}]",
+            b.name, parent, b.mass, b.inertia, b.com[0], b.com[1]
+        )?;
         for (pn, p) in b.points.iter().filter(|(n, _)| n != "origin" && n != "com") {
-            writeln!(out, "  {:<14}   point {:<10} [{:.6}, {:.6}]", "", pn, p[0], p[1])?;
+            writeln!(
+                out,
+                "  {:<14}   point {:<10} [{:.6}, {:.6}]",
+                "", pn, p[0], p[1]
+            )?;
         }
     }
     writeln!(out, "\ncoordinates: {}", m.coord_names().join(", "))?;
@@ -45,7 +67,12 @@ pub fn run(o: &CheckOpts) -> Result<u8> {
         for (name, _) in &l.searches {
             let map = l.half_map(&o.model, Some(name))?;
             let (nu, nc, fam) = map.counting();
-            writeln!(out, "  {name}: {nu} unknowns ({}), {nc} conditions -> {}", map.unknown_names().join(", "), family(fam))?;
+            writeln!(
+                out,
+                "  {name}: {nu} unknowns ({}), {nc} conditions -> {}",
+                map.unknown_names().join(", "),
+                family(fam)
+            )?;
         }
     }
     Ok(SUCCESS)

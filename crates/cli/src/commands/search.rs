@@ -6,7 +6,9 @@ use std::num::NonZeroUsize;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
-use gaitfind_search::{default_grid, search, GridKind, Newton, Par, Progress, SearchOptions, Travel};
+use gaitfind_search::{
+    default_grid, search, GridKind, Newton, Par, Progress, SearchOptions, Travel,
+};
 
 use crate::args::{Format, SearchOpts};
 use crate::commands::check::family;
@@ -36,7 +38,12 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         family(fam)
     );
     let par = match o.threads {
-        Some(0) => return Err(coded(INVALID_INPUT, anyhow!("--threads must be at least 1"))),
+        Some(0) => {
+            return Err(coded(
+                INVALID_INPUT,
+                anyhow!("--threads must be at least 1"),
+            ))
+        }
         Some(1) => Par::Seq,
         Some(t) => Par::Threads(NonZeroUsize::new(t).expect("invariant: t > 1")),
         None => Par::all(),
@@ -50,7 +57,14 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         Some(s) => {
             let x = config::parse_list("--start", s)?;
             if x.len() != n {
-                return Err(coded(INVALID_INPUT, anyhow!("--start: {} values for {n} unknowns ({})", x.len(), map.unknown_names().join(", "))));
+                return Err(coded(
+                    INVALID_INPUT,
+                    anyhow!(
+                        "--start: {} values for {n} unknowns ({})",
+                        x.len(),
+                        map.unknown_names().join(", ")
+                    ),
+                ));
             }
             vec![x]
         }
@@ -59,7 +73,11 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
     let points = match &o.grid {
         Some(g) => Some(
             g.split(',')
-                .map(|t| t.trim().parse::<usize>().map_err(|_| coded(INVALID_INPUT, anyhow!("--grid: `{t}` is not a count"))))
+                .map(|t| {
+                    t.trim()
+                        .parse::<usize>()
+                        .map_err(|_| coded(INVALID_INPUT, anyhow!("--grid: `{t}` is not a count")))
+                })
                 .collect::<Result<Vec<_>>>()?,
         ),
         None => None,
@@ -70,7 +88,16 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         None
     };
     if let Some(g) = &grid {
-        eprintln!("scanning {} grid points ({}) at tol {:e}", g.len(), g.axes.iter().map(|a| a.points.to_string()).collect::<Vec<_>>().join(" x "), map.tolerance());
+        eprintln!(
+            "scanning {} grid points ({}) at tol {:e}",
+            g.len(),
+            g.axes
+                .iter()
+                .map(|a| a.points.to_string())
+                .collect::<Vec<_>>()
+                .join(" x "),
+            map.tolerance()
+        );
     }
     let t0 = Instant::now();
     let progress = |p: Progress| {
@@ -78,13 +105,17 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             let el = t0.elapsed().as_secs_f64();
             let rate = p.done as f64 / el.max(1e-9);
             let eta = (p.total - p.done) as f64 / rate.max(1e-9);
-            eprint!("\r  {:>7}/{:<7} points  {:>8.0} maps/s  ETA {:>5.1} s ", p.done, p.total, rate, eta);
+            eprint!(
+                "\r  {:>7}/{:<7} points  {:>8.0} maps/s  ETA {:>5.1} s ",
+                p.done, p.total, rate, eta
+            );
             if p.done == p.total {
                 eprintln!();
             }
         }
     };
-    let report = search(&map, grid.as_ref(), &starts, &opts, &progress).map_err(|e| coded(INVALID_INPUT, e))?;
+    let report = search(&map, grid.as_ref(), &starts, &opts, &progress)
+        .map_err(|e| coded(INVALID_INPUT, e))?;
     let converged = report.newton.iter().filter(|r| r.converged()).count();
     eprintln!(
         "{} Newton starts, {} converged, {} distinct solutions; {} grid points failed",
@@ -110,7 +141,9 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         },
         parameters_set: config::parse_sets(&o.set)?,
         tolerance: map.tolerance(),
-        grid_points: grid.as_ref().map(|g| g.axes.iter().map(|a| a.points).collect()),
+        grid_points: grid
+            .as_ref()
+            .map(|g| g.axes.iter().map(|a| a.points).collect()),
         newton_starts: report.starts.len(),
         newton_converged: converged,
         solutions: report
@@ -144,7 +177,9 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let create = |name: &str| -> Result<BufWriter<File>> {
             let p = dir.join(name);
-            Ok(BufWriter::new(File::create(&p).with_context(|| format!("creating {}", p.display()))?))
+            Ok(BufWriter::new(
+                File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+            ))
         };
         if let Some(scan) = &report.scan {
             let mut w = create("scan.csv")?;
@@ -174,7 +209,15 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             let names = map.unknown_names();
             let mut h: Vec<String> = vec!["#".into()];
             h.extend(names.iter().map(|s| format!("{s:>20}")));
-            h.extend(["|r|".into(), "digits".into(), "T/2 (s)".into(), "E/E_ref".into(), "spacing".into(), "travel".into(), "reversals".into()]);
+            h.extend([
+                "|r|".into(),
+                "digits".into(),
+                "T/2 (s)".into(),
+                "E/E_ref".into(),
+                "spacing".into(),
+                "travel".into(),
+                "reversals".into(),
+            ]);
             writeln!(stdout, "{}", h.join("  "))?;
             for (i, s) in out.solutions.iter().enumerate() {
                 let mut row = vec![format!("{i}")];
@@ -190,5 +233,9 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             }
         }
     }
-    Ok(if out.solutions.is_empty() { NO_SOLUTION } else { SUCCESS })
+    Ok(if out.solutions.is_empty() {
+        NO_SOLUTION
+    } else {
+        SUCCESS
+    })
 }

@@ -6,7 +6,9 @@ use std::ops::ControlFlow;
 use std::sync::Arc;
 
 use anyhow::{anyhow, Context, Result};
-use gaitfind_dynamics::ode::{DenseStep, Direction, EventSpec, Method, Solver, StepObserver, Stop, Tolerances};
+use gaitfind_dynamics::ode::{
+    DenseStep, Direction, EventSpec, Method, Solver, StepObserver, Stop, Tolerances,
+};
 use gaitfind_dynamics::{Eom, MultibodySystem};
 use gaitfind_search::quantity::{Compiled, Scope};
 use gaitfind_search::SectionEvent;
@@ -73,8 +75,11 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     let n = m.n_coords();
     let eom = Arc::new(Eom::new(m));
     let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
-    if !(o.tol > 0.0 && o.tol < 1.0) || !(o.dt > 0.0) || !(o.t_end > 0.0 && o.t_end.is_finite()) {
-        return Err(bad(anyhow!("--tol must be in (0, 1), --dt and --t-end positive")));
+    let valid = o.tol > 0.0 && o.tol < 1.0 && o.dt > 0.0 && o.t_end > 0.0 && o.t_end.is_finite();
+    if !valid {
+        return Err(bad(anyhow!(
+            "--tol must be in (0, 1), --dt and --t-end positive"
+        )));
     }
     let mut y0 = vec![0.0; 2 * n];
     let mut event: Option<SectionEvent> = None;
@@ -84,27 +89,51 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     };
     let x = match &map {
         Some(map) => {
-            let x = config::parse_list("--start", o.start.as_deref().ok_or_else(|| bad(anyhow!("--search needs --start with the search's unknowns ({})", map.unknown_names().join(", "))))?)?;
+            let x = config::parse_list(
+                "--start",
+                o.start.as_deref().ok_or_else(|| {
+                    bad(anyhow!(
+                        "--search needs --start with the search's unknowns ({})",
+                        map.unknown_names().join(", ")
+                    ))
+                })?,
+            )?;
             if x.len() != map.unknown_names().len() {
-                return Err(bad(anyhow!("--start: {} values for {} unknowns ({})", x.len(), map.unknown_names().len(), map.unknown_names().join(", "))));
+                return Err(bad(anyhow!(
+                    "--start: {} values for {} unknowns ({})",
+                    x.len(),
+                    map.unknown_names().len(),
+                    map.unknown_names().join(", ")
+                )));
             }
             let mut buf = vec![0.0; 64];
             let mut grad = vec![0.0; x.len()];
-            map.start_state_to(&x, &mut y0, None, &mut buf, &mut grad).map_err(|e| bad(anyhow!("start state: {e}")))?;
+            map.start_state_to(&x, &mut y0, None, &mut buf, &mut grad)
+                .map_err(|e| bad(anyhow!("start state: {e}")))?;
             x
         }
         None => {
             if let Some(s) = &o.start {
                 let v = config::parse_list("--start", s)?;
                 if v.len() != n {
-                    return Err(bad(anyhow!("--start: {} rates for {} coordinates ({})", v.len(), n, m.coord_names().join(", "))));
+                    return Err(bad(anyhow!(
+                        "--start: {} rates for {} coordinates ({})",
+                        v.len(),
+                        n,
+                        m.coord_names().join(", ")
+                    )));
                 }
                 y0[n..].copy_from_slice(&v);
             }
             if let Some(s) = &o.angles {
                 let v = config::parse_list("--angles", s)?;
                 if v.len() != n {
-                    return Err(bad(anyhow!("--angles: {} values for {} coordinates ({})", v.len(), n, m.coord_names().join(", "))));
+                    return Err(bad(anyhow!(
+                        "--angles: {} values for {} coordinates ({})",
+                        v.len(),
+                        n,
+                        m.coord_names().join(", ")
+                    )));
                 }
                 y0[..n].copy_from_slice(&v);
             }
@@ -115,9 +144,21 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         (Some("section"), Some(map)) => event = Some(map.section_event(&x)),
         (Some("section"), None) => return Err(bad(anyhow!("--until section needs --search"))),
         (Some(expr), _) => {
-            let names = map.as_ref().map(|mp| mp.unknown_names().to_vec()).unwrap_or_default();
-            let c = Compiled::new(m, &names, expr, Scope::State, "--until").map_err(|e| bad(e.into()))?;
-            event = Some(SectionEvent::new(eom.clone(), c, EventSpec { direction: Direction::Either, occurrence: 1 }, &x));
+            let names = map
+                .as_ref()
+                .map(|mp| mp.unknown_names().to_vec())
+                .unwrap_or_default();
+            let c = Compiled::new(m, &names, expr, Scope::State, "--until")
+                .map_err(|e| bad(e.into()))?;
+            event = Some(SectionEvent::new(
+                eom.clone(),
+                c,
+                EventSpec {
+                    direction: Direction::Either,
+                    occurrence: 1,
+                },
+                &x,
+            ));
         }
         (None, Some(map)) => event = Some(map.section_event(&x)),
         (None, None) => {}
@@ -127,19 +168,27 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         MethodArg::Dopri5 => Method::Dopri5,
         MethodArg::Dop853 => Method::Dop853,
     };
-    let mut solver = Solver::new(method, 2 * n, Tolerances::scalar(o.tol, o.tol)).map_err(|e| bad(e.into()))?;
+    let mut solver =
+        Solver::new(method, 2 * n, Tolerances::scalar(o.tol, o.tol)).map_err(|e| bad(e.into()))?;
     solver.reset(0.0, &y0).map_err(|e| bad(e.into()))?;
     let mut sys = MultibodySystem::new(eom.clone());
     let points: Vec<(String, usize, [f64; 2])> = m
         .bodies()
         .iter()
         .enumerate()
-        .flat_map(|(i, b)| b.points.iter().filter(|(pn, _)| pn != "origin").map(move |(pn, p)| (format!("{}_{}", b.name, pn), i, *p)))
+        .flat_map(|(i, b)| {
+            b.points
+                .iter()
+                .filter(|(pn, _)| pn != "origin")
+                .map(move |(pn, p)| (format!("{}_{}", b.name, pn), i, *p))
+        })
         .collect();
     let out: Option<Box<dyn Write>> = match &o.csv {
         None => None,
         Some(p) if p.as_os_str() == "-" => Some(Box::new(BufWriter::new(std::io::stdout().lock()))),
-        Some(p) => Some(Box::new(BufWriter::new(File::create(p).with_context(|| format!("creating {}", p.display()))?))),
+        Some(p) => Some(Box::new(BufWriter::new(
+            File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        ))),
     };
     let mut sampler = Sampler {
         eom: &eom,
@@ -172,7 +221,8 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     if let Some(e) = sampler.err.take() {
         return Err(e.into());
     }
-    let stop = result.map_err(|e| coded(INTEGRATION_FAILED, anyhow!("{}: {e}", o.model.display())))?;
+    let stop =
+        result.map_err(|e| coded(INTEGRATION_FAILED, anyhow!("{}: {e}", o.model.display())))?;
     let (t, y) = solver.state();
     let y = y.to_vec();
     // the final state as the last CSV row, unless it was just written
@@ -216,7 +266,13 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         println!("{json}");
     }
     if o.until.is_some() && event_time.is_none() {
-        return Err(coded(INTEGRATION_FAILED, anyhow!("the event `{}` never fired before t = {t_end} s", o.until.as_deref().unwrap_or(""))));
+        return Err(coded(
+            INTEGRATION_FAILED,
+            anyhow!(
+                "the event `{}` never fired before t = {t_end} s",
+                o.until.as_deref().unwrap_or("")
+            ),
+        ));
     }
     Ok(SUCCESS)
 }

@@ -6,7 +6,13 @@ use gaitfind_search::{ScanReport, ZeroPoint};
 
 /// One row per grid point: index, grid coordinates, unknowns, residuals, section time and
 /// failure reason (empty when the point has values).
-pub fn write_scan(w: &mut impl Write, grid_names: &[String], unknowns: &[String], conditions: usize, scan: &ScanReport) -> std::io::Result<()> {
+pub fn write_scan(
+    w: &mut impl Write,
+    grid_names: &[String],
+    unknowns: &[String],
+    conditions: usize,
+    scan: &ScanReport,
+) -> std::io::Result<()> {
     let mut h = vec!["index".to_string()];
     h.extend(grid_names.iter().cloned());
     h.extend(unknowns.iter().cloned());
@@ -39,12 +45,22 @@ pub fn write_scan(w: &mut impl Write, grid_names: &[String], unknowns: &[String]
 }
 
 /// The zero set of one residual: grid coordinates and all residuals at each point.
-pub fn write_zeros(w: &mut impl Write, grid_names: &[String], conditions: usize, pts: &[ZeroPoint]) -> std::io::Result<()> {
+pub fn write_zeros(
+    w: &mut impl Write,
+    grid_names: &[String],
+    conditions: usize,
+    pts: &[ZeroPoint],
+) -> std::io::Result<()> {
     let mut h: Vec<String> = grid_names.to_vec();
     h.extend((0..conditions).map(|i| format!("r{i}")));
     writeln!(w, "{}", h.join(","))?;
     for p in pts {
-        let row: Vec<String> = p.grid.iter().chain(&p.residuals).map(|v| v.to_string()).collect();
+        let row: Vec<String> = p
+            .grid
+            .iter()
+            .chain(&p.residuals)
+            .map(|v| v.to_string())
+            .collect();
         writeln!(w, "{}", row.join(","))?;
     }
     Ok(())
