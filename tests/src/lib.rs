@@ -32,16 +32,20 @@ pub fn model_with(name: &str, set: &[(&str, f64)]) -> Model {
         .unwrap_or_else(|e| panic!("models/{name}.toml: {e}"))
 }
 
-/// The search `search` of `models/<name>.toml`, compiled against `model`.
-pub fn half_map(name: &str, model: &Model, search: &str) -> ModelHalfMap {
+/// The search `search` of `models/<name>.toml` as written.
+pub fn search_spec(name: &str, search: &str) -> SearchSpec {
     let table: toml::Table = toml::from_str(&model_source(name)).expect("valid TOML");
     let spec = table
         .get("search")
         .and_then(|s| s.get(search))
         .unwrap_or_else(|| panic!("models/{name}.toml has no [search.{search}]"))
         .clone();
-    let spec: SearchSpec = spec
-        .try_into()
-        .unwrap_or_else(|e| panic!("search.{search}: {e}"));
+    spec.try_into()
+        .unwrap_or_else(|e| panic!("search.{search}: {e}"))
+}
+
+/// The search `search` of `models/<name>.toml`, compiled against `model`.
+pub fn half_map(name: &str, model: &Model, search: &str) -> ModelHalfMap {
+    let spec = search_spec(name, search);
     ModelHalfMap::new(model, search, &spec).unwrap_or_else(|e| panic!("{e}"))
 }

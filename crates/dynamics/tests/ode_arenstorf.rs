@@ -156,3 +156,16 @@ fn dop853_arenstorf_1e12_closes_orbit() {
         "dense output costs 3 per step"
     );
 }
+
+#[test]
+fn stepping_by_hand_matches_integrate_bitwise() {
+    let (st, y) = run_dopri5(1e-7);
+    let mut s = DormandPrince45::new(4, DopriOptions::dopri5(1e-7, 1e-7)).expect("valid options");
+    s.reset(0.0, &Y0).expect("valid initial state");
+    while s.state().0 < PERIOD {
+        s.step(&mut Arenstorf, PERIOD).expect("step succeeds");
+    }
+    assert_eq!(s.stats(), st);
+    let y_step: [f64; 4] = s.state().1.try_into().expect("dim 4");
+    assert_eq!(y_step.map(f64::to_bits), y.map(f64::to_bits));
+}

@@ -197,7 +197,10 @@ pub enum IntegrateError {
         /// Time (s) of the offending state.
         t: f64,
     },
-    /// The right-hand side failed at time `t` (s).
+    /// The right-hand side returned an error at time `t` (s), or a non-finite derivative at
+    /// the initial state or (DOP853) at a freshly accepted state. A non-finite derivative at
+    /// an intermediate stage is not reported here: it makes the error estimate NaN, the step
+    /// is rejected and shrunk, and persistent NaNs end in [`IntegrateError::StepSizeUnderflow`].
     #[error("right-hand side failed at t = {t}")]
     Rhs {
         /// Stage time (s) of the failing evaluation.

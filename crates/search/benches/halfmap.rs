@@ -1,0 +1,87 @@
+//! Half-map throughput of the two-link model at tol 1e-10: one map at gait A, and a
+//! 40 × 40 grid (the peers' ranges) on 1 and 2 threads.
+
+use std::hint::black_box;
+use std::num::NonZeroUsize;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use gaitfind_dynamics::Model;
+use gaitfind_search::{Axis, GridKind, GridScan, HalfMap, ModelHalfMap, Par, SearchSpec};
+
+fn two_link() -> ModelHalfMap {
+    let src = std::fs::read_to_string(format!(
+        "{}/../../models/two_link.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .expect("model file");
+    let m = Model::from_toml_str(&src).expect("valid model");
+    let table: toml::Table = toml::from_str(&src).expect("toml");
+    let mut spec: SearchSpec = table["search"]["k1"]
+        .clone()
+        .try_into()
+        .expect("search spec");
+    spec.grid.kind = GridKind::Unknowns;
+    spec.tolerance = Some(1e-10);
+    ModelHalfMap::new(&m, "k1", &spec).expect("valid search")
+}
+
+fn bench(c: &mut Criterion) {
+    let map = two_link();
+    let mut ws = map.workspace();
+    let mut r = [0.0; 2];
+    c.bench_function("halfmap/gait_a", |b| {
+        b.iter(|| {
+            black_box(
+                map.eval(
+                    black_box(&[1.5505189108054311, 11.73304389640534]),
+                    &mut r,
+                    &mut ws,
+                )
+                .expect("map"),
+            )
+        })
+    });
+    let mut jac = [0.0; 4];
+    c.bench_function("halfmap/gait_a_jacobian", |b| {
+        b.iter(|| {
+            black_box(
+                map.eval_jacobian(
+                    black_box(&[1.5505189108054311, 11.73304389640534]),
+                    &mut r,
+                    &mut jac,
+                    &mut ws,
+                )
+                .expect("map"),
+            )
+        })
+    });
+    let grid = GridScan {
+        axes: vec![
+            Axis {
+                lo: -8.0,
+                hi: 8.0,
+                points: 40,
+            },
+            Axis {
+                lo: -16.0,
+                hi: 16.0,
+                points: 40,
+            },
+        ],
+    };
+    let mut g = c.benchmark_group("grid");
+    g.throughput(Throughput::Elements(grid.len() as u64));
+    g.sample_size(10);
+    for (name, par) in [
+        ("1_thread", Par::Seq),
+        ("2_threads", Par::Threads(NonZeroUsize::new(2).expect("2"))),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(grid.run(&map, par, &|_| {}).expect("scan")))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

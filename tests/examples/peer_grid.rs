@@ -1,0 +1,59 @@
+//! The benchmark peers' workload (`../shared/bench/peers`): the two-link half-map on the
+//! 200 × 200 grid w1 ∈ [−8, 8], w2 ∈ [−16, 16], section at the first zero of θ̇₁, t ≤ 5 s,
+//! DOPRI5 at rtol = atol = TOL, one thread. Prints the peers' `RESULT` line so the run can
+//! be appended to their results.log and tabulated side by side.
+//!
+//! `cargo run --release -p gaitfind-acceptance --example peer_grid -- 1e-10 [threads]`
+
+use std::num::NonZeroUsize;
+use std::time::Instant;
+
+use gaitfind_acceptance::{model, search_spec};
+use gaitfind_search::{Axis, GridKind, GridScan, ModelHalfMap, Par};
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let tol: f64 = args.next().map_or(1e-10, |s| s.parse().expect("tolerance"));
+    let threads: usize = args.next().map_or(1, |s| s.parse().expect("threads"));
+    let m = model("two_link");
+    let mut spec = search_spec("two_link", "k1");
+    spec.grid.kind = GridKind::Unknowns;
+    spec.tolerance = Some(tol);
+    let map = ModelHalfMap::new(&m, "peer", &spec).expect("valid search");
+    let grid = GridScan {
+        axes: vec![
+            Axis {
+                lo: -8.0,
+                hi: 8.0,
+                points: 200,
+            },
+            Axis {
+                lo: -16.0,
+                hi: 16.0,
+                points: 200,
+            },
+        ],
+    };
+    let par = if threads == 1 {
+        Par::Seq
+    } else {
+        Par::Threads(NonZeroUsize::new(threads).expect("threads > 0"))
+    };
+    let t0 = Instant::now();
+    let scan = grid.run(&map, par, &|_| {}).expect("scan");
+    let wall = t0.elapsed().as_secs_f64();
+    let maps = scan.points.len();
+    let events = scan.points.iter().filter(|p| p.outcome.is_ok()).count();
+    let (mut st, mut sd, mut sy) = (0.0, 0.0, 0.0);
+    for p in &scan.points {
+        if let Ok((r, t)) = &p.outcome {
+            st += t;
+            sd += r[0].abs();
+            sy += r[1];
+        }
+    }
+    println!(
+        "RESULT peer=gaitfind-dopri5-t{threads} tol={tol} mode=grid maps={maps} events={events} wall_s={wall:.6} maps_per_s={:.3} sum_t={st:.12} sum_abs_thd2={sd:.12} sum_yhand={sy:.12}",
+        maps as f64 / wall
+    );
+}
