@@ -145,3 +145,37 @@ fn counter_sees_allocations() {
     assert!(allocations() > before, "the counting allocator is active");
     drop(v);
 }
+
+#[test]
+fn multibody_integration_does_not_allocate() {
+    // The generated equations of motion of a model file (five links) in the step loop.
+    use std::sync::Arc;
+    let src = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/five_link.toml"
+    ))
+    .expect("model file");
+    let m = gaitfind_dynamics::Model::from_toml_str(&src).expect("valid model");
+    let mut sys =
+        gaitfind_dynamics::MultibodySystem::new(Arc::new(gaitfind_dynamics::Eom::new(&m)));
+    let y0 = [0.0, 0.0, 0.0, 0.0, 0.0, 9.0, 3.0, -3.0, -9.0, -6.0];
+    let mut s = Solver::new(Method::Dopri5, 10, Tolerances::scalar(1e-10, 1e-10)).expect("valid");
+    let mut go = |s: &mut Solver| {
+        s.reset(0.0, &y0).expect("valid");
+        s.integrate(&mut sys, &mut (), 1.0, &mut ())
+            .expect("integration succeeds")
+    };
+    go(&mut s);
+    let before = allocations();
+    let stop = go(&mut s);
+    let n = allocations() - before;
+    assert!(
+        matches!(stop, Stop::Reached { .. }) && s.stats().n_accepted > 20,
+        "{stop:?} {:?}",
+        s.stats()
+    );
+    assert_eq!(
+        n, 0,
+        "{n} heap allocations while integrating the five-link model"
+    );
+}
