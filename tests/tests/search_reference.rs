@@ -176,3 +176,43 @@ fn rigid_body_family_scan_traces_the_family() {
     let nr = Newton::default().solve(&map, &near.grid, &mut ws);
     assert!(nr.converged(), "{nr:?}");
 }
+
+/// Solutions of the k = 1 search of `file` (default grid), with overrides.
+fn k1_solutions(file: &str, set: &[(&str, f64)]) -> Vec<gaitfind_search::GaitReport> {
+    let m = model_with(file, set);
+    let map = half_map(file, &m, "k1");
+    let grid = default_grid(&map, None).unwrap();
+    search(&map, Some(&grid), &[], &opts(Par::all()), &|_| {})
+        .unwrap()
+        .solutions
+}
+
+/// Gibbon-like: low energy, forward, the swing arm's rate never reverses.
+fn gibbon_like(s: &gaitfind_search::GaitReport) -> bool {
+    s.energy_ratio.unwrap() < 1.0 && s.travel == Some(Travel::Forward) && s.reversals[1] == 0
+}
+
+#[test]
+fn parameter_studies_preuschoft_demes_and_swartz() {
+    // SPEC §4.3: many collisionless motions, none gibbon-like.
+    for file in ["two_link_preuschoft_demes", "two_link_swartz"] {
+        let sols = k1_solutions(file, &[]);
+        assert!(sols.len() >= 2, "{file}: {} solutions", sols.len());
+        assert!(sols.iter().all(|s| s.residual_norm < 1e-12));
+        assert!(!sols.iter().any(gibbon_like), "{file}: a gibbon-like gait");
+    }
+}
+
+#[test]
+fn parameter_study_6kg_heavier_arms() {
+    // SPEC §4.3: the initial-condition curve moves as the arms get heavier; with these
+    // dimensions gibbon-like gaits appear only at the heaviest arms.
+    let light = k1_solutions("two_link_6kg", &[("arm_fraction", 0.25)]);
+    let heavy = k1_solutions("two_link_6kg", &[("arm_fraction", 0.40)]);
+    assert!(!light.is_empty() && !heavy.is_empty());
+    assert!(!light.iter().any(gibbon_like), "25% arms: gibbon-like gait");
+    assert!(
+        heavy.iter().any(gibbon_like),
+        "40% arms: no gibbon-like gait"
+    );
+}

@@ -1,0 +1,184 @@
+//! The `gaitfind` binary: output contracts, exit codes and error messages.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use serde::Deserialize;
+
+fn models() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models")
+}
+
+fn gaitfind(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gaitfind"))
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
+#[derive(Deserialize)]
+struct Solution {
+    x: Vec<f64>,
+    residual_norm: f64,
+    converged: bool,
+    digits: f64,
+    half_period: f64,
+    energy: f64,
+}
+
+#[derive(Deserialize)]
+struct SearchDoc {
+    schema_version: u32,
+    model: String,
+    unknowns: Vec<String>,
+    conditions: Vec<String>,
+    solutions: Vec<Solution>,
+    failures: usize,
+}
+
+#[test]
+fn search_json_contract_with_start() {
+    let m = models().join("two_link.toml");
+    let out = gaitfind(&[
+        "search",
+        m.to_str().unwrap(),
+        "--start",
+        "1.6,11.7",
+        "--format",
+        "json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: SearchDoc = serde_json::from_slice(&out.stdout).expect("one JSON document on stdout");
+    assert_eq!(doc.schema_version, 1);
+    assert_eq!(doc.model, "two_link");
+    assert_eq!(doc.unknowns, ["w1", "w2"]);
+    assert_eq!(doc.conditions, ["dth_swing", "y_swing_hand"]);
+    assert_eq!(doc.failures, 0);
+    let s = &doc.solutions[0];
+    assert!(s.converged && s.residual_norm < 1e-12 && s.digits > 9.0);
+    assert!(
+        (s.x[0] - 1.5505189108054311).abs() < 1e-9 && (s.x[1] - 11.73304389640534).abs() < 1e-9
+    );
+    assert!(s.half_period > 0.43 && s.energy > 0.0);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("2 unknowns") && stderr.contains("isolated solutions"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn search_writes_scan_and_zero_sets() {
+    let dir = std::env::temp_dir().join(format!("gaitfind-cli-{}", std::process::id()));
+    let m = models().join("two_link.toml");
+    let out = gaitfind(&[
+        "search",
+        m.to_str().unwrap(),
+        "--search",
+        "k5",
+        "--grid",
+        "40,20",
+        "-o",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(
+        out.status.code().is_some_and(|c| c == 0 || c == 1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let scan = std::fs::read_to_string(dir.join("scan.csv")).unwrap();
+    assert_eq!(scan.lines().count(), 1 + 40 * 20);
+    assert!(scan.starts_with("index,phase,energy_ratio,w1,w2,r0,r1,t,failure"));
+    let zeros = std::fs::read_to_string(dir.join("zeros_r0.csv")).unwrap();
+    assert!(zeros.starts_with("phase,energy_ratio,r0,r1") && zeros.lines().count() > 5);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn simulate_gait_a_summary() {
+    let m = models().join("two_link.toml");
+    let out = gaitfind(&[
+        "simulate",
+        m.to_str().unwrap(),
+        "--search",
+        "k1",
+        "--start",
+        "1.5505189108054311,11.73304389640534",
+        "--tol",
+        "1e-12",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["stop"], "event");
+    assert!(v["qd"][1].as_f64().unwrap().abs() < 1e-9);
+    assert!(v["energy_drift"].as_f64().unwrap().abs() < 1e-10);
+    assert!(v["stats"]["n_rhs"].as_u64().unwrap() > 100);
+}
+
+#[test]
+fn simulate_event_that_never_fires_exits_3() {
+    let m = models().join("double_pendulum.toml");
+    let out = gaitfind(&[
+        "simulate",
+        m.to_str().unwrap(),
+        "--until",
+        "th_upper - 10",
+        "--t-end",
+        "1",
+    ]);
+    assert_eq!(out.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("never fired"));
+}
+
+#[test]
+fn bad_model_file_names_line_and_key() {
+    let dir = std::env::temp_dir().join(format!("gaitfind-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("bad.toml");
+    let src = std::fs::read_to_string(models().join("double_pendulum.toml"))
+        .unwrap()
+        .replace("mass = \"m\"\ninertia", "mass = \"-m\"\ninertia");
+    std::fs::write(&f, src).unwrap();
+    let out = gaitfind(&["check", f.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml")
+            && err.contains("line 18")
+            && err.contains("body.upper.mass")
+            && err.contains("negative"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn unknown_search_and_parameter_are_clear() {
+    let m = models().join("two_link.toml");
+    let out = gaitfind(&["search", m.to_str().unwrap(), "--search", "k9"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no [search.k9]") && err.contains("k1, k2, k3, k5"),
+        "{err}"
+    );
+    let out = gaitfind(&["check", m.to_str().unwrap(), "--set", "nope=1"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no parameter of that name"));
+}
+
+#[test]
+fn missing_file_is_an_error_not_a_panic() {
+    let out = gaitfind(&["check", "/nonexistent/model.toml"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("reading /nonexistent/model.toml"));
+}
