@@ -3,7 +3,7 @@
 //! DOPRI5 at rtol = atol = TOL, one thread. Prints the peers' `RESULT` line so the run can
 //! be appended to their results.log and tabulated side by side.
 //!
-//! `cargo run --release -p gaitfind-acceptance --example peer_grid -- 1e-10 [threads]`
+//! `cargo run --release -p gaitfind-acceptance --example peer_grid -- 1e-10 [threads] [points per axis]`
 
 use std::num::NonZeroUsize;
 use std::time::Instant;
@@ -15,6 +15,9 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let tol: f64 = args.next().map_or(1e-10, |s| s.parse().expect("tolerance"));
     let threads: usize = args.next().map_or(1, |s| s.parse().expect("threads"));
+    let n: usize = args
+        .next()
+        .map_or(200, |s| s.parse().expect("grid points per axis"));
     let m = model("two_link");
     let mut spec = search_spec("two_link", "k1");
     spec.grid.kind = GridKind::Unknowns;

@@ -514,6 +514,28 @@ impl Eom {
 /// `b` becomes `x`.
 #[allow(non_snake_case)]
 fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsError> {
+    // The two-link models spend a fifth of their time here: unroll the 1×1 and 2×2 cases
+    // (same arithmetic as the loops below, without the loop and bounds-check overhead).
+    if n <= 2 {
+        let (m, b) = (&mut m[..n * n], &mut b[..n]);
+        let d0 = m[0];
+        if !(d0.re() > 1e-13 * d0.re().abs().max(f64::MIN_POSITIVE)) || !d0.re().is_finite() {
+            return Err(RhsError::SingularMassMatrix { pivot: 0 });
+        }
+        if n == 1 {
+            b[0] = b[0] / d0;
+            return Ok(());
+        }
+        let l = m[2] / d0;
+        let d1 = m[3] - l * m[2];
+        if !(d1.re() > 1e-13 * m[3].re().abs().max(f64::MIN_POSITIVE)) || !d1.re().is_finite() {
+            return Err(RhsError::SingularMassMatrix { pivot: 1 });
+        }
+        let x1 = (b[1] - l * b[0]) / d1;
+        b[0] = (b[0] - m[2] * x1) / d0;
+        b[1] = x1;
+        return Ok(());
+    }
     // Lower triangle of m holds L (unit diagonal implied), the diagonal holds D.
     for j in 0..n {
         let mut d = m[j * n + j];
