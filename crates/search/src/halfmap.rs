@@ -22,10 +22,12 @@ use gaitfind_dynamics::ode::{
     Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver, StepObserver, Stop,
     Tolerances,
 };
-use gaitfind_dynamics::{Dual, Eom, Model, MultibodySystem, VariationalSystem, Workspace};
+use gaitfind_dynamics::{
+    Dual, Eom, Model, MultibodySystem, Root, VariationalSystem, Vec2, Workspace,
+};
 
 use crate::quantity::{Compiled, Inputs, Scope};
-use crate::spec::{DirectionSpec, GridKind, SearchSpec};
+use crate::spec::{DirectionSpec, GridKind, PhaseRootKind, PhaseSpec, SearchSpec};
 use crate::SearchError;
 
 /// Where a half-map ended.
@@ -179,6 +181,28 @@ impl EventSet for SectionEvent {
     }
 }
 
+/// How one coordinate of a phase is obtained from the previous phase's state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Transfer {
+    /// The same coordinate (a body angle) at this index of the previous phase.
+    Coord(usize),
+    /// The floating root point's position (`axis`) from the previous phase's kinematics.
+    Base {
+        body: usize,
+        local: Vec2,
+        axis: usize,
+    },
+}
+
+/// One phase: the tree as held, the event that ends it, the state transfer into it.
+#[derive(Debug, Clone)]
+struct Phase {
+    eom: Arc<Eom>,
+    exit: Compiled,
+    exit_spec: EventSpec,
+    transfer: Vec<Transfer>,
+}
+
 /// A half-map described by a model file's search.
 #[derive(Debug, Clone)]
 pub struct ModelHalfMap {
@@ -189,6 +213,7 @@ pub struct ModelHalfMap {
     spec: SearchSpec,
     start_angles: Vec<Compiled>,
     start_rates: Vec<Compiled>,
+    phases: Vec<Phase>,
     event: Compiled,
     event_spec: EventSpec,
     conditions: Vec<Compiled>,
@@ -199,13 +224,19 @@ pub struct ModelHalfMap {
     max_vars: usize,
 }
 
-/// Scratch of one thread for a [`ModelHalfMap`].
+/// Integrators of one phase.
 #[derive(Debug)]
-pub struct HalfMapWorkspace {
+struct PhaseWorkspace {
     solver: Solver,
     sys: MultibodySystem,
     vsolver: Option<(Solver, VariationalSystem)>,
     event: SectionEvent,
+}
+
+/// Scratch of one thread for a [`ModelHalfMap`].
+#[derive(Debug)]
+pub struct HalfMapWorkspace {
+    phases: Vec<PhaseWorkspace>,
     y0: Vec<f64>,
     yv: Vec<f64>,
     grad: Vec<f64>,
@@ -215,14 +246,16 @@ pub struct HalfMapWorkspace {
     dx: Vec<Dual>,
     dqdd: Vec<Dual>,
     qdd: Vec<f64>,
-    f: Vec<f64>,
+    cur: Vec<f64>,
     end: Vec<f64>,
+    tangents: Vec<Vec<f64>>,
     wsf: Workspace<f64>,
     wsd: Workspace<Dual>,
 }
 
 impl HalfMapWorkspace {
-    /// The state `[q, q̇]` at the section after the last successful evaluation.
+    /// The state `[q, q̇]` (of the last phase's coordinates) at the section after the last
+    /// successful evaluation.
     pub fn end_state(&self) -> &[f64] {
         &self.end
     }
@@ -270,6 +303,132 @@ impl ModelHalfMap {
                 conditions: m,
             });
         }
+        // Phases: the tree as held in each, and how the state carries over.
+        let phase_specs = if spec.phases.is_empty() {
+            vec![PhaseSpec::default()]
+        } else {
+            spec.phases.clone()
+        };
+        let mut phase_models: Vec<Model> = Vec::new();
+        let mut phases: Vec<Phase> = Vec::new();
+        for (k, ps) in phase_specs.iter().enumerate() {
+            let pplace = place(&format!("phases[{k}]"));
+            let pm = match &ps.root {
+                None if ps.drop.is_empty() => model.clone(),
+                None => {
+                    return Err(SearchError::Invalid {
+                        place: pplace,
+                        reason: "`drop` needs a `root` for the phase".into(),
+                    })
+                }
+                Some(r) => {
+                    let root = match r.kind {
+                        PhaseRootKind::Pinned => Root::Pinned {
+                            at: r.at.unwrap_or([0.0, 0.0]),
+                        },
+                        PhaseRootKind::Floating => Root::Floating,
+                    };
+                    model
+                        .rerooted(&r.body, &r.point, root, &ps.drop)
+                        .map_err(|e| SearchError::Invalid {
+                            place: pplace.clone(),
+                            reason: e.to_string(),
+                        })?
+                }
+            };
+            let last = k + 1 == phase_specs.len();
+            let ev = match (&ps.until, last) {
+                (None, true) => &spec.section,
+                (Some(u), false) => u,
+                (Some(_), true) => {
+                    return Err(SearchError::Invalid {
+                        place: pplace,
+                        reason: "the last phase ends at [section]; remove its `until`".into(),
+                    })
+                }
+                (None, false) => {
+                    return Err(SearchError::Invalid {
+                        place: pplace,
+                        reason: "every phase but the last needs `until` (the event that ends it)"
+                            .into(),
+                    })
+                }
+            };
+            if ev.occurrence == 0 {
+                return Err(SearchError::Invalid {
+                    place: if last {
+                        place("section.occurrence")
+                    } else {
+                        format!("{pplace}.until.occurrence")
+                    },
+                    reason: "must be at least 1".into(),
+                });
+            }
+            let what = if last {
+                place("section.event")
+            } else {
+                format!("{pplace}.until.event")
+            };
+            let exit = Compiled::new(&pm, &unknown_names, &ev.event, Scope::State, &what)?;
+            let direction = match ev.direction {
+                DirectionSpec::Rising => Direction::Rising,
+                DirectionSpec::Falling => Direction::Falling,
+                DirectionSpec::Either => Direction::Either,
+            };
+            let mut transfer = Vec::new();
+            if let Some(prev) = phase_models.last() {
+                if pm.base_dofs() == 2 {
+                    let r = ps
+                        .root
+                        .as_ref()
+                        .expect("invariant: a floating phase has a root");
+                    let (body, local) =
+                        prev.find_point(&r.body, &r.point)
+                            .ok_or_else(|| SearchError::Invalid {
+                                place: pplace.clone(),
+                                reason: format!(
+                                    "the root point {}.{} does not exist in the previous phase",
+                                    r.body, r.point
+                                ),
+                            })?;
+                    transfer.push(Transfer::Base {
+                        body,
+                        local,
+                        axis: 0,
+                    });
+                    transfer.push(Transfer::Base {
+                        body,
+                        local,
+                        axis: 1,
+                    });
+                }
+                for b in pm.bodies() {
+                    let i = prev
+                        .body_index(&b.name)
+                        .ok_or_else(|| SearchError::Invalid {
+                            place: pplace.clone(),
+                            reason: format!("body `{}` is not in the previous phase", b.name),
+                        })?;
+                    transfer.push(Transfer::Coord(prev.angle_coord(i)));
+                }
+            }
+            phases.push(Phase {
+                eom: Arc::new(Eom::new(&pm)),
+                exit,
+                exit_spec: EventSpec {
+                    direction,
+                    occurrence: ev.occurrence,
+                },
+                transfer,
+            });
+            phase_models.push(pm);
+        }
+        let first = phase_models[0].clone();
+        let last_model = phase_models
+            .last()
+            .expect("invariant: at least one phase")
+            .clone();
+        let model = &first;
         let coords = model.coord_names();
         let base = model.base_dofs();
         let coord_of = |key: &str| -> Option<usize> {
@@ -316,25 +475,15 @@ impl ModelHalfMap {
             };
         let start_angles = compile_all(&angles, "start.angles", Scope::Start)?;
         let start_rates = compile_all(&rates, "start.rates", Scope::Start)?;
-        let event = Compiled::new(
-            model,
-            &unknown_names,
-            &spec.section.event,
-            Scope::State,
-            &place("section.event"),
-        )?;
-        if spec.section.occurrence == 0 {
-            return Err(SearchError::Invalid {
-                place: place("section.occurrence"),
-                reason: "must be at least 1".into(),
-            });
-        }
+        let event = phases.last().expect("invariant").exit.clone();
+        let event_spec = phases.last().expect("invariant").exit_spec;
         if !(spec.section.t_max > 0.0 && spec.section.t_max.is_finite()) {
             return Err(SearchError::Invalid {
                 place: place("section.t_max"),
                 reason: "must be a positive time".into(),
             });
         }
+        let model = &last_model;
         let conditions = spec
             .conditions
             .iter()
@@ -389,30 +538,23 @@ impl ModelHalfMap {
             .iter()
             .chain(&start_rates)
             .chain(&conditions)
-            .chain(std::iter::once(&event))
+            .chain(phases.iter().map(|p| &p.exit))
             .chain(spacing.iter())
             .map(|c| c.vars().len())
             .max()
             .unwrap_or(0)
             .max(1);
-        let direction = match spec.section.direction {
-            DirectionSpec::Rising => Direction::Rising,
-            DirectionSpec::Falling => Direction::Falling,
-            DirectionSpec::Either => Direction::Either,
-        };
         Ok(Self {
             name: name.to_string(),
-            model: model.clone(),
-            eom: Arc::new(Eom::new(model)),
+            model: first.clone(),
+            eom: phases[0].eom.clone(),
             unknown_names,
             spec: spec.clone(),
             start_angles,
             start_rates,
+            phases,
             event,
-            event_spec: EventSpec {
-                direction,
-                occurrence: spec.section.occurrence,
-            },
+            event_spec,
             conditions,
             spacing,
             energy_ref,
@@ -526,8 +668,75 @@ impl ModelHalfMap {
         self.run_observed(x, ws, &mut ())
     }
 
-    /// Runs the half-map at `x`, passing every accepted step to `obs`; the section state
-    /// is then in [`HalfMapWorkspace::end_state`].
+    /// Number of phases.
+    pub fn n_phases(&self) -> usize {
+        self.phases.len()
+    }
+
+    /// The equations of motion of the last phase (where the conditions are evaluated).
+    pub fn last_eom(&self) -> &Arc<Eom> {
+        &self
+            .phases
+            .last()
+            .expect("invariant: at least one phase")
+            .eom
+    }
+
+    /// The state at the start of phase `k` from the state `prev` at the end of phase
+    /// `k − 1` into `out`.
+    fn transfer_to(&self, k: usize, prev: &[f64], out: &mut [f64]) {
+        let pe = &self.phases[k - 1].eom;
+        let np = pe.n_coords();
+        let n = self.phases[k].eom.n_coords();
+        let (q, qd) = prev[..2 * np].split_at(np);
+        for (i, tr) in self.phases[k].transfer.iter().enumerate() {
+            match *tr {
+                Transfer::Coord(j) => {
+                    out[i] = q[j];
+                    out[n + i] = qd[j];
+                }
+                Transfer::Base { body, local, axis } => {
+                    let [pos, vel, _] = pe.point_pva(body, local, q, qd, None);
+                    out[i] = pos[axis];
+                    out[n + i] = vel[axis];
+                }
+            }
+        }
+    }
+
+    /// The derivative of [`transfer_to`](Self::transfer_to) along `dprev` into `out`.
+    fn transfer_tangent(
+        &self,
+        k: usize,
+        prev: &[f64],
+        dprev: &[f64],
+        out: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) {
+        let pe = &self.phases[k - 1].eom;
+        let np = pe.n_coords();
+        let n = self.phases[k].eom.n_coords();
+        for i in 0..2 * np {
+            ws.dy[i] = Dual::new(prev[i], dprev[i]);
+        }
+        let (q, qd) = ws.dy[..2 * np].split_at(np);
+        for (i, tr) in self.phases[k].transfer.iter().enumerate() {
+            match *tr {
+                Transfer::Coord(j) => {
+                    out[i] = dprev[j];
+                    out[n + i] = dprev[np + j];
+                }
+                Transfer::Base { body, local, axis } => {
+                    let [pos, vel, _] = pe.point_pva(body, local, q, qd, None);
+                    out[i] = pos[axis].eps;
+                    out[n + i] = vel[axis].eps;
+                }
+            }
+        }
+    }
+
+    /// Runs the half-map at `x`, passing every accepted step of the first phase to `obs`;
+    /// the section state is then in [`HalfMapWorkspace::end_state`].
     ///
     /// # Errors
     /// As [`HalfMap::eval`].
@@ -537,23 +746,36 @@ impl ModelHalfMap {
         ws: &mut HalfMapWorkspace,
         obs: &mut O,
     ) -> Result<Crossing, PointFailure> {
-        let d = 2 * self.eom.n_coords();
         self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)?;
-        ws.event.x.copy_from_slice(x);
-        ws.solver.reset(0.0, &ws.y0)?;
-        match ws
-            .solver
-            .integrate(&mut ws.sys, &mut ws.event, self.spec.section.t_max, obs)?
-        {
-            Stop::Event { t, .. } => {
-                let (_, y) = ws.solver.state();
-                ws.end.copy_from_slice(&y[..d]);
-                Ok(Crossing { t })
+        let mut t = 0.0;
+        let t_max = self.spec.section.t_max;
+        for k in 0..self.phases.len() {
+            let d = 2 * self.phases[k].eom.n_coords();
+            if k == 0 {
+                ws.cur[..d].copy_from_slice(&ws.y0);
+            } else {
+                let prev = ws.end.clone();
+                self.transfer_to(k, &prev, &mut ws.cur);
             }
-            _ => Err(PointFailure::EventNotFound {
-                t_max: self.spec.section.t_max,
-            }),
+            let pw = &mut ws.phases[k];
+            pw.event.x.copy_from_slice(x);
+            pw.solver.reset(t, &ws.cur[..d])?;
+            let stop = if k == 0 {
+                pw.solver
+                    .integrate(&mut pw.sys, &mut pw.event, t_max, obs)?
+            } else {
+                pw.solver
+                    .integrate(&mut pw.sys, &mut pw.event, t_max, &mut ())?
+            };
+            match stop {
+                Stop::Event { t: te, .. } => t = te,
+                _ => return Err(PointFailure::EventNotFound { t_max }),
+            }
+            let (_, y) = pw.solver.state();
+            ws.end.clear();
+            ws.end.extend_from_slice(&y[..d]);
         }
+        Ok(Crossing { t })
     }
 
     fn residuals(
@@ -563,14 +785,14 @@ impl ModelHalfMap {
         r: &mut [f64],
         ws: &mut HalfMapWorkspace,
     ) -> Result<(), PointFailure> {
-        let n = self.eom.n_coords();
+        let eom = self.last_eom().clone();
+        let n = eom.n_coords();
         let need_acc = self.conditions.iter().any(Compiled::needs_accel);
         let qdd = if need_acc {
             let (q, qd) = ws.end.split_at(n);
-            self.eom
-                .qdd_to(q, qd, &mut ws.qdd, &mut ws.wsf)
+            eom.qdd_to(q, qd, &mut ws.qdd[..n], &mut ws.wsf)
                 .map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
-            Some(&ws.qdd[..])
+            Some(&ws.qdd[..n])
         } else {
             None
         };
@@ -581,7 +803,7 @@ impl ModelHalfMap {
             qdd,
         };
         for (i, c) in self.conditions.iter().enumerate() {
-            r[i] = c.eval(&self.eom, &inp, &mut ws.buf);
+            r[i] = c.eval(&eom, &inp, &mut ws.buf);
             if !r[i].is_finite() {
                 return Err(PointFailure::NonFiniteResidual { index: i });
             }
@@ -597,13 +819,13 @@ impl ModelHalfMap {
         x: &[f64],
         ws: &mut HalfMapWorkspace,
     ) -> f64 {
-        let n = self.eom.n_coords();
+        let eom = self.last_eom().clone();
+        let n = eom.n_coords();
         let qdd = if c.needs_accel() {
             let (q, qd) = ws.end.split_at(n);
-            self.eom
-                .qdd_to(q, qd, &mut ws.qdd, &mut ws.wsf)
+            eom.qdd_to(q, qd, &mut ws.qdd[..n], &mut ws.wsf)
                 .ok()
-                .map(|_| &ws.qdd[..])
+                .map(|_| &ws.qdd[..n])
         } else {
             None
         };
@@ -613,43 +835,47 @@ impl ModelHalfMap {
             y: &ws.end,
             qdd,
         };
-        c.eval(&self.eom, &inp, &mut ws.buf)
+        c.eval(&eom, &inp, &mut ws.buf)
     }
 
-    /// Directional derivative of `c` at the section state along (`dy`, `dt`, `dx`).
+    /// Directional derivative of `c` of phase `k` at the state `y` along (`tangent_y`,
+    /// `dt`, unit vector `dxcol` in the unknowns).
+    #[allow(clippy::too_many_arguments)]
     fn derivative(
         &self,
+        k: usize,
         c: &Compiled,
         t: f64,
         x: &[f64],
+        y: &[f64],
         tangent_y: &[f64],
         dt: f64,
         dxcol: Option<usize>,
         ws: &mut HalfMapWorkspace,
     ) -> Result<f64, PointFailure> {
-        let n = self.eom.n_coords();
+        let eom = &self.phases[k].eom;
+        let n = eom.n_coords();
         for i in 0..2 * n {
-            ws.dy[i] = Dual::new(ws.end[i], tangent_y[i]);
+            ws.dy[i] = Dual::new(y[i], tangent_y[i]);
         }
-        for (k, v) in x.iter().enumerate() {
-            ws.dx[k] = Dual::new(*v, if Some(k) == dxcol { 1.0 } else { 0.0 });
+        for (j, v) in x.iter().enumerate() {
+            ws.dx[j] = Dual::new(*v, if Some(j) == dxcol { 1.0 } else { 0.0 });
         }
         let qdd = if c.needs_accel() {
-            let (q, qd) = ws.dy.split_at(n);
-            self.eom
-                .qdd_to(q, &qd[..n], &mut ws.dqdd, &mut ws.wsd)
+            let (q, qd) = ws.dy[..2 * n].split_at(n);
+            eom.qdd_to(q, qd, &mut ws.dqdd[..n], &mut ws.wsd)
                 .map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
-            Some(&ws.dqdd[..])
+            Some(&ws.dqdd[..n])
         } else {
             None
         };
         let inp = Inputs {
             t: Dual::new(t, dt),
             x: &ws.dx,
-            y: &ws.dy,
+            y: &ws.dy[..2 * n],
             qdd,
         };
-        Ok(c.eval_dual(&self.eom, &inp, &mut ws.dbuf, &mut ws.buf).eps)
+        Ok(c.eval_dual(eom, &inp, &mut ws.dbuf, &mut ws.buf).eps)
     }
 }
 
@@ -663,29 +889,53 @@ impl HalfMap for ModelHalfMap {
         self.conditions.len()
     }
     fn workspace(&self) -> HalfMapWorkspace {
-        let nc = self.eom.n_coords();
-        let d = 2 * nc;
         let nu = self.n_unknowns();
         let tol = Tolerances::scalar(self.tol, self.tol);
+        let dmax = self
+            .phases
+            .iter()
+            .map(|p| 2 * p.eom.n_coords())
+            .max()
+            .expect("invariant: a phase");
+        let phases = self
+            .phases
+            .iter()
+            .map(|p| PhaseWorkspace {
+                solver: Solver::new(self.method, 2 * p.eom.n_coords(), tol.clone())
+                    .expect("invariant: tolerance validated in new()"),
+                sys: MultibodySystem::new(p.eom.clone()),
+                vsolver: None,
+                event: SectionEvent::new(
+                    p.eom.clone(),
+                    p.exit.clone(),
+                    p.exit_spec,
+                    &vec![0.0; nu],
+                ),
+            })
+            .collect();
+        let wmax = self
+            .phases
+            .iter()
+            .max_by_key(|p| p.eom.n_coords())
+            .expect("invariant")
+            .eom
+            .clone();
         HalfMapWorkspace {
-            solver: Solver::new(self.method, d, tol)
-                .expect("invariant: tolerance validated in new()"),
-            sys: MultibodySystem::new(self.eom.clone()),
-            vsolver: None,
-            event: self.section_event(&vec![0.0; nu]),
-            y0: vec![0.0; d],
-            yv: vec![0.0; d * (1 + nu)],
+            phases,
+            y0: vec![0.0; 2 * self.eom.n_coords()],
+            yv: vec![0.0; dmax * (1 + nu)],
             grad: vec![0.0; nu],
             buf: vec![0.0; self.max_vars],
             dbuf: vec![Dual::default(); self.max_vars],
-            dy: vec![Dual::default(); d],
+            dy: vec![Dual::default(); dmax],
             dx: vec![Dual::default(); nu],
-            dqdd: vec![Dual::default(); nc],
-            qdd: vec![0.0; nc],
-            f: vec![0.0; d],
-            end: vec![0.0; d],
-            wsf: self.eom.workspace(),
-            wsd: self.eom.workspace(),
+            dqdd: vec![Dual::default(); dmax / 2],
+            qdd: vec![0.0; dmax / 2],
+            cur: vec![0.0; dmax],
+            end: vec![0.0; 2 * self.last_eom().n_coords()],
+            tangents: vec![vec![0.0; dmax]; nu],
+            wsf: wmax.workspace(),
+            wsd: wmax.workspace(),
         }
     }
 
@@ -707,58 +957,81 @@ impl HalfMap for ModelHalfMap {
         jac: &mut [f64],
         ws: &mut HalfMapWorkspace,
     ) -> Result<Crossing, PointFailure> {
-        let nc = self.eom.n_coords();
-        let d = 2 * nc;
         let nu = self.n_unknowns();
-        if ws.vsolver.is_none() {
-            let vs = VariationalSystem::new(self.eom.clone(), nu);
-            let tol = Tolerances::scalar(self.tol, self.tol);
-            let s = Solver::new(self.method, vs.dim(), tol)?;
-            ws.vsolver = Some((s, vs));
-        }
-        {
-            let (y0, phi0) = ws.yv.split_at_mut(d);
-            self.start_state_to(x, y0, Some(phi0), &mut ws.buf, &mut ws.grad)?;
-            ws.y0.copy_from_slice(y0);
-        }
-        ws.event.x.copy_from_slice(x);
-        let (solver, vsys) = ws.vsolver.as_mut().expect("invariant: created above");
-        solver.reset(0.0, &ws.yv)?;
-        let t = match solver.integrate(vsys, &mut ws.event, self.spec.section.t_max, &mut ())? {
-            Stop::Event { t, .. } => t,
-            _ => {
-                return Err(PointFailure::EventNotFound {
-                    t_max: self.spec.section.t_max,
-                })
+        let t_max = self.spec.section.t_max;
+        let mut dt_total = vec![0.0; nu];
+        let mut t = 0.0;
+        for k in 0..self.phases.len() {
+            let eom = self.phases[k].eom.clone();
+            let d = 2 * eom.n_coords();
+            if ws.phases[k].vsolver.is_none() {
+                let vs = VariationalSystem::new(eom.clone(), nu);
+                let tol = Tolerances::scalar(self.tol, self.tol);
+                let sv = Solver::new(self.method, vs.dim(), tol)?;
+                ws.phases[k].vsolver = Some((sv, vs));
             }
-        };
-        ws.yv.copy_from_slice(solver.state().1);
-        ws.end.copy_from_slice(&ws.yv[..d]);
+            // Initial state and sensitivity columns of this phase.
+            if k == 0 {
+                let (y0, phi0) = ws.yv.split_at_mut(d);
+                self.start_state_to(x, y0, Some(&mut phi0[..d * nu]), &mut ws.buf, &mut ws.grad)?;
+                ws.y0.copy_from_slice(y0);
+            } else {
+                let prev = ws.end.clone();
+                let mut y = vec![0.0; d];
+                self.transfer_to(k, &prev, &mut y);
+                ws.yv[..d].copy_from_slice(&y);
+                let tangents = std::mem::take(&mut ws.tangents);
+                let mut col = vec![0.0; d];
+                for (c, tan) in tangents.iter().enumerate() {
+                    self.transfer_tangent(k, &prev, tan, &mut col, ws);
+                    ws.yv[d * (c + 1)..d * (c + 2)].copy_from_slice(&col);
+                }
+                ws.tangents = tangents;
+            }
+            let len = d * (1 + nu);
+            let pw = &mut ws.phases[k];
+            pw.event.x.copy_from_slice(x);
+            let (solver, vsys) = pw.vsolver.as_mut().expect("invariant: created above");
+            solver.reset(t, &ws.yv[..len])?;
+            match solver.integrate(vsys, &mut pw.event, t_max, &mut ())? {
+                Stop::Event { t: te, .. } => t = te,
+                _ => return Err(PointFailure::EventNotFound { t_max }),
+            }
+            let state = solver.state().1[..len].to_vec();
+            ws.end.clear();
+            ws.end.extend_from_slice(&state[..d]);
+            // f(y*) and the exit event's rate ġ = ∇g·f + ∂g/∂t.
+            let mut f = vec![0.0; d];
+            pw.sys
+                .rhs(t, &state[..d], &mut f)
+                .map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
+            let exit = self.phases[k].exit.clone();
+            let yend = state[..d].to_vec();
+            let gdot = self.derivative(k, &exit, t, x, &yend, &f, 1.0, None, ws)?;
+            if !(gdot.abs() > 1e-300) || !gdot.is_finite() {
+                return Err(PointFailure::TangentialCrossing { rate: gdot });
+            }
+            for col in 0..nu {
+                let phi = &state[d * (col + 1)..d * (col + 2)];
+                let gphi =
+                    self.derivative(k, &exit, t, x, &yend, phi, dt_total[col], Some(col), ws)?;
+                let dtau = -gphi / gdot;
+                dt_total[col] += dtau;
+                let tan = &mut ws.tangents[col];
+                tan.clear();
+                tan.extend((0..d).map(|i| phi[i] + f[i] * dtau));
+            }
+        }
         self.residuals(t, x, r, ws)?;
-        // f(y*) and the event's rate ġ = ∇g·f + ∂g/∂t.
-        let mut f = std::mem::take(&mut ws.f);
-        ws.sys
-            .rhs(t, &ws.end.clone(), &mut f)
-            .map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
-        let event = self.event.clone();
-        let gdot = self.derivative(&event, t, x, &f, 1.0, None, ws)?;
-        if !(gdot.abs() > 1e-300) || !gdot.is_finite() {
-            ws.f = f;
-            return Err(PointFailure::TangentialCrossing { rate: gdot });
-        }
-        let mut tangent = vec![0.0; d];
+        let kl = self.phases.len() - 1;
+        let yend = ws.end.clone();
         for col in 0..nu {
-            let phi: Vec<f64> = ws.yv[d * (col + 1)..d * (col + 2)].to_vec();
-            let gphi = self.derivative(&event, t, x, &phi, 0.0, Some(col), ws)?;
-            let dt = -gphi / gdot;
-            for i in 0..d {
-                tangent[i] = phi[i] + f[i] * dt;
-            }
+            let tan = ws.tangents[col].clone();
             for (i, c) in self.conditions.iter().enumerate() {
-                jac[i * nu + col] = self.derivative(c, t, x, &tangent, dt, Some(col), ws)?;
+                jac[i * nu + col] =
+                    self.derivative(kl, c, t, x, &yend, &tan, dt_total[col], Some(col), ws)?;
             }
         }
-        ws.f = f;
         Ok(Crossing { t })
     }
 

@@ -36,5 +36,6 @@ pub use report::{
 };
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, ZeroPoint};
 pub use spec::{
-    DirectionSpec, GridKind, GridSpec, SearchSpec, SectionSpec, StartSpec, UnknownSpec,
+    DirectionSpec, GridKind, GridSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec, SearchSpec,
+    SectionSpec, StartSpec, UnknownSpec,
 };

@@ -103,6 +103,55 @@ pub struct GridSpec {
     pub energy: Option<[f64; 2]>,
 }
 
+/// Which point holds the tree during a phase.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseRootSpec {
+    /// The root body.
+    pub body: String,
+    /// Its root point (default `origin`).
+    #[serde(default = "origin")]
+    pub point: String,
+    /// `pinned` or `floating`.
+    pub kind: PhaseRootKind,
+    /// Pin position for `pinned` (m; default [0, 0]).
+    #[serde(default)]
+    pub at: Option<[f64; 2]>,
+}
+
+fn origin() -> String {
+    "origin".into()
+}
+
+/// How a phase's root is held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PhaseRootKind {
+    /// Fixed at a point.
+    Pinned,
+    /// Free (flight).
+    Floating,
+}
+
+/// One phase of a half-map: the tree as held in this phase, and the event that ends it.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseSpec {
+    /// Name, for messages.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// The root in this phase (default: the model's own).
+    #[serde(default)]
+    pub root: Option<PhaseRootSpec>,
+    /// Bodies removed in this phase (e.g. a massless arm after release).
+    #[serde(default)]
+    pub drop: Vec<String>,
+    /// The event that ends the phase (every phase but the last; the last ends at the
+    /// section). Its `t_max` is ignored.
+    #[serde(default)]
+    pub until: Option<SectionSpec>,
+}
+
 /// A whole search.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -114,7 +163,12 @@ pub struct SearchSpec {
     pub unknowns: Vec<UnknownSpec>,
     /// The start state.
     pub start: StartSpec,
-    /// The section event.
+    /// Phases in order (default: one phase, the model as written). The state carries over
+    /// between phases by body name; a floating root point takes the position and velocity
+    /// it had in the previous phase.
+    #[serde(default)]
+    pub phases: Vec<PhaseSpec>,
+    /// The section event (ends the last phase).
     pub section: SectionSpec,
     /// Conditions r(x) = 0 at the section state.
     pub conditions: Vec<String>,
