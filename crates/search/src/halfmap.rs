@@ -248,6 +248,7 @@ pub struct HalfMapWorkspace {
     qdd: Vec<f64>,
     cur: Vec<f64>,
     end: Vec<f64>,
+    phase_times: Vec<f64>,
     tangents: Vec<Vec<f64>>,
     wsf: Workspace<f64>,
     wsd: Workspace<Dual>,
@@ -262,6 +263,10 @@ impl HalfMapWorkspace {
     /// The start state `[q, q̇]` of the last evaluation.
     pub fn start_state(&self) -> &[f64] {
         &self.y0
+    }
+    /// The end time of every phase of the last evaluation (s; the last is the section).
+    pub fn phase_times(&self) -> &[f64] {
+        &self.phase_times
     }
 }
 
@@ -749,6 +754,7 @@ impl ModelHalfMap {
         self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)?;
         let mut t = 0.0;
         let t_max = self.spec.section.t_max;
+        ws.phase_times.clear();
         for k in 0..self.phases.len() {
             let d = 2 * self.phases[k].eom.n_coords();
             if k == 0 {
@@ -771,6 +777,7 @@ impl ModelHalfMap {
                 Stop::Event { t: te, .. } => t = te,
                 _ => return Err(PointFailure::EventNotFound { t_max }),
             }
+            ws.phase_times.push(t);
             let (_, y) = pw.solver.state();
             ws.end.clear();
             ws.end.extend_from_slice(&y[..d]);
@@ -933,6 +940,7 @@ impl HalfMap for ModelHalfMap {
             qdd: vec![0.0; dmax / 2],
             cur: vec![0.0; dmax],
             end: vec![0.0; 2 * self.last_eom().n_coords()],
+            phase_times: Vec::with_capacity(self.phases.len()),
             tangents: vec![vec![0.0; dmax]; nu],
             wsf: wmax.workspace(),
             wsd: wmax.workspace(),
