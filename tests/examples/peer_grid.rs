@@ -28,12 +28,12 @@ fn main() {
             Axis {
                 lo: -8.0,
                 hi: 8.0,
-                points: 200,
+                points: n,
             },
             Axis {
                 lo: -16.0,
                 hi: 16.0,
-                points: 200,
+                points: n,
             },
         ],
     };

@@ -16,24 +16,38 @@ fn rigid_body_ricochetal_at_45_degrees() {
     assert_eq!(map.n_phases(), 2);
     let nr = Newton::default().solve(&map, &[-9.0], &mut map.workspace());
     assert!(nr.converged(), "{nr:?}");
-    assert!((nr.x[0] + 9.993972627698206).abs() < 1e-8, "theta_body rate {} (tol 1e-8)", nr.x[0]);
+    assert!(
+        (nr.x[0] + 9.993972627698206).abs() < 1e-8,
+        "theta_body rate {} (tol 1e-8)",
+        nr.x[0]
+    );
 }
 
 /// Position and velocity of the swing hand at the mirror image of the release: integrate the
 /// flight from the apex for as long as the flight took to reach it.
-fn swing_hand_at_mirrored_release(m: &Model, map: &ModelHalfMap, x: &[f64], root: (&str, &str), hand: (&str, &str)) -> ([f64; 2], [f64; 2]) {
+fn swing_hand_at_mirrored_release(
+    m: &Model,
+    map: &ModelHalfMap,
+    x: &[f64],
+    root: (&str, &str),
+    hand: (&str, &str),
+) -> ([f64; 2], [f64; 2]) {
     let mut ws = map.workspace();
     let mut r = vec![0.0; map.n_conditions()];
     map.eval(x, &mut r, &mut ws).expect("half-map");
     let times = ws.phase_times().to_vec();
     let (t_rel, t_apex) = (times[0], times[1]);
-    let flight = m.rerooted(root.0, root.1, Root::Floating, &[]).expect("flight model");
+    let flight = m
+        .rerooted(root.0, root.1, Root::Floating, &[])
+        .expect("flight model");
     let eom = Arc::new(Eom::new(&flight));
     let n = eom.n_coords();
     let mut sys = MultibodySystem::new(eom.clone());
     let mut s = Solver::new(Method::Dopri5, 2 * n, Tolerances::scalar(1e-13, 1e-13)).unwrap();
     s.reset(t_apex, ws.end_state()).unwrap();
-    let stop = s.integrate(&mut sys, &mut (), 2.0 * t_apex - t_rel, &mut ()).unwrap();
+    let stop = s
+        .integrate(&mut sys, &mut (), 2.0 * t_apex - t_rel, &mut ())
+        .unwrap();
     assert!(matches!(stop, Stop::Reached { .. }));
     let (_, y) = s.state();
     let (b, p) = flight.find_point(hand.0, hand.1).unwrap();
@@ -52,19 +66,39 @@ fn three_link_at_20_degrees_from_printed_rates() {
     let mut r = [0.0; 3];
     map.eval(&printed, &mut r, &mut ws).unwrap();
     let r_printed = r.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    assert!(r_printed > 1e-8 && r_printed < 1e-4, "printed rates satisfy the conditions only roughly: {r_printed:e}");
+    assert!(
+        r_printed > 1e-8 && r_printed < 1e-4,
+        "printed rates satisfy the conditions only roughly: {r_printed:e}"
+    );
     let nr = Newton::default().solve(&map, &printed, &mut ws);
     assert!(nr.converged(), "{nr:?}");
     let want = [9.99154407961616, 3.5008409269869265, -6.91996998252932];
     for i in 0..3 {
-        assert!((nr.x[i] - want[i]).abs() < 1e-8, "rate {i}: {} vs {} (tol 1e-8)", nr.x[i], want[i]);
+        assert!(
+            (nr.x[i] - want[i]).abs() < 1e-8,
+            "rate {i}: {} vs {} (tol 1e-8)",
+            nr.x[i],
+            want[i]
+        );
     }
     map.eval(&nr.x, &mut r, &mut ws).unwrap();
     let t = ws.phase_times().to_vec();
-    assert!((t[0] - 0.0377486).abs() < 1e-7 && (t[1] - 0.2067624).abs() < 1e-7, "phase times {t:?}");
-    let (pos, vel) = swing_hand_at_mirrored_release(&m, &map, &nr.x, ("support", "hand"), ("swing", "hand"));
-    assert!(pos[1].abs() < 1e-9, "swing hand height at the grab {} (tol 1e-9)", pos[1]);
-    assert!(vel[0].hypot(vel[1]) < 1e-9, "swing hand speed at the grab {:?} (tol 1e-9)", vel);
+    assert!(
+        (t[0] - 0.0377486).abs() < 1e-7 && (t[1] - 0.2067624).abs() < 1e-7,
+        "phase times {t:?}"
+    );
+    let (pos, vel) =
+        swing_hand_at_mirrored_release(&m, &map, &nr.x, ("support", "hand"), ("swing", "hand"));
+    assert!(
+        pos[1].abs() < 1e-9,
+        "swing hand height at the grab {} (tol 1e-9)",
+        pos[1]
+    );
+    assert!(
+        vel[0].hypot(vel[1]) < 1e-9,
+        "swing hand speed at the grab {:?} (tol 1e-9)",
+        vel
+    );
 }
 
 #[test]
@@ -75,14 +109,80 @@ fn five_link_at_22_3_degrees_from_the_locked_elbow_gait() {
     let m3 = model_with("three_link", &[("theta_rel", theta)]);
     let map3 = half_map("three_link", &m3, "ricochet");
     let grid = default_grid(&map3, Some(&[9])).unwrap();
-    let rep = search(&map3, Some(&grid), &[], &SearchOptions { par: Par::all(), ..SearchOptions::default() }, &|_| {}).unwrap();
-    let g3 = rep.solutions.first().expect("a three-link gait at 22.3 degrees");
+    let rep = search(
+        &map3,
+        Some(&grid),
+        &[],
+        &SearchOptions {
+            par: Par::all(),
+            ..SearchOptions::default()
+        },
+        &|_| {},
+    )
+    .unwrap();
+    let g3 = rep
+        .solutions
+        .first()
+        .expect("a three-link gait at 22.3 degrees");
     let guess = [g3.x[0], g3.x[0], g3.x[1], g3.x[1], g3.x[2]];
     let m5 = model("five_link");
     let map5 = half_map("five_link", &m5, "ricochet").with_tolerance(1e-12);
     let nr = Newton::default().solve(&map5, &guess, &mut map5.workspace());
     assert!(nr.converged() && nr.residual_norm < 1e-10, "{nr:?}");
-    let (pos, vel) = swing_hand_at_mirrored_release(&m5, &map5, &nr.x, ("support_fore", "hand"), ("swing_fore", "hand"));
-    assert!(pos[1].abs() < 1e-9, "swing hand height at the grab {} (tol 1e-9)", pos[1]);
-    assert!(vel[0].hypot(vel[1]) < 1e-9, "swing hand speed at the grab {:?} (tol 1e-9)", vel);
+    let (pos, vel) = swing_hand_at_mirrored_release(
+        &m5,
+        &map5,
+        &nr.x,
+        ("support_fore", "hand"),
+        ("swing_fore", "hand"),
+    );
+    assert!(
+        pos[1].abs() < 1e-9,
+        "swing hand height at the grab {} (tol 1e-9)",
+        pos[1]
+    );
+    assert!(
+        vel[0].hypot(vel[1]) < 1e-9,
+        "swing hand speed at the grab {:?} (tol 1e-9)",
+        vel
+    );
+}
+
+#[test]
+fn point_mass_flight_time_and_spacing_match_closed_forms() {
+    // SPEC §4.1 (l = 0.55): T_f = 2 v sinθ/g, D = 2 l sinθ + v² sin2θ/g, including the
+    // backward flight past θ = π/2. The half-map ends at the flight apex, so the "first
+    // return to arm's length" trap of the backward case does not arise.
+    for (w0, deg, t_f, d) in [
+        (5.0, 30.0, 0.25211136723249816, 1.0899884794986687),
+        (7.0, 100.0, 0.29491998664119096, 1.0080628359017056),
+    ] {
+        let m = model_with("point_mass", &[("theta_rel", f64::to_radians(deg))]);
+        let map = half_map("point_mass", &m, "ricochet").with_tolerance(1e-13);
+        let mut ws = map.workspace();
+        let mut r = [0.0];
+        map.eval(&[w0], &mut r, &mut ws).unwrap();
+        let t = ws.phase_times().to_vec();
+        let flight = 2.0 * (t[1] - t[0]);
+        let spacing = r[0] + m.parameters().get("D_target").unwrap();
+        assert!(
+            (flight - t_f).abs() < 1e-12,
+            "{deg} deg: flight time {flight} vs {t_f} (tol 1e-12)"
+        );
+        assert!(
+            (spacing - d).abs() < 1e-12,
+            "{deg} deg: spacing {spacing} vs {d} (tol 1e-12)"
+        );
+        // and Newton inverts it: the start rate for that spacing
+        let m2 = model_with(
+            "point_mass",
+            &[("theta_rel", f64::to_radians(deg)), ("D_target", d)],
+        );
+        let map2 = half_map("point_mass", &m2, "ricochet").with_tolerance(1e-13);
+        let nr = Newton::default().solve(&map2, &[w0 + 0.3], &mut map2.workspace());
+        assert!(
+            nr.converged() && (nr.x[0] - w0).abs() < 1e-10,
+            "{deg} deg: {nr:?}"
+        );
+    }
 }

@@ -87,6 +87,15 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         Some(name) => Some(l.half_map(&o.model, Some(name))?),
         None => None,
     };
+    if let Some(mp) = &map {
+        if mp.n_phases() > 1 {
+            return Err(bad(anyhow!(
+                "search `{}` has {} phases; simulate --search runs single-phase searches only (multi-phase trajectories are not written yet)",
+                mp.name(),
+                mp.n_phases()
+            )));
+        }
+    }
     let x = match &map {
         Some(map) => {
             let x = config::parse_list(
