@@ -186,3 +186,98 @@ fn point_mass_flight_time_and_spacing_match_closed_forms() {
         );
     }
 }
+
+fn solve_report(
+    file: &str,
+    search_name: &str,
+    start: Option<&[f64]>,
+) -> Vec<gaitfind_search::GaitReport> {
+    let m = model(file);
+    let map = half_map(file, &m, search_name);
+    let opts = SearchOptions {
+        par: Par::all(),
+        ..SearchOptions::default()
+    };
+    match start {
+        Some(x) => {
+            search(&map, None, &[x.to_vec()], &opts, &|_| {})
+                .unwrap()
+                .solutions
+        }
+        None => {
+            let grid = default_grid(&map, None).unwrap();
+            search(&map, Some(&grid), &[], &opts, &|_| {})
+                .unwrap()
+                .solutions
+        }
+    }
+}
+
+fn watched(g: &gaitfind_search::GaitReport, expr: &str) -> (f64, f64) {
+    let w = g
+        .watch
+        .iter()
+        .find(|w| w.0 == expr)
+        .unwrap_or_else(|| panic!("no watch {expr}"));
+    (w.1, w.2)
+}
+
+#[test]
+fn rimless_wheel_instantaneous_transfer_by_scan() {
+    // SPEC §4.6: φ̇ = −10.177410583917 (to 1e-9) from a 1-D scan; the old stance foot dips
+    // through the floor at weight shift, and gaitfind reports how deep.
+    let sols = solve_report("rimless_wheel", "transfer", None);
+    let g = sols
+        .iter()
+        .find(|s| (s.x[0] + 10.177410583917).abs() < 1e-9)
+        .unwrap_or_else(|| panic!("{:?}", sols.iter().map(|s| &s.x).collect::<Vec<_>>()));
+    let (dip, _) = watched(g, "y_wheel_back");
+    assert!(
+        dip < -1e-3,
+        "old stance foot's lowest point {dip} m: it must dip below the floor"
+    );
+}
+
+#[test]
+fn walker_reference_gait_and_its_reports() {
+    // SPEC §4.7: (φ, θ̇_t) = (1.3803660427724973, −31.370319355293493) to 1e-8, step time
+    // ≈ 0.5846 s; the trailing foot accelerates upward at lift-off (+2.52 m/s²); the swing
+    // foot scuffs and the stance foot must pull on the floor at some instant (reported).
+    let sols = solve_report("walker", "step", Some(&[1.38, -31.37]));
+    let g = &sols[0];
+    assert!(
+        (g.x[0] - 1.3803660427724973).abs() < 1e-8,
+        "phi {} (tol 1e-8)",
+        g.x[0]
+    );
+    assert!(
+        (g.x[1] + 31.370319355293493).abs() < 1e-8,
+        "torso rate {} (tol 1e-8)",
+        g.x[1]
+    );
+    assert!(
+        (2.0 * g.half_period - 0.5846).abs() < 1e-4,
+        "step time {}",
+        2.0 * g.half_period
+    );
+    let lift = g
+        .at_start
+        .iter()
+        .find(|a| a.0 == "ay_swing_foot")
+        .unwrap()
+        .1;
+    assert!(
+        (lift - 2.52).abs() < 0.01,
+        "lift-off acceleration {lift} m/s^2"
+    );
+    let (scuff, _) = watched(g, "y_swing_foot");
+    assert!(
+        scuff < 0.0,
+        "the swing foot dips below the ground mid-swing: {scuff} m"
+    );
+    let (fmin, fmax) = watched(g, "fy_pin");
+    assert!(
+        fmin < 0.0 && fmax > 0.0,
+        "stance normal force range [{fmin}, {fmax}] N: the published gait needs a pulling foot"
+    );
+}

@@ -488,19 +488,24 @@ impl Eom {
     /// The force the support exerts on the tree at the pin (N): rate of change of the
     /// total momentum minus gravity. Zero (to rounding) for a floating root.
     pub fn pin_force(&self, q: &[f64], qd: &[f64], qdd: &[f64]) -> Vec2 {
+        self.pin_force_s(q, qd, qdd)
+    }
+
+    /// [`Eom::pin_force`] in any scalar type (dual numbers give its derivative).
+    pub fn pin_force_s<S: Scalar>(&self, q: &[S], qd: &[S], qdd: &[S]) -> [S; 2] {
         let mut f = if self.base == 2 {
-            [self.m_tot * qdd[0], self.m_tot * qdd[1]]
+            [qdd[0] * self.m_tot, qdd[1] * self.m_tot]
         } else {
-            [0.0, 0.0]
+            [S::cst(0.0), S::cst(0.0)]
         };
         for j in 0..self.nb {
             let i = self.base + j;
-            let hw = rotf(self.h[j], q[i]);
+            let hw = rot(self.h[j], q[i].sin_cos());
             let (w, al) = (qd[i], qdd[i]);
-            f[0] += -hw[1] * al - hw[0] * w * w;
-            f[1] += hw[0] * al - hw[1] * w * w;
+            f[0] += -(hw[1] * al) - hw[0] * (w * w);
+            f[1] += hw[0] * al - hw[1] * (w * w);
         }
-        f[1] += self.m_tot * self.g;
+        f[1] += S::cst(self.m_tot * self.g);
         f
     }
 

@@ -217,6 +217,8 @@ pub struct ModelHalfMap {
     event: Compiled,
     event_spec: EventSpec,
     conditions: Vec<Compiled>,
+    watch: Vec<Compiled>,
+    at_start: Vec<Compiled>,
     spacing: Option<Compiled>,
     energy_ref: Option<f64>,
     tol: f64,
@@ -503,6 +505,35 @@ impl ModelHalfMap {
                 )
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let first_model = &first;
+        let watch = spec
+            .watch
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                Compiled::new(
+                    first_model,
+                    &unknown_names,
+                    t,
+                    Scope::State,
+                    &place(&format!("watch[{i}]")),
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let at_start = spec
+            .at_start
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                Compiled::new(
+                    first_model,
+                    &unknown_names,
+                    t,
+                    Scope::State,
+                    &place(&format!("at_start[{i}]")),
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         let spacing = spec
             .spacing
             .as_ref()
@@ -544,6 +575,8 @@ impl ModelHalfMap {
             .chain(&start_rates)
             .chain(&conditions)
             .chain(phases.iter().map(|p| &p.exit))
+            .chain(&watch)
+            .chain(&at_start)
             .chain(spacing.iter())
             .map(|c| c.vars().len())
             .max()
@@ -561,6 +594,8 @@ impl ModelHalfMap {
             event,
             event_spec,
             conditions,
+            watch,
+            at_start,
             spacing,
             energy_ref,
             tol,
@@ -615,6 +650,14 @@ impl ModelHalfMap {
     /// The reference energy, if the search defines one (J).
     pub fn energy_ref(&self) -> Option<f64> {
         self.energy_ref
+    }
+    /// The watched expressions (evaluated along the first phase).
+    pub(crate) fn watch_exprs(&self) -> &[Compiled] {
+        &self.watch
+    }
+    /// The expressions reported at the start state.
+    pub(crate) fn at_start_exprs(&self) -> &[Compiled] {
+        &self.at_start
     }
     /// The spacing expression, if any.
     pub(crate) fn spacing_expr(&self) -> Option<&Compiled> {

@@ -7,6 +7,7 @@
 //! th_<body>  dth_<body>  ddth_<body>            angle (rad), rate, angular acceleration
 //! x_<body>_<point>  y_…  vx_…  vy_…  ax_…  ay_…   point position (m), velocity, acceleration
 //! x_base  y_base  dx_base  dy_base               floating root point
+//! fx_pin  fy_pin                                 force of the support on the pinned root (N)
 //! t                                              time since the start of the half-map (s)
 //! <parameter>  <unknown>                         model parameters and the search's unknowns
 //! ```
@@ -54,6 +55,11 @@ pub enum Quantity {
         /// 0 = x, 1 = y.
         axis: usize,
     },
+    /// The support's force on the pinned root point (`axis` 0 = x, 1 = y; N).
+    PinForce {
+        /// 0 = x, 1 = y.
+        axis: usize,
+    },
     /// A point's acceleration.
     Acc {
         /// Body index.
@@ -68,7 +74,10 @@ pub enum Quantity {
 impl Quantity {
     /// Returns true if and only if evaluating this quantity needs the accelerations.
     pub fn needs_accel(&self) -> bool {
-        matches!(self, Quantity::Accel(_) | Quantity::Acc { .. })
+        matches!(
+            self,
+            Quantity::Accel(_) | Quantity::Acc { .. } | Quantity::PinForce { .. }
+        )
     }
     /// Returns true if and only if this quantity depends on the state.
     pub fn needs_state(&self) -> bool {
@@ -91,6 +100,13 @@ pub fn resolve(model: &Model, unknowns: &[String], name: &str) -> Option<Quantit
         return Some(Quantity::Const(v));
     }
     let base = model.base_dofs();
+    if base == 0 {
+        match name {
+            "fx_pin" => return Some(Quantity::PinForce { axis: 0 }),
+            "fy_pin" => return Some(Quantity::PinForce { axis: 1 }),
+            _ => {}
+        }
+    }
     if base == 2 {
         match name {
             "x_base" => return Some(Quantity::Coord(0)),
@@ -247,6 +263,10 @@ impl Compiled {
                 Quantity::Vel { body, local, axis } => {
                     eom.point_pva(body, local, q, qd, None)[1][axis]
                 }
+                Quantity::PinForce { axis } => match inp.qdd {
+                    Some(a) => eom.pin_force_s(q, qd, a)[axis],
+                    None => S::cst(f64::NAN),
+                },
                 Quantity::Acc { body, local, axis } => match inp.qdd {
                     Some(a) => eom.point_pva(body, local, q, qd, Some(a))[2][axis],
                     None => S::cst(f64::NAN),

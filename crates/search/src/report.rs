@@ -48,8 +48,12 @@ pub struct GaitReport {
     pub spacing: Option<f64>,
     /// Direction of travel, when the spacing is defined.
     pub travel: Option<Travel>,
-    /// Sign reversals of each coordinate's rate over the half-map.
+    /// Sign reversals of each coordinate's rate over the first phase.
     pub reversals: Vec<usize>,
+    /// Each watched expression with its smallest and largest value over the first phase.
+    pub watch: Vec<(String, f64, f64)>,
+    /// Each `at_start` expression with its value at the start state.
+    pub at_start: Vec<(String, f64)>,
     /// Start state `[q, q̇]`.
     pub start_state: Vec<f64>,
     /// Section state `[q, q̇]`.
@@ -158,29 +162,76 @@ pub fn default_grid(map: &ModelHalfMap, points: Option<&[usize]>) -> Result<Grid
     })
 }
 
-struct Reversals {
+/// Follows the first phase: sign reversals of every rate, and the range of the watched
+/// expressions (sampled at four points per step and at the step ends).
+struct Tracker<'a> {
     n: usize,
     sign: Vec<i8>,
     count: Vec<usize>,
     y: Vec<f64>,
+    qdd: Vec<f64>,
+    eom: &'a gaitfind_dynamics::Eom,
+    ws: gaitfind_dynamics::Workspace<f64>,
+    watch: &'a [crate::quantity::Compiled],
+    x: &'a [f64],
+    range: Vec<(f64, f64)>,
+    buf: Vec<f64>,
 }
 
-impl StepObserver for Reversals {
+impl Tracker<'_> {
+    fn sample(&mut self, t: f64) {
+        let n = self.n;
+        let needs = self.watch.iter().any(|c| c.needs_accel());
+        let qdd = if needs {
+            let (q, qd) = self.y.split_at(n);
+            self.eom
+                .qdd_to(q, qd, &mut self.qdd, &mut self.ws)
+                .ok()
+                .map(|_| &self.qdd[..])
+        } else {
+            None
+        };
+        let inp = crate::quantity::Inputs {
+            t,
+            x: self.x,
+            y: &self.y,
+            qdd,
+        };
+        for (c, r) in self.watch.iter().zip(self.range.iter_mut()) {
+            let v = c.eval(self.eom, &inp, &mut self.buf);
+            r.0 = r.0.min(v);
+            r.1 = r.1.max(v);
+        }
+    }
+}
+
+impl StepObserver for Tracker<'_> {
     fn on_step(&mut self, dense: &DenseStep<'_>) -> ControlFlow<()> {
         let (a, b) = (dense.t_start(), dense.t_end());
-        for k in 1..=4 {
+        for k in 0..=4 {
             let t = a + (b - a) * (k as f64) / 4.0;
+            if dense.eval_to(t, &mut self.y).is_err() {
+                continue;
+            }
+            if !self.watch.is_empty() {
+                self.sample(t);
+            }
+            if k == 0 {
+                continue;
+            }
             for i in 0..self.n {
-                self.y[i] = dense.eval_component(t, self.n + i);
-                let s = if self.y[i] > 0.0 {
+                // Rates within 1e-10 rad/s of zero (a start at rest, a section on a rate
+                // zero) carry no sign.
+                let v = self.y[self.n + i];
+                let s = if v > 1e-10 {
                     1
-                } else if self.y[i] < 0.0 {
+                } else if v < -1e-10 {
                     -1
                 } else {
                     0
                 };
                 if s != 0 {
-                    if self.sign[i] != 0 && s != self.sign[i] && t < b - 1e-12 {
+                    if self.sign[i] != 0 && s != self.sign[i] {
                         self.count[i] += 1;
                     }
                     self.sign[i] = s;
@@ -205,12 +256,20 @@ fn same(a: &[f64], b: &[f64], periods: &[Option<f64>], tol: f64) -> bool {
 /// Builds the report of one converged solution (and runs the convergence test).
 pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) -> GaitReport {
     let mut ws = map.workspace();
-    let nc = map.eom().n_coords();
-    let mut obs = Reversals {
+    let eom0 = map.eom().clone();
+    let nc = eom0.n_coords();
+    let mut obs = Tracker {
         n: nc,
         sign: vec![0; nc],
         count: vec![0; nc],
-        y: vec![0.0; nc],
+        y: vec![0.0; 2 * nc],
+        qdd: vec![0.0; nc],
+        eom: &eom0,
+        ws: eom0.workspace(),
+        watch: map.watch_exprs(),
+        x: &nr.x,
+        range: vec![(f64::INFINITY, f64::NEG_INFINITY); map.watch_exprs().len()],
+        buf: vec![0.0; 64],
     };
     let (half_period, end_state, spacing) = match map.run_observed(&nr.x, &mut ws, &mut obs) {
         Ok(c) => {
@@ -222,6 +281,28 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
         Err(_) => (f64::NAN, vec![f64::NAN; 2 * nc], None),
     };
     let start_state = ws.start_state().to_vec();
+    let watch: Vec<(String, f64, f64)> = map
+        .watch_exprs()
+        .iter()
+        .zip(&obs.range)
+        .map(|(c, r)| (c.text().to_string(), r.0, r.1))
+        .collect();
+    let at_start: Vec<(String, f64)> = {
+        let (q, qd) = start_state.split_at(nc);
+        let mut qdd = vec![0.0; nc];
+        let ok = eom0.qdd_to(q, qd, &mut qdd, &mut eom0.workspace()).is_ok();
+        let inp = crate::quantity::Inputs {
+            t: 0.0,
+            x: &nr.x,
+            y: &start_state,
+            qdd: ok.then_some(&qdd[..]),
+        };
+        let mut buf = vec![0.0; 64];
+        map.at_start_exprs()
+            .iter()
+            .map(|c| (c.text().to_string(), c.eval(&eom0, &inp, &mut buf)))
+            .collect()
+    };
     let eom = map.eom();
     let mut wsf = eom.workspace();
     let zero = vec![0.0; nc];
@@ -267,7 +348,9 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
             }
         }),
         spacing,
-        reversals: obs.count,
+        reversals: obs.count.clone(),
+        watch,
+        at_start,
         start_state,
         end_state,
     }

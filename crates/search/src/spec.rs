@@ -182,6 +182,13 @@ pub struct SearchSpec {
     /// Expression (at the section) for the handhold spacing / step length (m).
     #[serde(default)]
     pub spacing: Option<String>,
+    /// Expressions whose smallest and largest values over the first phase are reported
+    /// (e.g. a swing foot's height for scuffing, `fy_pin` for the stance normal force).
+    #[serde(default)]
+    pub watch: Vec<String>,
+    /// Expressions reported at the start state (e.g. the lift-off foot's acceleration).
+    #[serde(default)]
+    pub at_start: Vec<String>,
     /// Integrator tolerance, relative and absolute (default 1e-10).
     #[serde(default)]
     pub tolerance: Option<f64>,

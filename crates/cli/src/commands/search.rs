@@ -166,6 +166,8 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                     Travel::Returns => "returns".into(),
                 }),
                 reversals: s.reversals.clone(),
+                watch: s.watch.clone(),
+                at_start: s.at_start.clone(),
                 start_state: s.start_state.clone(),
                 end_state: s.end_state.clone(),
             })
@@ -230,6 +232,15 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 row.push(s.travel.clone().unwrap_or_else(|| "-".into()));
                 row.push(format!("{:?}", s.reversals));
                 writeln!(stdout, "{}", row.join("  "))?;
+                for (e, lo, hi) in &s.watch {
+                    writeln!(
+                        stdout,
+                        "      {e}: min {lo:.6e}, max {hi:.6e} over the first phase"
+                    )?;
+                }
+                for (e, v) in &s.at_start {
+                    writeln!(stdout, "      {e} at the start: {v:.6e}")?;
+                }
             }
         }
     }

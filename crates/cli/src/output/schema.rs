@@ -54,6 +54,10 @@ pub struct SolutionOut {
     /// `forward`, `backward` or `returns`.
     pub travel: Option<String>,
     pub reversals: Vec<usize>,
+    /// `[expression, min, max]` over the first phase.
+    pub watch: Vec<(String, f64, f64)>,
+    /// `[expression, value]` at the start state.
+    pub at_start: Vec<(String, f64)>,
     pub start_state: Vec<f64>,
     pub end_state: Vec<f64>,
 }
