@@ -73,6 +73,10 @@ pub struct SimulateOpts {
     /// Integration method.
     #[arg(long, value_enum, default_value_t = MethodArg::Dopri5)]
     pub method: MethodArg,
+    /// With --search: run this many steps of the gait cycle ([search.NAME.steps]), applying
+    /// a plastic impact at every grab and reporting the energy each one loses.
+    #[arg(long)]
+    pub steps: Option<usize>,
     /// Trajectory sample interval for the CSV (s).
     #[arg(long, default_value_t = 1e-3)]
     pub dt: f64,

@@ -182,3 +182,75 @@ fn missing_file_is_an_error_not_a_panic() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("reading /nonexistent/model.toml"));
 }
+
+fn steps(model: &str, search: &str, start: &str, n: &str) -> Vec<f64> {
+    let m = models().join(model);
+    let out = gaitfind(&[
+        "simulate",
+        m.to_str().unwrap(),
+        "--search",
+        search,
+        "--start",
+        start,
+        "--steps",
+        n,
+        "--tol",
+        "1e-12",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v["impacts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["energy_loss"].as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn gait_a_ten_steps_lose_nothing_and_a_perturbed_start_does() {
+    // Issue 4: energy loss per impact <= 1e-9 J for gait A over 10 handholds; with the start
+    // rates perturbed by 1e-3 every impact loses energy visibly (the loss is quadratic in the
+    // grab speed: 1e-8 J at the first grab, growing as the perturbation grows).
+    let exact = steps(
+        "two_link.toml",
+        "k1",
+        "1.5505189108054311,11.73304389640534",
+        "10",
+    );
+    assert_eq!(exact.len(), 10);
+    assert!(exact.iter().all(|e| e.abs() <= 1e-9), "{exact:?}");
+    let perturbed = steps(
+        "two_link.toml",
+        "k1",
+        "1.5515189108054311,11.73404389640534",
+        "10",
+    );
+    assert!(perturbed.iter().all(|e| *e > 1e-9), "{perturbed:?}");
+    let mean = perturbed.iter().sum::<f64>() / 10.0;
+    assert!(mean > 1e-6, "mean loss per impact {mean:e} J");
+}
+
+#[test]
+fn walker_steps_lose_nothing_until_the_instability_grows() {
+    // The walker's gait is strongly unstable (integration errors grow ~1000x per step), so
+    // only the first steps stay collisionless to 1e-9 J in double precision.
+    let exact = steps(
+        "walker.toml",
+        "step",
+        "1.3803660427724973,-31.370319355293493",
+        "3",
+    );
+    assert!(exact.iter().all(|e| e.abs() <= 1e-9), "{exact:?}");
+    let perturbed = steps(
+        "walker.toml",
+        "step",
+        "1.3803660427724973,-31.369319355293493",
+        "3",
+    );
+    assert!(perturbed.iter().all(|e| *e > 1e-6), "{perturbed:?}");
+}

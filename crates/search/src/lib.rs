@@ -37,5 +37,5 @@ pub use report::{
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, ZeroPoint};
 pub use spec::{
     DirectionSpec, GridKind, GridSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec, SearchSpec,
-    SectionSpec, StartSpec, UnknownSpec,
+    SectionSpec, StartSpec, StepsSpec, UnknownSpec,
 };

@@ -152,6 +152,23 @@ pub struct PhaseSpec {
     pub until: Option<SectionSpec>,
 }
 
+/// The gait cycle for multi-step simulation: which points take turns as the pinned
+/// contact, and the event at which the next one grabs.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct StepsSpec {
+    /// Contact points `body.point`, in the order they are used; the first is the model's
+    /// pinned root.
+    pub contacts: Vec<String>,
+    /// The grab (touchdown) event; `{next}` stands for the next contact as `body_point`
+    /// (e.g. `vy_{next}`).
+    pub grab: SectionSpec,
+    /// Crossings of the grab event earlier than this after a step's start are ignored
+    /// (s; default 0): the event is armed only then, with the sign it has at that time.
+    #[serde(default)]
+    pub after: f64,
+}
+
 /// A whole search.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -192,4 +209,7 @@ pub struct SearchSpec {
     /// Integrator tolerance, relative and absolute (default 1e-10).
     #[serde(default)]
     pub tolerance: Option<f64>,
+    /// The gait cycle for `simulate --steps`.
+    #[serde(default)]
+    pub steps: Option<StepsSpec>,
 }

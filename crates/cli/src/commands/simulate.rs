@@ -16,7 +16,7 @@ use gaitfind_search::SectionEvent;
 use crate::args::{MethodArg, SimulateOpts};
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
-use crate::output::schema::{SimulateOutput, StatsOut};
+use crate::output::schema::{ImpactOut, SimulateOutput, StatsOut, StepsOutput};
 
 struct Sampler<'a> {
     eom: &'a Eom,
@@ -95,6 +95,20 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
                 mp.n_phases()
             )));
         }
+    }
+    if let (Some(steps), Some(mp)) = (o.steps, &map) {
+        let x = config::parse_list(
+            "--start",
+            o.start
+                .as_deref()
+                .ok_or_else(|| bad(anyhow!("--steps needs --start with the search's unknowns")))?,
+        )?;
+        return run_steps(o, mp, &x, steps);
+    }
+    if o.steps.is_some() {
+        return Err(bad(anyhow!(
+            "--steps needs --search (the gait cycle is described in [search.NAME.steps])"
+        )));
     }
     let x = match &map {
         Some(map) => {
@@ -283,5 +297,149 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
             ),
         ));
     }
+    Ok(SUCCESS)
+}
+
+/// `simulate --search NAME --steps N`: the gait cycle with a plastic impact at every grab.
+fn run_steps(
+    o: &SimulateOpts,
+    map: &gaitfind_search::ModelHalfMap,
+    x: &[f64],
+    steps: usize,
+) -> Result<u8> {
+    let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
+    let spec = map.spec().steps.clone().ok_or_else(|| {
+        bad(anyhow!(
+            "search `{}` has no [search.{}.steps] table (contacts and grab event)",
+            map.name(),
+            map.name()
+        ))
+    })?;
+    if spec.contacts.len() < 2 {
+        return Err(bad(anyhow!(
+            "search.{}.steps.contacts needs at least two contact points",
+            map.name()
+        )));
+    }
+    let contacts: Vec<(String, String)> = spec
+        .contacts
+        .iter()
+        .map(|c| {
+            c.split_once('.')
+                .map(|(b, p)| (b.to_string(), p.to_string()))
+                .ok_or_else(|| bad(anyhow!("contact `{c}`: expected body.point")))
+        })
+        .collect::<Result<_>>()?;
+    let mut model = map.model().clone();
+    if x.len() != map.unknown_names().len() {
+        return Err(bad(anyhow!(
+            "--start: {} values for {} unknowns",
+            x.len(),
+            map.unknown_names().len()
+        )));
+    }
+    let n = model.n_coords();
+    let mut y = vec![0.0; 2 * n];
+    let mut buf = vec![0.0; 64];
+    let mut grad = vec![0.0; x.len()];
+    map.start_state_to(x, &mut y, None, &mut buf, &mut grad)
+        .map_err(|e| bad(anyhow!("start state: {e}")))?;
+    let method = match o.method {
+        MethodArg::Dopri5 => Method::Dopri5,
+        MethodArg::Dop853 => Method::Dop853,
+    };
+    let direction = match spec.grab.direction {
+        gaitfind_search::DirectionSpec::Rising => Direction::Rising,
+        gaitfind_search::DirectionSpec::Falling => Direction::Falling,
+        gaitfind_search::DirectionSpec::Either => Direction::Either,
+    };
+    let mut t = 0.0;
+    let mut impacts = Vec::new();
+    let mut stats = StatsOut {
+        n_rhs: 0,
+        n_steps: 0,
+        n_accepted: 0,
+        n_rejected: 0,
+    };
+    for step in 0..steps {
+        let (nb, np) = &contacts[(step + 1) % contacts.len()];
+        let text = spec.grab.event.replace("{next}", &format!("{nb}_{np}"));
+        let c = Compiled::new(
+            &model,
+            map.unknown_names(),
+            &text,
+            Scope::State,
+            "steps.grab.event",
+        )
+        .map_err(|e| bad(e.into()))?;
+        let eom = Arc::new(Eom::new(&model));
+        let mut ev = SectionEvent::new(
+            eom.clone(),
+            c,
+            EventSpec {
+                direction,
+                occurrence: spec.grab.occurrence,
+            },
+            x,
+        );
+        let mut sys = MultibodySystem::new(eom.clone());
+        let mut solver = Solver::new(method, 2 * n, Tolerances::scalar(o.tol, o.tol))
+            .map_err(|e| bad(e.into()))?;
+        solver.reset(t, &y).map_err(|e| bad(e.into()))?;
+        if spec.after > 0.0 {
+            solver
+                .integrate(&mut sys, &mut (), t + spec.after, &mut ())
+                .map_err(|e| coded(INTEGRATION_FAILED, anyhow!("step {step}: {e}")))?;
+        }
+        let stop = solver
+            .integrate(&mut sys, &mut ev, t + spec.grab.t_max, &mut ())
+            .map_err(|e| coded(INTEGRATION_FAILED, anyhow!("step {step}: {e}")))?;
+        let st = solver.stats();
+        stats.n_rhs += st.n_rhs;
+        stats.n_steps += st.n_steps;
+        stats.n_accepted += st.n_accepted;
+        stats.n_rejected += st.n_rejected;
+        let Stop::Event { t: te, .. } = stop else {
+            return Err(coded(
+                INTEGRATION_FAILED,
+                anyhow!(
+                    "step {step}: the grab event `{text}` never fired within {} s",
+                    spec.grab.t_max
+                ),
+            ));
+        };
+        t = te;
+        let ys = solver.state().1.to_vec();
+        let imp = gaitfind_dynamics::plastic_impact(&model, &ys, nb, np)
+            .map_err(|e| coded(INTEGRATION_FAILED, anyhow!("step {step}: impact: {e}")))?;
+        let pos = match imp.model.root() {
+            gaitfind_dynamics::Root::Pinned { at } => *at,
+            gaitfind_dynamics::Root::Floating => [f64::NAN; 2],
+        };
+        impacts.push(ImpactOut {
+            step,
+            t,
+            contact: format!("{nb}.{np}"),
+            position: pos,
+            contact_speed: imp.contact_speed,
+            energy_loss: imp.energy_loss,
+        });
+        model = imp.model;
+        y = imp.state;
+    }
+    let max_energy_loss = impacts.iter().map(|i| i.energy_loss).fold(0.0, f64::max);
+    let total_energy_loss = impacts.iter().map(|i| i.energy_loss).sum();
+    let out = StepsOutput {
+        schema_version: 1,
+        model: map.model().name().to_string(),
+        search: map.name().to_string(),
+        steps,
+        impacts,
+        max_energy_loss,
+        total_energy_loss,
+        t_final: t,
+        stats,
+    };
+    println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(SUCCESS)
 }

@@ -81,3 +81,31 @@ pub struct SearchOutput {
     pub failures: usize,
     pub wall_seconds: f64,
 }
+
+/// One impact of `simulate --steps`.
+#[derive(Debug, Serialize)]
+pub struct ImpactOut {
+    pub step: usize,
+    pub t: f64,
+    /// The contact that grabbed (`body.point`).
+    pub contact: String,
+    pub position: [f64; 2],
+    /// Speed of the grabbing point just before the impact (m/s).
+    pub contact_speed: f64,
+    /// Kinetic energy the impact dissipated (J).
+    pub energy_loss: f64,
+}
+
+/// `gaitfind simulate --steps` summary.
+#[derive(Debug, Serialize)]
+pub struct StepsOutput {
+    pub schema_version: u32,
+    pub model: String,
+    pub search: String,
+    pub steps: usize,
+    pub impacts: Vec<ImpactOut>,
+    pub max_energy_loss: f64,
+    pub total_energy_loss: f64,
+    pub t_final: f64,
+    pub stats: StatsOut,
+}
