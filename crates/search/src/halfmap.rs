@@ -219,6 +219,7 @@ pub struct ModelHalfMap {
     conditions: Vec<Compiled>,
     watch: Vec<Compiled>,
     at_start: Vec<Compiled>,
+    touchdown: Option<(usize, Vec2)>,
     spacing: Option<Compiled>,
     energy_ref: Option<f64>,
     tol: f64,
@@ -534,6 +535,23 @@ impl ModelHalfMap {
                 )
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let touchdown = match &spec.touchdown {
+            None => None,
+            Some(tp) => {
+                let (b, p) = tp.split_once('.').ok_or_else(|| SearchError::Invalid {
+                    place: place("touchdown"),
+                    reason: format!("`{tp}`: expected body.point"),
+                })?;
+                Some(
+                    last_model
+                        .find_point(b, p)
+                        .ok_or_else(|| SearchError::Invalid {
+                            place: place("touchdown"),
+                            reason: format!("`{tp}` is not a point of the last phase's model"),
+                        })?,
+                )
+            }
+        };
         let spacing = spec
             .spacing
             .as_ref()
@@ -596,6 +614,7 @@ impl ModelHalfMap {
             conditions,
             watch,
             at_start,
+            touchdown,
             spacing,
             energy_ref,
             tol,
@@ -654,6 +673,10 @@ impl ModelHalfMap {
     /// The watched expressions (evaluated along the first phase).
     pub(crate) fn watch_exprs(&self) -> &[Compiled] {
         &self.watch
+    }
+    /// The touchdown point (body index and body-frame position in the last phase).
+    pub(crate) fn touchdown_point(&self) -> Option<(usize, Vec2)> {
+        self.touchdown
     }
     /// The expressions reported at the start state.
     pub(crate) fn at_start_exprs(&self) -> &[Compiled] {

@@ -32,7 +32,7 @@ pub use error::SearchError;
 pub use halfmap::{Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PointFailure, SectionEvent};
 pub use newton::{Newton, NewtonReport, NewtonStatus};
 pub use report::{
-    default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Travel,
+    default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Touchdown, Travel,
 };
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, ZeroPoint};
 pub use spec::{

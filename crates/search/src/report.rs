@@ -23,6 +23,23 @@ pub enum Travel {
     Returns,
 }
 
+/// The grabbing or touching-down point at the end of the mirrored half (SPEC §4.6's
+/// collisionless-touchdown conditions: zero height and velocity; for a touchdown that
+/// shares the load smoothly also zero vertical acceleration and negative vertical jerk).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Touchdown {
+    /// Time of the touchdown (s): twice the half period, less the last phase's start.
+    pub t: f64,
+    /// Height (m).
+    pub height: f64,
+    /// Velocity (m/s).
+    pub velocity: [f64; 2],
+    /// Acceleration (m/s²).
+    pub acceleration: [f64; 2],
+    /// Jerk (m/s³).
+    pub jerk: [f64; 2],
+}
+
 /// One solution of a search.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GaitReport {
@@ -54,6 +71,8 @@ pub struct GaitReport {
     pub watch: Vec<(String, f64, f64)>,
     /// Each `at_start` expression with its value at the start state.
     pub at_start: Vec<(String, f64)>,
+    /// The touchdown point at the end of the mirrored half, when the search names one.
+    pub touchdown: Option<Touchdown>,
     /// Start state `[q, q̇]`.
     pub start_state: Vec<f64>,
     /// Section state `[q, q̇]`.
@@ -253,6 +272,51 @@ fn same(a: &[f64], b: &[f64], periods: &[Option<f64>], tol: f64) -> bool {
     })
 }
 
+/// Integrates the last phase on from the section for as long as the last phase had lasted:
+/// by the time-reversal symmetry that is the mirror image of the last phase's start, where
+/// the touchdown point arrives.
+fn touchdown_check(map: &ModelHalfMap, x: &[f64]) -> Option<Touchdown> {
+    use gaitfind_dynamics::ode::{Method, Solver, Tolerances};
+    let (body, local) = map.touchdown_point()?;
+    let mut ws = map.workspace();
+    map.run_observed(x, &mut ws, &mut ()).ok()?;
+    let times = ws.phase_times().to_vec();
+    let t_sec = *times.last()?;
+    let t_start = if times.len() > 1 {
+        times[times.len() - 2]
+    } else {
+        0.0
+    };
+    let t_end = match map.spec().touchdown_at {
+        crate::spec::TouchdownAt::Mirror => 2.0 * t_sec - t_start,
+        crate::spec::TouchdownAt::Section => t_sec,
+    };
+    let eom = map.last_eom().clone();
+    let n = eom.n_coords();
+    let mut sys = gaitfind_dynamics::MultibodySystem::new(eom.clone());
+    let tol = (map.tolerance() * 1e-2).max(1e-14);
+    let mut s = Solver::new(Method::Dopri5, 2 * n, Tolerances::scalar(tol, tol)).ok()?;
+    s.reset(t_sec, ws.end_state()).ok()?;
+    if t_end > t_sec {
+        s.integrate(&mut sys, &mut (), t_end, &mut ()).ok()?;
+    }
+    let y = s.state().1.to_vec();
+    let (q, qd) = y.split_at(n);
+    let mut qdd = vec![0.0; n];
+    eom.qdd_to(q, qd, &mut qdd, &mut eom.workspace()).ok()?;
+    let mut qddd = vec![0.0; n];
+    eom.qddd_to(q, qd, &qdd, &mut qddd, &mut eom.workspace())
+        .ok()?;
+    let k = eom.point(body, local, q, qd, Some(&qdd), Some(&qddd));
+    Some(Touchdown {
+        t: t_end,
+        height: k.pos[1],
+        velocity: k.vel,
+        acceleration: k.acc,
+        jerk: k.jerk,
+    })
+}
+
 /// Builds the report of one converged solution (and runs the convergence test).
 pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) -> GaitReport {
     let mut ws = map.workspace();
@@ -348,6 +412,7 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
             }
         }),
         spacing,
+        touchdown: touchdown_check(map, &nr.x),
         reversals: obs.count.clone(),
         watch,
         at_start,

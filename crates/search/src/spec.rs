@@ -152,6 +152,17 @@ pub struct PhaseSpec {
     pub until: Option<SectionSpec>,
 }
 
+/// Where a search's touchdown happens.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TouchdownAt {
+    /// At the end of the mirrored half.
+    #[default]
+    Mirror,
+    /// At the section.
+    Section,
+}
+
 /// The gait cycle for multi-step simulation: which points take turns as the pinned
 /// contact, and the event at which the next one grabs.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -209,6 +220,16 @@ pub struct SearchSpec {
     /// Integrator tolerance, relative and absolute (default 1e-10).
     #[serde(default)]
     pub tolerance: Option<f64>,
+    /// The point (`body.point`, named in the last phase) that grabs or touches down at the
+    /// end of the mirrored half: the report gives its height, velocity, acceleration and
+    /// jerk there (a collisionless arrival has zero height and velocity).
+    #[serde(default)]
+    pub touchdown: Option<String>,
+    /// Where the touchdown is: `mirror` (default: the end of the mirrored half, for gaits
+    /// whose half-map starts at a contact change) or `section` (the section itself is the
+    /// grab, as in continuous brachiation).
+    #[serde(default)]
+    pub touchdown_at: TouchdownAt,
     /// The gait cycle for `simulate --steps`.
     #[serde(default)]
     pub steps: Option<StepsSpec>,

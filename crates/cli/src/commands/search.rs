@@ -15,7 +15,7 @@ use crate::commands::check::family;
 use crate::config;
 use crate::error::{coded, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
-use crate::output::schema::{Counting, SearchOutput, SolutionOut};
+use crate::output::schema::{Counting, SearchOutput, SolutionOut, TouchdownOut};
 
 pub fn run(o: &SearchOpts) -> Result<u8> {
     let started = Instant::now();
@@ -168,6 +168,13 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 reversals: s.reversals.clone(),
                 watch: s.watch.clone(),
                 at_start: s.at_start.clone(),
+                touchdown: s.touchdown.as_ref().map(|t| TouchdownOut {
+                    t: t.t,
+                    height: t.height,
+                    velocity: t.velocity,
+                    acceleration: t.acceleration,
+                    jerk: t.jerk,
+                }),
                 start_state: s.start_state.clone(),
                 end_state: s.end_state.clone(),
             })
@@ -240,6 +247,13 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 }
                 for (e, v) in &s.at_start {
                     writeln!(stdout, "      {e} at the start: {v:.6e}")?;
+                }
+                if let Some(t) = &s.touchdown {
+                    writeln!(
+                        stdout,
+                        "      touchdown at t = {:.6} s: height {:.2e} m, velocity ({:.2e}, {:.2e}) m/s, vertical acceleration {:.3e} m/s^2, vertical jerk {:.3e} m/s^3",
+                        t.t, t.height, t.velocity[0], t.velocity[1], t.acceleration[1], t.jerk[1]
+                    )?;
                 }
             }
         }

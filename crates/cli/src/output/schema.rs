@@ -58,6 +58,8 @@ pub struct SolutionOut {
     pub watch: Vec<(String, f64, f64)>,
     /// `[expression, value]` at the start state.
     pub at_start: Vec<(String, f64)>,
+    /// The touchdown point at the grab: `{t, height, velocity, acceleration, jerk}`.
+    pub touchdown: Option<TouchdownOut>,
     pub start_state: Vec<f64>,
     pub end_state: Vec<f64>,
 }
@@ -108,4 +110,13 @@ pub struct StepsOutput {
     pub total_energy_loss: f64,
     pub t_final: f64,
     pub stats: StatsOut,
+}
+
+#[derive(Debug, Serialize)]
+pub struct TouchdownOut {
+    pub t: f64,
+    pub height: f64,
+    pub velocity: [f64; 2],
+    pub acceleration: [f64; 2],
+    pub jerk: [f64; 2],
 }
