@@ -281,3 +281,29 @@ fn walker_reference_gait_and_its_reports() {
         "stance normal force range [{fmin}, {fmax}] N: the published gait needs a pulling foot"
     );
 }
+
+#[test]
+fn rimless_wheel_double_stance_by_scan_meets_the_four_touchdown_conditions() {
+    // SPEC §4.6 (n = 4): a 1-D scan of the torso rate finds gaits whose next foot arrives
+    // with zero height, velocity and vertical acceleration (< 1e-9) and negative vertical
+    // jerk at the end of the mirrored step (Table 4.1), from the single symmetric condition.
+    let sols = solve_report("rimless_wheel_double_stance", "double_stance", None);
+    assert!(!sols.is_empty());
+    let good: Vec<_> = sols
+        .iter()
+        .filter(|s| {
+            let t = s.touchdown.as_ref().expect("touchdown point named");
+            t.height.abs() < 1e-9
+                && t.velocity[0].hypot(t.velocity[1]) < 1e-9
+                && t.acceleration[1].abs() < 1e-9
+                && t.jerk[1] < 0.0
+        })
+        .collect();
+    assert!(
+        !good.is_empty(),
+        "{:?}",
+        sols.iter()
+            .map(|s| (&s.x, &s.touchdown))
+            .collect::<Vec<_>>()
+    );
+}

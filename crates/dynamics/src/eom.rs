@@ -64,6 +64,9 @@ pub struct Eom {
     /// proximal joint.
     chains: Vec<Vec<(usize, Vec2)>>,
     body_names: Vec<String>,
+    /// Coordinates held fixed (a wheel resting on two feet): their accelerations are zero
+    /// and their rows drop out of the solve.
+    locked: Vec<usize>,
 }
 
 /// Scratch memory of one evaluation: allocate once per thread, reuse for every call.
@@ -195,7 +198,23 @@ impl Eom {
             forces: model.forces.clone(),
             chains,
             body_names: model.bodies.iter().map(|b| b.name.clone()).collect(),
+            locked: Vec::new(),
         }
+    }
+
+    /// The same equations with the angles of `bodies` locked: their accelerations are zero
+    /// (their rates must then be zero too), the others move as the constrained system does.
+    /// With every locked rate zero, the velocity terms of the locked coordinates vanish, so
+    /// dropping their rows and columns from `M q̈ = f` is exact.
+    pub fn with_locked(&self, bodies: &[usize]) -> Self {
+        let mut e = self.clone();
+        e.locked = bodies.iter().map(|b| self.base + b).collect();
+        e
+    }
+
+    /// The locked coordinates.
+    pub fn locked(&self) -> &[usize] {
+        &self.locked
     }
 
     /// Number of generalized coordinates.
@@ -308,6 +327,15 @@ impl Eom {
         ws: &mut Workspace<S>,
     ) -> Result<(), RhsError> {
         self.assemble(q, qd, ws);
+        let n = self.n;
+        for &i in &self.locked {
+            for j in 0..n {
+                ws.m[i * n + j] = S::cst(0.0);
+                ws.m[j * n + i] = S::cst(0.0);
+            }
+            ws.m[i * n + i] = S::cst(1.0);
+            ws.b[i] = S::cst(0.0);
+        }
         ldlt_solve(self.n, &mut ws.m, &mut ws.b)?;
         qdd[..self.n].copy_from_slice(&ws.b[..self.n]);
         Ok(())

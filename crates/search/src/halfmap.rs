@@ -197,7 +197,10 @@ enum Transfer {
 /// One phase: the tree as held, the event that ends it, the state transfer into it.
 #[derive(Debug, Clone)]
 struct Phase {
+    /// The equations the phase integrates (with its locked bodies held).
     eom: Arc<Eom>,
+    /// The unconstrained equations, for quantities (what a locked body would do).
+    qeom: Arc<Eom>,
     exit: Compiled,
     exit_spec: EventSpec,
     transfer: Vec<Transfer>,
@@ -420,8 +423,21 @@ impl ModelHalfMap {
                     transfer.push(Transfer::Coord(prev.angle_coord(i)));
                 }
             }
+            let qeom = Arc::new(Eom::new(&pm));
+            let mut lock = Vec::new();
+            for b in &ps.lock {
+                lock.push(pm.body_index(b).ok_or_else(|| SearchError::Invalid {
+                    place: format!("{pplace}.lock"),
+                    reason: format!("`{b}` is not a body of this phase"),
+                })?);
+            }
             phases.push(Phase {
-                eom: Arc::new(Eom::new(&pm)),
+                eom: if lock.is_empty() {
+                    qeom.clone()
+                } else {
+                    Arc::new(qeom.with_locked(&lock))
+                },
+                qeom,
                 exit,
                 exit_spec: EventSpec {
                     direction,
@@ -750,7 +766,7 @@ impl ModelHalfMap {
             .phases
             .last()
             .expect("invariant: at least one phase")
-            .eom
+            .qeom
     }
 
     /// The state at the start of phase `k` from the state `prev` at the end of phase
@@ -926,7 +942,7 @@ impl ModelHalfMap {
         dxcol: Option<usize>,
         ws: &mut HalfMapWorkspace,
     ) -> Result<f64, PointFailure> {
-        let eom = &self.phases[k].eom;
+        let eom = &self.phases[k].qeom;
         let n = eom.n_coords();
         for i in 0..2 * n {
             ws.dy[i] = Dual::new(y[i], tangent_y[i]);
@@ -979,7 +995,7 @@ impl HalfMap for ModelHalfMap {
                 sys: MultibodySystem::new(p.eom.clone()),
                 vsolver: None,
                 event: SectionEvent::new(
-                    p.eom.clone(),
+                    p.qeom.clone(),
                     p.exit.clone(),
                     p.exit_spec,
                     &vec![0.0; nu],

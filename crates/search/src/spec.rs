@@ -146,6 +146,11 @@ pub struct PhaseSpec {
     /// Bodies removed in this phase (e.g. a massless arm after release).
     #[serde(default)]
     pub drop: Vec<String>,
+    /// Bodies whose angles are held fixed in this phase (a wheel resting on two feet; their
+    /// rates must be zero). Quantities such as `ddth_<body>` then give the acceleration the
+    /// body would have if it were let go — `ddth_wheel` changing sign is the lift-off test.
+    #[serde(default)]
+    pub lock: Vec<String>,
     /// The event that ends the phase (every phase but the last; the last ends at the
     /// section). Its `t_max` is ignored.
     #[serde(default)]

@@ -4,8 +4,9 @@ use std::io::Write;
 
 use gaitfind_search::{ScanReport, ZeroPoint};
 
-/// One row per grid point: index, grid coordinates, unknowns, residuals, section time and
-/// failure reason (empty when the point has values).
+/// One row per grid point: index, grid coordinates, unknowns (when the grid uses other
+/// coordinates), residuals, section time and failure reason (empty when the point has
+/// values).
 pub fn write_scan(
     w: &mut impl Write,
     grid_names: &[String],
@@ -13,9 +14,12 @@ pub fn write_scan(
     conditions: usize,
     scan: &ScanReport,
 ) -> std::io::Result<()> {
+    let with_x = grid_names != unknowns;
     let mut h = vec!["index".to_string()];
     h.extend(grid_names.iter().cloned());
-    h.extend(unknowns.iter().cloned());
+    if with_x {
+        h.extend(unknowns.iter().cloned());
+    }
     h.extend((0..conditions).map(|i| format!("r{i}")));
     h.push("t".into());
     h.push("failure".into());
@@ -23,7 +27,9 @@ pub fn write_scan(
     for p in &scan.points {
         let mut row = vec![p.index.to_string()];
         row.extend(p.grid.iter().map(|v| v.to_string()));
-        if p.x.is_empty() {
+        if !with_x {
+            // the grid coordinates are the unknowns
+        } else if p.x.is_empty() {
             row.extend(unknowns.iter().map(|_| String::new()));
         } else {
             row.extend(p.x.iter().map(|v| v.to_string()));
