@@ -133,6 +133,8 @@ pub struct SectionEvent {
     qdd: Vec<f64>,
     buf: Vec<f64>,
     ws: Workspace<f64>,
+    /// The state component the event function is, when it is one (the common case).
+    direct: Option<usize>,
 }
 
 impl SectionEvent {
@@ -141,6 +143,7 @@ impl SectionEvent {
         let n = eom.n_coords();
         let k = expr.vars().len().max(1);
         let ws = eom.workspace();
+        let direct = expr.state_component(n);
         Self {
             eom,
             expr,
@@ -149,6 +152,7 @@ impl SectionEvent {
             qdd: vec![0.0; n],
             buf: vec![0.0; k],
             ws,
+            direct,
         }
     }
 }
@@ -161,6 +165,10 @@ impl EventSet for SectionEvent {
         self.spec
     }
     fn eval(&mut self, t: f64, y: &[f64], g: &mut [f64]) {
+        if let Some(i) = self.direct {
+            g[0] = y[i];
+            return;
+        }
         let n = self.eom.n_coords();
         let qdd = if self.expr.needs_accel() {
             let (q, qd) = y[..2 * n].split_at(n);

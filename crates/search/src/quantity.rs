@@ -169,7 +169,7 @@ pub struct Compiled {
     vars: Vec<Quantity>,
     partials: Vec<Expr>,
     needs_accel: bool,
-    /// `Some(i)` when the expression is the single variable `vars[i]` (fast path).
+    /// True when the expression is its single variable (fast path).
     single: bool,
 }
 
@@ -240,6 +240,16 @@ impl Compiled {
     pub fn needs_accel(&self) -> bool {
         self.needs_accel
     }
+    /// `Some(i)` when the expression is just the state component `y[i]` (a coordinate or
+    /// a rate): event functions then read it directly.
+    pub fn state_component(&self, n_coords: usize) -> Option<usize> {
+        match (self.single, self.vars.first()) {
+            (true, Some(Quantity::Coord(i))) => Some(*i),
+            (true, Some(Quantity::Rate(i))) => Some(n_coords + i),
+            _ => None,
+        }
+    }
+
     /// The quantities read.
     pub fn vars(&self) -> &[Quantity] {
         &self.vars
