@@ -337,7 +337,11 @@ impl Eom {
             ws.b[i] = S::cst(0.0);
         }
         ldlt_solve(self.n, &mut ws.m, &mut ws.b)?;
-        qdd[..self.n].copy_from_slice(&ws.b[..self.n]);
+        // Element loops, not copy_from_slice: for a handful of coordinates the memcpy call
+        // costs more than the copy (5 % of a two-link RHS in callgrind).
+        for (o, v) in qdd[..n].iter_mut().zip(&ws.b[..n]) {
+            *o = *v;
+        }
         Ok(())
     }
 
@@ -685,7 +689,9 @@ impl OdeSystem for MultibodySystem {
         let n = self.eom.n;
         let (q, qd) = y.split_at(n);
         let (dq, dqd) = dydt.split_at_mut(n);
-        dq.copy_from_slice(qd);
+        for (o, v) in dq.iter_mut().zip(qd) {
+            *o = *v;
+        }
         self.eom.qdd_to(q, qd, dqd, &mut self.ws)
     }
 }
