@@ -5,17 +5,19 @@
 //! [`SearchSpec`] (the `[search.NAME]` table of a model file); [`search`] runs the whole
 //! pipeline. Everything here is independent of files and terminals.
 //!
-//! ```no_run
+//! ```
 //! use gaitfind_dynamics::Model;
 //! use gaitfind_search::{default_grid, search, ModelHalfMap, SearchOptions, SearchSpec};
-//! # fn spec() -> SearchSpec { unimplemented!() }
-//! let model = Model::from_toml_str(&std::fs::read_to_string("models/two_link.toml")?)?;
-//! let map = ModelHalfMap::new(&model, "k1", &spec())?;
-//! let grid = default_grid(&map, None)?;
+//!
+//! let src = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/two_link.toml"))?;
+//! let model = Model::from_toml_str(&src)?;
+//! # let table: toml::Table = toml::from_str(&src)?;
+//! # let spec: SearchSpec = table["search"]["k1"].clone().try_into()?;
+//! // `spec` is the file's [search.k1] table, deserialised with serde.
+//! let map = ModelHalfMap::new(&model, "k1", &spec)?;
+//! let grid = default_grid(&map, Some(&[61, 30]))?;
 //! let report = search(&map, Some(&grid), &[], &SearchOptions::default(), &|_| {})?;
-//! for gait in &report.solutions {
-//!     println!("{:?} half period {} s", gait.x, gait.half_period);
-//! }
+//! assert!(report.solutions.iter().any(|g| (g.x[0] - 1.5505189108).abs() < 1e-8));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 #![deny(missing_docs)]
