@@ -366,15 +366,11 @@ impl Eom {
         ws: &mut Workspace<Dual>,
     ) -> Result<(), RhsError> {
         let n = self.n;
-        let mut qq = [Dual::default(); 32];
-        let mut qv = [Dual::default(); 32];
-        let mut out = [Dual::default(); 32];
-        assert!(n <= 32, "invariant: models have at most 32 coordinates");
-        for i in 0..n {
-            qq[i] = Dual::new(q[i], qd[i]);
-            qv[i] = Dual::new(qd[i], qdd[i]);
-        }
-        self.qdd_to(&qq[..n], &qv[..n], &mut out[..n], ws)?;
+        // Not a hot path (reports and touchdown checks): small vectors are fine here.
+        let qq: Vec<Dual> = (0..n).map(|i| Dual::new(q[i], qd[i])).collect();
+        let qv: Vec<Dual> = (0..n).map(|i| Dual::new(qd[i], qdd[i])).collect();
+        let mut out = vec![Dual::default(); n];
+        self.qdd_to(&qq, &qv, &mut out, ws)?;
         for i in 0..n {
             qddd[i] = out[i].eps;
         }

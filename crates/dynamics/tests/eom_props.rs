@@ -83,3 +83,55 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn point_jerk_matches_acceleration_differences() {
+    // Exact jerk (dual numbers) against a central difference of the acceleration along the
+    // integrated flow, for the five-link model file's swing hand.
+    use gaitfind_dynamics::ode::{Method, Solver, Tolerances};
+    use gaitfind_dynamics::MultibodySystem;
+    let src = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/five_link.toml"
+    ))
+    .unwrap();
+    let m = Model::from_toml_str(&src).unwrap();
+    let eom = Arc::new(Eom::new(&m));
+    let n = eom.n_coords();
+    let (b, p) = m.find_point("swing_fore", "hand").unwrap();
+    let y0 = [0.2, -0.1, 0.4, 0.3, -0.2, 1.0, 2.0, -3.0, 4.0, -2.0];
+    let acc_at = |t: f64| {
+        let mut s = Solver::new(Method::Dopri5, 2 * n, Tolerances::scalar(1e-13, 1e-13)).unwrap();
+        let mut sys = MultibodySystem::new(eom.clone());
+        s.reset(0.0, &y0).unwrap();
+        if t > 0.0 {
+            s.integrate(&mut sys, &mut (), t, &mut ()).unwrap();
+        }
+        let y = s.state().1.to_vec();
+        let mut qdd = vec![0.0; n];
+        eom.qdd_to(&y[..n], &y[n..], &mut qdd, &mut eom.workspace())
+            .unwrap();
+        (y, qdd)
+    };
+    let h = 1e-4;
+    let (y, qdd) = acc_at(0.1);
+    let mut qddd = vec![0.0; n];
+    eom.qddd_to(&y[..n], &y[n..], &qdd, &mut qddd, &mut eom.workspace())
+        .unwrap();
+    let jerk = eom
+        .point(b, p, &y[..n], &y[n..], Some(&qdd), Some(&qddd))
+        .jerk;
+    let a = |t: f64| {
+        let (y, qdd) = acc_at(t);
+        eom.point(b, p, &y[..n], &y[n..], Some(&qdd), None).acc
+    };
+    let (ap, am) = (a(0.1 + h), a(0.1 - h));
+    for k in 0..2 {
+        let fd = (ap[k] - am[k]) / (2.0 * h);
+        assert!(
+            (jerk[k] - fd).abs() <= 1e-5 * (1.0 + fd.abs()),
+            "axis {k}: jerk {} vs difference {fd}",
+            jerk[k]
+        );
+    }
+}
