@@ -307,3 +307,87 @@ fn rimless_wheel_double_stance_by_scan_meets_the_four_touchdown_conditions() {
             .collect::<Vec<_>>()
     );
 }
+
+#[test]
+fn continuation_of_the_three_link_gait_in_the_release_angle() {
+    // Issue 5 (continuation of a plain parameter): carry the 20° three-link gait to 22.3°
+    // by pseudo-arclength in theta_rel, and compare with Newton at 22.3° directly.
+    use gaitfind_search::{Continuation, ContinuationStop};
+    let build = |p: f64| {
+        Ok(half_map(
+            "three_link",
+            &model_with("three_link", &[("theta_rel", p)]),
+            "ricochet",
+        ))
+    };
+    let start = [9.99154407961616, 3.5008409269869265, -6.91996998252932];
+    let (a, b) = (20f64.to_radians(), 22.3f64.to_radians());
+    let branch = Continuation::new(a, b)
+        .run(&build, &start, &mut |_| std::ops::ControlFlow::Continue(()))
+        .unwrap();
+    assert_eq!(branch.stop, ContinuationStop::Reached, "{:?}", branch.stop);
+    let end = branch.points.last().unwrap();
+    assert_eq!(end.p, b);
+    let map = build(b).unwrap();
+    let nr = Newton::default().solve(&map, &end.x, &mut map.workspace());
+    assert!(nr.converged());
+    for i in 0..3 {
+        assert!(
+            (nr.x[i] - end.x[i]).abs() < 1e-8,
+            "{:?} vs {:?}",
+            nr.x,
+            end.x
+        );
+    }
+    // and it is the gait the 9×9×9 scan at 22.3° finds
+    assert!((end.x[0] - 10.103401662754422).abs() < 1e-7, "{:?}", end.x);
+    assert!(branch.points.len() >= 3 && branch.folds.is_empty());
+}
+
+#[test]
+fn three_to_five_links_by_inertial_coupling_homotopy() {
+    // Issue 5: elbow inertial couplings carry the locked-elbow (three-link) gait at 22.3°
+    // from eps = 0.01 to eps = 1, where the end point solves the plain five-link model.
+    use gaitfind_search::{Continuation, ContinuationStop};
+    let theta = 22.3f64.to_radians();
+    let m3 = model_with("three_link", &[("theta_rel", theta)]);
+    let map3 = half_map("three_link", &m3, "ricochet");
+    let g3 = Newton::default().solve(&map3, &[10.1, 1.8, -8.6], &mut map3.workspace());
+    assert!(g3.converged());
+    let start = [g3.x[0], g3.x[0], g3.x[1], g3.x[1], g3.x[2]];
+    let build = |e: f64| {
+        Ok(half_map(
+            "five_link",
+            &model_with("five_link", &[("eps", e)]),
+            "ricochet",
+        ))
+    };
+    let t0 = std::time::Instant::now();
+    let branch = Continuation::new(0.01, 1.0)
+        .run(&build, &start, &mut |_| std::ops::ControlFlow::Continue(()))
+        .unwrap();
+    eprintln!(
+        "3 -> 5 link continuation: {} points, {} folds, {:.2} s",
+        branch.points.len(),
+        branch.folds.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    assert_eq!(branch.stop, ContinuationStop::Reached, "{:?}", branch.stop);
+    let end = branch.points.last().unwrap();
+    let m5 = model("five_link");
+    let map5 = half_map("five_link", &m5, "ricochet").with_tolerance(1e-12);
+    let nr = Newton::default().solve(&map5, &end.x, &mut map5.workspace());
+    assert!(nr.converged() && nr.residual_norm < 1e-10, "{nr:?}");
+    let (pos, vel) = swing_hand_at_mirrored_release(
+        &m5,
+        &map5,
+        &nr.x,
+        ("support_fore", "hand"),
+        ("swing_fore", "hand"),
+    );
+    assert!(
+        pos[1].abs() < 1e-9 && vel[0].hypot(vel[1]) < 1e-9,
+        "{pos:?} {vel:?}"
+    );
+    eprintln!("five-link gait from the homotopy: {:?}", nr.x);
+}

@@ -20,6 +20,54 @@ pub enum Command {
     Simulate(SimulateOpts),
     /// Find the solutions of a search: grid scan, Newton, convergence test.
     Search(SearchOpts),
+    /// Follow a solution as a model parameter changes (pseudo-arclength continuation).
+    Continue(ContinueOpts),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ContinueOpts {
+    /// Model file (TOML).
+    pub model: PathBuf,
+    /// Which [search.NAME] of the file (default: the first).
+    #[arg(long)]
+    pub search: Option<String>,
+    /// Override a parameter: name=value (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
+    /// The parameter to vary.
+    #[arg(long)]
+    pub param: String,
+    /// Start value of the parameter.
+    #[arg(long, allow_hyphen_values = true)]
+    pub from: f64,
+    /// End value of the parameter.
+    #[arg(long, allow_hyphen_values = true)]
+    pub to: f64,
+    /// The solution at `--from` (unknowns, comma separated).
+    #[arg(long, value_name = "V1,V2,…", allow_hyphen_values = true)]
+    pub start: Option<String>,
+    /// Take the start from a solutions.json written by `search -o` or `continue -o` (its
+    /// first solution).
+    #[arg(long, value_name = "FILE")]
+    pub from_solution: Option<PathBuf>,
+    /// Natural-parameter stepping instead of pseudo-arclength.
+    #[arg(long)]
+    pub natural: bool,
+    /// First step (default 5 % of the range).
+    #[arg(long)]
+    pub step: Option<f64>,
+    /// Output format of the branch on stdout.
+    #[arg(long, value_enum, default_value_t = BranchFormat::Csv)]
+    pub format: BranchFormat,
+    /// Write branch.csv, branch.json and solutions.json (the end point) into this directory.
+    #[arg(short = 'o', long = "out", value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BranchFormat {
+    Csv,
+    Json,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -101,6 +149,10 @@ pub struct SearchOpts {
     /// Skip the scan and run Newton from these unknowns.
     #[arg(long, value_name = "V1,V2,…", allow_hyphen_values = true)]
     pub start: Option<String>,
+    /// Skip the scan and run Newton from the solutions in this solutions.json (written by
+    /// `search -o` or `continue -o`; give the same --set as the file's parameters_set).
+    #[arg(long, value_name = "FILE", conflicts_with = "start")]
+    pub from_solution: Option<PathBuf>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,

@@ -254,3 +254,65 @@ fn walker_steps_lose_nothing_until_the_instability_grows() {
     );
     assert!(perturbed.iter().all(|e| *e > 1e-6), "{perturbed:?}");
 }
+
+#[test]
+fn continue_writes_a_branch_and_a_solution_file_that_search_accepts() {
+    let dir = std::env::temp_dir().join(format!("gaitfind-cont-{}", std::process::id()));
+    let m = models().join("three_link.toml");
+    let (a, b) = (
+        20f64.to_radians().to_string(),
+        22.3f64.to_radians().to_string(),
+    );
+    let out = gaitfind(&[
+        "continue",
+        m.to_str().unwrap(),
+        "--search",
+        "ricochet",
+        "--param",
+        "theta_rel",
+        "--from",
+        &a,
+        "--to",
+        &b,
+        "--start",
+        "9.99154407961616,3.5008409269869265,-6.91996998252932",
+        "--format",
+        "json",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["stop"], "reached");
+    let pts = v["points"].as_array().unwrap();
+    assert_eq!(
+        pts.last().unwrap()["p"].as_f64().unwrap(),
+        b.parse::<f64>().unwrap()
+    );
+    let csv = std::fs::read_to_string(dir.join("branch.csv")).unwrap();
+    assert!(csv.starts_with("theta_rel,w1,w2,w3,residual_norm"));
+    let set = format!("theta_rel={b}");
+    let sol = dir.join("solutions.json");
+    let out = gaitfind(&[
+        "search",
+        m.to_str().unwrap(),
+        "--set",
+        &set,
+        "--from-solution",
+        sol.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(doc["solutions"][0]["residual_norm"].as_f64().unwrap() < 1e-12);
+    std::fs::remove_dir_all(&dir).ok();
+}

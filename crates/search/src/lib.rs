@@ -22,6 +22,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod continuation;
 pub mod error;
 pub mod halfmap;
 pub mod newton;
@@ -30,6 +31,7 @@ pub mod report;
 pub mod scan;
 pub mod spec;
 
+pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping};
 pub use error::SearchError;
 pub use halfmap::{Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PointFailure, SectionEvent};
 pub use newton::{Newton, NewtonReport, NewtonStatus};

@@ -1,6 +1,7 @@
 //! One module per subcommand; each receives validated options and returns an exit code.
 
 pub mod check;
+mod continuation;
 mod search;
 mod simulate;
 
@@ -14,5 +15,6 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::Check(o) => check::run(&o),
         Command::Simulate(o) => simulate::run(&o),
         Command::Search(o) => search::run(&o),
+        Command::Continue(o) => continuation::run(&o),
     }
 }

@@ -53,7 +53,40 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         par,
         ..SearchOptions::default()
     };
+    let from_file: Option<Vec<Vec<f64>>> = match &o.from_solution {
+        None => None,
+        Some(f) => {
+            let text =
+                std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+            let v: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| coded(INVALID_INPUT, anyhow!("{}: {e}", f.display())))?;
+            let xs: Option<Vec<Vec<f64>>> = v["solutions"].as_array().map(|a| {
+                a.iter()
+                    .filter_map(|s| {
+                        s["x"]
+                            .as_array()
+                            .map(|x| x.iter().filter_map(|e| e.as_f64()).collect())
+                    })
+                    .collect()
+            });
+            match xs {
+                Some(xs) if !xs.is_empty() && xs.iter().all(|x: &Vec<f64>| x.len() == n) => {
+                    Some(xs)
+                }
+                _ => {
+                    return Err(coded(
+                        INVALID_INPUT,
+                        anyhow!(
+                            "{}: expected \"solutions\": [{{\"x\": [{n} numbers]}}, …]",
+                            f.display()
+                        ),
+                    ))
+                }
+            }
+        }
+    };
     let starts: Vec<Vec<f64>> = match &o.start {
+        _ if from_file.is_some() => from_file.expect("invariant: checked"),
         Some(s) => {
             let x = config::parse_list("--start", s)?;
             if x.len() != n {

@@ -1,0 +1,242 @@
+//! `gaitfind continue`: follow a solution through a parameter range.
+
+use std::io::Write;
+
+use anyhow::{anyhow, Context, Result};
+use gaitfind_search::{Continuation, ContinuationStop, Stepping};
+use serde::Serialize;
+
+use crate::args::{BranchFormat, ContinueOpts};
+use crate::config;
+use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
+
+#[derive(Serialize)]
+struct PointOut {
+    p: f64,
+    x: Vec<f64>,
+    residual_norm: f64,
+    half_period: f64,
+    step: f64,
+    iterations: usize,
+    tangent_p: f64,
+}
+
+#[derive(Serialize)]
+struct BranchOut {
+    schema_version: u32,
+    model: String,
+    search: String,
+    parameter: String,
+    unknowns: Vec<String>,
+    points: Vec<PointOut>,
+    /// Indices of points next to a fold.
+    folds: Vec<usize>,
+    /// `reached`, `min_step`, `map_failed: …`, `max_points`.
+    stop: String,
+    wall_seconds: f64,
+}
+
+#[derive(Serialize)]
+struct SolutionFile {
+    schema_version: u32,
+    model: String,
+    search: String,
+    unknowns: Vec<String>,
+    parameters_set: Vec<(String, f64)>,
+    solutions: Vec<SolutionX>,
+}
+
+#[derive(Serialize, serde::Deserialize)]
+struct SolutionX {
+    x: Vec<f64>,
+}
+
+#[derive(serde::Deserialize)]
+struct SolutionsIn {
+    solutions: Vec<SolutionX>,
+}
+
+pub fn run(o: &ContinueOpts) -> Result<u8> {
+    let started = std::time::Instant::now();
+    let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
+    let loaded = config::load(&o.model, &o.set)?;
+    let sets = config::parse_sets(&o.set)?;
+    if loaded.model.parameters().get(&o.param).is_none() {
+        return Err(bad(anyhow!(
+            "--param `{}`: the model has no parameter of that name",
+            o.param
+        )));
+    }
+    if !(o.from.is_finite() && o.to.is_finite()) || o.from == o.to {
+        return Err(bad(anyhow!("--from and --to must be finite and different")));
+    }
+    let map0 = loaded.half_map(&o.model, o.search.as_deref())?;
+    let search_name = map0.name().to_string();
+    let x0 = match (&o.start, &o.from_solution) {
+        (Some(s), None) => config::parse_list("--start", s)?,
+        (None, Some(f)) => {
+            let text =
+                std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+            let doc: SolutionsIn =
+                serde_json::from_str(&text).map_err(|e| bad(anyhow!("{}: {e}", f.display())))?;
+            doc.solutions
+                .into_iter()
+                .next()
+                .ok_or_else(|| bad(anyhow!("{}: no solutions", f.display())))?
+                .x
+        }
+        _ => {
+            return Err(bad(anyhow!(
+                "give exactly one of --start and --from-solution"
+            )))
+        }
+    };
+    let source = std::fs::read_to_string(&o.model)
+        .with_context(|| format!("reading {}", o.model.display()))?;
+    let spec = loaded
+        .searches
+        .iter()
+        .find(|(n, _)| *n == search_name)
+        .map(|(_, s)| s.clone())
+        .expect("invariant: the search was found above");
+    let build = |p: f64| {
+        let mut set = sets.clone();
+        set.retain(|(n, _)| *n != o.param);
+        set.push((o.param.clone(), p));
+        let m = gaitfind_dynamics::Model::from_toml_str_with(&source, &set).map_err(|e| {
+            gaitfind_search::SearchError::Invalid {
+                place: format!("{} = {p}", o.param),
+                reason: e.to_string(),
+            }
+        })?;
+        gaitfind_search::ModelHalfMap::new(&m, &search_name, &spec)
+    };
+    let mut c = Continuation::new(o.from, o.to);
+    if o.natural {
+        c.stepping = Stepping::Natural;
+    }
+    if let Some(s) = o.step {
+        if !(s > 0.0) {
+            return Err(bad(anyhow!("--step must be positive")));
+        }
+        c.initial_step = s;
+    }
+    eprintln!(
+        "continuing search `{search_name}` in `{}` from {} to {}",
+        o.param, o.from, o.to
+    );
+    let branch = c
+        .run(&build, &x0, &mut |bp| {
+            eprint!(
+                "\r  {} = {:<14.8} |r| {:.1e}  step {:.2e}   ",
+                o.param, bp.p, bp.residual_norm, bp.step
+            );
+            std::ops::ControlFlow::Continue(())
+        })
+        .map_err(|e| bad(e.into()))?;
+    eprintln!();
+    let stop = match &branch.stop {
+        ContinuationStop::Reached => "reached".to_string(),
+        ContinuationStop::MinStep { p } => format!("min_step at {} = {p}", o.param),
+        ContinuationStop::MapFailed { p, reason } => {
+            format!("map_failed at {} = {p}: {reason}", o.param)
+        }
+        ContinuationStop::MaxPoints => "max_points".into(),
+        _ => "observer".into(),
+    };
+    for &f in &branch.folds {
+        eprintln!(
+            "fold near {} = {} (x = {:?})",
+            o.param, branch.points[f].p, branch.points[f].x
+        );
+    }
+    eprintln!("{} points; stop: {stop}", branch.points.len());
+    let out = BranchOut {
+        schema_version: 1,
+        model: loaded.model.name().to_string(),
+        search: search_name.clone(),
+        parameter: o.param.clone(),
+        unknowns: map0.unknown_names().to_vec(),
+        points: branch
+            .points
+            .iter()
+            .map(|b| PointOut {
+                p: b.p,
+                x: b.x.clone(),
+                residual_norm: b.residual_norm,
+                half_period: b.half_period,
+                step: b.step,
+                iterations: b.iterations,
+                tangent_p: b.tangent_p,
+            })
+            .collect(),
+        folds: branch.folds.clone(),
+        stop: stop.clone(),
+        wall_seconds: started.elapsed().as_secs_f64(),
+    };
+    let csv = |w: &mut dyn Write| -> std::io::Result<()> {
+        let mut h = vec![o.param.clone()];
+        h.extend(out.unknowns.iter().cloned());
+        h.extend(
+            [
+                "residual_norm",
+                "half_period",
+                "step",
+                "iterations",
+                "tangent_p",
+            ]
+            .map(String::from),
+        );
+        writeln!(w, "{}", h.join(","))?;
+        for p in &out.points {
+            let mut row = vec![p.p.to_string()];
+            row.extend(p.x.iter().map(|v| v.to_string()));
+            row.extend([
+                p.residual_norm.to_string(),
+                p.half_period.to_string(),
+                p.step.to_string(),
+                p.iterations.to_string(),
+                p.tangent_p.to_string(),
+            ]);
+            writeln!(w, "{}", row.join(","))?;
+        }
+        Ok(())
+    };
+    if let Some(dir) = &o.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let mut f = std::fs::File::create(dir.join("branch.csv"))?;
+        csv(&mut f)?;
+        std::fs::write(
+            dir.join("branch.json"),
+            serde_json::to_string_pretty(&out)? + "\n",
+        )?;
+        if let Some(last) = branch.points.last() {
+            let mut set = sets.clone();
+            set.retain(|(n, _)| *n != o.param);
+            set.push((o.param.clone(), last.p));
+            let sol = SolutionFile {
+                schema_version: 1,
+                model: out.model.clone(),
+                search: search_name.clone(),
+                unknowns: out.unknowns.clone(),
+                parameters_set: set,
+                solutions: vec![SolutionX { x: last.x.clone() }],
+            };
+            std::fs::write(
+                dir.join("solutions.json"),
+                serde_json::to_string_pretty(&sol)? + "\n",
+            )?;
+        }
+        eprintln!("wrote {}", dir.display());
+    }
+    let mut stdout = std::io::stdout().lock();
+    match o.format {
+        BranchFormat::Csv => csv(&mut stdout)?,
+        BranchFormat::Json => writeln!(stdout, "{}", serde_json::to_string_pretty(&out)?)?,
+    }
+    Ok(if branch.stop == ContinuationStop::Reached {
+        SUCCESS
+    } else {
+        INTEGRATION_FAILED
+    })
+}
