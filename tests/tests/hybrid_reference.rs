@@ -391,3 +391,52 @@ fn three_to_five_links_by_inertial_coupling_homotopy() {
     );
     eprintln!("five-link gait from the homotopy: {:?}", nr.x);
 }
+
+#[test]
+fn pseudo_arclength_follows_a_fold_that_natural_stepping_cannot() {
+    // Point mass at w0 = 5: the handhold spacing has a maximum over the release angle, so the
+    // branch "release angle for spacing D" turns back at D_max. Pseudo-arclength goes round
+    // the fold and comes back down in D; natural stepping stalls at the fold.
+    use gaitfind_search::{Continuation, ContinuationStop, Stepping};
+    let build = |d: f64| {
+        Ok(half_map(
+            "point_mass",
+            &model_with("point_mass", &[("D_target", d)]),
+            "release_angle",
+        ))
+    };
+    let (a, b) = (1.0899884794986687, 1.3);
+    let start = [30f64.to_radians()];
+    let go = |stepping| {
+        let mut c = Continuation::new(a, b);
+        c.stepping = stepping;
+        c.run(&build, &start, &mut |_| std::ops::ControlFlow::Continue(()))
+            .unwrap()
+    };
+    let arc = go(Stepping::PseudoArclength);
+    assert_eq!(arc.folds.len(), 1, "{:?}", arc.stop);
+    let fold = &arc.points[arc.folds[0]];
+    assert!(
+        (fold.p - 1.2265).abs() < 1e-3 && (fold.x[0] - 0.777).abs() < 0.02,
+        "fold at {} {:?}",
+        fold.p,
+        fold.x
+    );
+    assert!(
+        matches!(arc.stop, ContinuationStop::LeftRange { .. }),
+        "{:?}",
+        arc.stop
+    );
+    assert!(
+        arc.points.last().unwrap().x[0] > fold.x[0],
+        "past the fold the release angle keeps growing"
+    );
+    let nat = go(Stepping::Natural);
+    match nat.stop {
+        ContinuationStop::MinStep { p } => assert!(
+            (p - 1.2265).abs() < 1e-3,
+            "natural stepping stalls at the fold, here {p}"
+        ),
+        s => panic!("natural stepping should stall at the fold: {s:?}"),
+    }
+}

@@ -117,6 +117,11 @@ pub enum ContinuationStop {
     },
     /// Too many points.
     MaxPoints,
+    /// The branch turned back (through a fold) and left the range on the `from` side.
+    LeftRange {
+        /// Parameter value of the last point inside the range.
+        p: f64,
+    },
     /// The observer asked to stop.
     Observer,
 }
@@ -326,6 +331,14 @@ impl Continuation {
                                 continue;
                             }
                         }
+                    }
+                    // Back out of the range on the start side (after a fold): stop there.
+                    if (pnew - self.from) * dir < 0.0 {
+                        return Ok(Branch {
+                            points,
+                            folds,
+                            stop: ContinuationStop::LeftRange { p: last.p },
+                        });
                     }
                     let tn = match tangent(&evn, n, &t) {
                         Some(mut v) => {

@@ -142,6 +142,9 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
             format!("map_failed at {} = {p}: {reason}", o.param)
         }
         ContinuationStop::MaxPoints => "max_points".into(),
+        ContinuationStop::LeftRange { p } => {
+            format!("left_range after a fold, at {} = {p}", o.param)
+        }
         _ => "observer".into(),
     };
     for &f in &branch.folds {
