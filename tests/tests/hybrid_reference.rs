@@ -440,3 +440,48 @@ fn pseudo_arclength_follows_a_fold_that_natural_stepping_cannot() {
         s => panic!("natural stepping should stall at the fold: {s:?}"),
     }
 }
+
+#[test]
+fn one_link_to_two_links_by_inertial_coupling() {
+    // SPEC §5: from the trivial straight-link gait (phi = pi) at small eps, the inertially
+    // coupled branch reaches eps = 1 at a two-link gait with phi > pi (hinge above the
+    // ceiling). Its state in the middle of the swing, time-reversed, is a gait of the plain
+    // two-link model's k = 1 search: re-solved there, ‖r‖ < 1e-10.
+    use gaitfind_search::{Continuation, ContinuationStop};
+    let build = |e: f64| {
+        Ok(half_map(
+            "one_to_two_link",
+            &model_with("one_to_two_link", &[("eps", e)]),
+            "split",
+        ))
+    };
+    let branch = Continuation::new(0.001, 1.0)
+        .run(&build, &[std::f64::consts::PI], &mut |_| {
+            std::ops::ControlFlow::Continue(())
+        })
+        .unwrap();
+    assert_eq!(branch.stop, ContinuationStop::Reached);
+    let phi = branch.points.last().unwrap().x[0];
+    assert!(phi > std::f64::consts::PI + 0.1, "phi = {phi}");
+    let first = &branch.points[0];
+    assert!(
+        (first.x[0] - std::f64::consts::PI).abs() < 0.05,
+        "the branch starts near the straight link: {}",
+        first.x[0]
+    );
+    let map = build(1.0).unwrap();
+    let mut ws = map.workspace();
+    let mut r = [0.0];
+    map.eval(&[phi], &mut r, &mut ws).unwrap();
+    let y = ws.end_state().to_vec();
+    let two = model("two_link");
+    let k1 = half_map("two_link", &two, "k1");
+    let nr = Newton::default().solve(&k1, &[-y[2], -y[3]], &mut k1.workspace());
+    assert!(nr.converged() && nr.residual_norm < 1e-10, "{nr:?}");
+    assert!(
+        (nr.x[0] + y[2]).abs() < 1e-6 && (nr.x[1] + y[3]).abs() < 1e-6,
+        "{:?} vs {:?}",
+        nr.x,
+        &y[2..]
+    );
+}
