@@ -485,3 +485,32 @@ fn one_link_to_two_links_by_inertial_coupling() {
         &y[2..]
     );
 }
+
+#[test]
+fn damper_and_spring_coupling_homotopies() {
+    // SPEC §5's other couplings of the split link. What we find: the damper branch
+    // (b = (1 − eps)/eps) reaches eps = 1 at the same two-link gait as the inertial one;
+    // the spring branch (k = m g l / eps) from the straight link turns back at a fold near
+    // eps ≈ 4.85 instead of reaching the uncoupled model.
+    use gaitfind_search::{Continuation, ContinuationStop};
+    let run = |set: &'static str, param: &'static str, a: f64, b: f64| {
+        let build = move |e: f64| {
+            Ok(half_map(
+                "one_to_two_link",
+                &model_with("one_to_two_link", &[(set, 1.0), (param, e)]),
+                "split",
+            ))
+        };
+        Continuation::new(a, b)
+            .run(&build, &[std::f64::consts::PI], &mut |_| {
+                std::ops::ControlFlow::Continue(())
+            })
+            .unwrap()
+    };
+    let damper = run("damper_on", "eps_d", 0.001, 1.0);
+    assert_eq!(damper.stop, ContinuationStop::Reached);
+    assert!((damper.points.last().unwrap().x[0] - 5.363053511).abs() < 1e-6);
+    let spring = run("spring_on", "eps_s", 0.01, 20.0);
+    assert_eq!(spring.folds.len(), 1, "{:?}", spring.stop);
+    assert!((spring.points[spring.folds[0]].p - 4.85).abs() < 0.1);
+}
