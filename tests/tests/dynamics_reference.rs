@@ -228,3 +228,42 @@ fn inertially_coupled_split_pendulum_frequencies() {
         );
     }
 }
+
+#[test]
+fn stiff_spring_coupling_needs_fewer_evaluations_with_ros2() {
+    // SPEC §5's spring-coupled split pendulum at eps = 1e-4 (k = 1e4 m g l): over 5 s from
+    // a tilted straight link, the L-stable ROS2 needs fewer RHS + Jacobian evaluations than
+    // DOPRI5 at the same tolerance (1e-4: DOPRI5's steps are bounded by stability there,
+    // ROS2's by accuracy; at 1e-6 the second-order ROS2 loses), and both agree on the slow
+    // motion.
+    use gaitfind_dynamics::ode::Ros2;
+    const TOL: f64 = 1e-4;
+    let m = model_with("split_pendulum_spring", &[("eps", 1e-4)]);
+    let eom = Arc::new(Eom::new(&m));
+    let y0 = [0.3, 0.3, 0.0, 0.0];
+    let mut sys = MultibodySystem::new(eom.clone());
+    let mut dp = Solver::new(Method::Dopri5, 4, Tolerances::scalar(TOL, TOL)).unwrap();
+    dp.reset(0.0, &y0).unwrap();
+    dp.integrate(&mut sys, &mut (), 5.0, &mut ()).unwrap();
+    let y_dp = dp.state().1.to_vec();
+    let mut y = y0;
+    let st = Ros2::new(TOL, TOL)
+        .integrate(&mut sys, 0.0, &mut y, 5.0)
+        .unwrap();
+    let stiff = st.steps.n_rhs + st.n_jacobian;
+    eprintln!(
+        "eps = 1e-4, 5 s at tol {TOL:e}: DOPRI5 {} RHS; ROS2 {} RHS + {} Jacobians = {stiff}",
+        dp.stats().n_rhs,
+        st.steps.n_rhs,
+        st.n_jacobian
+    );
+    assert!(
+        stiff < dp.stats().n_rhs,
+        "ROS2 {stiff} vs DOPRI5 {}",
+        dp.stats().n_rhs
+    );
+    assert!(
+        (y[0] - y_dp[0]).abs() < 1e-3 && (y[1] - y_dp[1]).abs() < 1e-3,
+        "{y:?} vs {y_dp:?}"
+    );
+}

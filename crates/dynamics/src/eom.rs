@@ -692,6 +692,30 @@ impl OdeSystem for MultibodySystem {
     }
 }
 
+impl crate::ode::OdeJacobian for MultibodySystem {
+    /// Exact `∂f/∂y` by dual numbers, one column per state component.
+    fn jacobian(&mut self, _t: f64, y: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {
+        let n = self.eom.n;
+        let d = 2 * n;
+        let mut wsd = self.eom.workspace::<Dual>();
+        let mut q = vec![Dual::default(); n];
+        let mut qd = vec![Dual::default(); n];
+        let mut out = vec![Dual::default(); n];
+        for c in 0..d {
+            for i in 0..n {
+                q[i] = Dual::new(y[i], if c == i { 1.0 } else { 0.0 });
+                qd[i] = Dual::new(y[n + i], if c == n + i { 1.0 } else { 0.0 });
+            }
+            self.eom.qdd_to(&q, &qd, &mut out, &mut wsd)?;
+            for i in 0..n {
+                jac[i * d + c] = if c == n + i { 1.0 } else { 0.0 };
+                jac[(n + i) * d + c] = out[i].eps;
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The model with its variational equations: state `y = [q, q̇, Φ₁, …, Φ_m]` where
 /// each column `Φ_i` (length 2n) evolves by `Φ̇_i = (∂f/∂y) Φ_i`. The Jacobian-vector
 /// products are exact (dual numbers), so `Φ` is the sensitivity of the flow to the

@@ -61,6 +61,7 @@ mod dop853;
 mod dopri5;
 mod events;
 mod root;
+mod rosenbrock;
 mod solver;
 
 pub use dense::{DenseStep, InterpolationError};
@@ -68,6 +69,7 @@ pub use dop853::Dop853;
 pub use dopri5::DormandPrince45;
 pub use events::{Direction, EventSet, EventSpec};
 pub use root::find_root;
+pub use rosenbrock::{OdeJacobian, Ros2, StiffStats};
 pub use solver::{Method, Solver};
 
 use std::ops::ControlFlow;
