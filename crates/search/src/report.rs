@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use crate::halfmap::{HalfMap, ModelHalfMap};
 use crate::newton::{Newton, NewtonReport};
-use crate::scan::{Axis, GridScan, Par, Progress, ScanReport};
+use crate::scan::{thread_pool, Axis, GridScan, Par, Progress, ScanReport};
 use crate::spec::GridKind;
 use crate::SearchError;
 
@@ -465,13 +465,7 @@ pub fn search(
             starts.iter().map(|x| solve(&mut ws, x)).collect()
         }
         Par::Threads(t) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(t.get())
-                .build()
-                .map_err(|e| SearchError::Invalid {
-                    place: "threads".into(),
-                    reason: e.to_string(),
-                })?;
+            let pool = thread_pool(t)?;
             pool.install(|| {
                 starts
                     .par_iter()
@@ -503,13 +497,7 @@ pub fn search(
     let mut solutions: Vec<GaitReport> = match opts.par {
         Par::Seq => unique.iter().map(reports).collect(),
         Par::Threads(t) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(t.get())
-                .build()
-                .map_err(|e| SearchError::Invalid {
-                    place: "threads".into(),
-                    reason: e.to_string(),
-                })?;
+            let pool = thread_pool(t)?;
             pool.install(|| unique.par_iter().map(reports).collect())
         }
     };
@@ -531,13 +519,7 @@ pub fn search(
         match opts.par {
             Par::Seq => solutions.iter_mut().for_each(flip),
             Par::Threads(t) => {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(t.get())
-                    .build()
-                    .map_err(|e| SearchError::Invalid {
-                        place: "threads".into(),
-                        reason: e.to_string(),
-                    })?;
+                let pool = thread_pool(t)?;
                 pool.install(|| solutions.par_iter_mut().for_each(flip));
             }
         }

@@ -31,6 +31,18 @@ impl Par {
     }
 }
 
+/// A local rayon pool of `threads` workers (every parallel stage of a search runs in
+/// its own pool, so `--threads` is respected whatever the global pool is).
+pub(crate) fn thread_pool(threads: NonZeroUsize) -> Result<rayon::ThreadPool, SearchError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.get())
+        .build()
+        .map_err(|e| SearchError::Invalid {
+            place: "threads".into(),
+            reason: e.to_string(),
+        })
+}
+
 /// One grid axis: `points` equally spaced values from `lo` to `hi` inclusive.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Axis {
@@ -176,13 +188,7 @@ impl GridScan {
                 (0..total).map(|i| eval(&mut ws, i)).collect()
             }
             Par::Threads(t) => {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(t.get())
-                    .build()
-                    .map_err(|e| SearchError::Invalid {
-                        place: "threads".into(),
-                        reason: e.to_string(),
-                    })?;
+                let pool = thread_pool(t)?;
                 pool.install(|| {
                     (0..total)
                         .into_par_iter()
