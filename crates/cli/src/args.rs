@@ -82,6 +82,15 @@ pub enum MethodArg {
     Dop853,
 }
 
+impl From<MethodArg> for gaitfind_dynamics::ode::Method {
+    fn from(m: MethodArg) -> Self {
+        match m {
+            MethodArg::Dopri5 => Self::Dopri5,
+            MethodArg::Dop853 => Self::Dop853,
+        }
+    }
+}
+
 #[derive(Debug, clap::Args)]
 pub struct CheckOpts {
     /// Model file (TOML).

@@ -27,7 +27,7 @@ use gaitfind_dynamics::{
 };
 
 use crate::quantity::{Compiled, Inputs, Scope};
-use crate::spec::{DirectionSpec, GridKind, PhaseRootKind, PhaseSpec, SearchSpec};
+use crate::spec::{GridKind, PhaseRootKind, PhaseSpec, SearchSpec};
 use crate::SearchError;
 
 /// Where a half-map ended.
@@ -389,11 +389,7 @@ impl ModelHalfMap {
                 format!("{pplace}.until.event")
             };
             let exit = Compiled::new(&pm, &unknown_names, &ev.event, Scope::State, &what)?;
-            let direction = match ev.direction {
-                DirectionSpec::Rising => Direction::Rising,
-                DirectionSpec::Falling => Direction::Falling,
-                DirectionSpec::Either => Direction::Either,
-            };
+            let direction: Direction = ev.direction.into();
             let mut transfer = Vec::new();
             if let Some(prev) = phase_models.last() {
                 if pm.base_dofs() == 2 {

@@ -49,6 +49,16 @@ pub enum DirectionSpec {
     Either,
 }
 
+impl From<DirectionSpec> for gaitfind_dynamics::ode::Direction {
+    fn from(d: DirectionSpec) -> Self {
+        match d {
+            DirectionSpec::Rising => Self::Rising,
+            DirectionSpec::Falling => Self::Falling,
+            DirectionSpec::Either => Self::Either,
+        }
+    }
+}
+
 /// The Poincaré section that ends the half-map.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]

@@ -7,13 +7,13 @@ use std::sync::Arc;
 
 use anyhow::{anyhow, Context, Result};
 use gaitfind_dynamics::ode::{
-    DenseStep, Direction, EventSpec, Method, Solver, StepObserver, Stop, Tolerances,
+    DenseStep, Direction, EventSpec, Solver, StepObserver, Stop, Tolerances,
 };
 use gaitfind_dynamics::{Eom, MultibodySystem};
 use gaitfind_search::quantity::{Compiled, Scope};
 use gaitfind_search::SectionEvent;
 
-use crate::args::{MethodArg, SimulateOpts};
+use crate::args::SimulateOpts;
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
 use crate::output::schema::{ImpactOut, SimulateOutput, StatsOut, StepsOutput};
@@ -187,10 +187,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         (None, None) => {}
     }
     let t_end = o.t_end;
-    let method = match o.method {
-        MethodArg::Dopri5 => Method::Dopri5,
-        MethodArg::Dop853 => Method::Dop853,
-    };
+    let method = o.method.into();
     let mut solver =
         Solver::new(method, 2 * n, Tolerances::scalar(o.tol, o.tol)).map_err(|e| bad(e.into()))?;
     solver.reset(0.0, &y0).map_err(|e| bad(e.into()))?;
@@ -344,15 +341,8 @@ fn run_steps(
     let mut grad = vec![0.0; x.len()];
     map.start_state_to(x, &mut y, None, &mut buf, &mut grad)
         .map_err(|e| bad(anyhow!("start state: {e}")))?;
-    let method = match o.method {
-        MethodArg::Dopri5 => Method::Dopri5,
-        MethodArg::Dop853 => Method::Dop853,
-    };
-    let direction = match spec.grab.direction {
-        gaitfind_search::DirectionSpec::Rising => Direction::Rising,
-        gaitfind_search::DirectionSpec::Falling => Direction::Falling,
-        gaitfind_search::DirectionSpec::Either => Direction::Either,
-    };
+    let method = o.method.into();
+    let direction: Direction = spec.grab.direction.into();
     let mut t = 0.0;
     let mut impacts = Vec::new();
     let mut stats = StatsOut {
