@@ -512,49 +512,26 @@ impl ModelHalfMap {
             });
         }
         let model = &last_model;
-        let conditions = spec
-            .conditions
-            .iter()
-            .enumerate()
-            .map(|(i, t)| {
-                Compiled::new(
-                    model,
-                    &unknown_names,
-                    t,
-                    Scope::State,
-                    &place(&format!("conditions[{i}]")),
-                )
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        let first_model = &first;
-        let watch = spec
-            .watch
-            .iter()
-            .enumerate()
-            .map(|(i, t)| {
-                Compiled::new(
-                    first_model,
-                    &unknown_names,
-                    t,
-                    Scope::State,
-                    &place(&format!("watch[{i}]")),
-                )
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        let at_start = spec
-            .at_start
-            .iter()
-            .enumerate()
-            .map(|(i, t)| {
-                Compiled::new(
-                    first_model,
-                    &unknown_names,
-                    t,
-                    Scope::State,
-                    &place(&format!("at_start[{i}]")),
-                )
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        // A list of state expressions, compiled against `m`, named `key[i]` in errors.
+        let compile_list =
+            |m: &Model, texts: &[String], key: &str| -> Result<Vec<Compiled>, SearchError> {
+                texts
+                    .iter()
+                    .enumerate()
+                    .map(|(i, t)| {
+                        Compiled::new(
+                            m,
+                            &unknown_names,
+                            t,
+                            Scope::State,
+                            &place(&format!("{key}[{i}]")),
+                        )
+                    })
+                    .collect()
+            };
+        let conditions = compile_list(model, &spec.conditions, "conditions")?;
+        let watch = compile_list(&first, &spec.watch, "watch")?;
+        let at_start = compile_list(&first, &spec.at_start, "at_start")?;
         let touchdown = match &spec.touchdown {
             None => None,
             Some(tp) => {
