@@ -55,6 +55,19 @@ fn swing_hand_at_mirrored_release(
     (k.pos, k.vel)
 }
 
+/// The grabbing hand is at ceiling height and at rest (both to 1e-9).
+fn assert_arrives_at_rest(pos: [f64; 2], vel: [f64; 2]) {
+    assert!(
+        pos[1].abs() < 1e-9,
+        "swing hand height at the grab {} (tol 1e-9)",
+        pos[1]
+    );
+    assert!(
+        vel[0].hypot(vel[1]) < 1e-9,
+        "swing hand speed at the grab {vel:?} (tol 1e-9)"
+    );
+}
+
 #[test]
 fn three_link_at_20_degrees_from_printed_rates() {
     // SPEC §4.4: Newton from the dissertation's printed rates converges to the root to 1e-8;
@@ -89,16 +102,7 @@ fn three_link_at_20_degrees_from_printed_rates() {
     );
     let (pos, vel) =
         swing_hand_at_mirrored_release(&m, &map, &nr.x, ("support", "hand"), ("swing", "hand"));
-    assert!(
-        pos[1].abs() < 1e-9,
-        "swing hand height at the grab {} (tol 1e-9)",
-        pos[1]
-    );
-    assert!(
-        vel[0].hypot(vel[1]) < 1e-9,
-        "swing hand speed at the grab {:?} (tol 1e-9)",
-        vel
-    );
+    assert_arrives_at_rest(pos, vel);
 }
 
 #[test]
@@ -136,16 +140,7 @@ fn five_link_at_22_3_degrees_from_the_locked_elbow_gait() {
         ("support_fore", "hand"),
         ("swing_fore", "hand"),
     );
-    assert!(
-        pos[1].abs() < 1e-9,
-        "swing hand height at the grab {} (tol 1e-9)",
-        pos[1]
-    );
-    assert!(
-        vel[0].hypot(vel[1]) < 1e-9,
-        "swing hand speed at the grab {:?} (tol 1e-9)",
-        vel
-    );
+    assert_arrives_at_rest(pos, vel);
 }
 
 #[test]
@@ -385,10 +380,7 @@ fn three_to_five_links_by_inertial_coupling_homotopy() {
         ("support_fore", "hand"),
         ("swing_fore", "hand"),
     );
-    assert!(
-        pos[1].abs() < 1e-9 && vel[0].hypot(vel[1]) < 1e-9,
-        "{pos:?} {vel:?}"
-    );
+    assert_arrives_at_rest(pos, vel);
     eprintln!("five-link gait from the homotopy: {:?}", nr.x);
 }
 

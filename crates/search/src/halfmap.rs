@@ -823,8 +823,8 @@ impl ModelHalfMap {
             if k == 0 {
                 ws.cur[..d].copy_from_slice(&ws.y0);
             } else {
-                let prev = ws.end.clone();
-                self.transfer_to(k, &prev, &mut ws.cur);
+                // Disjoint fields: no copy of the previous phase's end state is needed.
+                self.transfer_to(k, &ws.end, &mut ws.cur);
             }
             let pw = &mut ws.phases[k];
             pw.event.x.copy_from_slice(x);
