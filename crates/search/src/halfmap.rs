@@ -16,11 +16,12 @@
 //! Parker & Chua, *Practical Numerical Algorithms for Chaotic Systems*, Springer 1989,
 //! §3.3 (shooting with variational equations and Poincaré sections).
 
+use std::ops::ControlFlow;
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver, StepObserver, Stop,
-    Tolerances,
+    DenseStep, Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver,
+    StepObserver, Stop, Tolerances,
 };
 use gaitfind_dynamics::{
     Dual, Eom, Model, MultibodySystem, Root, VariationalSystem, Vec2, Workspace,
@@ -189,6 +190,38 @@ impl EventSet for SectionEvent {
     }
 }
 
+/// Receives every accepted step of a multi-phase half-map run, tagged with the phase.
+pub trait PhaseObserver {
+    /// Called after each accepted step of phase `phase` (the view ends at the phase's exit
+    /// event in the step that meets it). Returning [`ControlFlow::Break`] aborts the run.
+    fn on_phase_step(&mut self, phase: usize, dense: &DenseStep<'_>) -> ControlFlow<()>;
+}
+
+/// Passes the first phase's steps to a plain [`StepObserver`].
+struct FirstPhase<'a, O>(&'a mut O);
+
+impl<O: StepObserver> PhaseObserver for FirstPhase<'_, O> {
+    fn on_phase_step(&mut self, phase: usize, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        if phase == 0 {
+            self.0.on_step(dense)
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+}
+
+/// A [`PhaseObserver`] seen by the integrator of one phase.
+struct Tagged<'a, O> {
+    phase: usize,
+    inner: &'a mut O,
+}
+
+impl<O: PhaseObserver> StepObserver for Tagged<'_, O> {
+    fn on_step(&mut self, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        self.inner.on_phase_step(self.phase, dense)
+    }
+}
+
 /// How one coordinate of a phase is obtained from the previous phase's state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Transfer {
@@ -225,6 +258,7 @@ pub struct ModelHalfMap {
     start_angles: Vec<Compiled>,
     start_rates: Vec<Compiled>,
     phases: Vec<Phase>,
+    phase_models: Vec<Model>,
     event: Compiled,
     event_spec: EventSpec,
     conditions: Vec<Compiled>,
@@ -606,6 +640,7 @@ impl ModelHalfMap {
             start_angles,
             start_rates,
             phases,
+            phase_models,
             event,
             event_spec,
             conditions,
@@ -741,6 +776,24 @@ impl ModelHalfMap {
         self.phases.len()
     }
 
+    /// The tree as held in phase `k` (its root, its bodies and their points; body indices
+    /// and coordinates of that phase's states refer to it).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn phase_model(&self, k: usize) -> &Model {
+        &self.phase_models[k]
+    }
+
+    /// The equations of motion of phase `k` without locked bodies (for kinematics and
+    /// energy of that phase's states).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn phase_eom(&self, k: usize) -> &Arc<Eom> {
+        &self.phases[k].qeom
+    }
+
     /// The equations of motion of the last phase (where the conditions are evaluated).
     pub fn last_eom(&self) -> &Arc<Eom> {
         &self
@@ -814,6 +867,21 @@ impl ModelHalfMap {
         ws: &mut HalfMapWorkspace,
         obs: &mut O,
     ) -> Result<Crossing, PointFailure> {
+        self.run_traced(x, ws, &mut FirstPhase(obs))
+    }
+
+    /// Runs the half-map at `x`, passing every accepted step of every phase to `obs` with
+    /// the phase's index (the state in a step is in that phase's coordinates, see
+    /// [`phase_model`](Self::phase_model)).
+    ///
+    /// # Errors
+    /// As [`HalfMap::eval`].
+    pub fn run_traced<O: PhaseObserver>(
+        &self,
+        x: &[f64],
+        ws: &mut HalfMapWorkspace,
+        obs: &mut O,
+    ) -> Result<Crossing, PointFailure> {
         self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)?;
         let mut t = 0.0;
         let t_max = self.spec.section.t_max;
@@ -829,13 +897,13 @@ impl ModelHalfMap {
             let pw = &mut ws.phases[k];
             pw.event.x.copy_from_slice(x);
             pw.solver.reset(t, &ws.cur[..d])?;
-            let stop = if k == 0 {
-                pw.solver
-                    .integrate(&mut pw.sys, &mut pw.event, t_max, obs)?
-            } else {
-                pw.solver
-                    .integrate(&mut pw.sys, &mut pw.event, t_max, &mut ())?
+            let mut tagged = Tagged {
+                phase: k,
+                inner: obs,
             };
+            let stop = pw
+                .solver
+                .integrate(&mut pw.sys, &mut pw.event, t_max, &mut tagged)?;
             match stop {
                 Stop::Event { t: te, .. } => t = te,
                 _ => return Err(PointFailure::EventNotFound { t_max }),

@@ -30,10 +30,13 @@ pub mod quantity;
 pub mod report;
 pub mod scan;
 pub mod spec;
+pub mod trajectory;
 
 pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping};
 pub use error::SearchError;
-pub use halfmap::{Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PointFailure, SectionEvent};
+pub use halfmap::{
+    Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PhaseObserver, PointFailure, SectionEvent,
+};
 pub use newton::{Newton, NewtonReport, NewtonStatus};
 pub use report::{
     default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Touchdown, Travel,

@@ -1,0 +1,371 @@
+//! Whole-cycle trajectories of a gait, for pictures and animations.
+//!
+//! A solution of a symmetric half-map describes half a cycle; the other half is its mirror
+//! image in time and space (SPEC §1). [`gait_trajectory`] integrates the half-map at a
+//! solution through all its phases, samples it, and pastes the mirrored half in front, so
+//! the frames run from the mirror image of the section state (`t = −T`) through the
+//! symmetric start state (`t = 0`) to the section state (`t = T`).
+//!
+//! The mirror line is the vertical through the centre of mass of the start state: a state
+//! that is its own mirror-time-reversal image has its centre of mass on the line. A
+//! mirrored frame shows every point reflected in it; its coordinates are mapped as the
+//! symmetry maps them (angles and `x` reflected, `ẏ` reversed, see [`Frame`]).
+//!
+//! [`Poser`] turns one state of any tree into world positions of every body's named points;
+//! `gaitfind simulate` uses it for trajectories that are not gaits.
+
+use std::ops::ControlFlow;
+
+use gaitfind_dynamics::ode::DenseStep;
+use gaitfind_dynamics::{Eom, Model, Root, Vec2};
+
+use crate::halfmap::{HalfMap, ModelHalfMap, PhaseObserver, PointFailure};
+
+/// Names of one body and its points, as drawn.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyInfo {
+    /// Body name from the model file.
+    pub name: String,
+    /// Names of the body's points (always `origin` and `com` first, then the file's).
+    pub points: Vec<String>,
+    /// Mass (kg); massless bodies are drawn thinner.
+    pub mass: f64,
+}
+
+/// World positions of one body's points in one frame (same order as [`BodyInfo::points`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyPose {
+    /// Positions (m).
+    pub points: Vec<Vec2>,
+}
+
+/// One sampled instant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Time (s), `0` at the start state of the half-map.
+    pub t: f64,
+    /// Phase of the half-map the state belongs to.
+    pub phase: usize,
+    /// Whether this frame is in the mirrored half (`t < 0`).
+    pub mirrored: bool,
+    /// Coordinates of the phase's tree (`x`, `y` of a floating root first, then one
+    /// absolute angle per body, rad). In a mirrored frame: the reflected state (angles and
+    /// `x` reflected in the mirror line).
+    pub q: Vec<f64>,
+    /// Rates (m/s, rad/s). In a mirrored frame: mirror and time reversal applied (angle
+    /// rates and `ẋ` unchanged, `ẏ` reversed).
+    pub qd: Vec<f64>,
+    /// Total mechanical energy (J).
+    pub energy: f64,
+    /// Every body's pose, `None` for a body that the phase drops (a massless arm in flight).
+    pub bodies: Vec<Option<BodyPose>>,
+}
+
+/// A sampled trajectory with the geometry to draw it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    /// Model name.
+    pub model: String,
+    /// The bodies, in the order of [`Frame::bodies`].
+    pub bodies: Vec<BodyInfo>,
+    /// Coordinate names of each phase (see [`Frame::q`]).
+    pub coords: Vec<Vec<String>>,
+    /// The frames in time order.
+    pub frames: Vec<Frame>,
+    /// Pinned supports (handholds, stance feet) used anywhere in the trajectory (m).
+    pub supports: Vec<Vec2>,
+    /// Height of the ceiling or ground (m): the `y` of the first pinned support.
+    pub surface_y: Option<f64>,
+    /// Whether the model hangs below its support (brachiation) rather than stands on it.
+    pub hanging: bool,
+    /// `x` of the mirror line (m); `None` for a trajectory that is not a mirrored gait.
+    pub mirror_x: Option<f64>,
+    /// The point whose path is traced (the swing hand or foot): body and point index.
+    pub trace: Option<(usize, usize)>,
+}
+
+impl Trajectory {
+    /// Positions of the traced point over all frames where its body exists.
+    pub fn trace_path(&self) -> Vec<Vec2> {
+        let Some((b, p)) = self.trace else {
+            return Vec::new();
+        };
+        self.frames
+            .iter()
+            .filter_map(|f| f.bodies[b].as_ref().map(|pose| pose.points[p]))
+            .collect()
+    }
+
+    /// The smallest axis-aligned box holding every point of every frame and the supports,
+    /// as `[x_min, x_max, y_min, y_max]` (m).
+    pub fn bounds(&self) -> [f64; 4] {
+        let mut b = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let all = self
+            .frames
+            .iter()
+            .flat_map(|f| f.bodies.iter().flatten())
+            .flat_map(|pose| pose.points.iter())
+            .chain(self.supports.iter());
+        for p in all {
+            b[0] = b[0].min(p[0]);
+            b[1] = b[1].max(p[0]);
+            b[2] = b[2].min(p[1]);
+            b[3] = b[3].max(p[1]);
+        }
+        b
+    }
+}
+
+/// Computes world positions of the bodies' points of one tree.
+#[derive(Debug, Clone)]
+pub struct Poser {
+    /// For each drawn body: its index in the tree and its points' body-frame positions.
+    map: Vec<Option<(usize, Vec<Vec2>)>>,
+}
+
+impl Poser {
+    /// A poser for states of `tree` (a model, possibly re-rooted or with dropped bodies),
+    /// drawing the bodies `bodies` (matched by name).
+    pub fn new(tree: &Model, bodies: &[BodyInfo]) -> Self {
+        let map = bodies
+            .iter()
+            .map(|info| {
+                let k = tree.body_index(&info.name)?;
+                let body = &tree.bodies()[k];
+                let pts = info
+                    .points
+                    .iter()
+                    .map(|p| body.point(p).unwrap_or(body.com))
+                    .collect();
+                Some((k, pts))
+            })
+            .collect();
+        Self { map }
+    }
+
+    /// The poses of all bodies at `q` (velocities do not matter for positions).
+    pub fn pose(&self, eom: &Eom, q: &[f64]) -> Vec<Option<BodyPose>> {
+        let qd = vec![0.0; q.len()];
+        self.map
+            .iter()
+            .map(|m| {
+                m.as_ref().map(|(k, pts)| BodyPose {
+                    points: pts
+                        .iter()
+                        .map(|&local| eom.point(*k, local, q, &qd, None, None).pos)
+                        .collect(),
+                })
+            })
+            .collect()
+    }
+}
+
+/// The bodies of `model` with their point names (`origin`, `com`, then the file's points).
+pub fn body_infos(model: &Model) -> Vec<BodyInfo> {
+    model
+        .bodies()
+        .iter()
+        .map(|b| {
+            let mut points = vec!["origin".to_string(), "com".to_string()];
+            points.extend(
+                b.points
+                    .iter()
+                    .map(|(n, _)| n.clone())
+                    .filter(|n| n != "origin" && n != "com"),
+            );
+            BodyInfo {
+                name: b.name.clone(),
+                points,
+                mass: b.mass,
+            }
+        })
+        .collect()
+}
+
+/// Samples one phase's steps every `dt` into frames.
+struct Sampler<'a> {
+    map: &'a ModelHalfMap,
+    posers: Vec<Poser>,
+    dt: f64,
+    next: f64,
+    y: Vec<f64>,
+    frames: Vec<Frame>,
+}
+
+impl Sampler<'_> {
+    fn push(&mut self, phase: usize, t: f64, y: &[f64]) {
+        let eom = self.map.phase_eom(phase);
+        let n = eom.n_coords();
+        let (q, qd) = y[..2 * n].split_at(n);
+        let mut ws = eom.workspace::<f64>();
+        let energy = eom.energy(q, qd, &mut ws).total();
+        self.frames.push(Frame {
+            t,
+            phase,
+            mirrored: false,
+            q: q.to_vec(),
+            qd: qd.to_vec(),
+            energy,
+            bodies: self.posers[phase].pose(eom, q),
+        });
+    }
+}
+
+impl PhaseObserver for Sampler<'_> {
+    fn on_phase_step(&mut self, phase: usize, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        let mut y = std::mem::take(&mut self.y);
+        y.resize(dense.dim(), 0.0);
+        while self.next <= dense.t_end() {
+            if dense.eval_to(self.next, &mut y).is_ok() {
+                self.push(phase, self.next, &y);
+            }
+            self.next = (self.frames.len() as f64) * self.dt;
+        }
+        self.y = y;
+        ControlFlow::Continue(())
+    }
+}
+
+/// The whole cycle of the gait at solution `x` of `map`, sampled every `dt` seconds (the
+/// start and section states are always included).
+///
+/// A `dt` that is not a positive number gives 200 frames per half; `dt` is bounded below by
+/// `T / 10 000` (`T` the half period).
+///
+/// # Errors
+/// The [`PointFailure`] of the half-map run at `x`.
+pub fn gait_trajectory(map: &ModelHalfMap, x: &[f64], dt: f64) -> Result<Trajectory, PointFailure> {
+    let model = map.model();
+    let bodies = body_infos(model);
+    let np = map.n_phases();
+    let posers: Vec<Poser> = (0..np)
+        .map(|k| Poser::new(map.phase_model(k), &bodies))
+        .collect();
+    let mut ws = map.workspace();
+    // A first run finds the half period, so that `dt` can be bounded below.
+    let half = map.run_traced(x, &mut ws, &mut NoObserver)?.t;
+    let dt = if dt.is_finite() && dt > 0.0 {
+        dt.max(half / 10_000.0)
+    } else {
+        half / 200.0
+    };
+    let mut s = Sampler {
+        map,
+        posers,
+        dt,
+        next: 0.0,
+        y: Vec::new(),
+        frames: Vec::new(),
+    };
+    let t_end = map.run_traced(x, &mut ws, &mut s)?.t;
+    let last = np - 1;
+    if s.frames.last().is_none_or(|f| f.t < t_end - 1e-12) {
+        let end = ws.end_state().to_vec();
+        s.push(last, t_end, &end);
+    }
+    let mut forward = s.frames;
+
+    // The mirror line through the start state's centre of mass.
+    let first = &forward[0];
+    let mirror_x = centre_of_mass(model, first)[0];
+    let coords: Vec<Vec<String>> = (0..np).map(|k| map.phase_model(k).coord_names()).collect();
+    let mut frames: Vec<Frame> = forward
+        .iter()
+        .rev()
+        .filter(|f| f.t > 0.0)
+        .map(|f| mirror(f, mirror_x, map.phase_model(f.phase).base_dofs()))
+        .collect();
+    frames.append(&mut forward);
+
+    let mut supports: Vec<Vec2> = Vec::new();
+    for k in 0..np {
+        if let Root::Pinned { at } = map.phase_model(k).root() {
+            for p in [*at, [2.0 * mirror_x - at[0], at[1]]] {
+                if !supports
+                    .iter()
+                    .any(|s| (s[0] - p[0]).abs() + (s[1] - p[1]).abs() < 1e-9)
+                {
+                    supports.push(p);
+                }
+            }
+        }
+    }
+    let surface_y = supports.first().map(|s| s[1]);
+    let com_y = centre_of_mass(model, &frames[frames.len() / 2])[1];
+    let hanging = surface_y.is_some_and(|y| com_y < y);
+    let trace = map.spec().touchdown.as_deref().and_then(|td| {
+        let (b, p) = td.split_once('.')?;
+        let bi = bodies.iter().position(|i| i.name == b)?;
+        let pi = bodies[bi].points.iter().position(|n| n == p)?;
+        Some((bi, pi))
+    });
+    Ok(Trajectory {
+        model: model.name().to_string(),
+        bodies,
+        coords,
+        frames,
+        supports,
+        surface_y,
+        hanging,
+        mirror_x: Some(mirror_x),
+        trace,
+    })
+}
+
+struct NoObserver;
+
+impl PhaseObserver for NoObserver {
+    fn on_phase_step(&mut self, _: usize, _: &DenseStep<'_>) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+}
+
+/// The frame's image under mirror (about `x = a`) and time reversal.
+fn mirror(f: &Frame, a: f64, base: usize) -> Frame {
+    let mut q: Vec<f64> = f.q.iter().map(|v| -v).collect();
+    let mut qd = f.qd.clone();
+    if base == 2 {
+        q[0] = 2.0 * a - f.q[0];
+        q[1] = f.q[1];
+        qd[1] = -f.qd[1];
+    }
+    Frame {
+        t: -f.t,
+        phase: f.phase,
+        mirrored: true,
+        q,
+        qd,
+        energy: f.energy,
+        bodies: f
+            .bodies
+            .iter()
+            .map(|b| {
+                b.as_ref().map(|pose| BodyPose {
+                    points: pose.points.iter().map(|p| [2.0 * a - p[0], p[1]]).collect(),
+                })
+            })
+            .collect(),
+    }
+}
+
+/// Mass-weighted mean of the bodies' centres of mass in a frame (point index 1 is `com`).
+fn centre_of_mass(model: &Model, f: &Frame) -> Vec2 {
+    let (mut m, mut x, mut y) = (0.0, 0.0, 0.0);
+    for (b, pose) in model.bodies().iter().zip(&f.bodies) {
+        if let Some(pose) = pose {
+            m += b.mass;
+            x += b.mass * pose.points[1][0];
+            y += b.mass * pose.points[1][1];
+        }
+    }
+    if m > 0.0 {
+        [x / m, y / m]
+    } else {
+        [0.0, 0.0]
+    }
+}

@@ -1,0 +1,101 @@
+//! Whole-cycle trajectories (mirrored half-maps) of found gaits, as drawn by `render`.
+
+use gaitfind_acceptance::{half_map, model};
+use gaitfind_search::trajectory::gait_trajectory;
+use gaitfind_search::Newton;
+
+/// The largest relative spread of the energy over the frames.
+fn energy_spread(tr: &gaitfind_search::trajectory::Trajectory) -> f64 {
+    let e: Vec<f64> = tr.frames.iter().map(|f| f.energy).collect();
+    let (lo, hi) = e
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    (hi - lo) / hi.abs().max(1.0)
+}
+
+#[test]
+fn gait_a_cycle_runs_from_handhold_to_handhold() {
+    let m = model("two_link");
+    let map = half_map("two_link", &m, "k1").with_tolerance(1e-12);
+    let mut ws = gaitfind_search::HalfMap::workspace(&map);
+    let nr = Newton::default().solve(&map, &[1.55, 11.73], &mut ws);
+    assert!(nr.converged(), "{nr:?}");
+    let tr = gait_trajectory(&map, &nr.x, 0.005).unwrap();
+    let (first, last) = (&tr.frames[0], tr.frames.last().unwrap());
+    assert!(first.mirrored && !last.mirrored);
+    assert!(
+        (first.t + last.t).abs() < 1e-15 && last.t > 0.3,
+        "{} {}",
+        first.t,
+        last.t
+    );
+    // Times increase strictly, through t = 0 exactly once.
+    assert!(tr.frames.windows(2).all(|w| w[1].t > w[0].t));
+    assert_eq!(tr.frames.iter().filter(|f| f.t == 0.0).count(), 1);
+    assert!(tr.hanging, "the brachiator hangs below the ceiling");
+    assert_eq!(tr.supports.len(), 1, "one handhold: {:?}", tr.supports);
+    let path = tr.trace_path();
+    assert_eq!(path.len(), tr.frames.len());
+    // The swing hand leaves the ceiling at the mirror image of where it grabs.
+    let mx = tr.mirror_x.unwrap();
+    assert!(
+        mx.abs() < 1e-12,
+        "the start hangs straight down: mirror line {mx}"
+    );
+    let (a, b) = (path[0], *path.last().unwrap());
+    assert!(
+        a[1].abs() < 1e-9 && b[1].abs() < 1e-9,
+        "hand heights {a:?} {b:?}"
+    );
+    assert!(
+        (a[0] + b[0]).abs() < 1e-9 && b[0] > 0.5,
+        "hand x {a:?} {b:?}"
+    );
+    // In between it stays below the ceiling.
+    assert!(path[1..path.len() - 1].iter().all(|p| p[1] < 0.0));
+    assert!(
+        energy_spread(&tr) < 1e-9,
+        "energy spread {}",
+        energy_spread(&tr)
+    );
+}
+
+#[test]
+fn ricochetal_cycle_has_flight_on_both_sides() {
+    let m = model("three_link");
+    let map = half_map("three_link", &m, "ricochet").with_tolerance(1e-12);
+    let mut ws = gaitfind_search::HalfMap::workspace(&map);
+    let nr = Newton::default().solve(&map, &[9.9915434, 3.5008441, -6.9199688], &mut ws);
+    assert!(nr.converged(), "{nr:?}");
+    let tr = gait_trajectory(&map, &nr.x, 0.002).unwrap();
+    // Flight (phase 1) at both ends, swing (phase 0) in the middle.
+    assert_eq!(tr.frames[0].phase, 1);
+    assert_eq!(tr.frames.last().unwrap().phase, 1);
+    assert_eq!(tr.frames[tr.frames.len() / 2].phase, 0);
+    // Consecutive frames are close: no jump at the phase changes or at the mirror.
+    let max_jump = tr
+        .frames
+        .windows(2)
+        .flat_map(|w| {
+            w[0].bodies
+                .iter()
+                .zip(&w[1].bodies)
+                .flat_map(|(a, b)| {
+                    let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+                    a.points
+                        .iter()
+                        .zip(&b.points)
+                        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+                })
+                .collect::<Vec<_>>()
+        })
+        .fold(0.0f64, f64::max);
+    assert!(max_jump < 0.05, "largest jump between frames {max_jump} m");
+    assert!(
+        energy_spread(&tr) < 1e-9,
+        "energy spread {}",
+        energy_spread(&tr)
+    );
+}
