@@ -53,6 +53,22 @@ fn gait_a_cycle_runs_from_handhold_to_handhold() {
         (a[0] + b[0]).abs() < 1e-9 && b[0] > 0.5,
         "hand x {a:?} {b:?}"
     );
+    // It leaves and arrives at rest (the mirrored velocity is the time-reversed one).
+    let samples: Vec<_> = tr.trace_samples().collect();
+    for (t, _, v) in [samples[0], *samples.last().unwrap()] {
+        assert!(v[0].hypot(v[1]) < 1e-8, "hand velocity {v:?} at t = {t}");
+    }
+    // Velocities match the motion of the positions, in both halves.
+    for k in [samples.len() / 4, 3 * samples.len() / 4] {
+        let ((t0, p0, _), (_, _, v), (t2, p2, _)) = (samples[k - 1], samples[k], samples[k + 1]);
+        for i in 0..2 {
+            let fd = (p2[i] - p0[i]) / (t2 - t0);
+            assert!(
+                (fd - v[i]).abs() < 1e-3 * (1.0 + v[i].abs()),
+                "frame {k}: {fd} vs {v:?}"
+            );
+        }
+    }
     // In between it stays below the ceiling.
     assert!(path[1..path.len() - 1].iter().all(|p| p[1] < 0.0));
     assert!(

@@ -37,6 +37,8 @@ pub struct BodyInfo {
 pub struct BodyPose {
     /// Positions (m).
     pub points: Vec<Vec2>,
+    /// Velocities (m/s).
+    pub velocities: Vec<Vec2>,
 }
 
 /// One sampled instant.
@@ -87,13 +89,19 @@ pub struct Trajectory {
 impl Trajectory {
     /// Positions of the traced point over all frames where its body exists.
     pub fn trace_path(&self) -> Vec<Vec2> {
-        let Some((b, p)) = self.trace else {
-            return Vec::new();
-        };
-        self.frames
-            .iter()
-            .filter_map(|f| f.bodies[b].as_ref().map(|pose| pose.points[p]))
-            .collect()
+        self.trace_samples().map(|(_, p, _)| p).collect()
+    }
+
+    /// Time, position and velocity of the traced point in every frame where its body
+    /// exists.
+    pub fn trace_samples(&self) -> impl Iterator<Item = (f64, Vec2, Vec2)> + '_ {
+        let tr = self.trace;
+        self.frames.iter().filter_map(move |f| {
+            let (b, p) = tr?;
+            f.bodies[b]
+                .as_ref()
+                .map(|pose| (f.t, pose.points[p], pose.velocities[p]))
+        })
     }
 
     /// The smallest axis-aligned box holding every point of every frame and the supports,
@@ -148,17 +156,20 @@ impl Poser {
         Self { map }
     }
 
-    /// The poses of all bodies at `q` (velocities do not matter for positions).
-    pub fn pose(&self, eom: &Eom, q: &[f64]) -> Vec<Option<BodyPose>> {
-        let qd = vec![0.0; q.len()];
+    /// The poses of all bodies at the state `q`, `qd` of the tree (`eom` its equations).
+    pub fn pose(&self, eom: &Eom, q: &[f64], qd: &[f64]) -> Vec<Option<BodyPose>> {
         self.map
             .iter()
             .map(|m| {
-                m.as_ref().map(|(k, pts)| BodyPose {
-                    points: pts
+                m.as_ref().map(|(k, pts)| {
+                    let (points, velocities) = pts
                         .iter()
-                        .map(|&local| eom.point(*k, local, q, &qd, None, None).pos)
-                        .collect(),
+                        .map(|&local| {
+                            let k = eom.point(*k, local, q, qd, None, None);
+                            (k.pos, k.vel)
+                        })
+                        .unzip();
+                    BodyPose { points, velocities }
                 })
             })
             .collect()
@@ -211,7 +222,7 @@ impl Sampler<'_> {
             q: q.to_vec(),
             qd: qd.to_vec(),
             energy,
-            bodies: self.posers[phase].pose(eom, q),
+            bodies: self.posers[phase].pose(eom, q, qd),
         });
     }
 }
@@ -347,6 +358,7 @@ fn mirror(f: &Frame, a: f64, base: usize) -> Frame {
             .map(|b| {
                 b.as_ref().map(|pose| BodyPose {
                     points: pose.points.iter().map(|p| [2.0 * a - p[0], p[1]]).collect(),
+                    velocities: pose.velocities.iter().map(|v| [v[0], -v[1]]).collect(),
                 })
             })
             .collect(),
