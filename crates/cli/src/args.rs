@@ -22,6 +22,20 @@ pub enum Command {
     Search(SearchOpts),
     /// Follow a solution as a model parameter changes (pseudo-arclength continuation).
     Continue(ContinueOpts),
+    /// Draw the pictures (SVG) of a solutions.json or branch.json written with `-o`.
+    Render(RenderOpts),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RenderOpts {
+    /// A solutions.json (from `search -o` or `continue -o`) or branch.json (`continue -o`).
+    pub result: PathBuf,
+    /// The model file (default: the one named in the result).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Directory for the SVGs (default: the result's directory).
+    #[arg(short = 'o', long = "out", value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -62,6 +76,10 @@ pub struct ContinueOpts {
     /// Write branch.csv, branch.json and solutions.json (the end point) into this directory.
     #[arg(short = 'o', long = "out", value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Write branch.svg (the continuation diagram) and the end point's gait pictures into
+    /// this directory.
+    #[arg(long, value_name = "DIR")]
+    pub svg: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -140,6 +158,10 @@ pub struct SimulateOpts {
     /// Write the trajectory as CSV to this file (`-` for stdout).
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
+    /// With --search: write the gait's filmstrip and cycle plots (the whole mirrored
+    /// cycle of the half-map at the given unknowns) into this directory.
+    #[arg(long, value_name = "DIR")]
+    pub svg: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -174,6 +196,10 @@ pub struct SearchOpts {
     /// Write scan.csv, zeros_r{i}.csv and solutions.json into this directory.
     #[arg(short = 'o', long = "out", value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Write the pictures into this directory: the initial-condition and modified plots of
+    /// the scan, and a filmstrip and cycle plots of every gait.
+    #[arg(long, value_name = "DIR")]
+    pub svg: Option<PathBuf>,
     /// No progress on stderr.
     #[arg(long, short)]
     pub quiet: bool,

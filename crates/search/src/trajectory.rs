@@ -76,6 +76,9 @@ pub struct Trajectory {
     pub frames: Vec<Frame>,
     /// Pinned supports (handholds, stance feet) used anywhere in the trajectory (m).
     pub supports: Vec<Vec2>,
+    /// Where each phase's root is pinned (m), `None` for a floating phase; a mirrored
+    /// frame's support is the mirror image (see [`support_of`](Self::support_of)).
+    pub phase_roots: Vec<Option<Vec2>>,
     /// Height of the ceiling or ground (m): the `y` of the first pinned support.
     pub surface_y: Option<f64>,
     /// Whether the model hangs below its support (brachiation) rather than stands on it.
@@ -87,6 +90,15 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// The support holding the tree in frame `f` (m), `None` in flight.
+    pub fn support_of(&self, f: &Frame) -> Option<Vec2> {
+        let at = self.phase_roots.get(f.phase).copied().flatten()?;
+        Some(match (f.mirrored, self.mirror_x) {
+            (true, Some(a)) => [2.0 * a - at[0], at[1]],
+            _ => at,
+        })
+    }
+
     /// Positions of the traced point over all frames where its body exists.
     pub fn trace_path(&self) -> Vec<Vec2> {
         self.trace_samples().map(|(_, p, _)| p).collect()
@@ -306,6 +318,12 @@ pub fn gait_trajectory(map: &ModelHalfMap, x: &[f64], dt: f64) -> Result<Traject
             }
         }
     }
+    let phase_roots = (0..np)
+        .map(|k| match map.phase_model(k).root() {
+            Root::Pinned { at } => Some(*at),
+            Root::Floating => None,
+        })
+        .collect();
     let surface_y = supports.first().map(|s| s[1]);
     let com_y = centre_of_mass(model, &frames[frames.len() / 2])[1];
     let hanging = surface_y.is_some_and(|y| com_y < y);
@@ -321,6 +339,7 @@ pub fn gait_trajectory(map: &ModelHalfMap, x: &[f64], dt: f64) -> Result<Traject
         coords,
         frames,
         supports,
+        phase_roots,
         surface_y,
         hanging,
         mirror_x: Some(mirror_x),

@@ -7,6 +7,7 @@ use gaitfind_search::{Continuation, ContinuationStop, Stepping};
 use serde::Serialize;
 
 use crate::args::{BranchFormat, ContinueOpts};
+use crate::commands::render::{branch_picture, gait_pictures, BranchView};
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
 
@@ -25,7 +26,10 @@ struct PointOut {
 struct BranchOut {
     schema_version: u32,
     model: String,
+    model_file: String,
     search: String,
+    /// The `--set` overrides (the continuation parameter varies along the branch).
+    parameters_set: Vec<(String, f64)>,
     parameter: String,
     unknowns: Vec<String>,
     points: Vec<PointOut>,
@@ -40,6 +44,7 @@ struct BranchOut {
 struct SolutionFile {
     schema_version: u32,
     model: String,
+    model_file: String,
     search: String,
     unknowns: Vec<String>,
     parameters_set: Vec<(String, f64)>,
@@ -157,7 +162,9 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
     let out = BranchOut {
         schema_version: 1,
         model: loaded.model.name().to_string(),
+        model_file: o.model.display().to_string(),
         search: search_name.clone(),
+        parameters_set: sets.clone(),
         parameter: o.param.clone(),
         unknowns: map0.unknown_names().to_vec(),
         points: branch
@@ -220,6 +227,7 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
             let sol = SolutionFile {
                 schema_version: 1,
                 model: out.model.clone(),
+                model_file: out.model_file.clone(),
                 search: search_name.clone(),
                 unknowns: out.unknowns.clone(),
                 parameters_set: set,
@@ -231,6 +239,25 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
             )?;
         }
         eprintln!("wrote {}", dir.display());
+    }
+    if let Some(dir) = &o.svg {
+        let title = format!("{} — search {search_name}", out.model);
+        let mut written = vec![branch_picture(
+            &BranchView {
+                title: &title,
+                parameter: &o.param,
+                unknowns: &out.unknowns,
+                points: out.points.iter().map(|p| (p.p, p.x.as_slice())).collect(),
+                folds: &out.folds,
+            },
+            dir,
+        )?];
+        if let Some(last) = branch.points.last() {
+            let map = build(last.p).map_err(|e| bad(e.into()))?;
+            let t = format!("{title}, end point {} = {}", o.param, last.p);
+            written.extend(gait_pictures(&map, &last.x, dir, "end", &t)?);
+        }
+        eprintln!("wrote {} pictures into {}", written.len(), dir.display());
     }
     let mut stdout = std::io::stdout().lock();
     match o.format {

@@ -2,6 +2,7 @@
 
 pub mod check;
 mod continuation;
+mod render;
 mod search;
 mod simulate;
 
@@ -16,5 +17,6 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::Simulate(o) => simulate::run(&o),
         Command::Search(o) => search::run(&o),
         Command::Continue(o) => continuation::run(&o),
+        Command::Render(o) => render::run(&o),
     }
 }

@@ -12,6 +12,7 @@ use gaitfind_search::{
 
 use crate::args::{Format, SearchOpts};
 use crate::commands::check::family;
+use crate::commands::render::{gait_pictures, gait_title, scan_pictures};
 use crate::config;
 use crate::error::{coded, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
@@ -164,6 +165,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
     let out = SearchOutput {
         schema_version: 1,
         model: l.model.name().to_string(),
+        model_file: o.model.display().to_string(),
         search: map.name().to_string(),
         unknowns: map.unknown_names().to_vec(),
         conditions: map.condition_texts(),
@@ -240,6 +242,40 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         writeln!(w)?;
         w.flush()?;
         eprintln!("wrote {}", dir.display());
+    }
+    if let Some(dir) = &o.svg {
+        let mut written = Vec::new();
+        if let Some(scan) = &report.scan {
+            let xs: Vec<Vec<f64>> = out
+                .solutions
+                .iter()
+                .filter(|s| s.converged)
+                .map(|s| s.x.clone())
+                .collect();
+            written.extend(scan_pictures(&map, scan, &grid_names, &xs, dir)?);
+        }
+        for (i, s) in out
+            .solutions
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.converged)
+        {
+            let title = gait_title(
+                &out.model,
+                &out.search,
+                i,
+                Some(s.half_period),
+                s.energy_ratio,
+            );
+            written.extend(gait_pictures(
+                &map,
+                &s.x,
+                dir,
+                &format!("gait_{i}"),
+                &title,
+            )?);
+        }
+        eprintln!("wrote {} pictures into {}", written.len(), dir.display());
     }
     let mut stdout = std::io::stdout().lock();
     match o.format {

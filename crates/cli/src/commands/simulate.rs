@@ -14,6 +14,7 @@ use gaitfind_search::quantity::{Compiled, Scope};
 use gaitfind_search::SectionEvent;
 
 use crate::args::SimulateOpts;
+use crate::commands::render::gait_pictures;
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
 use crate::output::schema::{ImpactOut, SimulateOutput, StatsOut, StepsOutput};
@@ -69,6 +70,28 @@ impl StepObserver for Sampler<'_> {
     }
 }
 
+/// The search's unknowns from `--start`, checked against their number.
+fn search_unknowns(o: &SimulateOpts, map: &gaitfind_search::ModelHalfMap) -> Result<Vec<f64>> {
+    let names = map.unknown_names();
+    let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
+    let s = o.start.as_deref().ok_or_else(|| {
+        bad(anyhow!(
+            "--search needs --start with the search's unknowns ({})",
+            names.join(", ")
+        ))
+    })?;
+    let x = config::parse_list("--start", s)?;
+    if x.len() != names.len() {
+        return Err(bad(anyhow!(
+            "--start: {} values for {} unknowns ({})",
+            x.len(),
+            names.len(),
+            names.join(", ")
+        )));
+    }
+    Ok(x)
+}
+
 pub fn run(o: &SimulateOpts) -> Result<u8> {
     let l = config::load(&o.model, &o.set)?;
     let m = &l.model;
@@ -87,6 +110,23 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         Some(name) => Some(l.half_map(&o.model, Some(name))?),
         None => None,
     };
+    if let Some(dir) = &o.svg {
+        let mp = map.as_ref().ok_or_else(|| {
+            bad(anyhow!(
+                "--svg needs --search and --start: it draws the whole cycle of a search's gait"
+            ))
+        })?;
+        let x = search_unknowns(o, mp)?;
+        let title = format!("{} — search {}, x = {x:?}", m.name(), mp.name());
+        let written = gait_pictures(mp, &x, dir, "gait", &title)?;
+        for p in &written {
+            eprintln!("wrote {}", p.display());
+        }
+        // Multi-phase searches have no single-tree trajectory to integrate further.
+        if mp.n_phases() > 1 && o.csv.is_none() && o.steps.is_none() {
+            return Ok(SUCCESS);
+        }
+    }
     if let Some(mp) = &map {
         if mp.n_phases() > 1 {
             return Err(bad(anyhow!(
@@ -112,23 +152,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     }
     let x = match &map {
         Some(map) => {
-            let x = config::parse_list(
-                "--start",
-                o.start.as_deref().ok_or_else(|| {
-                    bad(anyhow!(
-                        "--search needs --start with the search's unknowns ({})",
-                        map.unknown_names().join(", ")
-                    ))
-                })?,
-            )?;
-            if x.len() != map.unknown_names().len() {
-                return Err(bad(anyhow!(
-                    "--start: {} values for {} unknowns ({})",
-                    x.len(),
-                    map.unknown_names().len(),
-                    map.unknown_names().join(", ")
-                )));
-            }
+            let x = search_unknowns(o, map)?;
             let mut buf = vec![0.0; 64];
             let mut grad = vec![0.0; x.len()];
             map.start_state_to(&x, &mut y0, None, &mut buf, &mut grad)

@@ -4,3 +4,4 @@
 
 pub mod csv;
 pub mod schema;
+pub mod svg;

@@ -69,6 +69,8 @@ pub struct SolutionOut {
 pub struct SearchOutput {
     pub schema_version: u32,
     pub model: String,
+    /// The model file as given on the command line (for `gaitfind render`).
+    pub model_file: String,
     pub search: String,
     pub unknowns: Vec<String>,
     pub conditions: Vec<String>,

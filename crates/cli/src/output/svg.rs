@@ -1,0 +1,448 @@
+//! SVG pictures: gait filmstrips, cycle plots, initial-condition plots and continuation
+//! diagrams, drawn with plotters' SVG backend. Text is emitted as SVG `<text>` in a generic
+//! `sans-serif` family, so nothing depends on the fonts installed where the file is made.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use gaitfind_search::trajectory::{Frame, Trajectory};
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
+
+/// Colour of body `i` (links keep their colour across snapshots and plots).
+fn body_colour(i: usize) -> RGBColor {
+    const C: [RGBColor; 8] = [
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+        RGBColor(255, 127, 14),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(23, 190, 207),
+    ];
+    C[i % C.len()]
+}
+
+const FONT: &str = "sans-serif";
+
+fn wrap<E: std::error::Error + Send + Sync + 'static>(
+    path: &Path,
+) -> impl Fn(E) -> anyhow::Error + '_ {
+    move |e| anyhow::Error::new(e).context(format!("drawing {}", path.display()))
+}
+
+/// The frame nearest to time `t`.
+fn frame_at(tr: &Trajectory, t: f64) -> &Frame {
+    tr.frames
+        .iter()
+        .min_by(|a, b| (a.t - t).abs().total_cmp(&(b.t - t).abs()))
+        .expect("invariant: a trajectory has frames")
+}
+
+/// A stick-figure filmstrip: `snapshots` equally spaced instants of the whole cycle, side by
+/// side, each with the ceiling or ground, the supports (the holding one filled), the links,
+/// joints and centres of mass, and the traced hand or foot path (grey: the whole cycle,
+/// coloured: up to the snapshot).
+///
+/// # Errors
+/// Creating or writing `path`.
+pub fn filmstrip(path: &Path, tr: &Trajectory, snapshots: usize, title: &str) -> Result<()> {
+    let snapshots = snapshots.max(2);
+    let [x0, x1, y0, y1] = tr.bounds();
+    let (w, h) = ((x1 - x0).max(1e-3), (y1 - y0).max(1e-3));
+    let pad = 0.08 * w.max(h);
+    // Narrow figures (a walker standing up) still get room for their time stamps.
+    let pitch = (w + 2.0 * pad).max(0.6 * h);
+    let (t_first, t_last) = (tr.frames[0].t, tr.frames[tr.frames.len() - 1].t);
+    let xr = (x0 - pad)..(x0 - pad + pitch * snapshots as f64);
+    let yr = (y0 - pad)..(y1 + pad);
+    let px_per_m = (1800.0 / (pitch * snapshots as f64)).min(400.0 / (h + 2.0 * pad));
+    let size = (
+        ((pitch * snapshots as f64) * px_per_m).ceil() as u32,
+        ((h + 2.0 * pad) * px_per_m).ceil() as u32 + 40,
+    );
+    let root = SVGBackend::new(path, size).into_drawing_area();
+    let e = wrap(path);
+    root.fill(&WHITE).map_err(&e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FONT, 16))
+        .margin(4)
+        .build_cartesian_2d(xr.clone(), yr.clone())
+        .map_err(&e)?;
+    let trace = tr.trace_samples().collect::<Vec<_>>();
+    for i in 0..snapshots {
+        let t = t_first + (t_last - t_first) * i as f64 / (snapshots - 1) as f64;
+        let f = frame_at(tr, t);
+        let dx = pitch * i as f64;
+        let sh = |p: [f64; 2]| (p[0] + dx, p[1]);
+        // The surface.
+        if let Some(ys) = tr.surface_y {
+            let (a, b) = (x0 - pad * 0.5 + dx, x1 + pad * 0.5 + dx);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(a, ys), (b, ys)],
+                    BLACK.stroke_width(2),
+                )))
+                .map_err(&e)?;
+            let step = (b - a) / 24.0;
+            let dir = if tr.hanging { 1.0 } else { -1.0 };
+            let hatch = (0..24).map(|k| {
+                let xa = a + step * k as f64;
+                PathElement::new(
+                    vec![(xa, ys), (xa + step, ys + dir * step)],
+                    BLACK.mix(0.5).stroke_width(1),
+                )
+            });
+            chart.draw_series(hatch).map_err(&e)?;
+        }
+        // Supports: all in grey, the one holding this snapshot in red.
+        let held = tr.support_of(f);
+        chart
+            .draw_series(tr.supports.iter().map(|s| {
+                let filled = held.is_some_and(|h| (h[0] - s[0]).abs() + (h[1] - s[1]).abs() < 1e-9);
+                let style = if filled {
+                    RED.filled()
+                } else {
+                    BLACK.mix(0.4).stroke_width(1)
+                };
+                Circle::new(sh(*s), 4, style)
+            }))
+            .map_err(&e)?;
+        // The traced path.
+        if trace.len() > 1 {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    trace.iter().map(|(_, p, _)| sh(*p)).collect::<Vec<_>>(),
+                    BLACK.mix(0.2).stroke_width(1),
+                )))
+                .map_err(&e)?;
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    trace
+                        .iter()
+                        .filter(|(ts, _, _)| *ts <= f.t)
+                        .map(|(_, p, _)| sh(*p))
+                        .collect::<Vec<_>>(),
+                    RGBColor(255, 127, 14).stroke_width(2),
+                )))
+                .map_err(&e)?;
+        }
+        draw_figure(&mut chart, tr, f, dx, &e)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("t = {:+.3} s", f.t),
+                (x0 + dx, y0 - 0.6 * pad),
+                (FONT, 12),
+            )))
+            .map_err(&e)?;
+    }
+    root.present().map_err(&e)?;
+    Ok(())
+}
+
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Links (centre of mass to each point), joints (open circles) and centres of mass
+/// (filled dots) of one frame, shifted by `dx`.
+fn draw_figure<E2>(
+    chart: &mut Chart<'_, '_>,
+    tr: &Trajectory,
+    f: &Frame,
+    dx: f64,
+    e: &E2,
+) -> Result<()>
+where
+    E2: Fn(DrawingAreaErrorKind<std::io::Error>) -> anyhow::Error,
+{
+    let sh = |p: [f64; 2]| (p[0] + dx, p[1]);
+    for (b, (info, pose)) in tr.bodies.iter().zip(&f.bodies).enumerate() {
+        let Some(pose) = pose else { continue };
+        let width = if info.mass > 0.0 { 3 } else { 1 };
+        let com = pose.points[1];
+        // One segment per distinct point (several names may sit at one place).
+        let mut ends: Vec<[f64; 2]> = Vec::new();
+        for (k, p) in pose.points.iter().enumerate() {
+            let same = |q: &[f64; 2]| (q[0] - p[0]).abs() + (q[1] - p[1]).abs() < 1e-12;
+            if k != 1 && !same(&com) && !ends.iter().any(same) {
+                ends.push(*p);
+            }
+        }
+        let segs = ends
+            .iter()
+            .map(|p| PathElement::new(vec![sh(com), sh(*p)], body_colour(b).stroke_width(width)));
+        chart.draw_series(segs).map_err(e)?;
+        if ends.is_empty() {
+            // A body with all its points at its centre of mass (a reaction wheel): a ring.
+            chart
+                .draw_series(std::iter::once(Circle::new(
+                    sh(com),
+                    8,
+                    body_colour(b).stroke_width(width),
+                )))
+                .map_err(e)?;
+        }
+    }
+    for pose in f.bodies.iter().flatten() {
+        chart
+            .draw_series([
+                Circle::new(sh(pose.points[0]), 3, WHITE.filled()),
+                Circle::new(sh(pose.points[0]), 3, BLACK.stroke_width(1)),
+                Circle::new(sh(pose.points[1]), 2, BLACK.filled()),
+            ])
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
+/// One time series with a break at `t = 0` between the mirrored and the computed half.
+struct Series {
+    name: String,
+    pts: Vec<(f64, f64)>,
+}
+
+fn draw_panel(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    caption: &str,
+    y_desc: &str,
+    series: &[Series],
+    e: &impl Fn(DrawingAreaErrorKind<std::io::Error>) -> anyhow::Error,
+) -> Result<()> {
+    let (mut t0, mut t1, mut v0, mut v1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (t, v) in series.iter().flat_map(|s| &s.pts) {
+        t0 = t0.min(*t);
+        t1 = t1.max(*t);
+        v0 = v0.min(*v);
+        v1 = v1.max(*v);
+    }
+    if !(t1 > t0) {
+        return Ok(());
+    }
+    let pad = ((v1 - v0) * 0.05).max(1e-9);
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 14))
+        .margin(6)
+        .x_label_area_size(28)
+        .y_label_area_size(56)
+        .build_cartesian_2d(t0..t1, (v0 - pad)..(v1 + pad))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc(y_desc)
+        .label_style((FONT, 11))
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(0.0, v0 - pad), (0.0, v1 + pad)],
+            BLACK.mix(0.3).stroke_width(1),
+        )))
+        .map_err(e)?;
+    for (i, s) in series.iter().enumerate() {
+        let c = body_colour(i);
+        let before: Vec<(f64, f64)> = s.pts.iter().copied().filter(|p| p.0 < 0.0).collect();
+        let after: Vec<(f64, f64)> = s.pts.iter().copied().filter(|p| p.0 >= 0.0).collect();
+        chart
+            .draw_series(LineSeries::new(after, c.stroke_width(2)))
+            .map_err(e)?
+            .label(s.name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+        chart
+            .draw_series(LineSeries::new(before, c.mix(0.6).stroke_width(2)))
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.3))
+        .label_font((FONT, 11))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+/// Angles and rates of every body over the cycle, and the traced hand or foot's height and
+/// velocity. The vertical line marks the symmetric start state (`t = 0`); left of it is the
+/// mirrored half (where a support change shows as a jump in the angles: the mirror swaps
+/// which spoke or leg is which).
+///
+/// # Errors
+/// Creating or writing `path`.
+pub fn cycle_plots(path: &Path, tr: &Trajectory, title: &str) -> Result<()> {
+    let mut angles = Vec::new();
+    let mut rates = Vec::new();
+    for info in &tr.bodies {
+        let (mut a, mut r) = (Vec::new(), Vec::new());
+        for f in &tr.frames {
+            if let Some(i) = tr.coords[f.phase].iter().position(|c| *c == info.name) {
+                a.push((f.t, f.q[i]));
+                r.push((f.t, f.qd[i]));
+            }
+        }
+        angles.push(Series {
+            name: format!("θ {}", info.name),
+            pts: a,
+        });
+        rates.push(Series {
+            name: format!("θ̇ {}", info.name),
+            pts: r,
+        });
+    }
+    let trace: Vec<_> = tr.trace_samples().collect();
+    let rows = if trace.is_empty() { 2 } else { 4 };
+    let root = SVGBackend::new(path, (900, 260 * rows as u32 + 40)).into_drawing_area();
+    let e = wrap(path);
+    root.fill(&WHITE).map_err(&e)?;
+    let root = root.titled(title, (FONT, 16)).map_err(&e)?;
+    let areas = root.split_evenly((rows, 1));
+    draw_panel(&areas[0], "absolute angles", "rad", &angles, &e)?;
+    draw_panel(&areas[1], "rates", "rad/s", &rates, &e)?;
+    if let Some((b, p)) = tr.trace {
+        let name = format!("{}.{}", tr.bodies[b].name, tr.bodies[b].points[p]);
+        let height = Series {
+            name: format!("y {name}"),
+            pts: trace.iter().map(|(t, x, _)| (*t, x[1])).collect(),
+        };
+        draw_panel(&areas[2], &format!("{name}: height"), "m", &[height], &e)?;
+        let vel = [
+            Series {
+                name: format!("vx {name}"),
+                pts: trace.iter().map(|(t, _, v)| (*t, v[0])).collect(),
+            },
+            Series {
+                name: format!("vy {name}"),
+                pts: trace.iter().map(|(t, _, v)| (*t, v[1])).collect(),
+            },
+        ];
+        draw_panel(&areas[3], &format!("{name}: velocity"), "m/s", &vel, &e)?;
+    }
+    root.present().map_err(&e)?;
+    Ok(())
+}
+
+/// A scatter plot of curves given as points, with marked points (the gaits) on top.
+pub struct Scatter<'a> {
+    /// Plot title.
+    pub title: &'a str,
+    /// Axis labels.
+    pub x_desc: &'a str,
+    /// Axis labels.
+    pub y_desc: &'a str,
+    /// Named point sets (each drawn as small dots in its own colour).
+    pub sets: Vec<(String, Vec<(f64, f64)>)>,
+    /// Marked points with labels (drawn as black crosses).
+    pub marks: Vec<(String, (f64, f64))>,
+    /// Draw the line y = 0.
+    pub zero_line: bool,
+    /// Join consecutive points of each set (a branch) instead of dots.
+    pub lines: bool,
+}
+
+/// Draws a [`Scatter`] to `path`.
+///
+/// # Errors
+/// Creating or writing `path`.
+pub fn scatter(path: &Path, s: &Scatter<'_>) -> Result<()> {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in s
+        .sets
+        .iter()
+        .flat_map(|(_, p)| p.iter())
+        .chain(s.marks.iter().map(|(_, p)| p))
+    {
+        if x.is_finite() && y.is_finite() {
+            x0 = x0.min(*x);
+            x1 = x1.max(*x);
+            y0 = y0.min(*y);
+            y1 = y1.max(*y);
+        }
+    }
+    if !(x1 >= x0) {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    let (px, py) = (((x1 - x0) * 0.03).max(1e-9), ((y1 - y0) * 0.05).max(1e-9));
+    let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
+    let e = wrap(path);
+    root.fill(&WHITE).map_err(&e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(s.title, (FONT, 16))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
+        .map_err(&e)?;
+    chart
+        .configure_mesh()
+        .x_desc(s.x_desc)
+        .y_desc(s.y_desc)
+        .label_style((FONT, 12))
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(&e)?;
+    if s.zero_line {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(x0 - px, 0.0), (x1 + px, 0.0)],
+                BLACK.mix(0.5).stroke_width(1),
+            )))
+            .map_err(&e)?;
+    }
+    for (i, (name, pts)) in s.sets.iter().enumerate() {
+        let c = body_colour(i);
+        let drawn = if s.lines {
+            chart
+                .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+                .map_err(&e)?
+        } else {
+            chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 1, c.filled())))
+                .map_err(&e)?
+        };
+        drawn
+            .label(name.clone())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
+    }
+    chart
+        .draw_series(
+            s.marks
+                .iter()
+                .map(|(_, p)| Cross::new(*p, 6, BLACK.stroke_width(2))),
+        )
+        .map_err(&e)?;
+    chart
+        .draw_series(
+            s.marks
+                .iter()
+                .map(|(label, p)| Text::new(label.clone(), *p, (FONT, 12)).into_dyn()),
+        )
+        .map_err(&e)?;
+    if !s.sets.is_empty() {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.3))
+            .label_font((FONT, 12))
+            .draw()
+            .map_err(&e)?;
+    }
+    root.present().map_err(&e)?;
+    Ok(())
+}
+
+/// Creates `dir` (and its parents), naming it in the error on failure.
+pub fn ensure_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))
+}
