@@ -76,6 +76,9 @@ pub struct ContinueOpts {
     /// Write branch.csv, branch.json and solutions.json (the end point) into this directory.
     #[arg(short = 'o', long = "out", value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// No progress bar on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
     /// Write branch.svg (the continuation diagram) and the end point's gait pictures into
     /// this directory.
     #[arg(long, value_name = "DIR")]
@@ -158,6 +161,9 @@ pub struct SimulateOpts {
     /// Write the trajectory as CSV to this file (`-` for stdout).
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
+    /// No progress bar on stderr (for --steps).
+    #[arg(long, short)]
+    pub quiet: bool,
     /// With --search: write the gait's filmstrip and cycle plots (the whole mirrored
     /// cycle of the half-map at the given unknowns) into this directory.
     #[arg(long, value_name = "DIR")]

@@ -130,16 +130,20 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         "continuing search `{search_name}` in `{}` from {} to {}",
         o.param, o.from, o.to
     );
+    // Progress as the per-mille of the parameter range covered (a fold may move it back).
+    let bar = crate::progress::bar(1000, o.quiet, &o.param, "‰ of the range");
     let branch = c
         .run(&build, &x0, &mut |bp| {
-            eprint!(
-                "\r  {} = {:<14.8} |r| {:.1e}  step {:.2e}   ",
+            let done = ((bp.p - o.from) / (o.to - o.from)).clamp(0.0, 1.0);
+            bar.set_position((done * 1000.0).round() as u64);
+            bar.set_message(format!(
+                "{} = {:.8}  |r| {:.1e}  step {:.2e}",
                 o.param, bp.p, bp.residual_norm, bp.step
-            );
+            ));
             std::ops::ControlFlow::Continue(())
         })
         .map_err(|e| bad(e.into()))?;
-    eprintln!();
+    bar.finish_and_clear();
     let stop = match &branch.stop {
         ContinuationStop::Reached => "reached".to_string(),
         ContinuationStop::MinStep { p } => format!("min_step at {} = {p}", o.param),

@@ -1,7 +1,7 @@
 //! `gaitfind search`: scan, Newton, convergence test, reports.
 
 use std::fs::File;
-use std::io::{BufWriter, IsTerminal, Write};
+use std::io::{BufWriter, Write};
 use std::num::NonZeroUsize;
 use std::time::Instant;
 
@@ -29,7 +29,6 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         map = map.with_tolerance(t);
     }
     let (n, m, fam) = map.counting();
-    let quiet = o.quiet || !std::io::stderr().is_terminal();
     eprintln!(
         "search `{}` of `{}`: {n} unknowns ({}), {m} conditions ({}) -> expect {}",
         map.name(),
@@ -133,19 +132,17 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             map.tolerance()
         );
     }
-    let t0 = Instant::now();
+    let bar = crate::progress::bar(
+        grid.as_ref().map_or(0, |g| g.len() as u64),
+        o.quiet,
+        "scan",
+        "points",
+    );
     let progress = |p: Progress| {
-        if !quiet {
-            let el = t0.elapsed().as_secs_f64();
-            let rate = p.done as f64 / el.max(1e-9);
-            let eta = (p.total - p.done) as f64 / rate.max(1e-9);
-            eprint!(
-                "\r  {:>7}/{:<7} points  {:>8.0} maps/s  ETA {:>5.1} s ",
-                p.done, p.total, rate, eta
-            );
-            if p.done == p.total {
-                eprintln!();
-            }
+        bar.set_length(p.total as u64);
+        bar.set_position(p.done as u64);
+        if p.done == p.total {
+            bar.finish_and_clear();
         }
     };
     let report = search(&map, grid.as_ref(), &starts, &opts, &progress)

@@ -375,7 +375,9 @@ fn run_steps(
         n_accepted: 0,
         n_rejected: 0,
     };
+    let bar = crate::progress::bar(steps as u64, o.quiet, "steps", "impacts");
     for step in 0..steps {
+        bar.set_position(step as u64);
         let (nb, np) = &contacts[(step + 1) % contacts.len()];
         let text = spec.grab.event.replace("{next}", &format!("{nb}_{np}"));
         let c = Compiled::new(
@@ -443,6 +445,7 @@ fn run_steps(
     }
     let max_energy_loss = impacts.iter().map(|i| i.energy_loss).fold(0.0, f64::max);
     let total_energy_loss = impacts.iter().map(|i| i.energy_loss).sum();
+    bar.finish_and_clear();
     let out = StepsOutput {
         schema_version: 1,
         model: map.model().name().to_string(),
