@@ -109,18 +109,19 @@ pub fn filmstrip(path: &Path, tr: &Trajectory, snapshots: usize, title: &str) ->
                 Circle::new(sh(*s), 4, style)
             }))
             .map_err(&e)?;
-        // The traced path.
-        if trace.len() > 1 {
+        // The traced path, in two pieces: the mirror swaps which leg or spoke is which,
+        // so the traced point may jump at t = 0.
+        for half in [false, true] {
+            let piece = || trace.iter().filter(move |(ts, _, _)| (*ts >= 0.0) == half);
             chart
                 .draw_series(std::iter::once(PathElement::new(
-                    trace.iter().map(|(_, p, _)| sh(*p)).collect::<Vec<_>>(),
+                    piece().map(|(_, p, _)| sh(*p)).collect::<Vec<_>>(),
                     BLACK.mix(0.2).stroke_width(1),
                 )))
                 .map_err(&e)?;
             chart
                 .draw_series(std::iter::once(PathElement::new(
-                    trace
-                        .iter()
+                    piece()
                         .filter(|(ts, _, _)| *ts <= f.t)
                         .map(|(_, p, _)| sh(*p))
                         .collect::<Vec<_>>(),
