@@ -115,3 +115,48 @@ fn ricochetal_cycle_has_flight_on_both_sides() {
         energy_spread(&tr)
     );
 }
+
+#[test]
+fn contact_reports_without_watch_lists() {
+    use gaitfind_search::trajectory::contact_report;
+    // Rimless wheel, instantaneous transfer (SPEC §4.6): the old stance foot dips through the
+    // floor; the stance foot always pushes.
+    let m = model("rimless_wheel");
+    let map = half_map("rimless_wheel", &m, "transfer").with_tolerance(1e-12);
+    let mut ws = gaitfind_search::HalfMap::workspace(&map);
+    let nr = Newton::default().solve(&map, &[-10.2], &mut ws);
+    assert!(nr.converged(), "{nr:?}");
+    let c = contact_report(&map, &nr.x)
+        .unwrap()
+        .expect("standing on the ground");
+    let (point, depth, _) = c.lowest_point.clone().unwrap();
+    assert_eq!(point, "wheel.back");
+    assert!(depth < -1e-3, "the old stance foot dips {depth} m");
+    let (f, _) = c.min_normal_force.unwrap();
+    assert!(f > 0.0, "the stance foot pushes: min normal force {f} N");
+
+    // Walker (SPEC §4.7): the published gait needs a pulling foot, and the swing foot
+    // scuffs.
+    let m = model("walker");
+    let map = half_map("walker", &m, "step").with_tolerance(1e-12);
+    let mut ws = gaitfind_search::HalfMap::workspace(&map);
+    let nr = Newton::default().solve(&map, &[1.38, -31.37], &mut ws);
+    assert!(nr.converged(), "{nr:?}");
+    let c = contact_report(&map, &nr.x)
+        .unwrap()
+        .expect("standing on the ground");
+    let (f, t) = c.min_normal_force.unwrap();
+    assert!(f < 0.0, "min stance normal force {f} N at {t} s");
+    let (point, depth, _) = c.lowest_point.unwrap();
+    assert_eq!(point, "swing.foot");
+    assert!(depth < 0.0, "swing foot scuffs: {depth} m");
+
+    // A brachiator hangs: no one-sided contact to report.
+    let m = model("two_link");
+    let map = half_map("two_link", &m, "k1");
+    assert!(
+        contact_report(&map, &[1.5505189108054311, 11.73304389640534])
+            .unwrap()
+            .is_none()
+    );
+}

@@ -794,6 +794,15 @@ impl ModelHalfMap {
         &self.phases[k].qeom
     }
 
+    /// Whether phase `k` holds some bodies locked (its support forces are then not those
+    /// of [`phase_eom`](Self::phase_eom)).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn phase_locked(&self, k: usize) -> bool {
+        !self.phases[k].eom.locked().is_empty()
+    }
+
     /// The equations of motion of the last phase (where the conditions are evaluated).
     pub fn last_eom(&self) -> &Arc<Eom> {
         &self

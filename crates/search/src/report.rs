@@ -73,6 +73,9 @@ pub struct GaitReport {
     pub at_start: Vec<(String, f64)>,
     /// The touchdown point at the end of the mirrored half, when the search names one.
     pub touchdown: Option<Touchdown>,
+    /// One-sided contact report of a gait standing on the ground (smallest stance normal
+    /// force, lowest point); `None` for a hanging model.
+    pub contact: Option<crate::trajectory::ContactReport>,
     /// Start state `[q, q̇]`.
     pub start_state: Vec<f64>,
     /// Section state `[q, q̇]`.
@@ -413,6 +416,7 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
         }),
         spacing,
         touchdown: touchdown_check(map, &nr.x),
+        contact: crate::trajectory::contact_report(map, &nr.x).ok().flatten(),
         reversals: obs.count.clone(),
         watch,
         at_start,

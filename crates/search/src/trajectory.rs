@@ -400,3 +400,73 @@ fn centre_of_mass(model: &Model, f: &Frame) -> Vec2 {
         [0.0, 0.0]
     }
 }
+
+/// The one-sided contact report of a standing gait (SPEC §4.6, §4.7): a foot can push on
+/// the ground but not pull, and no point should pass below it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactReport {
+    /// Samples per half-map the report is taken over.
+    pub samples: usize,
+    /// The smallest vertical force of the ground on the stance foot (N) and when (s), over
+    /// the phases pinned on the ground without locked bodies. Negative: the gait needs a
+    /// foot that pulls on the floor.
+    pub min_normal_force: Option<(f64, f64)>,
+    /// The lowest point of the tree relative to the ground, other than the stance foot:
+    /// `body.point`, height (m; negative: it passes through the floor) and time (s).
+    pub lowest_point: Option<(String, f64, f64)>,
+}
+
+/// The [`ContactReport`] of the gait at `x` of `map`, sampled at 500 instants of the
+/// half-map (the mirrored half has the same values). `None` for a model that hangs from
+/// its support (brachiation: the grip holds in both directions) or has no pinned support.
+///
+/// # Errors
+/// The [`PointFailure`] of the half-map run at `x`.
+pub fn contact_report(
+    map: &ModelHalfMap,
+    x: &[f64],
+) -> Result<Option<ContactReport>, PointFailure> {
+    const SAMPLES: usize = 500;
+    let mut ws = map.workspace();
+    let half = map.run_traced(x, &mut ws, &mut NoObserver)?.t;
+    let tr = gait_trajectory(map, x, half / SAMPLES as f64)?;
+    let Some(ground) = tr.surface_y.filter(|_| !tr.hanging) else {
+        return Ok(None);
+    };
+    let mut min_force: Option<(f64, f64)> = None;
+    let mut lowest: Option<(String, f64, f64)> = None;
+    for f in tr.frames.iter().filter(|f| !f.mirrored) {
+        let support = tr.support_of(f);
+        if let (Some(s), false) = (support, map.phase_locked(f.phase)) {
+            if (s[1] - ground).abs() < 1e-12 {
+                let eom = map.phase_eom(f.phase);
+                let mut qdd = vec![0.0; f.q.len()];
+                if eom
+                    .qdd_to(&f.q, &f.qd, &mut qdd, &mut eom.workspace())
+                    .is_ok()
+                {
+                    let fy = eom.pin_force(&f.q, &f.qd, &qdd)[1];
+                    if min_force.is_none_or(|(m, _)| fy < m) {
+                        min_force = Some((fy, f.t));
+                    }
+                }
+            }
+        }
+        for (info, pose) in tr.bodies.iter().zip(&f.bodies) {
+            let Some(pose) = pose else { continue };
+            for (name, p) in info.points.iter().zip(&pose.points) {
+                let held =
+                    support.is_some_and(|s| (s[0] - p[0]).abs() + (s[1] - p[1]).abs() < 1e-9);
+                let h = p[1] - ground;
+                if !held && lowest.as_ref().is_none_or(|(_, m, _)| h < *m) {
+                    lowest = Some((format!("{}.{name}", info.name), h, f.t));
+                }
+            }
+        }
+    }
+    Ok(Some(ContactReport {
+        samples: SAMPLES,
+        min_normal_force: min_force,
+        lowest_point: lowest,
+    }))
+}

@@ -16,7 +16,7 @@ use crate::commands::render::{gait_pictures, gait_title, scan_pictures};
 use crate::config;
 use crate::error::{coded, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
-use crate::output::schema::{Counting, SearchOutput, SolutionOut, TouchdownOut};
+use crate::output::schema::{ContactOut, Counting, SearchOutput, SolutionOut, TouchdownOut};
 
 pub fn run(o: &SearchOpts) -> Result<u8> {
     let started = Instant::now();
@@ -207,6 +207,14 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                     acceleration: t.acceleration,
                     jerk: t.jerk,
                 }),
+                contact: s.contact.as_ref().map(|c| ContactOut {
+                    min_normal_force: c.min_normal_force.map(|f| f.0),
+                    min_normal_force_t: c.min_normal_force.map(|f| f.1),
+                    lowest_point: c.lowest_point.as_ref().map(|l| l.0.clone()),
+                    lowest_height: c.lowest_point.as_ref().map(|l| l.1),
+                    lowest_t: c.lowest_point.as_ref().map(|l| l.2),
+                    samples: c.samples,
+                }),
                 start_state: s.start_state.clone(),
                 end_state: s.end_state.clone(),
             })
@@ -313,6 +321,28 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 }
                 for (e, v) in &s.at_start {
                     writeln!(stdout, "      {e} at the start: {v:.6e}")?;
+                }
+                if let Some(c) = &s.contact {
+                    if let (Some(f), Some(t)) = (c.min_normal_force, c.min_normal_force_t) {
+                        let pull = if f < 0.0 {
+                            " (the foot must pull on the floor)"
+                        } else {
+                            ""
+                        };
+                        writeln!(
+                            stdout,
+                            "      stance normal force: min {f:.4e} N at t = {t:.4} s{pull}"
+                        )?;
+                    }
+                    if let (Some(p), Some(h), Some(t)) =
+                        (&c.lowest_point, c.lowest_height, c.lowest_t)
+                    {
+                        let dip = if h < 0.0 { " (below the ground)" } else { "" };
+                        writeln!(
+                            stdout,
+                            "      lowest point: {p} at {h:.4e} m, t = {t:.4} s{dip}"
+                        )?;
+                    }
                 }
                 if let Some(t) = &s.touchdown {
                     writeln!(

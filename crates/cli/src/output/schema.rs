@@ -60,6 +60,9 @@ pub struct SolutionOut {
     pub at_start: Vec<(String, f64)>,
     /// The touchdown point at the grab: `{t, height, velocity, acceleration, jerk}`.
     pub touchdown: Option<TouchdownOut>,
+    /// Standing gaits: `{min_normal_force, min_normal_force_t, lowest_point, lowest_height,
+    /// lowest_t, samples}`.
+    pub contact: Option<ContactOut>,
     pub start_state: Vec<f64>,
     pub end_state: Vec<f64>,
 }
@@ -121,4 +124,19 @@ pub struct TouchdownOut {
     pub velocity: [f64; 2],
     pub acceleration: [f64; 2],
     pub jerk: [f64; 2],
+}
+
+/// The one-sided contact report of a standing gait.
+#[derive(Debug, Serialize)]
+pub struct ContactOut {
+    /// Smallest vertical force of the ground on the stance foot (N; negative = pulls).
+    pub min_normal_force: Option<f64>,
+    pub min_normal_force_t: Option<f64>,
+    /// Lowest point other than the stance foot (`body.point`) and its height above the
+    /// ground (m; negative = below it).
+    pub lowest_point: Option<String>,
+    pub lowest_height: Option<f64>,
+    pub lowest_t: Option<f64>,
+    /// Samples per half-map.
+    pub samples: usize,
 }
