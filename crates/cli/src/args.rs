@@ -134,12 +134,19 @@ pub struct SimulateOpts {
     /// a plastic impact at every grab and reporting the energy each one loses.
     #[arg(long)]
     pub steps: Option<usize>,
-    /// Trajectory sample interval for the CSV (s).
+    /// Trajectory sample interval for the CSV and MCAP (s).
     #[arg(long, default_value_t = 1e-3)]
     pub dt: f64,
     /// Write the trajectory as CSV to this file (`-` for stdout).
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
+    /// Write the trajectory as an MCAP file for Foxglove (3D scene on `/scene`, state on
+    /// `/state`), sampled every --dt. With --search: the whole gait cycle of the half-map at
+    /// --start (the mirrored half first, t from -T to T; a closed cycle when --start is a
+    /// solution) instead of the run to --until/--t-end. With --steps: the N steps with their
+    /// impacts.
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -174,6 +181,11 @@ pub struct SearchOpts {
     /// Write scan.csv, zeros_r{i}.csv and solutions.json into this directory.
     #[arg(short = 'o', long = "out", value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Write gait_I.mcap into this directory for every converged solution I (its index
+    /// in the output): the whole mirrored gait cycle for Foxglove, sampled every
+    /// min(T/100, 5 ms) with T the half period.
+    #[arg(long, value_name = "DIR")]
+    pub mcap: Option<PathBuf>,
     /// No progress on stderr.
     #[arg(long, short)]
     pub quiet: bool,

@@ -50,6 +50,8 @@ pub fn parse_list(what: &str, s: &str) -> Result<Vec<f64>> {
 
 /// The model file: its text and the validated model.
 pub struct Loaded {
+    /// The file's text, as read.
+    pub source: String,
     pub model: Model,
     pub searches: Vec<(String, SearchSpec)>,
 }
@@ -88,6 +90,7 @@ pub fn load(path: &Path, sets: &[String]) -> Result<Loaded> {
         .collect();
     searches.sort_by_key(|s| s.0);
     Ok(Loaded {
+        source,
         model,
         searches: searches.into_iter().map(|(_, n, s)| (n, s)).collect(),
     })

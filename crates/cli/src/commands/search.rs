@@ -3,18 +3,21 @@
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
 use std::num::NonZeroUsize;
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
+use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
-    default_grid, search, GridKind, Newton, Par, Progress, SearchOptions, Travel,
+    default_grid, search, GridKind, ModelHalfMap, Newton, Par, Progress, SearchOptions, Travel,
 };
 
 use crate::args::{Format, SearchOpts};
 use crate::commands::check::family;
 use crate::config;
-use crate::error::{coded, INVALID_INPUT, NO_SOLUTION, SUCCESS};
+use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
+use crate::output::mcap::{write_mcap, McapInfo};
 use crate::output::schema::{Counting, SearchOutput, SolutionOut, TouchdownOut};
 
 pub fn run(o: &SearchOpts) -> Result<u8> {
@@ -241,6 +244,9 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         w.flush()?;
         eprintln!("wrote {}", dir.display());
     }
+    if let Some(dir) = &o.mcap {
+        write_gaits(dir, &l, &map, &out)?;
+    }
     let mut stdout = std::io::stdout().lock();
     match o.format {
         Format::Json => {
@@ -296,4 +302,45 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
     } else {
         SUCCESS
     })
+}
+
+/// `--mcap DIR`: `gait_<i>.mcap` for every converged solution `i`.
+///
+/// Sampled every `min(T/100, 5 ms)`: 100 frames a half cycle keep a fast gait smooth, and
+/// 5 ms (200 frames/s) keeps a slow one smooth at real-time playback.
+fn write_gaits(
+    dir: &Path,
+    l: &config::Loaded,
+    map: &ModelHalfMap,
+    out: &SearchOutput,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut n = 0;
+    for (i, s) in out
+        .solutions
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.converged)
+    {
+        let dt = (s.half_period / 100.0).min(0.005);
+        let tr = gait_trajectory(map, &s.x, dt).map_err(|e| {
+            coded(
+                INTEGRATION_FAILED,
+                anyhow!("solution {i}: the gait cycle: {e}"),
+            )
+        })?;
+        let info = McapInfo {
+            kind: "gait_cycle",
+            search: Some(map.name()),
+            unknowns: map.unknown_names(),
+            x: &s.x,
+            parameters_set: &out.parameters_set,
+            model_text: &l.source,
+            solution_json: Some(serde_json::to_string_pretty(s)?),
+        };
+        write_mcap(&dir.join(format!("gait_{i}.mcap")), &tr, &info)?;
+        n += 1;
+    }
+    eprintln!("wrote {n} MCAP files to {}", dir.display());
+    Ok(())
 }

@@ -9,13 +9,17 @@ use anyhow::{anyhow, Context, Result};
 use gaitfind_dynamics::ode::{
     DenseStep, Direction, EventSpec, Solver, StepObserver, Stop, Tolerances,
 };
-use gaitfind_dynamics::{Eom, MultibodySystem};
+use gaitfind_dynamics::{Eom, Model, MultibodySystem, Root, Vec2};
 use gaitfind_search::quantity::{Compiled, Scope};
+use gaitfind_search::trajectory::{
+    body_infos, gait_trajectory, BodyInfo, Frame, Poser, Trajectory,
+};
 use gaitfind_search::SectionEvent;
 
 use crate::args::SimulateOpts;
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
+use crate::output::mcap::{write_mcap, McapInfo};
 use crate::output::schema::{ImpactOut, SimulateOutput, StatsOut, StepsOutput};
 
 struct Sampler<'a> {
@@ -28,13 +32,53 @@ struct Sampler<'a> {
     ws: gaitfind_dynamics::Workspace<f64>,
     err: Option<std::io::Error>,
     rows: usize,
+    /// With `--mcap`: every sample as a drawn frame.
+    frames: Option<Frames<'a>>,
 }
 
-impl Sampler<'_> {
+/// The frames of an MCAP trajectory, drawn with `poser`, tagged `phase`.
+struct Frames<'a> {
+    poser: &'a Poser,
+    phase: usize,
+    list: Vec<Frame>,
+}
+
+impl<'a> Sampler<'a> {
+    /// A sampler from `t0` on that writes no CSV.
+    fn frames_only(eom: &'a Eom, dt: f64, t0: f64, frames: Frames<'a>) -> Self {
+        Self {
+            eom,
+            points: Vec::new(),
+            dt,
+            next: t0,
+            y: vec![0.0; 2 * eom.n_coords()],
+            out: None,
+            ws: eom.workspace(),
+            err: None,
+            rows: 0,
+            frames: Some(frames),
+        }
+    }
+
     fn row(&mut self, t: f64) {
         let n = self.eom.n_coords();
         let (q, qd) = self.y.split_at(n);
         let e = self.eom.energy(q, qd, &mut self.ws).total();
+        if let Some(f) = self.frames.as_mut() {
+            f.list.push(Frame {
+                t,
+                phase: f.phase,
+                mirrored: false,
+                q: q.to_vec(),
+                qd: qd.to_vec(),
+                energy: e,
+                bodies: f.poser.pose(self.eom, q),
+            });
+        }
+        self.rows += 1;
+        let Some(w) = self.out.as_mut() else {
+            return;
+        };
         let mut line = format!("{t}");
         for v in &self.y {
             line.push_str(&format!(",{v}"));
@@ -44,12 +88,9 @@ impl Sampler<'_> {
             let k = self.eom.point(b, p, q, qd, None, None);
             line.push_str(&format!(",{},{}", k.pos[0], k.pos[1]));
         }
-        if let Some(w) = self.out.as_mut() {
-            if let Err(e) = writeln!(w, "{line}") {
-                self.err = Some(e);
-            }
+        if let Err(e) = writeln!(w, "{line}") {
+            self.err = Some(e);
         }
-        self.rows += 1;
     }
 }
 
@@ -103,7 +144,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
                 .as_deref()
                 .ok_or_else(|| bad(anyhow!("--steps needs --start with the search's unknowns")))?,
         )?;
-        return run_steps(o, mp, &x, steps);
+        return run_steps(o, &l, mp, &x, steps);
     }
     if o.steps.is_some() {
         return Err(bad(anyhow!(
@@ -210,7 +251,17 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
             File::create(p).with_context(|| format!("creating {}", p.display()))?,
         ))),
     };
+    // A plain run is drawn from its own samples; a run of a search is drawn as its whole
+    // gait cycle below.
+    let infos = body_infos(m);
+    let poser = Poser::new(m, &infos);
+    let frames = (o.mcap.is_some() && map.is_none()).then(|| Frames {
+        poser: &poser,
+        phase: 0,
+        list: Vec::new(),
+    });
     let mut sampler = Sampler {
+        frames,
         eom: &eom,
         points: points.iter().map(|(_, b, p)| (*b, *p)).collect(),
         dt: o.dt,
@@ -252,6 +303,37 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         w.flush()?;
     }
     let e1 = eom.energy(&y[..n], &y[n..], &mut eom.workspace()).total();
+    let mut written = None;
+    if let Some(path) = &o.mcap {
+        let (tr, kind) = match (&map, sampler.frames.take()) {
+            (Some(mp), _) => (
+                gait_trajectory(mp, &x, o.dt).map_err(|e| {
+                    coded(
+                        INTEGRATION_FAILED,
+                        anyhow!("{}: the gait cycle at --start: {e}", o.model.display()),
+                    )
+                })?,
+                "gait_cycle",
+            ),
+            (None, frames) => {
+                let list = frames.map(|f| f.list).unwrap_or_default();
+                (
+                    plain_trajectory(m, infos, vec![m.coord_names()], list, Vec::new()),
+                    "simulate",
+                )
+            }
+        };
+        let info = McapInfo {
+            kind,
+            search: map.as_ref().map(|mp| mp.name()),
+            unknowns: map.as_ref().map_or(&[], |mp| mp.unknown_names()),
+            x: &x,
+            parameters_set: &config::parse_sets(&o.set)?,
+            model_text: &l.source,
+            solution_json: None,
+        };
+        written = Some(write_mcap(path, &tr, &info)?);
+    }
     let st = solver.stats();
     let (stop_reason, event_time) = match stop {
         Stop::Event { t, .. } => ("event", Some(t)),
@@ -277,6 +359,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
             n_rejected: st.n_rejected,
         },
         rows: sampler.rows,
+        frames: written,
     };
     let to_stdout = o.csv.as_ref().is_some_and(|p| p.as_os_str() == "-");
     let json = serde_json::to_string_pretty(&summary)?;
@@ -300,6 +383,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
 /// `simulate --search NAME --steps N`: the gait cycle with a plastic impact at every grab.
 fn run_steps(
     o: &SimulateOpts,
+    l: &config::Loaded,
     map: &gaitfind_search::ModelHalfMap,
     x: &[f64],
     steps: usize,
@@ -351,6 +435,13 @@ fn run_steps(
         n_accepted: 0,
         n_rejected: 0,
     };
+    // With --mcap: the samples of every step, tagged with the step index (each step's tree is
+    // rooted at another contact, so its coordinates are listed per step).
+    let infos = body_infos(&model);
+    let first_model = model.clone();
+    let mut frames: Vec<Frame> = Vec::new();
+    let mut coords: Vec<Vec<String>> = Vec::new();
+    let mut next_sample = 0.0;
     for step in 0..steps {
         let (nb, np) = &contacts[(step + 1) % contacts.len()];
         let text = spec.grab.event.replace("{next}", &format!("{nb}_{np}"));
@@ -376,14 +467,40 @@ fn run_steps(
         let mut solver = Solver::new(method, 2 * n, Tolerances::scalar(o.tol, o.tol))
             .map_err(|e| bad(e.into()))?;
         solver.reset(t, &y).map_err(|e| bad(e.into()))?;
+        let poser = Poser::new(&model, &infos);
+        let mut sampler = o.mcap.is_some().then(|| {
+            coords.push(model.coord_names());
+            let list = std::mem::take(&mut frames);
+            Sampler::frames_only(
+                &eom,
+                o.dt,
+                next_sample,
+                Frames {
+                    poser: &poser,
+                    phase: step,
+                    list,
+                },
+            )
+        });
+        let failed = |e| coded(INTEGRATION_FAILED, anyhow!("step {step}: {e}"));
         if spec.after > 0.0 {
-            solver
-                .integrate(&mut sys, &mut (), t + spec.after, &mut ())
-                .map_err(|e| coded(INTEGRATION_FAILED, anyhow!("step {step}: {e}")))?;
+            let end = t + spec.after;
+            match sampler.as_mut() {
+                Some(s) => solver.integrate(&mut sys, &mut (), end, s),
+                None => solver.integrate(&mut sys, &mut (), end, &mut ()),
+            }
+            .map_err(failed)?;
         }
-        let stop = solver
-            .integrate(&mut sys, &mut ev, t + spec.grab.t_max, &mut ())
-            .map_err(|e| coded(INTEGRATION_FAILED, anyhow!("step {step}: {e}")))?;
+        let end = t + spec.grab.t_max;
+        let stop = match sampler.as_mut() {
+            Some(s) => solver.integrate(&mut sys, &mut ev, end, s),
+            None => solver.integrate(&mut sys, &mut ev, end, &mut ()),
+        }
+        .map_err(failed)?;
+        if let Some(s) = sampler {
+            next_sample = s.next;
+            frames = s.frames.map(|f| f.list).unwrap_or_default();
+        }
         let st = solver.stats();
         stats.n_rhs += st.n_rhs;
         stats.n_steps += st.n_steps;
@@ -417,6 +534,21 @@ fn run_steps(
         model = imp.model;
         y = imp.state;
     }
+    let mut written = None;
+    if let Some(path) = &o.mcap {
+        let supports = impacts.iter().map(|i| i.position).collect();
+        let tr = plain_trajectory(&first_model, infos, coords, frames, supports);
+        let info = McapInfo {
+            kind: "steps",
+            search: Some(map.name()),
+            unknowns: map.unknown_names(),
+            x,
+            parameters_set: &config::parse_sets(&o.set)?,
+            model_text: &l.source,
+            solution_json: None,
+        };
+        written = Some(write_mcap(path, &tr, &info)?);
+    }
     let max_energy_loss = impacts.iter().map(|i| i.energy_loss).fold(0.0, f64::max);
     let total_energy_loss = impacts.iter().map(|i| i.energy_loss).sum();
     let out = StepsOutput {
@@ -429,7 +561,50 @@ fn run_steps(
         total_energy_loss,
         t_final: t,
         stats,
+        frames: written,
     };
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(SUCCESS)
+}
+
+/// A trajectory that is not a mirrored gait: `frames` of `model` (phase `k` has coordinates
+/// `coords[k]`), with the model's own pinned support and `supports` (m).
+fn plain_trajectory(
+    model: &Model,
+    bodies: Vec<BodyInfo>,
+    coords: Vec<Vec<String>>,
+    frames: Vec<Frame>,
+    supports: Vec<Vec2>,
+) -> Trajectory {
+    let mut all: Vec<Vec2> = match model.root() {
+        Root::Pinned { at } => vec![*at],
+        Root::Floating => Vec::new(),
+    };
+    for p in supports {
+        if p.iter().all(|v| v.is_finite()) && !all.contains(&p) {
+            all.push(p);
+        }
+    }
+    let surface_y = all.first().map(|s| s[1]);
+    // The model hangs when its centre of mass starts below the support (point 1 is `com`).
+    let com_y = frames.first().map(|f| {
+        let (m, my) = bodies
+            .iter()
+            .zip(&f.bodies)
+            .filter_map(|(b, p)| p.as_ref().map(|p| (b.mass, b.mass * p.points[1][1])))
+            .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+        my / m.max(f64::MIN_POSITIVE)
+    });
+    let hanging = matches!((com_y, surface_y), (Some(c), Some(s)) if c < s);
+    Trajectory {
+        model: model.name().to_string(),
+        bodies,
+        coords,
+        frames,
+        supports: all,
+        surface_y,
+        hanging,
+        mirror_x: None,
+        trace: None,
+    }
 }

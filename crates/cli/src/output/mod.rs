@@ -3,4 +3,5 @@
 //! (serde_json), never with a fixed number of decimals.
 
 pub mod csv;
+pub mod mcap;
 pub mod schema;

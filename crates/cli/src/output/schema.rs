@@ -30,6 +30,8 @@ pub struct SimulateOutput {
     pub stats: StatsOut,
     /// Rows written to the trajectory CSV.
     pub rows: usize,
+    /// Frames (messages per channel) written to the MCAP file, with `--mcap`.
+    pub frames: Option<usize>,
 }
 
 #[derive(Debug, Serialize)]
@@ -110,6 +112,8 @@ pub struct StepsOutput {
     pub total_energy_loss: f64,
     pub t_final: f64,
     pub stats: StatsOut,
+    /// Frames (messages per channel) written to the MCAP file, with `--mcap`.
+    pub frames: Option<usize>,
 }
 
 #[derive(Debug, Serialize)]
