@@ -582,3 +582,99 @@ fn write_to(path: &Path, tr: &Trajectory, info: &McapInfo<'_>) -> Result<usize> 
 fn as_json<T: Serialize + ?Sized>(v: &T) -> String {
     serde_json::to_string(v).expect("invariant: names and numbers serialise")
 }
+
+#[cfg(test)]
+mod tests {
+    use gaitfind_search::trajectory::{BodyInfo, BodyPose};
+
+    use super::*;
+
+    /// One massive body with origin, com and one more point, hanging from a ceiling at y = 0.
+    fn pendulum() -> Trajectory {
+        let frame = |t: f64, x: f64| Frame {
+            t,
+            phase: 0,
+            mirrored: false,
+            q: vec![x],
+            qd: vec![0.0],
+            energy: -1.0,
+            bodies: vec![Some(BodyPose {
+                points: vec![[0.0, 0.0], [x / 2.0, -0.5], [x, -1.0]],
+            })],
+        };
+        Trajectory {
+            model: "pendulum".into(),
+            bodies: vec![BodyInfo {
+                name: "rod".into(),
+                points: vec!["origin".into(), "com".into(), "tip".into()],
+                mass: 1.0,
+            }],
+            coords: vec![vec!["rod".into()]],
+            frames: vec![frame(-0.5, 0.1), frame(0.0, 0.2)],
+            supports: vec![[0.0, 0.0]],
+            surface_y: Some(0.0),
+            hanging: true,
+            mirror_x: None,
+            trace: Some((0, 2)),
+        }
+    }
+
+    #[test]
+    fn scene_entities_have_every_field_foxglove_requires() {
+        let tr = pendulum();
+        let v = serde_json::to_value(scene(&tr, &Look::new(&tr), 1, time(500_000_000))).unwrap();
+        assert!(v["deletions"].as_array().unwrap().is_empty());
+        let required = [
+            "timestamp",
+            "frame_id",
+            "id",
+            "lifetime",
+            "frame_locked",
+            "metadata",
+            "arrows",
+            "cubes",
+            "spheres",
+            "cylinders",
+            "lines",
+            "triangles",
+            "texts",
+            "models",
+        ];
+        for e in v["entities"].as_array().unwrap() {
+            let keys: Vec<&str> = e.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+            let mut want = required.to_vec();
+            want.sort_unstable();
+            assert_eq!(keys, want, "entity {}", e["id"]);
+            assert_eq!(e["timestamp"], json!({"sec": 0, "nsec": 500_000_000}));
+        }
+    }
+
+    #[test]
+    fn scene_draws_the_plane_as_x_z() {
+        let tr = pendulum();
+        let v = serde_json::to_value(scene(&tr, &Look::new(&tr), 1, time(0))).unwrap();
+        let bodies = &v["entities"][0];
+        assert_eq!(bodies["id"], "bodies");
+        // com→origin and com→tip; spheres at the joint and the com.
+        assert_eq!(bodies["lines"].as_array().unwrap().len(), 2);
+        let com = &bodies["spheres"][1]["pose"]["position"];
+        assert_eq!(*com, json!({"x": 0.1f32, "y": 0.0, "z": -0.5}));
+        // The trace so far: the tip in both frames.
+        let trace = &v["entities"][2]["lines"][0]["points"];
+        assert_eq!(trace[0]["x"], json!(0.1f32));
+        assert_eq!(trace[1]["z"], json!(-1.0));
+    }
+
+    #[test]
+    fn state_names_coordinates_and_points() {
+        let tr = pendulum();
+        let v = state(&tr, &tr.frames[0], 0.0);
+        assert_eq!(v["t"], json!(-0.5));
+        assert_eq!(v["q"]["rod"], json!(0.1));
+        assert_eq!(v["points"]["rod"]["tip"], json!({"x": 0.1, "y": -1.0}));
+        let schema = state_schema(&tr);
+        assert!(
+            schema["properties"]["points"]["properties"]["rod"]["properties"]["tip"].is_object()
+        );
+    }
+}
