@@ -3,5 +3,6 @@
 //! (serde_json), never with a fixed number of decimals.
 
 pub mod csv;
+pub mod mcap;
 pub mod schema;
 pub mod svg;
