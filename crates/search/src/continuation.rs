@@ -20,6 +20,7 @@
 //! *Applications of Bifurcation Theory*, Academic Press 1977; Allgower & Georg,
 //! *Introduction to Numerical Continuation Methods*, SIAM 2003, ch. 2.
 
+use std::cell::RefCell;
 use std::ops::ControlFlow;
 
 use nalgebra::{DMatrix, DVector};
@@ -94,6 +95,35 @@ pub struct BranchPoint {
     pub iterations: usize,
     /// The tangent's parameter component (sign changes at folds).
     pub tangent_p: f64,
+    /// The end time of every phase (s; the last is the section), as counted with the
+    /// crossings of [`Branch::crossings`] in force at this point.
+    pub phase_times: Vec<f64>,
+}
+
+/// A change of which crossing of a phase's exit event the tracked orbit uses.
+///
+/// The half-map ends each phase at the k-th crossing of an event. When, along the branch,
+/// the event function touches zero earlier in the phase, a new pair of crossings appears
+/// before the tracked one and "the k-th crossing" suddenly means another instant: the map
+/// jumps to another orbit. The continuation detects the jump (an end time that moves
+/// discontinuously between two branch points: the midpoint's end time is far from the mean
+/// of the two), and when the crossing moved *earlier* it re-counts (k + 1 for a one-way
+/// event, k + 2 for `either`) and keeps following the same orbit. When it moved *later*,
+/// the tracked crossing has disappeared and the branch ends there
+/// ([`ContinuationStop::CrossingLost`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrossingChange {
+    /// Index of the last branch point before the change.
+    pub after_point: usize,
+    /// The phase whose exit crossing changed.
+    pub phase: usize,
+    /// The parameter between the two points (the last point's and the attempted one's).
+    pub p: (f64, f64),
+    /// The phase's end time at the last point and where the old count would have jumped
+    /// to (s).
+    pub t: (f64, f64),
+    /// The crossing number before and after (equal when the crossing was lost).
+    pub occurrence: (usize, usize),
 }
 
 /// Why a continuation ended.
@@ -124,6 +154,15 @@ pub enum ContinuationStop {
     },
     /// The observer asked to stop.
     Observer,
+    /// The tracked crossing of a phase's exit event disappeared (the event function no
+    /// longer reaches zero there): the orbit does not continue. A release triggered by a
+    /// time instead of an angle avoids this end.
+    CrossingLost {
+        /// Parameter value of the last good point.
+        p: f64,
+        /// The phase whose exit event is no longer crossed.
+        phase: usize,
+    },
 }
 
 /// A followed branch.
@@ -133,6 +172,8 @@ pub struct Branch {
     pub points: Vec<BranchPoint>,
     /// Indices of points next to a fold (the tangent's p-component changed sign after it).
     pub folds: Vec<usize>,
+    /// Changes of the crossing a phase ends at, in order.
+    pub crossings: Vec<CrossingChange>,
     /// Why it ended.
     pub stop: ContinuationStop,
 }
@@ -149,6 +190,16 @@ struct Eval {
     jx: Vec<f64>,
     jp: Vec<f64>,
     t: f64,
+    phase_times: Vec<f64>,
+}
+
+/// The phase end times of the map at (x, p), without derivatives.
+fn phase_times_at(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Vec<f64>, String> {
+    let map = build(p).map_err(|e| e.to_string())?;
+    let mut ws = map.workspace();
+    let mut r = vec![0.0; map.n_conditions()];
+    map.eval(x, &mut r, &mut ws).map_err(|e| e.to_string())?;
+    Ok(ws.phase_times().to_vec())
 }
 
 /// r, ∂r/∂x and ∂r/∂p at (x, p).
@@ -161,6 +212,7 @@ fn evaluate(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Eval, String> {
     let c = map
         .eval(x, &mut r, &mut ws)
         .map_err(|e: PointFailure| e.to_string())?;
+    let phase_times = ws.phase_times().to_vec();
     let mut rr = vec![0.0; m];
     map.eval_jacobian(x, &mut rr, &mut jx, &mut ws)
         .map_err(|e| e.to_string())?;
@@ -178,7 +230,48 @@ fn evaluate(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Eval, String> {
         .zip(&rm)
         .map(|(a, b)| (a - b) / (2.0 * h))
         .collect();
-    Ok(Eval { r, jx, jp, t: c.t })
+    Ok(Eval {
+        r,
+        jx,
+        jp,
+        t: c.t,
+        phase_times,
+    })
+}
+
+fn done(
+    points: Vec<BranchPoint>,
+    folds: Vec<usize>,
+    crossings: Vec<CrossingChange>,
+    stop: ContinuationStop,
+) -> Branch {
+    Branch {
+        points,
+        folds,
+        crossings,
+        stop,
+    }
+}
+
+/// The first phase whose end time jumps between the branch point `last` and the new point
+/// `znew = (x, p)` (end times `t_new`): it changes by more than 1e-3 of the half period and
+/// the midpoint's end time is further than a quarter of the change from the mean (a smooth
+/// change would put it near the mean). A midpoint where the map fails counts as a jump.
+fn jumped(build: &MapAt<'_>, last: &BranchPoint, znew: &[f64], t_new: &[f64]) -> Option<usize> {
+    let n = last.x.len();
+    let scale = 1e-3 * last.half_period.abs().max(1e-9);
+    let big: Vec<usize> = (0..t_new.len().min(last.phase_times.len()))
+        .filter(|&k| (t_new[k] - last.phase_times[k]).abs() > scale)
+        .collect();
+    let first = *big.first()?;
+    let xm: Vec<f64> = (0..n).map(|i| 0.5 * (last.x[i] + znew[i])).collect();
+    let Ok(tm) = phase_times_at(build, &xm, 0.5 * (last.p + znew[n])) else {
+        return Some(first);
+    };
+    big.into_iter().find(|&k| {
+        let (a, b) = (last.phase_times[k], t_new[k]);
+        (tm[k] - 0.5 * (a + b)).abs() > 0.25 * (b - a).abs()
+    })
 }
 
 /// The unit tangent solving `[Jx Jp; prev] t = [0; 1]`.
@@ -232,6 +325,22 @@ impl Continuation {
             });
         }
         let dir = (self.to - self.from).signum();
+        // Every map is built with the crossing counts in force (see `CrossingChange`).
+        let occ = RefCell::new(
+            (0..map0.n_phases())
+                .map(|k| map0.exit_occurrence(k))
+                .collect::<Vec<_>>(),
+        );
+        let counted = |p: f64| -> Result<ModelHalfMap, SearchError> {
+            let mut m = build(p)?;
+            for (k, &o) in occ.borrow().iter().enumerate() {
+                if m.exit_occurrence(k) != o {
+                    m = m.with_exit_occurrence(k, o);
+                }
+            }
+            Ok(m)
+        };
+        let build: &MapAt<'_> = &counted;
         // Converge the start at p = from.
         let start = self.correct_natural(build, x0, self.from).map_err(|e| {
             bad(format!(
@@ -241,12 +350,12 @@ impl Continuation {
         })?;
         let mut points = vec![start.0.clone()];
         let mut folds = Vec::new();
+        let mut crossings: Vec<CrossingChange> = Vec::new();
+        // A re-counted crossing waiting for its first point: (phase, end time there, the
+        // end time the old count jumped to).
+        let mut pending: Option<(usize, f64, f64)> = None;
         if obs(&points[0]).is_break() {
-            return Ok(Branch {
-                points,
-                folds,
-                stop: ContinuationStop::Observer,
-            });
+            return Ok(done(points, folds, crossings, ContinuationStop::Observer));
         }
         // Initial tangent: along +p (toward `to`), then projected onto the branch.
         let ev = start.1;
@@ -260,11 +369,7 @@ impl Continuation {
         let mut ds = self.initial_step.min(self.max_step);
         loop {
             if points.len() >= self.max_points {
-                return Ok(Branch {
-                    points,
-                    folds,
-                    stop: ContinuationStop::MaxPoints,
-                });
+                return Ok(done(points, folds, crossings, ContinuationStop::MaxPoints));
             }
             let last = points.last().expect("invariant: non-empty").clone();
             let z: Vec<f64> = last
@@ -313,20 +418,22 @@ impl Continuation {
                                 bp.tangent_p = t[n];
                                 let _ = obs(&bp);
                                 points.push(bp);
-                                return Ok(Branch {
+                                return Ok(done(
                                     points,
                                     folds,
-                                    stop: ContinuationStop::Reached,
-                                });
+                                    crossings,
+                                    ContinuationStop::Reached,
+                                ));
                             }
                             Err(_) => {
                                 ds *= 0.5;
                                 if ds < self.min_step {
-                                    return Ok(Branch {
+                                    return Ok(done(
                                         points,
                                         folds,
-                                        stop: ContinuationStop::MinStep { p: last.p },
-                                    });
+                                        crossings,
+                                        ContinuationStop::MinStep { p: last.p },
+                                    ));
                                 }
                                 continue;
                             }
@@ -334,11 +441,54 @@ impl Continuation {
                     }
                     // Back out of the range on the start side (after a fold): stop there.
                     if (pnew - self.from) * dir < 0.0 {
-                        return Ok(Branch {
+                        return Ok(done(
                             points,
                             folds,
-                            stop: ContinuationStop::LeftRange { p: last.p },
+                            crossings,
+                            ContinuationStop::LeftRange { p: last.p },
+                        ));
+                    }
+                    // A phase end time that jumped: the count of crossings changed.
+                    let mut lost = None;
+                    if let Some((k, t_last, t_jump)) = pending {
+                        let t_now = evn.phase_times[k];
+                        if (t_now - t_last).abs() < 0.25 * (t_jump - t_last).abs() {
+                            pending = None;
+                        } else {
+                            // Re-counting did not find the orbit again: it ends here.
+                            let c = crossings.last_mut().expect("invariant: pending change");
+                            c.occurrence.1 = c.occurrence.0;
+                            occ.borrow_mut()[k] = c.occurrence.0;
+                            lost = Some(k);
+                        }
+                    } else if let Some(k) = jumped(build, &last, &znew, &evn.phase_times) {
+                        let (t_last, t_jump) = (last.phase_times[k], evn.phase_times[k]);
+                        let before = occ.borrow()[k];
+                        let map = build(last.p)?;
+                        let after = if t_jump < t_last {
+                            before + if map.exit_is_directional(k) { 1 } else { 2 }
+                        } else {
+                            before
+                        };
+                        crossings.push(CrossingChange {
+                            after_point: points.len() - 1,
+                            phase: k,
+                            p: (last.p, pnew),
+                            t: (t_last, t_jump),
+                            occurrence: (before, after),
                         });
+                        if after == before {
+                            lost = Some(k);
+                        } else {
+                            occ.borrow_mut()[k] = after;
+                            pending = Some((k, t_last, t_jump));
+                            // Retry the step on the re-counted orbit.
+                            continue;
+                        }
+                    }
+                    if let Some(phase) = lost {
+                        let stop = ContinuationStop::CrossingLost { p: last.p, phase };
+                        return Ok(done(points, folds, crossings, stop));
                     }
                     let tn = match tangent(&evn, n, &t) {
                         Some(mut v) => {
@@ -358,6 +508,7 @@ impl Continuation {
                         step: ds,
                         iterations: iters,
                         tangent_p: tn[n],
+                        phase_times: evn.phase_times.clone(),
                     };
                     if tn[n] * t[n] < 0.0 {
                         folds.push(points.len() - 1);
@@ -366,11 +517,7 @@ impl Continuation {
                     let stop = obs(&bp).is_break();
                     points.push(bp);
                     if stop {
-                        return Ok(Branch {
-                            points,
-                            folds,
-                            stop: ContinuationStop::Observer,
-                        });
+                        return Ok(done(points, folds, crossings, ContinuationStop::Observer));
                     }
                     if iters <= 3 {
                         ds = (ds * 1.5).min(self.max_step);
@@ -389,11 +536,7 @@ impl Continuation {
                         } else {
                             ContinuationStop::MinStep { p: last.p }
                         };
-                        return Ok(Branch {
-                            points,
-                            folds,
-                            stop,
-                        });
+                        return Ok(done(points, folds, crossings, stop));
                     }
                 }
             }
@@ -420,6 +563,7 @@ impl Continuation {
                     step: 0.0,
                     iterations: it,
                     tangent_p: 0.0,
+                    phase_times: ev.phase_times.clone(),
                 };
                 return Ok((bp, ev));
             }

@@ -667,6 +667,40 @@ impl ModelHalfMap {
         s.method = method;
         s
     }
+    /// Which crossing of its exit event ends phase `k` (1 = the first; the last phase's exit
+    /// is the section).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn exit_occurrence(&self, k: usize) -> usize {
+        self.phases[k].exit_spec.occurrence
+    }
+
+    /// Whether phase `k`'s exit event counts crossings in one direction only (`false` for
+    /// `either`).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn exit_is_directional(&self, k: usize) -> bool {
+        self.phases[k].exit_spec.direction != Direction::Either
+    }
+
+    /// The same half-map with phase `k` ended by the `occurrence`-th crossing of its exit
+    /// event (continuation uses it to stay on an orbit when a crossing appears before the
+    /// tracked one).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases) or `occurrence` is 0.
+    pub fn with_exit_occurrence(&self, k: usize, occurrence: usize) -> Self {
+        assert!(occurrence >= 1, "crossings are counted from 1");
+        let mut s = self.clone();
+        s.phases[k].exit_spec.occurrence = occurrence;
+        if k + 1 == s.phases.len() {
+            s.event_spec.occurrence = occurrence;
+        }
+        s
+    }
+
     /// The integrator tolerance.
     pub fn tolerance(&self) -> f64 {
         self.tol

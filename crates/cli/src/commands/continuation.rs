@@ -20,6 +20,8 @@ struct PointOut {
     step: f64,
     iterations: usize,
     tangent_p: f64,
+    /// End time of every phase (s; the last is the section).
+    phase_times: Vec<f64>,
 }
 
 #[derive(Serialize)]
@@ -35,9 +37,22 @@ struct BranchOut {
     points: Vec<PointOut>,
     /// Indices of points next to a fold.
     folds: Vec<usize>,
+    /// Changes of the crossing a phase ends at (see `gaitfind continue --help`).
+    crossings: Vec<CrossingOut>,
     /// `reached`, `min_step`, `map_failed: …`, `max_points`.
     stop: String,
     wall_seconds: f64,
+}
+
+#[derive(Serialize)]
+struct CrossingOut {
+    after_point: usize,
+    phase: usize,
+    p: (f64, f64),
+    t: (f64, f64),
+    occurrence: (usize, usize),
+    /// `recounted` (the orbit goes on at the new crossing number) or `lost`.
+    outcome: &'static str,
 }
 
 #[derive(Serialize)]
@@ -154,6 +169,10 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         ContinuationStop::LeftRange { p } => {
             format!("left_range after a fold, at {} = {p}", o.param)
         }
+        ContinuationStop::CrossingLost { p, phase } => format!(
+            "crossing_lost after {} = {p}: the exit event of phase {phase} is no longer crossed at the tracked instant (a time-triggered exit avoids this)",
+            o.param
+        ),
         _ => "observer".into(),
     };
     for &f in &branch.folds {
@@ -161,6 +180,14 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
             "fold near {} = {} (x = {:?})",
             o.param, branch.points[f].p, branch.points[f].x
         );
+    }
+    for c in &branch.crossings {
+        if c.occurrence.0 != c.occurrence.1 {
+            eprintln!(
+                "crossing change between {} = {} and {}: phase {} now ends at crossing {} (was {}; the old count jumped from t = {} to {} s)",
+                o.param, c.p.0, c.p.1, c.phase, c.occurrence.1, c.occurrence.0, c.t.0, c.t.1
+            );
+        }
     }
     eprintln!("{} points; stop: {stop}", branch.points.len());
     let out = BranchOut {
@@ -182,9 +209,26 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
                 step: b.step,
                 iterations: b.iterations,
                 tangent_p: b.tangent_p,
+                phase_times: b.phase_times.clone(),
             })
             .collect(),
         folds: branch.folds.clone(),
+        crossings: branch
+            .crossings
+            .iter()
+            .map(|c| CrossingOut {
+                after_point: c.after_point,
+                phase: c.phase,
+                p: c.p,
+                t: c.t,
+                occurrence: c.occurrence,
+                outcome: if c.occurrence.0 == c.occurrence.1 {
+                    "lost"
+                } else {
+                    "recounted"
+                },
+            })
+            .collect(),
         stop: stop.clone(),
         wall_seconds: started.elapsed().as_secs_f64(),
     };
