@@ -2,7 +2,7 @@
 
 use gaitfind_acceptance::{half_map, model};
 use gaitfind_search::trajectory::gait_trajectory;
-use gaitfind_search::Newton;
+use gaitfind_search::{HalfMap, Newton};
 
 /// The largest relative spread of the energy over the frames.
 fn energy_spread(tr: &gaitfind_search::trajectory::Trajectory) -> f64 {
@@ -19,7 +19,7 @@ fn energy_spread(tr: &gaitfind_search::trajectory::Trajectory) -> f64 {
 fn gait_a_cycle_runs_from_handhold_to_handhold() {
     let m = model("two_link");
     let map = half_map("two_link", &m, "k1").with_tolerance(1e-12);
-    let mut ws = gaitfind_search::HalfMap::workspace(&map);
+    let mut ws = map.workspace();
     let nr = Newton::default().solve(&map, &[1.55, 11.73], &mut ws);
     assert!(nr.converged(), "{nr:?}");
     let tr = gait_trajectory(&map, &nr.x, 0.005).unwrap();
@@ -82,7 +82,7 @@ fn gait_a_cycle_runs_from_handhold_to_handhold() {
 fn ricochetal_cycle_has_flight_on_both_sides() {
     let m = model("three_link");
     let map = half_map("three_link", &m, "ricochet").with_tolerance(1e-12);
-    let mut ws = gaitfind_search::HalfMap::workspace(&map);
+    let mut ws = map.workspace();
     let nr = Newton::default().solve(&map, &[9.9915434, 3.5008441, -6.9199688], &mut ws);
     assert!(nr.converged(), "{nr:?}");
     let tr = gait_trajectory(&map, &nr.x, 0.002).unwrap();
@@ -123,7 +123,7 @@ fn contact_reports_without_watch_lists() {
     // floor; the stance foot always pushes.
     let m = model("rimless_wheel");
     let map = half_map("rimless_wheel", &m, "transfer").with_tolerance(1e-12);
-    let mut ws = gaitfind_search::HalfMap::workspace(&map);
+    let mut ws = map.workspace();
     let nr = Newton::default().solve(&map, &[-10.2], &mut ws);
     assert!(nr.converged(), "{nr:?}");
     let c = contact_report(&map, &nr.x)
@@ -139,7 +139,7 @@ fn contact_reports_without_watch_lists() {
     // scuffs.
     let m = model("walker");
     let map = half_map("walker", &m, "step").with_tolerance(1e-12);
-    let mut ws = gaitfind_search::HalfMap::workspace(&map);
+    let mut ws = map.workspace();
     let nr = Newton::default().solve(&map, &[1.38, -31.37], &mut ws);
     assert!(nr.converged(), "{nr:?}");
     let c = contact_report(&map, &nr.x)
@@ -159,4 +159,51 @@ fn contact_reports_without_watch_lists() {
             .unwrap()
             .is_none()
     );
+}
+
+#[test]
+fn lift_offs_are_found_and_judged_without_naming_them() {
+    use gaitfind_search::trajectory::lift_offs;
+    // Walker (SPEC §4.7): the trailing foot leaves the ground at t = 0 accelerating upward
+    // at +2.52 m/s².
+    let m = model("walker");
+    let map = half_map("walker", &m, "step").with_tolerance(1e-12);
+    let nr = Newton::default().solve(&map, &[1.38, -31.37], &mut map.workspace());
+    assert!(nr.converged(), "{nr:?}");
+    let l = lift_offs(&map, &nr.x).unwrap();
+    assert_eq!(l.len(), 1, "{l:?}");
+    assert_eq!(
+        (l[0].point.as_str(), l[0].phase, l[0].t),
+        ("swing.foot", 0, 0.0)
+    );
+    assert!((l[0].acceleration_away - 2.52).abs() < 0.01, "{l:?}");
+
+    // Rimless wheel, instantaneous transfer (SPEC §4.6): the old stance foot would have to
+    // be pulled: it accelerates into the floor as the weight shifts.
+    let m = model("rimless_wheel");
+    let map = half_map("rimless_wheel", &m, "transfer").with_tolerance(1e-12);
+    let nr = Newton::default().solve(&map, &[-10.2], &mut map.workspace());
+    let l = lift_offs(&map, &nr.x).unwrap();
+    assert_eq!(l.len(), 1, "{l:?}");
+    assert_eq!(l[0].point, "wheel.back");
+    assert!(l[0].acceleration_away < -1.0, "{l:?}");
+
+    // Double stance: the trailing foot lifts at zero normal force (acceleration 0) with a
+    // positive jerk, at the phase boundary.
+    let m = model("rimless_wheel_double_stance");
+    let map = half_map("rimless_wheel_double_stance", &m, "double_stance").with_tolerance(1e-12);
+    let grid = gaitfind_search::default_grid(&map, None).unwrap();
+    let opts = gaitfind_search::SearchOptions::default();
+    let rep = gaitfind_search::search(&map, Some(&grid), &[], &opts, &|_| {}).unwrap();
+    assert!(!rep.solutions.is_empty());
+    for s in &rep.solutions {
+        let l = &s.lift_offs;
+        assert_eq!(l.len(), 1, "{l:?}");
+        assert_eq!((l[0].point.as_str(), l[0].phase), ("wheel.back", 1));
+        assert!(l[0].t > 0.0);
+        assert!(
+            l[0].acceleration_away.abs() < 1e-9 && l[0].jerk_away > 0.0,
+            "{l:?}"
+        );
+    }
 }

@@ -76,6 +76,9 @@ pub struct GaitReport {
     /// One-sided contact report of a gait standing on the ground (smallest stance normal
     /// force, lowest point); `None` for a hanging model.
     pub contact: Option<crate::trajectory::ContactReport>,
+    /// Contacts that let go at the start of a phase, with their acceleration away from
+    /// the support (negative: not physical).
+    pub lift_offs: Vec<crate::trajectory::LiftOff>,
     /// Start state `[q, q̇]`.
     pub start_state: Vec<f64>,
     /// Section state `[q, q̇]`.
@@ -417,6 +420,7 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
         spacing,
         touchdown: touchdown_check(map, &nr.x),
         contact: crate::trajectory::contact_report(map, &nr.x).ok().flatten(),
+        lift_offs: crate::trajectory::lift_offs(map, &nr.x).unwrap_or_default(),
         reversals: obs.count.clone(),
         watch,
         at_start,

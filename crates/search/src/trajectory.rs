@@ -470,3 +470,119 @@ pub fn contact_report(
         lowest_point: lowest,
     }))
 }
+
+/// A contact that lets go: a point resting on the ceiling or ground (on it, at rest) at the
+/// start of a phase whose tree does not hold it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiftOff {
+    /// Time (s).
+    pub t: f64,
+    /// The phase that begins.
+    pub phase: usize,
+    /// `body.point`.
+    pub point: String,
+    /// The point's acceleration away from the support (m/s²): upward from a ground,
+    /// downward from a ceiling. Negative: it would accelerate *into* the support, so the
+    /// phase sequence is not physical there (the contact would have to pull).
+    pub acceleration_away: f64,
+    /// The jerk away from the support (m/s³): decides when the acceleration is zero (a
+    /// lift-off at zero normal force must then have positive jerk).
+    pub jerk_away: f64,
+}
+
+/// Records the first state of every phase.
+struct PhaseStarts(Vec<Option<(f64, Vec<f64>)>>);
+
+impl PhaseObserver for PhaseStarts {
+    fn on_phase_step(&mut self, phase: usize, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        if self.0[phase].is_none() {
+            let mut y = vec![0.0; dense.dim()];
+            if dense.eval_to(dense.t_start(), &mut y).is_ok() {
+                self.0[phase] = Some((dense.t_start(), y));
+            }
+        }
+        ControlFlow::Continue(())
+    }
+}
+
+/// Every [`LiftOff`] of the gait at `x` of `map`: at the start of each phase without locked
+/// bodies, the named points that sit on the support surface (within 1e-9 m of the first
+/// phase's pin height) at rest (speed below 1e-6 m/s), other than the phase's own pin, with
+/// their acceleration away from the surface in that phase. Empty for a model without a
+/// pinned support.
+///
+/// # Errors
+/// The [`PointFailure`] of the half-map run at `x`.
+pub fn lift_offs(map: &ModelHalfMap, x: &[f64]) -> Result<Vec<LiftOff>, PointFailure> {
+    let np = map.n_phases();
+    let mut starts = PhaseStarts(vec![None; np]);
+    let mut ws = map.workspace();
+    map.run_traced(x, &mut ws, &mut starts)?;
+    let Root::Pinned { at: surface } = map.phase_model(0).root() else {
+        return Ok(Vec::new());
+    };
+    let surface_y = surface[1];
+    let mut out = Vec::new();
+    let mut away_sign = None;
+    for (k, start) in starts.0.iter().enumerate() {
+        let Some((t, y)) = start else { continue };
+        let (model, eom) = (map.phase_model(k), map.phase_eom(k));
+        let n = eom.n_coords();
+        let (q, qd) = y[..2 * n].split_at(n);
+        let (mut qdd, mut qddd) = (vec![0.0; n], vec![0.0; n]);
+        let ok = eom.qdd_to(q, qd, &mut qdd, &mut eom.workspace()).is_ok()
+            && eom
+                .qddd_to(q, qd, &qdd, &mut qddd, &mut eom.workspace())
+                .is_ok();
+        if !ok {
+            continue;
+        }
+        // Up is away from a ground, down from a ceiling (the tree hangs below it).
+        let sign = *away_sign.get_or_insert_with(|| {
+            let (mut m, mut my) = (0.0, 0.0);
+            for (b, body) in model.bodies().iter().enumerate() {
+                m += body.mass;
+                my += body.mass * eom.point(b, body.com, q, qd, None, None).pos[1];
+            }
+            if my < m * surface_y {
+                -1.0
+            } else {
+                1.0
+            }
+        });
+        if map.phase_locked(k) {
+            continue;
+        }
+        let pin = match model.root() {
+            Root::Pinned { at } => Some(*at),
+            Root::Floating => None,
+        };
+        for (b, body) in model.bodies().iter().enumerate() {
+            let mut seen: Vec<Vec2> = Vec::new();
+            // The file's own point names first, so a hand is not reported as `origin`.
+            let mut points: Vec<&(String, Vec2)> = body.points.iter().collect();
+            points.sort_by_key(|(name, _)| name == "origin" || name == "com");
+            for (name, local) in points {
+                if seen.contains(local) {
+                    continue;
+                }
+                seen.push(*local);
+                let pk = eom.point(b, *local, q, qd, Some(&qdd), Some(&qddd));
+                let on = (pk.pos[1] - surface_y).abs() < 1e-9;
+                let still = pk.vel[0].hypot(pk.vel[1]) < 1e-6;
+                let pinned =
+                    pin.is_some_and(|a| (a[0] - pk.pos[0]).abs() + (a[1] - pk.pos[1]).abs() < 1e-9);
+                if on && still && !pinned {
+                    out.push(LiftOff {
+                        t: *t,
+                        phase: k,
+                        point: format!("{}.{name}", body.name),
+                        acceleration_away: sign * pk.acc[1],
+                        jerk_away: sign * pk.jerk[1],
+                    });
+                }
+            }
+        }
+    }
+    Ok(out)
+}

@@ -19,7 +19,9 @@ use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
 use crate::output::mcap::{write_mcap, McapInfo};
-use crate::output::schema::{ContactOut, Counting, SearchOutput, SolutionOut, TouchdownOut};
+use crate::output::schema::{
+    ContactOut, Counting, LiftOffOut, SearchOutput, SolutionOut, TouchdownOut,
+};
 
 pub fn run(o: &SearchOpts) -> Result<u8> {
     let started = Instant::now();
@@ -218,6 +220,17 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                     lowest_t: c.lowest_point.as_ref().map(|l| l.2),
                     samples: c.samples,
                 }),
+                lift_offs: s
+                    .lift_offs
+                    .iter()
+                    .map(|l| LiftOffOut {
+                        t: l.t,
+                        phase: l.phase,
+                        point: l.point.clone(),
+                        acceleration_away: l.acceleration_away,
+                        jerk_away: l.jerk_away,
+                    })
+                    .collect(),
                 start_state: s.start_state.clone(),
                 end_state: s.end_state.clone(),
             })
@@ -327,6 +340,25 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 }
                 for (e, v) in &s.at_start {
                     writeln!(stdout, "      {e} at the start: {v:.6e}")?;
+                }
+                for l in &s.lift_offs {
+                    // At a lift-off by zero normal force the acceleration vanishes and the
+                    // jerk decides.
+                    let (value, unit) = if l.acceleration_away.abs() > 1e-9 {
+                        (l.acceleration_away, "acceleration (m/s^2)")
+                    } else {
+                        (l.jerk_away, "acceleration 0, jerk (m/s^3)")
+                    };
+                    let verdict = if value > 0.0 {
+                        "away from the support"
+                    } else {
+                        "INTO the support: the contact would have to pull"
+                    };
+                    writeln!(
+                        stdout,
+                        "      lift-off of {} at t = {:.6} s (phase {}): {unit} {value:+.4e} {verdict}",
+                        l.point, l.t, l.phase
+                    )?;
                 }
                 if let Some(c) = &s.contact {
                     if let (Some(f), Some(t)) = (c.min_normal_force, c.min_normal_force_t) {

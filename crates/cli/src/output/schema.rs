@@ -65,6 +65,8 @@ pub struct SolutionOut {
     /// Standing gaits: `{min_normal_force, min_normal_force_t, lowest_point, lowest_height,
     /// lowest_t, samples}`.
     pub contact: Option<ContactOut>,
+    /// Contacts letting go at a phase start: `{t, phase, point, acceleration_away}`.
+    pub lift_offs: Vec<LiftOffOut>,
     pub start_state: Vec<f64>,
     pub end_state: Vec<f64>,
 }
@@ -143,4 +145,16 @@ pub struct ContactOut {
     pub lowest_t: Option<f64>,
     /// Samples per half-map.
     pub samples: usize,
+}
+
+/// A contact letting go (see `gaitfind_search::trajectory::LiftOff`).
+#[derive(Debug, Serialize)]
+pub struct LiftOffOut {
+    pub t: f64,
+    pub phase: usize,
+    pub point: String,
+    /// m/s², away from the support; negative = it would have to pull.
+    pub acceleration_away: f64,
+    /// m/s³, away from the support (decides when the acceleration is zero).
+    pub jerk_away: f64,
 }
