@@ -316,3 +316,47 @@ fn continue_writes_a_branch_and_a_solution_file_that_search_accepts() {
     assert!(doc["solutions"][0]["residual_norm"].as_f64().unwrap() < 1e-12);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn simulate_writes_a_multi_phase_trajectory() {
+    let m = models().join("three_link.toml");
+    let csv = std::env::temp_dir().join(format!("gaitfind-phases-{}.csv", std::process::id()));
+    let out = gaitfind(&[
+        "simulate",
+        m.to_str().unwrap(),
+        "--search",
+        "ricochet",
+        "--start",
+        "9.99154407961616,3.5008409269869265,-6.91996998252932",
+        "--dt",
+        "0.01",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // SPEC §4.4: the apex (section) at 0.2067624 s, after release and flight.
+    let t_end = v["event_time"].as_f64().unwrap();
+    assert!((t_end - 0.2067624).abs() < 1e-6, "{t_end}");
+    assert!(v["energy_drift"].as_f64().unwrap().abs() < 1e-8);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(&header[..3], ["t", "phase", "th_support"]);
+    assert!(header.contains(&"x_base") && header.contains(&"dy_base"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), v["rows"].as_u64().unwrap() as usize);
+    let phases: Vec<&str> = rows.iter().map(|r| r[1]).collect();
+    assert_eq!(phases.first(), Some(&"0"));
+    assert_eq!(phases.last(), Some(&"1"));
+    // The floating root's position is empty while the hand holds on, filled in flight.
+    let xb = header.iter().position(|h| *h == "x_base").unwrap();
+    assert!(rows.iter().all(|r| (r[1] == "0") == r[xb].is_empty()));
+    let last_t: f64 = rows.last().unwrap()[0].parse().unwrap();
+    assert_eq!(last_t, t_end);
+    std::fs::remove_file(&csv).ok();
+}

@@ -316,6 +316,19 @@ impl HalfMapWorkspace {
     pub fn phase_times(&self) -> &[f64] {
         &self.phase_times
     }
+    /// Integrator statistics of the last evaluation, summed over its phases (the state
+    /// integration only, not the variational one of a Jacobian evaluation).
+    pub fn stats(&self) -> gaitfind_dynamics::ode::Stats {
+        let mut s = gaitfind_dynamics::ode::Stats::default();
+        for p in &self.phases {
+            let q = p.solver.stats();
+            s.n_rhs += q.n_rhs;
+            s.n_steps += q.n_steps;
+            s.n_accepted += q.n_accepted;
+            s.n_rejected += q.n_rejected;
+        }
+        s
+    }
 }
 
 impl ModelHalfMap {

@@ -5,6 +5,7 @@ mod continuation;
 mod render;
 mod search;
 mod simulate;
+mod simulate_phases;
 
 use anyhow::Result;
 

@@ -20,6 +20,7 @@ use crate::args::SimulateOpts;
 use crate::commands::render::gait_pictures;
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
+use crate::output::csv::coord_columns;
 use crate::output::mcap::{write_mcap, McapInfo};
 use crate::output::schema::{ImpactOut, SimulateOutput, StatsOut, StepsOutput};
 
@@ -163,19 +164,12 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         for p in &written {
             eprintln!("wrote {}", p.display());
         }
-        // Multi-phase searches have no single-tree trajectory to integrate further.
-        if mp.n_phases() > 1 && o.csv.is_none() && o.steps.is_none() {
-            return Ok(SUCCESS);
-        }
     }
-    if let Some(mp) = &map {
-        if mp.n_phases() > 1 {
-            return Err(bad(anyhow!(
-                "search `{}` has {} phases; simulate --search runs single-phase searches only (multi-phase trajectories are not written yet)",
-                mp.name(),
-                mp.n_phases()
-            )));
-        }
+    if let Some(mp) = map
+        .as_ref()
+        .filter(|mp| mp.n_phases() > 1 && o.steps.is_none())
+    {
+        return run_phases(o, &l, mp);
     }
     if let (Some(steps), Some(mp)) = (o.steps, &map) {
         let x = config::parse_list(
@@ -299,8 +293,9 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     if let Some(w) = sampler.out.as_mut() {
         let names = m.coord_names();
         let mut h = vec!["t".to_string()];
-        h.extend(names.iter().map(|c| format!("th_{c}")));
-        h.extend(names.iter().map(|c| format!("dth_{c}")));
+        let (q, qd) = coord_columns(&names);
+        h.extend(q);
+        h.extend(qd);
         h.push("energy".into());
         for (pn, _, _) in &points {
             h.push(format!("x_{pn}"));
@@ -330,15 +325,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     let mut written = None;
     if let Some(path) = &o.mcap {
         let (tr, kind) = match (&map, sampler.frames.take()) {
-            (Some(mp), _) => (
-                gait_trajectory(mp, &x, o.dt).map_err(|e| {
-                    coded(
-                        INTEGRATION_FAILED,
-                        anyhow!("{}: the gait cycle at --start: {e}", o.model.display()),
-                    )
-                })?,
-                "gait_cycle",
-            ),
+            (Some(mp), _) => (gait_cycle(o, mp, &x)?, "gait_cycle"),
             (None, frames) => {
                 let list = frames.map(|f| f.list).unwrap_or_default();
                 (
@@ -376,12 +363,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         energy_start: e0,
         energy_end: e1,
         energy_drift: (e1 - e0) / e0.abs().max(1e-300),
-        stats: StatsOut {
-            n_rhs: st.n_rhs,
-            n_steps: st.n_steps,
-            n_accepted: st.n_accepted,
-            n_rejected: st.n_rejected,
-        },
+        stats: st.into(),
         rows: sampler.rows,
         frames: written,
     };
@@ -400,6 +382,76 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
                 o.until.as_deref().unwrap_or("")
             ),
         ));
+    }
+    Ok(SUCCESS)
+}
+
+/// The whole mirrored cycle of the half-map at `x`, sampled every `--dt`.
+fn gait_cycle(
+    o: &SimulateOpts,
+    mp: &gaitfind_search::ModelHalfMap,
+    x: &[f64],
+) -> Result<Trajectory> {
+    gait_trajectory(mp, x, o.dt).map_err(|e| {
+        coded(
+            INTEGRATION_FAILED,
+            anyhow!("{}: the gait cycle at --start: {e}", o.model.display()),
+        )
+    })
+}
+
+/// `simulate --search NAME` for a search with several phases: the half-map through every
+/// phase to the section (CSV and JSON summary), and its gait cycle for `--mcap`.
+fn run_phases(
+    o: &SimulateOpts,
+    l: &config::Loaded,
+    mp: &gaitfind_search::ModelHalfMap,
+) -> Result<u8> {
+    if o.until.as_deref().is_some_and(|u| u != "section") {
+        return Err(coded(
+            INVALID_INPUT,
+            anyhow!(
+                "search `{}` has {} phases: simulate runs it to its section; --until is not supported",
+                mp.name(),
+                mp.n_phases()
+            ),
+        ));
+    }
+    let x = search_unknowns(o, mp)?;
+    let mut file;
+    let mut stdout;
+    let out: Option<&mut dyn Write> = match &o.csv {
+        None => None,
+        Some(p) if p.as_os_str() == "-" => {
+            stdout = BufWriter::new(std::io::stdout().lock());
+            Some(&mut stdout)
+        }
+        Some(p) => {
+            file = BufWriter::new(
+                File::create(p).with_context(|| format!("creating {}", p.display()))?,
+            );
+            Some(&mut file)
+        }
+    };
+    let mut summary = super::simulate_phases::run(mp, &x, o.dt, out)?;
+    if let Some(path) = &o.mcap {
+        let tr = gait_cycle(o, mp, &x)?;
+        let info = McapInfo {
+            kind: "gait_cycle",
+            search: Some(mp.name()),
+            unknowns: mp.unknown_names(),
+            x: &x,
+            parameters_set: &config::parse_sets(&o.set)?,
+            model_text: &l.source,
+            solution_json: None,
+        };
+        summary.frames = Some(write_mcap(path, &tr, &info)?);
+    }
+    let json = serde_json::to_string_pretty(&summary)?;
+    if o.csv.as_ref().is_some_and(|p| p.as_os_str() == "-") {
+        eprintln!("{json}");
+    } else {
+        println!("{json}");
     }
     Ok(SUCCESS)
 }

@@ -71,3 +71,15 @@ pub fn write_zeros(
     }
     Ok(())
 }
+
+/// CSV column names of coordinates and their rates, as the quantities are named in model
+/// files: `th_<body>`/`dth_<body>` for angles, `x_base`/`dx_base` for a floating root.
+pub fn coord_columns(coords: &[String]) -> (Vec<String>, Vec<String>) {
+    coords
+        .iter()
+        .map(|c| match c.as_str() {
+            "x" | "y" => (format!("{c}_base"), format!("d{c}_base")),
+            _ => (format!("th_{c}"), format!("dth_{c}")),
+        })
+        .unzip()
+}

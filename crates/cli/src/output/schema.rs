@@ -11,6 +11,17 @@ pub struct StatsOut {
     pub n_rejected: usize,
 }
 
+impl From<gaitfind_dynamics::ode::Stats> for StatsOut {
+    fn from(s: gaitfind_dynamics::ode::Stats) -> Self {
+        Self {
+            n_rhs: s.n_rhs,
+            n_steps: s.n_steps,
+            n_accepted: s.n_accepted,
+            n_rejected: s.n_rejected,
+        }
+    }
+}
+
 /// `gaitfind simulate` summary.
 #[derive(Debug, Serialize)]
 pub struct SimulateOutput {
