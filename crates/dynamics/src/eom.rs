@@ -662,13 +662,18 @@ pub(crate) fn check_mass_matrix_at_rest(model: &Model) -> Result<(), ModelError>
 pub struct MultibodySystem {
     eom: Arc<Eom>,
     ws: Workspace<f64>,
+    /// Dual-number workspace and `[q, q̇, q̈]` buffer of the Jacobian.
+    wsd: Workspace<Dual>,
+    dbuf: Vec<Dual>,
 }
 
 impl MultibodySystem {
     /// Wraps shared equations of motion with a fresh workspace.
     pub fn new(eom: Arc<Eom>) -> Self {
         let ws = eom.workspace();
-        Self { eom, ws }
+        let wsd = eom.workspace();
+        let dbuf = vec![Dual::default(); 3 * eom.n];
+        Self { eom, ws, wsd, dbuf }
     }
     /// The equations of motion.
     pub fn eom(&self) -> &Eom {
@@ -690,29 +695,33 @@ impl OdeSystem for MultibodySystem {
         }
         self.eom.qdd_to(q, qd, dqd, &mut self.ws)
     }
-}
 
-impl crate::ode::OdeJacobian for MultibodySystem {
-    /// Exact `∂f/∂y` by dual numbers, one column per state component.
-    fn jacobian(&mut self, _t: f64, y: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {
+    /// Exact `∂f/∂y` by dual numbers, one column (one seeded evaluation of `q̈`) per state
+    /// component, without allocating.
+    fn jacobian_to(&mut self, _t: f64, y: &[f64], jac: &mut [f64]) -> Result<bool, RhsError> {
         let n = self.eom.n;
         let d = 2 * n;
-        let mut wsd = self.eom.workspace::<Dual>();
-        let mut q = vec![Dual::default(); n];
-        let mut qd = vec![Dual::default(); n];
-        let mut out = vec![Dual::default(); n];
+        let (q, rest) = self.dbuf.split_at_mut(n);
+        let (qd, out) = rest.split_at_mut(n);
         for c in 0..d {
             for i in 0..n {
                 q[i] = Dual::new(y[i], if c == i { 1.0 } else { 0.0 });
                 qd[i] = Dual::new(y[n + i], if c == n + i { 1.0 } else { 0.0 });
             }
-            self.eom.qdd_to(&q, &qd, &mut out, &mut wsd)?;
+            self.eom.qdd_to(q, qd, out, &mut self.wsd)?;
             for i in 0..n {
                 jac[i * d + c] = if c == n + i { 1.0 } else { 0.0 };
                 jac[(n + i) * d + c] = out[i].eps;
             }
         }
-        Ok(())
+        Ok(true)
+    }
+}
+
+impl crate::ode::OdeJacobian for MultibodySystem {
+    /// Exact `∂f/∂y` by dual numbers (see [`OdeSystem::jacobian_to`]).
+    fn jacobian(&mut self, t: f64, y: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {
+        self.jacobian_to(t, y, jac).map(|_| ())
     }
 }
 

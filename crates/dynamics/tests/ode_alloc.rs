@@ -121,7 +121,8 @@ fn run(s: &mut Solver) -> Stop {
 
 #[test]
 fn integrate_with_events_does_not_allocate() {
-    for method in [Method::Dopri5, Method::Dop853] {
+    // Radau5 here differences the Jacobian (Pendulum has none of its own)
+    for method in [Method::Dopri5, Method::Dop853, Method::Radau5] {
         let mut s = Solver::new(method, 4, Tolerances::scalar(1e-10, 1e-10)).expect("valid");
         let first = run(&mut s); // warm-up sizes the event buffers
         let before = allocations();
@@ -159,23 +160,26 @@ fn multibody_integration_does_not_allocate() {
     let mut sys =
         gaitfind_dynamics::MultibodySystem::new(Arc::new(gaitfind_dynamics::Eom::new(&m)));
     let y0 = [0.0, 0.0, 0.0, 0.0, 0.0, 9.0, 3.0, -3.0, -9.0, -6.0];
-    let mut s = Solver::new(Method::Dopri5, 10, Tolerances::scalar(1e-10, 1e-10)).expect("valid");
-    let mut go = |s: &mut Solver| {
-        s.reset(0.0, &y0).expect("valid");
-        s.integrate(&mut sys, &mut (), 1.0, &mut ())
-            .expect("integration succeeds")
-    };
-    go(&mut s);
-    let before = allocations();
-    let stop = go(&mut s);
-    let n = allocations() - before;
-    assert!(
-        matches!(stop, Stop::Reached { .. }) && s.stats().n_accepted > 20,
-        "{stop:?} {:?}",
-        s.stats()
-    );
-    assert_eq!(
-        n, 0,
-        "{n} heap allocations while integrating the five-link model"
-    );
+    // Radau5 with the exact dual-number Jacobian of the model
+    for method in [Method::Dopri5, Method::Radau5] {
+        let mut s = Solver::new(method, 10, Tolerances::scalar(1e-10, 1e-10)).expect("valid");
+        let mut go = |s: &mut Solver| {
+            s.reset(0.0, &y0).expect("valid");
+            s.integrate(&mut sys, &mut (), 1.0, &mut ())
+                .expect("integration succeeds")
+        };
+        go(&mut s);
+        let before = allocations();
+        let stop = go(&mut s);
+        let n = allocations() - before;
+        assert!(
+            matches!(stop, Stop::Reached { .. }) && s.stats().n_accepted > 20,
+            "{method:?}: {stop:?} {:?}",
+            s.stats()
+        );
+        assert_eq!(
+            n, 0,
+            "{method:?}: {n} heap allocations while integrating the five-link model"
+        );
+    }
 }

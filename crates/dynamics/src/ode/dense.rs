@@ -8,9 +8,18 @@
 //! ```
 //!
 //! with 5 coefficients for `DOPRI5` (`CONTD5`, order 4) and 8 for `DOP853` (`CONTD8`,
-//! order 7). The coefficients are laid out component-major (`coeffs[i*M + j]`) so that one
+//! order 7). `Radau5` stores instead the 4 coefficients of its collocation polynomial
+//! (`CONTR5`, degree 3) in Newton form about the step end, with `s = θ − 1`:
+//!
+//! ```text
+//! y(s) = c0 + s(c1 + (s − c2 + 1)(c2' + (s − c1 + 1) c3)),   c1, c2 = (4 ∓ √6)/10
+//! ```
+//!
+//! The number of coefficients tells the forms apart. The coefficients are laid out component-major (`coeffs[i*M + j]`) so that one
 //! component's polynomial is contiguous, which serves both the all-components evaluation and
 //! the single-component one used inside event location.
+
+use super::radau::{radau_poly, RADAU_COEFS};
 
 /// Why a dense-output evaluation was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -49,7 +58,7 @@ pub struct DenseStep<'a> {
     t_start: f64,
     t_end: f64,
     dim: usize,
-    /// Coefficients per component: 5 (DOPRI5) or 8 (DOP853).
+    /// Coefficients per component: 5 (DOPRI5), 8 (DOP853) or 4 (Radau IIA).
     n_coef: usize,
     coeffs: &'a [f64],
 }
@@ -64,7 +73,7 @@ impl<'a> DenseStep<'a> {
         n_coef: usize,
         coeffs: &'a [f64],
     ) -> Self {
-        debug_assert!(n_coef == 5 || n_coef == 8);
+        debug_assert!(n_coef == 5 || n_coef == 8 || n_coef == RADAU_COEFS);
         debug_assert_eq!(coeffs.len(), dim * n_coef);
         Self {
             t_old,
@@ -105,14 +114,15 @@ impl<'a> DenseStep<'a> {
         self.dim
     }
 
-    /// Order of the interpolant: 4 for DOPRI5, 7 for DOP853.
+    /// Order of the interpolant: 4 for DOPRI5, 7 for DOP853, 3 for Radau IIA (the
+    /// collocation polynomial; the step end itself is of order 5).
     #[inline]
     #[must_use]
     pub fn order(&self) -> usize {
-        if self.n_coef == 8 {
-            7
-        } else {
-            4
+        match self.n_coef {
+            8 => 7,
+            5 => 4,
+            _ => 3,
         }
     }
 
@@ -178,8 +188,12 @@ impl<'a> DenseStep<'a> {
         let s = self.theta(t);
         if self.n_coef == 8 {
             eval_all::<8>(self.coeffs, s, y);
-        } else {
+        } else if self.n_coef == 5 {
             eval_all::<5>(self.coeffs, s, y);
+        } else {
+            for (c, yi) in self.coeffs.chunks_exact(RADAU_COEFS).zip(y.iter_mut()) {
+                *yi = radau_poly(c.try_into().expect("invariant: 4 coefficients"), s);
+            }
         }
     }
 
@@ -197,8 +211,10 @@ impl<'a> DenseStep<'a> {
         let c = &self.coeffs[i * m..(i + 1) * m];
         if m == 8 {
             poly::<8>(c.try_into().expect("invariant: 8 coefficients"), s)
-        } else {
+        } else if m == 5 {
             poly::<5>(c.try_into().expect("invariant: 5 coefficients"), s)
+        } else {
+            radau_poly(c.try_into().expect("invariant: 4 coefficients"), s)
         }
     }
 }

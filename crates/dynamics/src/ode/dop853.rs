@@ -8,7 +8,7 @@
 // dop853.f line by line; the compiler rounds them to the nearest double.
 #![allow(clippy::excessive_precision)]
 
-use super::control::{all_finite, call_rhs, solver_api, Core, Scheme};
+use super::control::{all_finite, call_rhs, explicit_step, solver_api, stepper_impl, Core, Scheme};
 use super::{DopriOptions, IntegrateError, OdeSystem, RhsError};
 
 // Coefficients of dop853.f (Hairer's decimal expansions of the Dormand–Prince tableau).
@@ -238,27 +238,15 @@ impl Dop853 {
 
 solver_api!(Dop853);
 
-impl Scheme for Dop853 {
-    const HINIT_ORDER: f64 = 8.0;
+stepper_impl!(Dop853, hinit_order = 8.0, step = explicit_step, |s| {
+    let [k2, k3, ..] = &mut s.work.k;
+    (&mut s.core, k2, k3)
+});
 
+impl Scheme for Dop853 {
     #[inline]
     fn expo1(beta: f64) -> f64 {
         1.0 / 8.0 - beta * 0.2
-    }
-
-    #[inline]
-    fn core(&self) -> &Core {
-        &self.core
-    }
-
-    #[inline]
-    fn core_mut(&mut self) -> &mut Core {
-        &mut self.core
-    }
-
-    fn core_and_scratch(&mut self) -> (&mut Core, &mut [f64], &mut [f64]) {
-        let [k2, k3, ..] = &mut self.work.k;
-        (&mut self.core, k2, k3)
     }
 
     #[inline]

@@ -4,7 +4,7 @@
 //! accepted step costs six new right-hand-side calls. Step control, error norm and counters
 //! follow `dopri5.f`; see [`DormandPrince45`].
 
-use super::control::{all_finite, call_rhs, solver_api, Core, Scheme};
+use super::control::{all_finite, call_rhs, explicit_step, solver_api, stepper_impl, Core, Scheme};
 use super::{DopriOptions, IntegrateError, OdeSystem};
 
 // Butcher tableau of Dormand & Prince (1980), as written in dopri5.f (CDOPRI).
@@ -118,26 +118,17 @@ impl DormandPrince45 {
 
 solver_api!(DormandPrince45);
 
-impl Scheme for DormandPrince45 {
-    const HINIT_ORDER: f64 = 5.0;
+stepper_impl!(
+    DormandPrince45,
+    hinit_order = 5.0,
+    step = explicit_step,
+    |s| (&mut s.core, &mut s.work.k2, &mut s.work.k3)
+);
 
+impl Scheme for DormandPrince45 {
     #[inline]
     fn expo1(beta: f64) -> f64 {
         0.2 - beta * 0.75
-    }
-
-    #[inline]
-    fn core(&self) -> &Core {
-        &self.core
-    }
-
-    #[inline]
-    fn core_mut(&mut self) -> &mut Core {
-        &mut self.core
-    }
-
-    fn core_and_scratch(&mut self) -> (&mut Core, &mut [f64], &mut [f64]) {
-        (&mut self.core, &mut self.work.k2, &mut self.work.k3)
     }
 
     #[inline]

@@ -1,4 +1,5 @@
-//! Explicit Runge–Kutta integration with step-size control, dense output and event location.
+//! Runge–Kutta integration (explicit and implicit) with step-size control, dense output and
+//! event location.
 //!
 //! This module is the time stepper under every half-map: the equations of motion are handed
 //! in as an [`OdeSystem`] (state as plain slices, so the integrator knows nothing about bodies
@@ -13,7 +14,11 @@
 //! - [`Dop853`]: the 8(5,3) pair with the 7th-order dense output, step control as in
 //!   Hairer's `dop853.f`.
 //!
-//! [`Solver`] wraps either behind one type when the method is chosen at run time.
+//! For stiff systems there is the implicit [`Radau5`] (Radau IIA of order 5, after Hairer's
+//! `radau5.f`), which shares the state, the drivers and the dense-output view with the
+//! pairs, so events and observers work the same way.
+//!
+//! [`Solver`] wraps any of them behind one type when the method is chosen at run time.
 //!
 //! The driver [`DormandPrince45::integrate`] advances until a target time, an event or an
 //! observer's request, and reports which as a [`Stop`]. Events are located on the dense output
@@ -60,6 +65,7 @@ mod dense;
 mod dop853;
 mod dopri5;
 mod events;
+mod radau;
 mod root;
 mod rosenbrock;
 mod solver;
@@ -68,6 +74,7 @@ pub use dense::{DenseStep, InterpolationError};
 pub use dop853::Dop853;
 pub use dopri5::DormandPrince45;
 pub use events::{Direction, EventSet, EventSpec};
+pub use radau::Radau5;
 pub use root::find_root;
 pub use rosenbrock::{OdeJacobian, Ros2, StiffStats};
 pub use solver::{Method, Solver};
@@ -93,6 +100,22 @@ pub trait OdeSystem {
     /// Returns a [`RhsError`] when the derivative cannot be formed (for example a singular
     /// mass matrix); the solver aborts and wraps it in [`IntegrateError::Rhs`] with the time.
     fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError>;
+
+    /// Writes the Jacobian `∂f/∂y` at time `t` (s) and state `y` into `jac` (row-major,
+    /// `dim × dim`: `jac[i*dim + j] = ∂f_i/∂y_j`) and returns `Ok(true)`, or returns
+    /// `Ok(false)` without touching `jac` when the system has no Jacobian of its own.
+    ///
+    /// Only implicit methods ([`Radau5`]) call it, once per Jacobian update; on `Ok(false)`
+    /// (the default) they difference [`rhs`](OdeSystem::rhs) instead, at the cost of `dim`
+    /// extra right-hand-side calls. An implementation must not allocate.
+    ///
+    /// # Errors
+    ///
+    /// As [`rhs`](OdeSystem::rhs).
+    fn jacobian_to(&mut self, t: f64, y: &[f64], jac: &mut [f64]) -> Result<bool, RhsError> {
+        let _ = (t, y, jac);
+        Ok(false)
+    }
 }
 
 /// Why a right-hand side could not be evaluated.
@@ -169,6 +192,11 @@ pub struct Stats {
     pub n_accepted: usize,
     /// Rejected steps after the first accepted one (as `dopri5.f` counts them).
     pub n_rejected: usize,
+    /// Jacobian evaluations (analytic or by differences); 0 for the explicit pairs.
+    pub n_jacobian: usize,
+    /// LU decompositions of the iteration matrix, each counting the real and the complex
+    /// factorisation of [`Radau5`] as one (as `radau5.f`'s `NDEC`); 0 for the explicit pairs.
+    pub n_lu: usize,
 }
 
 /// Why an integration failed.
@@ -209,6 +237,24 @@ pub enum IntegrateError {
         t: f64,
         /// The underlying failure.
         source: RhsError,
+    },
+    /// The iteration matrix of an implicit method was singular (a zero or non-finite pivot)
+    /// five times in a row at time `t` (s), even after halving the step each time.
+    #[error("singular iteration matrix at t = {t} (h = {h})")]
+    SingularIterationMatrix {
+        /// Time (s) at the start of the failing step.
+        t: f64,
+        /// Last step size (s) tried.
+        h: f64,
+    },
+    /// The Newton iteration of an implicit method kept diverging (or hitting its iteration
+    /// limit) until the step size fell below what the time `t` (s) can resolve.
+    #[error("Newton iteration failed to converge at t = {t} (h = {h})")]
+    NewtonFailure {
+        /// Time (s) at the start of the failing step.
+        t: f64,
+        /// The step size (s) that was too small.
+        h: f64,
     },
     /// A slice or system had the wrong dimension.
     #[error("dimension mismatch: expected {expected}, found {found}")]
@@ -332,6 +378,19 @@ impl DopriOptions {
             fac_min: 1.0 / 3.0,
             fac_max: 6.0,
             beta: 0.0,
+        }
+    }
+
+    /// The defaults of Hairer's `radau5.f` for [`Radau5`] with scalar tolerances `rtol` and
+    /// `atol`: safety 0.9, step ratio in `[0.2, 8]` (β is not used), automatic initial step
+    /// (`HINIT`, where `radau5.f` starts with `1e-6`), `max_step = |t_end − t0|`, 100 000
+    /// steps.
+    #[must_use]
+    pub fn radau5(rtol: f64, atol: f64) -> Self {
+        Self {
+            fac_min: 0.2,
+            fac_max: 8.0,
+            ..Self::dop853(rtol, atol)
         }
     }
 }

@@ -1,15 +1,15 @@
-//! Run-time choice between the two pairs.
+//! Run-time choice between the two explicit pairs and the implicit Radau IIA method.
 //!
 //! [`Solver`] is a plain enum over the concrete solvers, so the method can come from a
 //! configuration file while every call still dispatches statically inside the step (one
 //! `match` per call, no trait objects).
 
 use super::{
-    DenseStep, Dop853, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem, Stats,
-    StepObserver, Stop, Tolerances,
+    DenseStep, Dop853, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem, Radau5,
+    Stats, StepObserver, Stop, Tolerances,
 };
 
-/// Which Dormand–Prince pair to use.
+/// Which integration method to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Method {
     /// [`DormandPrince45`]: 5(4) pair, 4th-order dense output; the default choice for
@@ -18,6 +18,10 @@ pub enum Method {
     /// [`Dop853`]: 8(5,3) pair, 7th-order dense output; cheaper at tight tolerances
     /// (below about 1e-8).
     Dop853,
+    /// [`Radau5`]: implicit Radau IIA of order 5 with Jacobian and LU reuse; for stiff
+    /// systems (stiff spring couplings), where the explicit pairs' steps are bounded by
+    /// stability rather than accuracy.
+    Radau5,
 }
 
 impl Method {
@@ -27,11 +31,12 @@ impl Method {
         match self {
             Method::Dopri5 => DopriOptions::dopri5(rtol, atol),
             Method::Dop853 => DopriOptions::dop853(rtol, atol),
+            Method::Radau5 => DopriOptions::radau5(rtol, atol),
         }
     }
 }
 
-/// Either solver, chosen at run time; every method dispatches to the wrapped solver.
+/// One of the solvers, chosen at run time; every method dispatches to the wrapped solver.
 // A solver is built once per worker and reused, so the few hundred bytes between the
 // variants cost nothing, while boxing would put an indirection in front of every step.
 #[allow(clippy::large_enum_variant)]
@@ -41,6 +46,8 @@ pub enum Solver {
     Dopri5(DormandPrince45),
     /// A [`Dop853`].
     Dop853(Dop853),
+    /// A [`Radau5`].
+    Radau5(Radau5),
 }
 
 macro_rules! dispatch {
@@ -48,13 +55,14 @@ macro_rules! dispatch {
         match $self {
             Solver::Dopri5($s) => $body,
             Solver::Dop853($s) => $body,
+            Solver::Radau5($s) => $body,
         }
     };
 }
 
 impl Solver {
     /// A solver of `method` for dimension `dim` with that method's default options (Hairer's
-    /// `dopri5.f`/`dop853.f` defaults) and the given tolerances.
+    /// `dopri5.f`/`dop853.f`/`radau5.f` defaults) and the given tolerances.
     ///
     /// # Errors
     ///
@@ -80,6 +88,7 @@ impl Solver {
         Ok(match method {
             Method::Dopri5 => Solver::Dopri5(DormandPrince45::new(dim, opts)?),
             Method::Dop853 => Solver::Dop853(Dop853::new(dim, opts)?),
+            Method::Radau5 => Solver::Radau5(Radau5::new(dim, opts)?),
         })
     }
 
@@ -89,6 +98,7 @@ impl Solver {
         match self {
             Solver::Dopri5(_) => Method::Dopri5,
             Solver::Dop853(_) => Method::Dop853,
+            Solver::Radau5(_) => Method::Radau5,
         }
     }
 
@@ -179,5 +189,8 @@ mod tests {
         assert_eq!(s.options().beta, 0.04);
         assert_eq!(s.dim(), 3);
         assert!(Solver::new(Method::Dopri5, 3, Tolerances::scalar(-1.0, 0.0)).is_err());
+        let s = Solver::new(Method::Radau5, 3, Tolerances::scalar(1e-6, 1e-8)).expect("valid");
+        assert_eq!(s.method(), Method::Radau5);
+        assert_eq!((s.options().fac_min, s.options().fac_max), (0.2, 8.0));
     }
 }
