@@ -229,6 +229,15 @@ fn inertially_coupled_split_pendulum_frequencies() {
     }
 }
 
+/// SPEC §5's spring-coupled split pendulum at eps = 1e-4 and a tilted straight link at rest.
+fn stiff_split_pendulum() -> (MultibodySystem, [f64; 4]) {
+    let m = model_with("split_pendulum_spring", &[("eps", 1e-4)]);
+    (
+        MultibodySystem::new(Arc::new(Eom::new(&m))),
+        [0.3, 0.3, 0.0, 0.0],
+    )
+}
+
 #[test]
 fn stiff_spring_coupling_needs_fewer_evaluations_with_ros2() {
     // SPEC §5's spring-coupled split pendulum at eps = 1e-4 (k = 1e4 m g l): over 5 s from
@@ -238,10 +247,7 @@ fn stiff_spring_coupling_needs_fewer_evaluations_with_ros2() {
     // motion.
     use gaitfind_dynamics::ode::Ros2;
     const TOL: f64 = 1e-4;
-    let m = model_with("split_pendulum_spring", &[("eps", 1e-4)]);
-    let eom = Arc::new(Eom::new(&m));
-    let y0 = [0.3, 0.3, 0.0, 0.0];
-    let mut sys = MultibodySystem::new(eom.clone());
+    let (mut sys, y0) = stiff_split_pendulum();
     let mut dp = Solver::new(Method::Dopri5, 4, Tolerances::scalar(TOL, TOL)).unwrap();
     dp.reset(0.0, &y0).unwrap();
     dp.integrate(&mut sys, &mut (), 5.0, &mut ()).unwrap();
@@ -266,4 +272,46 @@ fn stiff_spring_coupling_needs_fewer_evaluations_with_ros2() {
         (y[0] - y_dp[0]).abs() < 1e-3 && (y[1] - y_dp[1]).abs() < 1e-3,
         "{y:?} vs {y_dp:?}"
     );
+}
+
+#[test]
+fn stiff_spring_coupling_needs_fewer_evaluations_with_radau5() {
+    // The same stiff homotopy point as the ROS2 test (eps = 1e-4, k = 1e4 m g l, 5 s from a
+    // tilted straight link), at the tighter 1e-6 where the second-order ROS2 loses: Radau5
+    // with the exact dual-number Jacobian needs far fewer RHS + Jacobian evaluations than
+    // DOPRI5, whose steps are bounded by stability, and both agree on the slow motion.
+    const TOL: f64 = 1e-6;
+    let (mut sys, y0) = stiff_split_pendulum();
+    let run = |method, sys: &mut MultibodySystem| {
+        let mut s = Solver::new(method, 4, Tolerances::scalar(TOL, TOL)).unwrap();
+        s.reset(0.0, &y0).unwrap();
+        s.integrate(sys, &mut (), 5.0, &mut ()).unwrap();
+        (s.state().1.to_vec(), s.stats())
+    };
+    let (y_dp, dp) = run(Method::Dopri5, &mut sys);
+    let (y_rd, rd) = run(Method::Radau5, &mut sys);
+    let stiff = rd.n_rhs + rd.n_jacobian;
+    eprintln!(
+        "eps = 1e-4, 5 s at tol {TOL:e}: DOPRI5 {} RHS ({} steps); Radau5 {} RHS + {} \
+         Jacobians = {stiff} ({} steps, {} LU)",
+        dp.n_rhs, dp.n_steps, rd.n_rhs, rd.n_jacobian, rd.n_steps, rd.n_lu
+    );
+    assert!(
+        2 * stiff < dp.n_rhs,
+        "Radau5 {stiff} vs DOPRI5 {}",
+        dp.n_rhs
+    );
+    eprintln!(
+        "  angles at 5 s: Radau5 {:?}, DOPRI5 {:?}",
+        &y_rd[..2],
+        &y_dp[..2]
+    );
+    // the angles: the slow motion to about the tolerance (the fast mode has amplitude
+    // O(eps) and is damped out by Radau5, not by DOPRI5)
+    for i in 0..2 {
+        assert!(
+            (y_rd[i] - y_dp[i]).abs() < 1e-4,
+            "q{i}: {y_rd:?} vs {y_dp:?}"
+        );
+    }
 }

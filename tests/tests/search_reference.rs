@@ -216,3 +216,34 @@ fn parameter_study_6kg_heavier_arms() {
         "40% arms: no gibbon-like gait"
     );
 }
+
+#[test]
+fn radau5_half_map_agrees_with_dopri5() {
+    // two_link k1 at a grid point of the scan box and at gait A: the residuals, the section
+    // time and the variational Jacobian computed with Radau5 match DOPRI5's to about the
+    // tolerance (1e-10).
+    use gaitfind_dynamics::ode::Method;
+    let m = model("two_link");
+    let dp = half_map("two_link", &m, "k1");
+    let rd = dp.with_method(Method::Radau5);
+    assert_eq!(rd.method(), Method::Radau5);
+    let (mut wd, mut wr) = (dp.workspace(), rd.workspace());
+    for x in [[2.0, 9.0], GAIT_A] {
+        let (mut r1, mut r2) = ([0.0; 2], [0.0; 2]);
+        let (mut j1, mut j2) = ([0.0; 4], [0.0; 4]);
+        let c1 = dp.eval_jacobian(&x, &mut r1, &mut j1, &mut wd).unwrap();
+        let c2 = rd.eval_jacobian(&x, &mut r2, &mut j2, &mut wr).unwrap();
+        eprintln!(
+            "x = {x:?}: DOPRI5 r {r1:?} t {}; Radau5 r {r2:?} t {}",
+            c1.t, c2.t
+        );
+        assert!((c1.t - c2.t).abs() < 1e-8, "{} vs {}", c1.t, c2.t);
+        for i in 0..2 {
+            assert!((r1[i] - r2[i]).abs() < 1e-7, "r{i}: {r1:?} vs {r2:?}");
+        }
+        for k in 0..4 {
+            let scale = j1[k].abs().max(1.0);
+            assert!((j1[k] - j2[k]).abs() < 1e-6 * scale, "{j1:?} vs {j2:?}");
+        }
+    }
+}

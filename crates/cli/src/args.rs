@@ -50,6 +50,9 @@ pub struct ContinueOpts {
     /// first solution).
     #[arg(long, value_name = "FILE")]
     pub from_solution: Option<PathBuf>,
+    /// Integration method (default: the search's `method`, else dopri5).
+    #[arg(long, value_enum)]
+    pub method: Option<MethodArg>,
     /// Natural-parameter stepping instead of pseudo-arclength.
     #[arg(long)]
     pub natural: bool,
@@ -80,6 +83,8 @@ pub enum Format {
 pub enum MethodArg {
     Dopri5,
     Dop853,
+    /// Implicit Radau IIA(5), for stiff models (strong spring couplings).
+    Radau5,
 }
 
 impl From<MethodArg> for gaitfind_dynamics::ode::Method {
@@ -87,6 +92,7 @@ impl From<MethodArg> for gaitfind_dynamics::ode::Method {
         match m {
             MethodArg::Dopri5 => Self::Dopri5,
             MethodArg::Dop853 => Self::Dop853,
+            MethodArg::Radau5 => Self::Radau5,
         }
     }
 }
@@ -168,6 +174,9 @@ pub struct SearchOpts {
     /// Integrator tolerance (default: the search's, else 1e-10).
     #[arg(long)]
     pub tol: Option<f64>,
+    /// Integration method (default: the search's `method`, else dopri5).
+    #[arg(long, value_enum)]
+    pub method: Option<MethodArg>,
     /// Output format on stdout.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     pub format: Format,

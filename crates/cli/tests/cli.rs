@@ -36,23 +36,29 @@ struct SearchDoc {
     failures: usize,
 }
 
-#[test]
-fn search_json_contract_with_start() {
+/// `gaitfind search models/two_link.toml --start 1.6,11.7 --format json` plus `extra`: the
+/// parsed document and stderr.
+fn two_link_search_from_start(extra: &[&str]) -> (SearchDoc, String) {
     let m = models().join("two_link.toml");
-    let out = gaitfind(&[
+    let mut args = vec![
         "search",
         m.to_str().unwrap(),
         "--start",
         "1.6,11.7",
         "--format",
         "json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: SearchDoc = serde_json::from_slice(&out.stdout).expect("one JSON document on stdout");
+    ];
+    args.extend_from_slice(extra);
+    let out = gaitfind(&args);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{stderr}");
+    let doc = serde_json::from_slice(&out.stdout).expect("one JSON document on stdout");
+    (doc, stderr)
+}
+
+#[test]
+fn search_json_contract_with_start() {
+    let (doc, stderr) = two_link_search_from_start(&[]);
     assert_eq!(doc.schema_version, 1);
     assert_eq!(doc.model, "two_link");
     assert_eq!(doc.unknowns, ["w1", "w2"]);
@@ -64,11 +70,26 @@ fn search_json_contract_with_start() {
         (s.x[0] - 1.5505189108054311).abs() < 1e-9 && (s.x[1] - 11.73304389640534).abs() < 1e-9
     );
     assert!(s.half_period > 0.43 && s.energy > 0.0);
-    let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         stderr.contains("2 unknowns") && stderr.contains("isolated solutions"),
         "{stderr}"
     );
+}
+
+#[test]
+fn search_with_radau5_finds_gait_a() {
+    let (doc, _) = two_link_search_from_start(&["--method", "radau5"]);
+    let s = &doc.solutions[0];
+    assert!(s.converged && s.residual_norm < 1e-9, "{:?}", s.x);
+    assert!(
+        (s.x[0] - 1.5505189108054311).abs() < 1e-7 && (s.x[1] - 11.73304389640534).abs() < 1e-7,
+        "{:?}",
+        s.x
+    );
+    let m = models().join("two_link.toml");
+    let bad = gaitfind(&["search", m.to_str().unwrap(), "--method", "rk4"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("radau5"));
 }
 
 #[test]

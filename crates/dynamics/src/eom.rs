@@ -699,23 +699,44 @@ impl OdeSystem for MultibodySystem {
     /// Exact `∂f/∂y` by dual numbers, one column (one seeded evaluation of `q̈`) per state
     /// component, without allocating.
     fn jacobian_to(&mut self, _t: f64, y: &[f64], jac: &mut [f64]) -> Result<bool, RhsError> {
-        let n = self.eom.n;
-        let d = 2 * n;
-        let (q, rest) = self.dbuf.split_at_mut(n);
-        let (qd, out) = rest.split_at_mut(n);
-        for c in 0..d {
-            for i in 0..n {
-                q[i] = Dual::new(y[i], if c == i { 1.0 } else { 0.0 });
-                qd[i] = Dual::new(y[n + i], if c == n + i { 1.0 } else { 0.0 });
-            }
-            self.eom.qdd_to(q, qd, out, &mut self.wsd)?;
-            for i in 0..n {
-                jac[i * d + c] = if c == n + i { 1.0 } else { 0.0 };
-                jac[(n + i) * d + c] = out[i].eps;
-            }
-        }
+        state_jacobian_to(
+            &self.eom,
+            y,
+            jac,
+            2 * self.eom.n,
+            &mut self.wsd,
+            &mut self.dbuf,
+        )?;
         Ok(true)
     }
+}
+
+/// `∂f/∂y` of `y' = [q̇, q̈(q, q̇)]` at the state `y[..2n]`, written into the top-left
+/// `2n × 2n` block of the row-major matrix `jac` of row length `ld`: one dual-number
+/// evaluation of `q̈` per column. `buf` holds `3n` duals.
+fn state_jacobian_to(
+    eom: &Eom,
+    y: &[f64],
+    jac: &mut [f64],
+    ld: usize,
+    wsd: &mut Workspace<Dual>,
+    buf: &mut [Dual],
+) -> Result<(), RhsError> {
+    let n = eom.n;
+    let (q, rest) = buf.split_at_mut(n);
+    let (qd, out) = rest.split_at_mut(n);
+    for c in 0..2 * n {
+        for i in 0..n {
+            q[i] = Dual::new(y[i], if c == i { 1.0 } else { 0.0 });
+            qd[i] = Dual::new(y[n + i], if c == n + i { 1.0 } else { 0.0 });
+        }
+        eom.qdd_to(q, qd, out, wsd)?;
+        for i in 0..n {
+            jac[i * ld + c] = if c == n + i { 1.0 } else { 0.0 };
+            jac[(n + i) * ld + c] = out[i].eps;
+        }
+    }
+    Ok(())
 }
 
 impl crate::ode::OdeJacobian for MultibodySystem {
@@ -791,5 +812,24 @@ impl OdeSystem for VariationalSystem {
             }
         }
         Ok(())
+    }
+
+    /// The block-diagonal approximation `diag(J, J, …, J)` of `∂f/∂y`, `J = ∂f/∂x` of the
+    /// model state, without allocating. It drops the blocks `∂(J Φ_i)/∂x` below the diagonal
+    /// (second derivatives of the model): implicit methods use the Jacobian only in their
+    /// Newton iteration matrix, where the exact state block makes the iteration converge for
+    /// the state first and then, the rest being linear in `Φ`, for the sensitivities.
+    fn jacobian_to(&mut self, _t: f64, y: &[f64], jac: &mut [f64]) -> Result<bool, RhsError> {
+        let d = 2 * self.eom.n;
+        let dim = d * (1 + self.cols);
+        jac.fill(0.0);
+        state_jacobian_to(&self.eom, y, jac, dim, &mut self.wsd, &mut self.buf)?;
+        for k in 1..=self.cols {
+            for r in 0..d {
+                let (head, tail) = jac.split_at_mut((k * d + r) * dim);
+                tail[k * d..(k + 1) * d].copy_from_slice(&head[r * dim..r * dim + d]);
+            }
+        }
+        Ok(true)
     }
 }

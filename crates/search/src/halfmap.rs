@@ -615,7 +615,7 @@ impl ModelHalfMap {
             spacing,
             energy_ref,
             tol,
-            method: Method::Dopri5,
+            method: spec.method.unwrap_or(Method::Dopri5),
             max_vars,
         })
     }
@@ -631,6 +631,11 @@ impl ModelHalfMap {
         let mut s = self.clone();
         s.method = method;
         s
+    }
+    /// The integration method (the search's `method`, default DOPRI5, unless changed by
+    /// [`with_method`](Self::with_method)).
+    pub fn method(&self) -> Method {
+        self.method
     }
     /// The integrator tolerance.
     pub fn tolerance(&self) -> f64 {

@@ -235,6 +235,10 @@ pub struct SearchSpec {
     /// Integrator tolerance, relative and absolute (default 1e-10).
     #[serde(default)]
     pub tolerance: Option<f64>,
+    /// Integration method, `"dopri5"` (default), `"dop853"` or `"radau5"` (implicit, for
+    /// stiff couplings).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<gaitfind_dynamics::ode::Method>,
     /// The point (`body.point`, named in the last phase) that grabs or touches down at the
     /// end of the mirrored half: the report gives its height, velocity, acceleration and
     /// jerk there (a collisionless arrival has zero height and velocity).
@@ -248,4 +252,29 @@ pub struct SearchSpec {
     /// The gait cycle for `simulate --steps`.
     #[serde(default)]
     pub steps: Option<StepsSpec>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gaitfind_dynamics::ode::Method;
+
+    const MINIMAL: &str = r#"
+        unknowns = [{ name = "w", range = [-1, 1] }]
+        start.rates = { a = "w" }
+        section = { event = "dth_a", direction = "either", occurrence = 1, t_max = 5 }
+        conditions = ["dth_a"]
+    "#;
+
+    #[test]
+    fn test_method_key_is_optional_and_lower_case() {
+        let s: SearchSpec = toml::from_str(MINIMAL).expect("valid");
+        assert_eq!(s.method, None);
+        let s: SearchSpec =
+            toml::from_str(&format!("method = \"radau5\"\n{MINIMAL}")).expect("valid");
+        assert_eq!(s.method, Some(Method::Radau5));
+        let e = toml::from_str::<SearchSpec>(&format!("method = \"rk4\"\n{MINIMAL}"))
+            .expect_err("unknown method");
+        assert!(e.to_string().contains("radau5"), "{e}");
+    }
 }

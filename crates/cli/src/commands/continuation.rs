@@ -93,12 +93,15 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
     };
     let source = std::fs::read_to_string(&o.model)
         .with_context(|| format!("reading {}", o.model.display()))?;
-    let spec = loaded
+    let mut spec = loaded
         .searches
         .iter()
         .find(|(n, _)| *n == search_name)
         .map(|(_, s)| s.clone())
         .expect("invariant: the search was found above");
+    if let Some(m) = o.method {
+        spec.method = Some(m.into());
+    }
     let build = |p: f64| {
         let mut set = sets.clone();
         set.retain(|(n, _)| *n != o.param);

@@ -27,6 +27,9 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         }
         map = map.with_tolerance(t);
     }
+    if let Some(m) = o.method {
+        map = map.with_method(m.into());
+    }
     let (n, m, fam) = map.counting();
     let quiet = o.quiet || !std::io::stderr().is_terminal();
     eprintln!(

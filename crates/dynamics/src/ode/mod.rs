@@ -107,7 +107,9 @@ pub trait OdeSystem {
     ///
     /// Only implicit methods ([`Radau5`]) call it, once per Jacobian update; on `Ok(false)`
     /// (the default) they difference [`rhs`](OdeSystem::rhs) instead, at the cost of `dim`
-    /// extra right-hand-side calls. An implementation must not allocate.
+    /// extra right-hand-side calls. They use it only in the matrix of their simplified Newton
+    /// iteration, so an approximation changes the convergence speed, not the solution. An
+    /// implementation must not allocate.
     ///
     /// # Errors
     ///

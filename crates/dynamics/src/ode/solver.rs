@@ -9,8 +9,10 @@ use super::{
     Stats, StepObserver, Stop, Tolerances,
 };
 
-/// Which integration method to use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// Which integration method to use. In configuration files it is written in lower case
+/// (`"dopri5"`, `"dop853"`, `"radau5"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Method {
     /// [`DormandPrince45`]: 5(4) pair, 4th-order dense output; the default choice for
     /// moderate tolerances.
