@@ -663,7 +663,7 @@ impl ModelHalfMap {
             spacing,
             energy_ref,
             tol,
-            method: Method::Dopri5,
+            method: spec.method.unwrap_or(Method::Dopri5),
             max_vars,
         })
     }
@@ -714,6 +714,11 @@ impl ModelHalfMap {
         s
     }
 
+    /// The integration method (the search's `method`, default DOPRI5, unless changed by
+    /// [`with_method`](Self::with_method)).
+    pub fn method(&self) -> Method {
+        self.method
+    }
     /// The integrator tolerance.
     pub fn tolerance(&self) -> f64 {
         self.tol
