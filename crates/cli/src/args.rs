@@ -67,6 +67,10 @@ pub struct ContinueOpts {
     /// Integration method (default: the search's `method`, else dopri5).
     #[arg(long, value_enum)]
     pub method: Option<MethodArg>,
+    /// Integrator tolerance (default: the search's, else 1e-10). The corrector asks for
+    /// |r| below 1e-10, so the map must be smoother than that: 1e-12 for radau5.
+    #[arg(long)]
+    pub tol: Option<f64>,
     /// Natural-parameter stepping instead of pseudo-arclength.
     #[arg(long)]
     pub natural: bool,

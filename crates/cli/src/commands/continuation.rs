@@ -122,6 +122,12 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
     if let Some(m) = o.method {
         spec.method = Some(m.into());
     }
+    if let Some(t) = o.tol {
+        if !(t > 0.0 && t < 1.0) {
+            return Err(bad(anyhow!("--tol must be in (0, 1)")));
+        }
+        spec.tolerance = Some(t);
+    }
     let build = |p: f64| {
         let mut set = sets.clone();
         set.retain(|(n, _)| *n != o.param);
