@@ -254,6 +254,13 @@ fn gait_a_ten_steps_lose_nothing_and_a_perturbed_start_does() {
     assert!(perturbed.iter().all(|e| *e > 1e-9), "{perturbed:?}");
     let mean = perturbed.iter().sum::<f64>() / 10.0;
     assert!(mean > 1e-6, "mean loss per impact {mean:e} J");
+    // Perturbed by 1e-3 relative (both rates times 1.001), every impact loses > 1e-6 J.
+    let w: Vec<String> = [1.5505189108054311f64, 11.73304389640534]
+        .iter()
+        .map(|w| (w * 1.001).to_string())
+        .collect();
+    let relative = steps("two_link.toml", "k1", &w.join(","), "10");
+    assert!(relative.iter().all(|e| *e > 1e-6), "{relative:?}");
 }
 
 #[test]
