@@ -139,3 +139,53 @@ fn a_time_triggered_release_has_the_angle_triggered_gait_as_its_root() {
     by_time.eval(&gt.x, &mut r, &mut wt).unwrap();
     assert!((wt.phase_times()[0] - t_rel).abs() < 1e-12);
 }
+
+#[test]
+fn the_five_link_release_crossing_is_recounted_then_lost() {
+    // Going down in the elbow coupling from the gibbon-like five-link gait at 22.3°: the
+    // branch folds near eps ≈ 0.9875, an earlier release crossing appears near 0.9906 (the
+    // forearm touches theta_rel before the tracked release: re-counted), and near 0.9945 the
+    // tracked release crossing vanishes (the branch ends there). Found with this code; no
+    // published value.
+    use gaitfind_acceptance::{model_source, search_spec};
+    // Models past eps = 1 (the difference quotient in eps) have a singular mass matrix: the
+    // build reports it as an error instead of panicking.
+    let (source, spec) = (
+        model_source("five_link"),
+        search_spec("five_link", "ricochet"),
+    );
+    let build = |e: f64| {
+        let m = Model::from_toml_str_with(&source, &[("eps".to_string(), e)]).map_err(|err| {
+            gaitfind_search::SearchError::Invalid {
+                place: format!("eps = {e}"),
+                reason: err.to_string(),
+            }
+        })?;
+        ModelHalfMap::new(&m, "ricochet", &spec)
+    };
+    let start = [
+        13.696793216368725,
+        -2.479151711232877,
+        7.926151180095954,
+        -1.703027970291444,
+        -5.636289251021193,
+    ];
+    let branch = Continuation::new(1.0, 0.01)
+        .run(&build, &start, &mut |_| std::ops::ControlFlow::Continue(()))
+        .unwrap();
+    assert_eq!(branch.folds.len(), 1);
+    assert!((branch.points[branch.folds[0]].p - 0.9875).abs() < 1e-3);
+    let c = &branch.crossings[0];
+    assert_eq!(
+        (c.phase, c.occurrence),
+        (0, (1, 2)),
+        "{:?}",
+        branch.crossings
+    );
+    assert!((c.p.0 - 0.9906).abs() < 1e-3, "{c:?}");
+    let ContinuationStop::CrossingLost { p, phase } = branch.stop else {
+        panic!("{:?}", branch.stop);
+    };
+    assert_eq!(phase, 0);
+    assert!((p - 0.9945).abs() < 1e-3, "{p}");
+}

@@ -652,8 +652,20 @@ pub(crate) fn check_mass_matrix_at_rest(model: &Model) -> Result<(), ModelError>
         return Ok(());
     }
     let names = model.coord_names();
+    let body = |i: usize| model.bodies()[i].name.clone();
+    let negative_couplings = model
+        .forces()
+        .iter()
+        .filter_map(|f| match *f {
+            Force::InertialCoupling { a, b, inertia } if inertia < 0.0 => {
+                Some(format!("{}–{} (I_c = {inertia})", body(a), body(b)))
+            }
+            _ => None,
+        })
+        .collect();
     Err(ModelError::SingularMassMatrix {
         bodies: bad.into_iter().map(|j| names[j].clone()).collect(),
+        negative_couplings,
     })
 }
 

@@ -99,11 +99,14 @@ pub enum ModelError {
         /// 1-based line.
         line: usize,
     },
-    /// The mass matrix is not positive definite (massless bodies carrying nothing).
-    #[error("the mass matrix is singular: bodies {} carry no mass or inertia (give them mass or inertia, or lock them)", bodies.join(", "))]
+    /// The mass matrix is not positive definite at rest: massless bodies carrying nothing,
+    /// or an inertial coupling with a negative rotor inertia that cancels a body's own.
+    #[error("{}", singular_message(bodies, negative_couplings))]
     SingularMassMatrix {
         /// Bodies whose coordinates have no inertia.
         bodies: Vec<String>,
+        /// Inertial couplings with a negative rotor inertia, as `a–b (I_c = value)`.
+        negative_couplings: Vec<String>,
     },
     /// A value that is not allowed for a reason other than its sign.
     #[error("line {line}: `{toml_path}`: {reason}")]
@@ -115,4 +118,19 @@ pub enum ModelError {
         /// 1-based line.
         line: usize,
     },
+}
+
+fn singular_message(bodies: &[String], negative: &[String]) -> String {
+    if negative.is_empty() {
+        format!(
+            "the mass matrix is singular: bodies {} carry no mass or inertia (give them mass or inertia, or lock them)",
+            bodies.join(", ")
+        )
+    } else {
+        format!(
+            "the mass matrix is singular at bodies {}: the negative rotor inertia of the inertial coupling(s) {} cancels their own (an inertial homotopy breaks down for negative I_c)",
+            bodies.join(", "),
+            negative.join(", ")
+        )
+    }
 }

@@ -173,7 +173,7 @@ fn all_massless_chain_is_singular() {
         .replace("inertia = \"m*l^2/12\"", "inertia = 0")
         .replace("mass = 0.2", "mass = 0");
     match err(&src) {
-        ModelError::SingularMassMatrix { bodies } => assert_eq!(bodies, vec!["rod", "bob"]),
+        ModelError::SingularMassMatrix { bodies, .. } => assert_eq!(bodies, vec!["rod", "bob"]),
         e => panic!("wrong error {e}"),
     }
 }
@@ -194,7 +194,7 @@ fn point_mass_on_massless_link_names_the_body() {
         .replace("mass = \"m\"", "mass = 0")
         .replace("inertia = \"m*l^2/12\"", "inertia = 0");
     match err(&src) {
-        ModelError::SingularMassMatrix { bodies } => assert_eq!(bodies, vec!["bob"]),
+        ModelError::SingularMassMatrix { bodies, .. } => assert_eq!(bodies, vec!["bob"]),
         e => panic!("wrong error {e}"),
     }
 }
@@ -242,5 +242,29 @@ fn garbage_never_panics() {
         "\u{0}\u{1}",
     ] {
         assert!(Model::from_toml_str(src).is_err());
+    }
+}
+
+#[test]
+fn negative_coupling_inertia_is_named_in_the_singular_matrix_error() {
+    // SPEC §5: the inertial homotopy I_c = I(1 − ε)/ε breaks down for negative I_c; the
+    // error says which coupling did it.
+    let src = GOOD.to_string() + "\n[[coupling]]\nbodies = [\"rod\", \"bob\"]\ninertia = -1000\n";
+    match err(&src) {
+        e @ ModelError::SingularMassMatrix { .. } => {
+            let ModelError::SingularMassMatrix {
+                negative_couplings, ..
+            } = &e
+            else {
+                unreachable!()
+            };
+            assert_eq!(negative_couplings.len(), 1, "{e}");
+            let msg = e.to_string();
+            assert!(
+                msg.contains("rod–bob (I_c = -1000)") && msg.contains("negative I_c"),
+                "{msg}"
+            );
+        }
+        e => panic!("wrong error {e}"),
     }
 }

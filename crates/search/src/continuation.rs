@@ -106,11 +106,13 @@ pub struct BranchPoint {
 /// the event function touches zero earlier in the phase, a new pair of crossings appears
 /// before the tracked one and "the k-th crossing" suddenly means another instant: the map
 /// jumps to another orbit. The continuation detects the jump (an end time that moves
-/// discontinuously between two branch points: the midpoint's end time is far from the mean
-/// of the two), and when the crossing moved *earlier* it re-counts (k + 1 for a one-way
-/// event, k + 2 for `either`) and keeps following the same orbit. When it moved *later*,
-/// the tracked crossing has disappeared and the branch ends there
-/// ([`ContinuationStop::CrossingLost`]).
+/// discontinuously between two branch points, or between the last point and the predictor
+/// of a failing corrector: the midpoint's end time is far from the mean of the two). When
+/// the crossing moved *earlier* it re-counts (k + 1 for a one-way event, k + 2 for
+/// `either`); when it moved *later* after such a re-count, the earlier pair has vanished
+/// again and it counts back down. Either way the step is redone and must find the orbit
+/// again (its end time continuous with the last point's). Otherwise the tracked crossing
+/// has disappeared and the branch ends there ([`ContinuationStop::CrossingLost`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CrossingChange {
     /// Index of the last branch point before the change.
@@ -253,6 +255,74 @@ fn done(
     }
 }
 
+/// What to do after comparing a new point's phase end times with the last point's.
+enum Recount {
+    /// No change of crossing: go on.
+    Keep,
+    /// A crossing appeared earlier and was counted in: redo the step.
+    Retry,
+    /// The tracked crossing of this phase vanished (or could not be found again).
+    Lost(usize),
+}
+
+/// Compares the phase end times `t_new` at `znew = (x, p)` with the last branch point's and
+/// updates the crossing counts `occ` (see [`CrossingChange`]). `pending` holds a re-count
+/// that still has to find the orbit again.
+fn recount(
+    build: &MapAt<'_>,
+    occ: &RefCell<Vec<usize>>,
+    pending: &mut Option<(usize, f64, f64)>,
+    crossings: &mut Vec<CrossingChange>,
+    points: &[BranchPoint],
+    znew: &[f64],
+    t_new: &[f64],
+) -> Result<Recount, SearchError> {
+    let last = points.last().expect("invariant: non-empty branch");
+    if let Some((k, t_last, t_jump)) = *pending {
+        if (t_new[k] - t_last).abs() < 0.25 * (t_jump - t_last).abs() {
+            *pending = None;
+            return Ok(Recount::Keep);
+        }
+        // Re-counting did not find the orbit again: it ends here.
+        let c = crossings.last_mut().expect("invariant: pending change");
+        c.occurrence.1 = c.occurrence.0;
+        occ.borrow_mut()[k] = c.occurrence.0;
+        return Ok(Recount::Lost(k));
+    }
+    let Some(k) = jumped(build, last, znew, t_new) else {
+        return Ok(Recount::Keep);
+    };
+    let (t_last, t_jump) = (last.phase_times[k], t_new[k]);
+    let before = occ.borrow()[k];
+    // A crossing pair appeared before the tracked one (it now has a higher number), or an
+    // earlier pair vanished (a lower number); otherwise the tracked crossing itself is gone.
+    let step = if build(last.p)?.exit_is_directional(k) {
+        1
+    } else {
+        2
+    };
+    let after = if t_jump < t_last {
+        before + step
+    } else if before > step {
+        before - step
+    } else {
+        before
+    };
+    crossings.push(CrossingChange {
+        after_point: points.len() - 1,
+        phase: k,
+        p: (last.p, znew[znew.len() - 1]),
+        t: (t_last, t_jump),
+        occurrence: (before, after),
+    });
+    if after == before {
+        return Ok(Recount::Lost(k));
+    }
+    occ.borrow_mut()[k] = after;
+    *pending = Some((k, t_last, t_jump));
+    Ok(Recount::Retry)
+}
+
 /// The first phase whose end time jumps between the branch point `last` and the new point
 /// `znew = (x, p)` (end times `t_new`): it changes by more than 1e-3 of the half period and
 /// the midpoint's end time is further than a quarter of the change from the mean (a smooth
@@ -378,12 +448,10 @@ impl Continuation {
                 .copied()
                 .chain(std::iter::once(last.p))
                 .collect();
-            // Predictor.
+            // Predictor (kept to look for a crossing change when the corrector fails).
+            let mut pred_z: Vec<f64> = z.iter().zip(&t).map(|(a, b)| a + ds * b).collect();
             let (attempt, iters) = match self.stepping {
-                Stepping::PseudoArclength => {
-                    let pred: Vec<f64> = z.iter().zip(&t).map(|(a, b)| a + ds * b).collect();
-                    self.correct_arclength(build, &pred, &t)
-                }
+                Stepping::PseudoArclength => self.correct_arclength(build, &pred_z, &t),
                 Stepping::Natural => {
                     let p = last.p + dir * ds;
                     // x(p + Δp) ≈ x + (dx/dp) Δp with dx/dp = t_x / t_p from the last tangent.
@@ -398,6 +466,7 @@ impl Continuation {
                         .zip(&t)
                         .map(|(a, b)| a + b / tp * (p - last.p))
                         .collect();
+                    pred_z = pred.iter().copied().chain(std::iter::once(p)).collect();
                     match self.correct_natural(build, &pred, p) {
                         Ok((bp, e)) => (
                             Ok((bp.x.iter().copied().chain(std::iter::once(p)).collect(), e)),
@@ -449,46 +518,21 @@ impl Continuation {
                         ));
                     }
                     // A phase end time that jumped: the count of crossings changed.
-                    let mut lost = None;
-                    if let Some((k, t_last, t_jump)) = pending {
-                        let t_now = evn.phase_times[k];
-                        if (t_now - t_last).abs() < 0.25 * (t_jump - t_last).abs() {
-                            pending = None;
-                        } else {
-                            // Re-counting did not find the orbit again: it ends here.
-                            let c = crossings.last_mut().expect("invariant: pending change");
-                            c.occurrence.1 = c.occurrence.0;
-                            occ.borrow_mut()[k] = c.occurrence.0;
-                            lost = Some(k);
+                    match recount(
+                        build,
+                        &occ,
+                        &mut pending,
+                        &mut crossings,
+                        &points,
+                        &znew,
+                        &evn.phase_times,
+                    )? {
+                        Recount::Keep => {}
+                        Recount::Retry => continue,
+                        Recount::Lost(phase) => {
+                            let stop = ContinuationStop::CrossingLost { p: last.p, phase };
+                            return Ok(done(points, folds, crossings, stop));
                         }
-                    } else if let Some(k) = jumped(build, &last, &znew, &evn.phase_times) {
-                        let (t_last, t_jump) = (last.phase_times[k], evn.phase_times[k]);
-                        let before = occ.borrow()[k];
-                        let map = build(last.p)?;
-                        let after = if t_jump < t_last {
-                            before + if map.exit_is_directional(k) { 1 } else { 2 }
-                        } else {
-                            before
-                        };
-                        crossings.push(CrossingChange {
-                            after_point: points.len() - 1,
-                            phase: k,
-                            p: (last.p, pnew),
-                            t: (t_last, t_jump),
-                            occurrence: (before, after),
-                        });
-                        if after == before {
-                            lost = Some(k);
-                        } else {
-                            occ.borrow_mut()[k] = after;
-                            pending = Some((k, t_last, t_jump));
-                            // Retry the step on the re-counted orbit.
-                            continue;
-                        }
-                    }
-                    if let Some(phase) = lost {
-                        let stop = ContinuationStop::CrossingLost { p: last.p, phase };
-                        return Ok(done(points, folds, crossings, stop));
                     }
                     let tn = match tangent(&evn, n, &t) {
                         Some(mut v) => {
@@ -526,8 +570,37 @@ impl Continuation {
                     }
                 }
                 Err(reason) => {
+                    // A corrector that fails may have met a crossing change: the map jumps
+                    // between the last point and the predictor.
+                    if pending.is_none() {
+                        if let Ok(tp) = phase_times_at(build, &pred_z[..n], pred_z[n]) {
+                            match recount(
+                                build,
+                                &occ,
+                                &mut pending,
+                                &mut crossings,
+                                &points,
+                                &pred_z,
+                                &tp,
+                            )? {
+                                Recount::Keep => {}
+                                Recount::Retry => continue,
+                                Recount::Lost(phase) => {
+                                    let stop = ContinuationStop::CrossingLost { p: last.p, phase };
+                                    return Ok(done(points, folds, crossings, stop));
+                                }
+                            }
+                        }
+                    }
                     ds *= 0.5;
                     if ds < self.min_step {
+                        if let Some((phase, _, _)) = pending {
+                            // The re-counted orbit was never found: the crossing is lost.
+                            let c = crossings.last_mut().expect("invariant: pending change");
+                            c.occurrence.1 = c.occurrence.0;
+                            let stop = ContinuationStop::CrossingLost { p: last.p, phase };
+                            return Ok(done(points, folds, crossings, stop));
+                        }
                         let stop = if reason.starts_with("map:") {
                             ContinuationStop::MapFailed {
                                 p: last.p,
