@@ -9,7 +9,8 @@ use std::time::Instant;
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
-    default_grid, search, GridKind, ModelHalfMap, Newton, Par, Progress, SearchOptions, Travel,
+    default_grid, search, GridKind, ModelHalfMap, Newton, NewtonStatus, Par, Progress,
+    SearchOptions, Travel,
 };
 
 use crate::args::{Format, SearchOpts};
@@ -156,6 +157,28 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
     let report = search(&map, grid.as_ref(), &starts, &opts, &progress)
         .map_err(|e| coded(INVALID_INPUT, e))?;
     let converged = report.newton.iter().filter(|r| r.converged()).count();
+    // Starts the user gave deserve a reason when Newton fails from them.
+    if !starts.is_empty() {
+        for (x0, nr) in report.starts.iter().zip(&report.newton) {
+            if nr.converged() {
+                continue;
+            }
+            let why = match &nr.status {
+                NewtonStatus::MaxIterations => "the iteration limit was reached".to_string(),
+                NewtonStatus::Stalled => {
+                    "no damped step reduced |r| (not near a root, or the map is discontinuous there)"
+                        .to_string()
+                }
+                NewtonStatus::SingularJacobian => "the Jacobian is singular".to_string(),
+                NewtonStatus::PointFailed(e) => format!("the half-map failed: {e}"),
+                s => format!("{s:?}"),
+            };
+            eprintln!(
+                "Newton from {x0:?} did not converge: {why}; after {} iterations |r| = {:.2e} at {:?}",
+                nr.iterations, nr.residual_norm, nr.x
+            );
+        }
+    }
     eprintln!(
         "{} Newton starts, {} converged, {} distinct solutions; {} grid points failed",
         report.starts.len(),
