@@ -1,15 +1,17 @@
 //! The benchmark peers' workload (`../shared/bench/peers`): the two-link half-map on the
 //! 200 × 200 grid w1 ∈ [−8, 8], w2 ∈ [−16, 16], section at the first zero of θ̇₁, t ≤ 5 s,
 //! DOPRI5 at rtol = atol = TOL, one thread. Prints the peers' `RESULT` line so the run can
-//! be appended to their results.log and tabulated side by side.
+//! be appended to their results.log and tabulated side by side; with OUT, also writes the
+//! peers' per-map file (`i j event t* thd2 y_hand`).
 //!
-//! `cargo run --release -p gaitfind-acceptance --example peer_grid -- 1e-10 [threads] [points per axis]`
+//! `cargo run --release -p gaitfind-acceptance --example peer_grid -- 1e-10 [threads] [points per axis] [OUT]`
 
+use std::io::Write;
 use std::num::NonZeroUsize;
 use std::time::Instant;
 
 use gaitfind_acceptance::{model, search_spec};
-use gaitfind_search::{Axis, GridKind, GridScan, ModelHalfMap, Par};
+use gaitfind_search::{Axis, GridKind, GridScan, HalfMap, ModelHalfMap, Par};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -18,6 +20,7 @@ fn main() {
     let n: usize = args
         .next()
         .map_or(200, |s| s.parse().expect("grid points per axis"));
+    let out = args.next();
     let m = model("two_link");
     let mut spec = search_spec("two_link", "k1");
     spec.grid.kind = GridKind::Unknowns;
@@ -55,8 +58,28 @@ fn main() {
             sy += r[1];
         }
     }
+    // Untimed second pass, counting every right-hand-side call as the peers do.
+    let mut ws = map.workspace();
+    let mut r = [0.0; 2];
+    let mut n_rhs = 0;
+    for p in &scan.points {
+        let _ = map.eval(&p.x, &mut r, &mut ws);
+        n_rhs += ws.stats().n_rhs;
+    }
+    if let Some(path) = out {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("output file"));
+        for p in &scan.points {
+            let (i, j) = (p.index / n, p.index % n);
+            match &p.outcome {
+                Ok((r, t)) => writeln!(f, "{i} {j} 1 {t:e} {:e} {:e}", r[0], r[1]),
+                Err(_) => writeln!(f, "{i} {j} 0 NaN NaN NaN"),
+            }
+            .expect("write");
+        }
+    }
     println!(
-        "RESULT peer=gaitfind-dopri5-t{threads} tol={tol} mode=grid maps={maps} events={events} wall_s={wall:.6} maps_per_s={:.3} sum_t={st:.12} sum_abs_thd2={sd:.12} sum_yhand={sy:.12}",
-        maps as f64 / wall
+        "RESULT peer=gaitfind-dopri5-t{threads} tol={tol} mode=grid maps={maps} events={events} wall_s={wall:.6} maps_per_s={:.3} rhs_per_map={:.3} sum_t={st:.12} sum_abs_thd2={sd:.12} sum_yhand={sy:.12}",
+        maps as f64 / wall,
+        n_rhs as f64 / maps as f64
     );
 }

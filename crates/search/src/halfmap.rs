@@ -19,8 +19,8 @@
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver, StepObserver, Stop,
-    Tolerances,
+    Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver, Stats, StepObserver,
+    Stop, Tolerances,
 };
 use gaitfind_dynamics::{
     Dual, Eom, Model, MultibodySystem, Root, VariationalSystem, Vec2, Workspace,
@@ -281,6 +281,22 @@ impl HalfMapWorkspace {
     /// The end time of every phase of the last evaluation (s; the last is the section).
     pub fn phase_times(&self) -> &[f64] {
         &self.phase_times
+    }
+    /// Work counters of the last evaluation by [`HalfMap::eval`], summed over the phases it
+    /// reached (right-hand-side calls, attempted, accepted and rejected steps).
+    pub fn stats(&self) -> Stats {
+        let reached = (self.phase_times.len() + 1).min(self.phases.len());
+        self.phases[..reached]
+            .iter()
+            .fold(Stats::default(), |a, p| {
+                let s = p.solver.stats();
+                Stats {
+                    n_rhs: a.n_rhs + s.n_rhs,
+                    n_steps: a.n_steps + s.n_steps,
+                    n_accepted: a.n_accepted + s.n_accepted,
+                    n_rejected: a.n_rejected + s.n_rejected,
+                }
+            })
     }
 }
 
