@@ -87,7 +87,36 @@ impl<S: Scalar> Workspace<S> {
             sc: vec![(S::cst(0.0), S::cst(1.0)); nb],
         }
     }
+
+    fn scratch(&mut self) -> Scratch<'_, S> {
+        Scratch {
+            m: &mut self.m,
+            b: &mut self.b,
+            hw: &mut self.hw,
+            sc: &mut self.sc,
+        }
+    }
 }
+
+/// The buffers of one evaluation, borrowed from a [`Workspace`] or from stack arrays of a
+/// size known at compile time (see [`SMALL`]).
+struct Scratch<'a, S> {
+    /// Mass matrix, row-major n×n.
+    m: &'a mut [S],
+    /// Right-hand side, then the accelerations.
+    b: &'a mut [S],
+    /// `R(θ_j) h_j` per body.
+    hw: &'a mut [[S; 2]],
+    /// `(sin θ_j, cos θ_j)` per body.
+    sc: &'a mut [(S, S)],
+}
+
+/// Models with at most this many coordinates are evaluated on stack arrays whose size is a
+/// compile-time constant: the assembly and the LDLᵀ loops then unroll, the bounds checks
+/// and the zeroing fold away, and the copies stay in registers instead of becoming `memcpy`
+/// calls (which LLVM substitutes for element loops of unknown length). With the memory
+/// traffic gone, a two-link RHS is its two `sin_cos` calls plus a few dozen flops.
+const SMALL: usize = 4;
 
 /// Position, velocity, acceleration and jerk of a point (world frame, SI units).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -229,13 +258,20 @@ impl Eom {
 
     /// Fills the mass matrix (row-major, n×n) and right-hand side `Q − C q̇²` into the
     /// workspace.
-    #[inline]
     fn assemble<S: Scalar>(&self, q: &[S], qd: &[S], ws: &mut Workspace<S>) {
-        let n = self.n;
+        self.assemble_to(self.n, q, qd, &mut ws.scratch());
+    }
+
+    /// [`Eom::assemble`] into borrowed buffers; `n == self.n`, passed in so that a
+    /// compile-time constant can take its place.
+    #[inline(always)]
+    fn assemble_to<S: Scalar>(&self, n: usize, q: &[S], qd: &[S], ws: &mut Scratch<'_, S>) {
+        debug_assert_eq!(n, self.n);
         let base = self.base;
         let z = S::cst(0.0);
-        ws.m.iter_mut().for_each(|x| *x = z);
-        ws.b.iter_mut().for_each(|x| *x = z);
+        let (q, qd) = (&q[..n], &qd[..n]);
+        ws.m[..n * n].fill(z);
+        ws.b[..n].fill(z);
         for j in 0..self.nb {
             let sc = q[base + j].sin_cos();
             ws.sc[j] = sc;
@@ -326,8 +362,69 @@ impl Eom {
         qdd: &mut [S],
         ws: &mut Workspace<S>,
     ) -> Result<(), RhsError> {
-        self.assemble(q, qd, ws);
-        let n = self.n;
+        self.derivative_to(q, qd, None, qdd, ws)
+    }
+
+    /// `q̈` into `qdd` and, if given, a copy of `q̇` into `dq` (the first half of the
+    /// state derivative), dispatching small models to [`Eom::qdd_small`].
+    #[inline(always)]
+    fn derivative_to<S: Scalar>(
+        &self,
+        q: &[S],
+        qd: &[S],
+        dq: Option<&mut [S]>,
+        qdd: &mut [S],
+        ws: &mut Workspace<S>,
+    ) -> Result<(), RhsError> {
+        match self.n {
+            1 => self.qdd_small::<S, 1>(q, qd, dq, qdd),
+            2 => self.qdd_small::<S, 2>(q, qd, dq, qdd),
+            3 => self.qdd_small::<S, 3>(q, qd, dq, qdd),
+            4 => self.qdd_small::<S, 4>(q, qd, dq, qdd),
+            n => {
+                copy_rates(n, qd, dq);
+                self.qdd_with(n, q, qd, qdd, ws.scratch())
+            }
+        }
+    }
+
+    /// [`Eom::derivative_to`] on stack buffers for `N == self.n ≤ SMALL` coordinates.
+    #[inline]
+    fn qdd_small<S: Scalar, const N: usize>(
+        &self,
+        q: &[S],
+        qd: &[S],
+        dq: Option<&mut [S]>,
+        qdd: &mut [S],
+    ) -> Result<(), RhsError> {
+        const { assert!(N <= SMALL) };
+        copy_rates(N, qd, dq);
+        let z = S::cst(0.0);
+        let mut m = [[z; N]; N];
+        let mut b = [z; N];
+        let mut hw = [[z; 2]; N];
+        let mut sc = [(z, z); N];
+        let nb = self.nb;
+        let ws = Scratch {
+            m: m.as_flattened_mut(),
+            b: &mut b,
+            hw: &mut hw[..nb],
+            sc: &mut sc[..nb],
+        };
+        self.qdd_with(N, q, qd, qdd, ws)
+    }
+
+    /// Assembles and solves `M q̈ = Q − C q̇²` in `ws`; `n == self.n`.
+    #[inline(always)]
+    fn qdd_with<S: Scalar>(
+        &self,
+        n: usize,
+        q: &[S],
+        qd: &[S],
+        qdd: &mut [S],
+        mut ws: Scratch<'_, S>,
+    ) -> Result<(), RhsError> {
+        self.assemble_to(n, q, qd, &mut ws);
         for &i in &self.locked {
             for j in 0..n {
                 ws.m[i * n + j] = S::cst(0.0);
@@ -336,7 +433,7 @@ impl Eom {
             ws.m[i * n + i] = S::cst(1.0);
             ws.b[i] = S::cst(0.0);
         }
-        ldlt_solve(self.n, &mut ws.m, &mut ws.b)?;
+        ldlt_solve(n, ws.m, ws.b)?;
         // Element loops, not copy_from_slice: for a handful of coordinates the memcpy call
         // costs more than the copy (5 % of a two-link RHS in callgrind).
         for (o, v) in qdd[..n].iter_mut().zip(&ws.b[..n]) {
@@ -543,9 +640,21 @@ impl Eom {
     }
 }
 
+/// Copies the rates `qd` into `dq` when given. Element loops, not `copy_from_slice`: for a
+/// handful of coordinates the `memcpy` call costs more than the copy.
+#[inline(always)]
+fn copy_rates<S: Scalar>(n: usize, qd: &[S], dq: Option<&mut [S]>) {
+    if let Some(dq) = dq {
+        for (o, v) in dq[..n].iter_mut().zip(&qd[..n]) {
+            *o = *v;
+        }
+    }
+}
+
 /// In-place LDLᵀ solve of the symmetric system `m x = b` (row-major `m`, overwritten);
 /// `b` becomes `x`.
 #[allow(non_snake_case)]
+#[inline(always)]
 fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsError> {
     // The two-link models spend a fifth of their time here: unroll the 1×1 and 2×2 cases
     // (same arithmetic as the loops below, without the loop and bounds-check overhead).
@@ -685,10 +794,7 @@ impl OdeSystem for MultibodySystem {
         let n = self.eom.n;
         let (q, qd) = y.split_at(n);
         let (dq, dqd) = dydt.split_at_mut(n);
-        for (o, v) in dq.iter_mut().zip(qd) {
-            *o = *v;
-        }
-        self.eom.qdd_to(q, qd, dqd, &mut self.ws)
+        self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.ws)
     }
 }
 
