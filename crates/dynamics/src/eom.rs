@@ -656,8 +656,11 @@ fn copy_rates<S: Scalar>(n: usize, qd: &[S], dq: Option<&mut [S]>) {
 #[allow(non_snake_case)]
 #[inline(always)]
 fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsError> {
-    // The two-link models spend a fifth of their time here: unroll the 1×1 and 2×2 cases
-    // (same arithmetic as the loops below, without the loop and bounds-check overhead).
+    // The two-link models spend a fifth of their time here: unroll the 1×1 and 2×2 cases.
+    // The 2×2 solve is Cramer's rule, x = adj(M) b / det with det = d0·d1: the same pivots
+    // as the loops below, but its two divisions are independent, whereas the LDLᵀ
+    // substitution chains three (l = m10/d0, then x1 = …/d1, then x0 = …/d0), and that
+    // latency chain was the most expensive part of a two-link RHS after the trigonometry.
     if n <= 2 {
         let (m, b) = (&mut m[..n * n], &mut b[..n]);
         let d0 = m[0];
@@ -668,13 +671,15 @@ fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsEr
             b[0] = b[0] / d0;
             return Ok(());
         }
-        let l = m[2] / d0;
-        let d1 = m[3] - l * m[2];
-        if !(d1.re() > 1e-13 * m[3].re().abs().max(f64::MIN_POSITIVE)) || !d1.re().is_finite() {
+        // The pivot test of the loops below, d1 = det/d0 > 1e-13·|m11|, multiplied by d0 > 0.
+        let det = d0 * m[3] - m[2] * m[2];
+        let scale = m[3].re().abs().max(f64::MIN_POSITIVE);
+        if !(det.re() > 1e-13 * scale * d0.re()) || !det.re().is_finite() {
             return Err(RhsError::SingularMassMatrix { pivot: 1 });
         }
-        let x1 = (b[1] - l * b[0]) / d1;
-        b[0] = (b[0] - m[2] * x1) / d0;
+        let x0 = (m[3] * b[0] - m[2] * b[1]) / det;
+        let x1 = (d0 * b[1] - m[2] * b[0]) / det;
+        b[0] = x0;
         b[1] = x1;
         return Ok(());
     }
