@@ -39,13 +39,6 @@ use crate::ode::{OdeSystem, RhsError};
 use crate::scalar::{Dual, Scalar};
 use crate::ModelError;
 
-#[derive(Debug, Clone)]
-struct Pair {
-    j: usize,
-    k: usize,
-    a: Vec2,
-}
-
 /// The precomputed equations of motion of one model (immutable, shareable across
 /// threads).
 #[derive(Debug, Clone)]
@@ -58,7 +51,10 @@ pub struct Eom {
     m_tot: f64,
     h: Vec<Vec2>,
     diag: Vec<f64>,
-    pairs: Vec<Pair>,
+    /// `pair_at[cj·n + ck]`: for coordinates of bodies j and k with j a strict ancestor of
+    /// k, the joint on body j of the child that leads toward k (`a_jk`); `None` otherwise.
+    /// Dense by coordinate, so that assembly loops run over compile-time index ranges.
+    pair_at: Vec<Option<Vec2>>,
     forces: Vec<Force>,
     /// For each body: the chain (ancestor, vector on ancestor) from the root down to its
     /// proximal joint.
@@ -79,12 +75,12 @@ pub struct Workspace<S> {
 }
 
 impl<S: Scalar> Workspace<S> {
-    fn new(n: usize, nb: usize) -> Self {
+    fn new(n: usize) -> Self {
         Self {
             m: vec![S::cst(0.0); n * n],
             b: vec![S::cst(0.0); n],
-            hw: vec![[S::cst(0.0); 2]; nb],
-            sc: vec![(S::cst(0.0), S::cst(1.0)); nb],
+            hw: vec![[S::cst(0.0); 2]; n],
+            sc: vec![(S::cst(0.0), S::cst(1.0)); n],
         }
     }
 
@@ -105,9 +101,9 @@ struct Scratch<'a, S> {
     m: &'a mut [S],
     /// Right-hand side, then the accelerations.
     b: &'a mut [S],
-    /// `R(θ_j) h_j` per body.
+    /// `R(θ_j) h_j` per body, at the index of the body's coordinate.
     hw: &'a mut [[S; 2]],
-    /// `(sin θ_j, cos θ_j)` per body.
+    /// `(sin θ_j, cos θ_j)` per body, at the index of the body's coordinate.
     sc: &'a mut [(S, S)],
 }
 
@@ -116,6 +112,11 @@ struct Scratch<'a, S> {
 /// and the zeroing fold away, and the copies stay in registers instead of becoming `memcpy`
 /// calls (which LLVM substitutes for element loops of unknown length). With the memory
 /// traffic gone, a two-link RHS is its two `sin_cos` calls plus a few dozen flops.
+///
+/// For that to work every access to these buffers must have an index that is constant
+/// after unrolling: the assembly loops over coordinates (skipping the floating root's two
+/// with a branch, not a shifted range), and the few writes at indices read from the model
+/// (forces, locked coordinates) go through [`update_at`].
 const SMALL: usize = 4;
 
 /// Position, velocity, acceleration and jerk of a point (world frame, SI units).
@@ -195,27 +196,27 @@ impl Eom {
                 diag[p] += m_sub[c] * (b.joint[0] * b.joint[0] + b.joint[1] * b.joint[1]);
             }
         }
-        let mut pairs = Vec::new();
+        let n = nb + base;
+        let mut pair_at = vec![None; n * n];
         let mut chains = vec![Vec::new(); nb];
         for k in 0..nb {
             let mut child = k;
             let mut chain = Vec::new();
             while let Some(p) = model.bodies[child].parent {
                 let a = model.bodies[child].joint;
-                pairs.push(Pair { j: p, k, a });
+                pair_at[(base + p) * n + base + k] = Some(a);
                 chain.push((p, a));
                 child = p;
             }
             chain.reverse();
             chains[k] = chain;
         }
-        pairs.sort_by_key(|p| (p.j, p.k));
         let root_at = match model.root {
             Root::Pinned { at } => at,
             Root::Floating => [0.0, 0.0],
         };
         Self {
-            n: nb + base,
+            n,
             nb,
             base,
             root_at,
@@ -223,7 +224,7 @@ impl Eom {
             m_tot: model.total_mass(),
             h,
             diag,
-            pairs,
+            pair_at,
             forces: model.forces.clone(),
             chains,
             body_names: model.bodies.iter().map(|b| b.name.clone()).collect(),
@@ -253,7 +254,7 @@ impl Eom {
 
     /// A workspace for evaluations in scalar type `S`.
     pub fn workspace<S: Scalar>(&self) -> Workspace<S> {
-        Workspace::new(self.n, self.nb)
+        Workspace::new(self.n)
     }
 
     /// Fills the mass matrix (row-major, n×n) and right-hand side `Q − C q̇²` into the
@@ -272,20 +273,25 @@ impl Eom {
         let (q, qd) = (&q[..n], &qd[..n]);
         ws.m[..n * n].fill(z);
         ws.b[..n].fill(z);
-        for j in 0..self.nb {
-            let sc = q[base + j].sin_cos();
-            ws.sc[j] = sc;
-            ws.hw[j] = rot(self.h[j], sc);
+        for bj in 0..n {
+            if bj < base {
+                continue;
+            }
+            let sc = q[bj].sin_cos();
+            ws.sc[bj] = sc;
+            ws.hw[bj] = rot(self.h[bj - base], sc);
         }
         if base == 2 {
             ws.m[0] = S::cst(self.m_tot);
             ws.m[n + 1] = S::cst(self.m_tot);
             ws.b[1] = S::cst(-self.g * self.m_tot);
         }
-        for j in 0..self.nb {
-            let bj = base + j;
-            let hw = ws.hw[j];
-            ws.m[bj * n + bj] = S::cst(self.diag[j]);
+        for bj in 0..n {
+            if bj < base {
+                continue;
+            }
+            let hw = ws.hw[bj];
+            ws.m[bj * n + bj] = S::cst(self.diag[bj - base]);
             ws.b[bj] -= hw[0] * self.g;
             if base == 2 {
                 let w2 = qd[bj] * qd[bj];
@@ -297,16 +303,21 @@ impl Eom {
                 ws.b[1] += hw[1] * w2;
             }
         }
-        for p in &self.pairs {
-            let (bj, bk) = (base + p.j, base + p.k);
-            let a = rot(p.a, ws.sc[p.j]);
-            let hk = ws.hw[p.k];
-            let dot = a[0] * hk[0] + a[1] * hk[1];
-            let cr = a[0] * hk[1] - a[1] * hk[0];
-            ws.m[bj * n + bk] = dot;
-            ws.m[bk * n + bj] = dot;
-            ws.b[bj] += cr * (qd[bk] * qd[bk]);
-            ws.b[bk] -= cr * (qd[bj] * qd[bj]);
+        let pair_at = &self.pair_at[..n * n];
+        for bj in 0..n {
+            for bk in 0..n {
+                let Some(a) = pair_at[bj * n + bk] else {
+                    continue;
+                };
+                let a = rot(a, ws.sc[bj]);
+                let hk = ws.hw[bk];
+                let dot = a[0] * hk[0] + a[1] * hk[1];
+                let cr = a[0] * hk[1] - a[1] * hk[0];
+                ws.m[bj * n + bk] = dot;
+                ws.m[bk * n + bj] = dot;
+                ws.b[bj] += cr * (qd[bk] * qd[bk]);
+                ws.b[bk] -= cr * (qd[bj] * qd[bj]);
+            }
         }
         for f in &self.forces {
             match *f {
@@ -321,9 +332,9 @@ impl Eom {
                         None => q[base + a],
                     };
                     let tau = (rel - S::cst(rest)) * (-stiffness);
-                    ws.b[base + a] += tau;
+                    add_at(ws.b, base + a, tau);
                     if let Some(b) = b {
-                        ws.b[base + b] -= tau;
+                        add_at(ws.b, base + b, -tau);
                     }
                 }
                 Force::Damper { a, b, coefficient } => {
@@ -332,18 +343,18 @@ impl Eom {
                         None => qd[base + a],
                     };
                     let tau = rel * (-coefficient);
-                    ws.b[base + a] += tau;
+                    add_at(ws.b, base + a, tau);
                     if let Some(b) = b {
-                        ws.b[base + b] -= tau;
+                        add_at(ws.b, base + b, -tau);
                     }
                 }
                 Force::InertialCoupling { a, b, inertia } => {
                     let (ia, ib) = (base + a, base + b);
                     let c = S::cst(0.25 * inertia);
-                    ws.m[ia * n + ia] += c;
-                    ws.m[ib * n + ib] += c;
-                    ws.m[ia * n + ib] -= c;
-                    ws.m[ib * n + ia] -= c;
+                    add_at(ws.m, ia * n + ia, c);
+                    add_at(ws.m, ib * n + ib, c);
+                    add_at(ws.m, ia * n + ib, -c);
+                    add_at(ws.m, ib * n + ia, -c);
                 }
             }
         }
@@ -404,12 +415,11 @@ impl Eom {
         let mut b = [z; N];
         let mut hw = [[z; 2]; N];
         let mut sc = [(z, z); N];
-        let nb = self.nb;
         let ws = Scratch {
             m: m.as_flattened_mut(),
             b: &mut b,
-            hw: &mut hw[..nb],
-            sc: &mut sc[..nb],
+            hw: &mut hw,
+            sc: &mut sc,
         };
         self.qdd_with(N, q, qd, qdd, ws)
     }
@@ -427,11 +437,11 @@ impl Eom {
         self.assemble_to(n, q, qd, &mut ws);
         for &i in &self.locked {
             for j in 0..n {
-                ws.m[i * n + j] = S::cst(0.0);
-                ws.m[j * n + i] = S::cst(0.0);
+                set_at(ws.m, i * n + j, S::cst(0.0));
+                set_at(ws.m, j * n + i, S::cst(0.0));
             }
-            ws.m[i * n + i] = S::cst(1.0);
-            ws.b[i] = S::cst(0.0);
+            set_at(ws.m, i * n + i, S::cst(1.0));
+            set_at(ws.b, i, S::cst(0.0));
         }
         ldlt_solve(n, ws.m, ws.b)?;
         // Element loops, not copy_from_slice: for a handful of coordinates the memcpy call
@@ -572,7 +582,7 @@ impl Eom {
         };
         let mut moment_y = self.m_tot * y_root;
         for j in 0..self.nb {
-            moment_y += ws.hw[j][1];
+            moment_y += ws.hw[self.base + j][1];
         }
         let mut spring = 0.0;
         for f in &self.forces {
@@ -638,6 +648,34 @@ impl Eom {
     pub fn body_names(&self) -> &[String] {
         &self.body_names
     }
+}
+
+/// `v[i] = f(v[i])`. On a buffer of at most `SMALL²` entries (a compile-time length on the
+/// stack path) this is a scan of selects over constant indices rather than a store at a
+/// computed address, so that the buffer need not live in memory (see [`SMALL`]).
+#[inline(always)]
+fn update_at<S: Scalar>(v: &mut [S], i: usize, f: impl Fn(S) -> S) {
+    if v.len() <= SMALL * SMALL {
+        for (k, e) in v.iter_mut().enumerate() {
+            if k == i {
+                *e = f(*e);
+            }
+        }
+    } else {
+        v[i] = f(v[i]);
+    }
+}
+
+/// `v[i] += x` by [`update_at`].
+#[inline(always)]
+fn add_at<S: Scalar>(v: &mut [S], i: usize, x: S) {
+    update_at(v, i, |e| e + x);
+}
+
+/// `v[i] = x` by [`update_at`].
+#[inline(always)]
+fn set_at<S: Scalar>(v: &mut [S], i: usize, x: S) {
+    update_at(v, i, |_| x);
 }
 
 /// Copies the rates `qd` into `dq` when given. Element loops, not `copy_from_slice`: for a
