@@ -36,9 +36,25 @@ impl OdeSystem for Parabola {
     }
 }
 
-/// g_i = y[component_i] − level_i.
+/// y' = 2(t − v), y(0) = v²: y = (t − v)², integrated exactly by both pairs.
+struct Dip(f64);
+
+impl OdeSystem for Dip {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, t: f64, _y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        dydt[0] = 2.0 * (t - self.0);
+        Ok(())
+    }
+}
+
+/// g_i = y[component_i] − level_i, declared as component levels (so the tracker isolates
+/// their roots on the interpolant) unless `sampled`, which hides that and makes the tracker
+/// treat them as general functions.
 struct Levels {
     specs: Vec<(usize, f64, EventSpec)>,
+    sampled: bool,
 }
 
 impl Levels {
@@ -52,7 +68,13 @@ impl Levels {
                     occurrence,
                 },
             )],
+            sampled: false,
         }
+    }
+
+    fn sampled(mut self, sampled: bool) -> Self {
+        self.sampled = sampled;
+        self
     }
 }
 
@@ -67,6 +89,10 @@ impl EventSet for Levels {
         for (gi, (c, level, _)) in g.iter_mut().zip(&self.specs) {
             *gi = y[*c] - level;
         }
+    }
+    fn component_level(&self, i: usize) -> Option<(usize, f64)> {
+        let (c, level, _) = self.specs[i];
+        (!self.sampled).then_some((c, level))
     }
 }
 
@@ -115,9 +141,11 @@ fn oscillator_crossings_match_analytic_times() {
         (Method::Dop853, 1e-14, 1e-12),
         (Method::Dopri5, 1e-13, 1e-11),
     ] {
-        for (direction, occurrence, exact) in cases {
+        for ((direction, occurrence, exact), sampled) in
+            cases.into_iter().flat_map(|c| [(c, false), (c, true)])
+        {
             let mut s = oscillator(method, tol);
-            let mut ev = Levels::one(0, 0.0, direction, occurrence);
+            let mut ev = Levels::one(0, 0.0, direction, occurrence).sampled(sampled);
             let stop = s
                 .integrate(&mut Oscillator, &mut ev, 100.0, &mut ())
                 .expect("integration succeeds");
@@ -125,7 +153,7 @@ fn oscillator_crossings_match_analytic_times() {
             assert_eq!(index, 0);
             assert!(
                 (t - exact).abs() <= t_tol,
-                "{method:?} {direction:?} #{occurrence}: t = {t}, exact {exact}, |dt| must be <= {t_tol:e}"
+                "{method:?} {direction:?} #{occurrence} (sampled: {sampled}): t = {t}, exact {exact}, |dt| must be <= {t_tol:e}"
             );
             let (ts, y) = s.state();
             assert_eq!(ts, t, "state rewound to the event time");
@@ -137,6 +165,12 @@ fn oscillator_crossings_match_analytic_times() {
 
 #[test]
 fn earliest_event_over_all_functions_wins() {
+    for sampled in [false, true] {
+        earliest_event_wins(sampled);
+    }
+}
+
+fn earliest_event_wins(sampled: bool) {
     // g0 = cos t rising (3pi/2), g1 = -sin t rising (pi), g2 = cos t - 0.5 falling (pi/3)
     let mut ev = Levels {
         specs: vec![
@@ -144,6 +178,7 @@ fn earliest_event_over_all_functions_wins() {
             (1, 0.0, spec(Direction::Rising, 1)),
             (0, 0.5, spec(Direction::Falling, 1)),
         ],
+        sampled,
     };
     let mut s = oscillator(Method::Dop853, 1e-13);
     let (index, t) = event_time(
@@ -173,9 +208,14 @@ fn spec(direction: Direction, occurrence: usize) -> EventSpec {
 #[test]
 fn event_zero_at_start_does_not_fire_at_start() {
     // g = -sin t is exactly 0 at t0 = 0; the first crossing is at pi
-    for method in [Method::Dopri5, Method::Dop853] {
+    for (method, sampled) in [
+        (Method::Dopri5, false),
+        (Method::Dopri5, true),
+        (Method::Dop853, false),
+        (Method::Dop853, true),
+    ] {
         let mut s = oscillator(method, 1e-12);
-        let mut ev = Levels::one(1, 0.0, Direction::Either, 1);
+        let mut ev = Levels::one(1, 0.0, Direction::Either, 1).sampled(sampled);
         let (_, t) = event_time(
             s.integrate(&mut Oscillator, &mut ev, 10.0, &mut ())
                 .expect("ok"),
@@ -189,9 +229,15 @@ fn event_zero_at_start_does_not_fire_at_start() {
 
 #[test]
 fn restart_after_event_continues_without_retriggering() {
+    for sampled in [false, true] {
+        restart_continues(sampled);
+    }
+}
+
+fn restart_continues(sampled: bool) {
     let mut s = DormandPrince45::new(2, DopriOptions::dopri5(1e-12, 1e-12)).expect("valid");
     s.reset(0.0, &[1.0, 0.0]).expect("valid");
-    let mut ev = Levels::one(0, 0.0, Direction::Either, 1);
+    let mut ev = Levels::one(0, 0.0, Direction::Either, 1).sampled(sampled);
     for k in 0..6 {
         let before = s.stats();
         let (_, t) = event_time(
@@ -225,14 +271,19 @@ fn restart_after_event_continues_without_retriggering() {
 
 /// A single step [0, 2] of the parabola y = t² − t; g = y + 0.2 dips below zero on
 /// (0.2764, 0.7236) while g(0) = 0.2 and g(2) = 2.2 have the same sign.
-fn parabola_one_step(method: Method, direction: Direction, occurrence: usize) -> (Stop, usize) {
+fn parabola_one_step(
+    method: Method,
+    direction: Direction,
+    occurrence: usize,
+    sampled: bool,
+) -> (Stop, usize) {
     let opts = DopriOptions {
         initial_step: Some(2.0),
         ..method.default_options(1e-6, 1e-6)
     };
     let mut s = Solver::with_options(method, 1, opts).expect("valid");
     s.reset(0.0, &[0.0]).expect("valid");
-    let mut ev = Levels::one(0, -0.2, direction, occurrence);
+    let mut ev = Levels::one(0, -0.2, direction, occurrence).sampled(sampled);
     let stop = s
         .integrate(&mut Parabola, &mut ev, 2.0, &mut ())
         .expect("ok");
@@ -243,14 +294,19 @@ fn parabola_one_step(method: Method, direction: Direction, occurrence: usize) ->
 fn two_crossings_inside_one_step_are_detected() {
     let down = (1.0 - 0.2f64.sqrt()) / 2.0;
     let up = (1.0 + 0.2f64.sqrt()) / 2.0;
-    for method in [Method::Dopri5, Method::Dop853] {
+    for (method, sampled) in [
+        (Method::Dopri5, false),
+        (Method::Dopri5, true),
+        (Method::Dop853, false),
+        (Method::Dop853, true),
+    ] {
         for (direction, occurrence, exact) in [
             (Direction::Falling, 1, down),
             (Direction::Rising, 1, up),
             (Direction::Either, 1, down),
             (Direction::Either, 2, up),
         ] {
-            let (stop, accepted) = parabola_one_step(method, direction, occurrence);
+            let (stop, accepted) = parabola_one_step(method, direction, occurrence, sampled);
             assert_eq!(
                 accepted, 1,
                 "{method:?}: the whole dip lies inside one step"
@@ -261,8 +317,72 @@ fn two_crossings_inside_one_step_are_detected() {
                 "{method:?} {direction:?} #{occurrence}: t = {t}, exact {exact}, tol 1e-13"
             );
         }
-        let (stop, _) = parabola_one_step(method, Direction::Either, 3);
+        let (stop, _) = parabola_one_step(method, Direction::Either, 3, sampled);
         assert_eq!(stop, Stop::Reached { t: 2.0 }, "only two crossings exist");
+    }
+}
+
+#[test]
+fn two_crossings_between_two_samples_of_one_step_are_found() {
+    // One step [0, 2] of y = (t − 0.6)²; g = y − δ² dips below zero on (0.6 − δ, 0.6 + δ),
+    // inside (0.5, 1), between two of the samples a general event function gets, and for
+    // the smallest δ narrower than a thousandth of the step. As a component level, the
+    // Bernstein bound does not exclude a root, and bisection isolates both crossings.
+    for method in [Method::Dopri5, Method::Dop853] {
+        for delta in [0.05, 1e-2, 1e-3] {
+            for (direction, occurrence, exact) in [
+                (Direction::Falling, 1, Some(0.6 - delta)),
+                (Direction::Either, 1, Some(0.6 - delta)),
+                (Direction::Rising, 1, Some(0.6 + delta)),
+                (Direction::Either, 2, Some(0.6 + delta)),
+                (Direction::Either, 3, None),
+            ] {
+                let opts = DopriOptions {
+                    initial_step: Some(2.0),
+                    ..method.default_options(1e-6, 1e-6)
+                };
+                let mut s = Solver::with_options(method, 1, opts).expect("valid");
+                s.reset(0.0, &[0.36]).expect("valid");
+                let mut ev = Levels::one(0, delta * delta, direction, occurrence);
+                let stop = s
+                    .integrate(&mut Dip(0.6), &mut ev, 2.0, &mut ())
+                    .expect("ok");
+                assert_eq!(s.stats().n_accepted, 1, "{method:?}: one step");
+                let what = format!("{method:?} δ = {delta} {direction:?} #{occurrence}");
+                // root finding to 1e-13 s, or rounding of the interpolant (~1e-15) over
+                // the slope 2δ of g at the root, whichever is larger
+                let tol = 1e-13f64.max(1e-15 / delta);
+                match exact {
+                    Some(exact) => {
+                        let (_, t) = event_time(stop);
+                        assert!(
+                            (t - exact).abs() <= tol,
+                            "{what}: t = {t}, exact {exact}, tol {tol:e}"
+                        );
+                    }
+                    None => assert_eq!(stop, Stop::Reached { t: 2.0 }, "{what}: two crossings"),
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn tangency_inside_one_step_is_not_a_crossing() {
+    // g = (t − 0.6)² touches zero at 0.6 without changing sign: bisection runs to its
+    // depth limit around the touching point and reports nothing.
+    for method in [Method::Dopri5, Method::Dop853] {
+        let opts = DopriOptions {
+            initial_step: Some(2.0),
+            ..method.default_options(1e-6, 1e-6)
+        };
+        let mut s = Solver::with_options(method, 1, opts).expect("valid");
+        s.reset(0.0, &[0.36]).expect("valid");
+        let mut ev = Levels::one(0, 0.0, Direction::Either, 1);
+        let stop = s
+            .integrate(&mut Dip(0.6), &mut ev, 2.0, &mut ())
+            .expect("ok");
+        assert_eq!(stop, Stop::Reached { t: 2.0 }, "{method:?}");
     }
 }
 

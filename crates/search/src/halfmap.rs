@@ -164,6 +164,9 @@ impl EventSet for SectionEvent {
     fn spec(&self, _i: usize) -> EventSpec {
         self.spec
     }
+    fn component_level(&self, _i: usize) -> Option<(usize, f64)> {
+        self.direct.map(|j| (j, 0.0))
+    }
     fn eval(&mut self, t: f64, y: &[f64], g: &mut [f64]) {
         if let Some(i) = self.direct {
             g[0] = y[i];

@@ -598,10 +598,14 @@ macro_rules! solver_api {
 
             /// Integrates from the current state towards `t_end` (s).
             ///
-            /// After each accepted step the event functions are sampled at the ends of 4
-            /// equal sub-intervals of the step on the interpolant; sign changes are filtered
-            /// by direction and counted per event (counts start at zero in every call), and
-            /// the earliest crossing that reaches its event's `occurrence` is refined to
+            /// After each accepted step the event functions are examined on the interpolant:
+            /// sampled at the ends of 4 equal sub-intervals of the step, or, when every
+            /// event is a level of one state component
+            /// ([`EventSet::component_level`](crate::ode::EventSet::component_level)), with
+            /// their roots isolated on the component's polynomial, so that no pair of
+            /// crossings inside a step is missed. Sign changes are filtered by direction and
+            /// counted per event (counts start at zero in every call), and the earliest
+            /// crossing that reaches its event's `occurrence` is refined to
             /// `|Δt| ≤ 1e-13` s. An event function that is exactly zero at the start takes its
             /// sign from the first nonzero sample, so it does not fire at the start. Then
             /// `obs` sees the step (truncated at the event time if one stops it).

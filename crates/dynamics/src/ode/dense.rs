@@ -203,6 +203,83 @@ impl<'a> DenseStep<'a> {
     }
 }
 
+impl DenseStep<'_> {
+    /// Coefficients per component: 5 (DOPRI5) or 8 (DOP853).
+    #[inline]
+    pub(crate) fn n_coef(&self) -> usize {
+        self.n_coef
+    }
+
+    /// The nested-form coefficients of component `i`; `M` must equal
+    /// [`n_coef`](Self::n_coef).
+    ///
+    /// # Panics
+    ///
+    /// If `i ≥ dim` or `M` is not the number of coefficients.
+    #[inline]
+    pub(crate) fn component_coeffs<const M: usize>(&self, i: usize) -> &[f64; M] {
+        self.coeffs[i * M..(i + 1) * M]
+            .try_into()
+            .expect("invariant: M coefficients per component")
+    }
+
+    /// Time (s) at the normalised position `s` of the step, `t_start` at 0 and `t_end`
+    /// at 1 exactly.
+    #[inline]
+    pub(crate) fn time_at(&self, s: f64) -> f64 {
+        if s == 1.0 {
+            self.t_end
+        } else {
+            self.t_start + (self.t_end - self.t_start) * s
+        }
+    }
+}
+
+/// The coefficients in the Bernstein basis of degree `M − 1` on θ ∈ [0, 1] of the nested
+/// form evaluated by [`poly`], so that the polynomial lies within the range of the
+/// returned values over the whole step (convex hull property).
+///
+/// The nested form is evaluated from the inside out in Bernstein arithmetic: for a
+/// polynomial of degree d with coefficients b,
+///
+/// ```text
+/// θ·p      has  b'_k = k/(d+1) · b_{k−1}        (degree d+1)
+/// (1−θ)·p  has  b'_k = (d+1−k)/(d+1) · b_k
+/// c + p    has  b'_k = c + b_k                  (the basis sums to one)
+/// ```
+///
+/// ## Reference
+///
+/// R. T. Farouki, V. T. Rajan, "On the numerical condition of polynomials in Bernstein
+/// form", Comput. Aided Geom. Des. 4 (1987) 191–216.
+#[inline(always)]
+pub(crate) fn bernstein<const M: usize>(c: &[f64; M]) -> [f64; M] {
+    let mut b = [0.0; M];
+    b[0] = c[M - 1];
+    let mut d = 0;
+    let mut j = M - 1;
+    while j > 0 {
+        let dn = (d + 1) as f64;
+        if j % 2 == 1 {
+            for k in (1..=d + 1).rev() {
+                b[k] = k as f64 / dn * b[k - 1];
+            }
+            b[0] = 0.0;
+        } else {
+            b[d + 1] = 0.0;
+            for k in 0..=d {
+                b[k] *= (d + 1 - k) as f64 / dn;
+            }
+        }
+        d += 1;
+        j -= 1;
+        for v in &mut b[..=d] {
+            *v += c[j];
+        }
+    }
+    b
+}
+
 #[inline(always)]
 fn eval_all<const M: usize>(coeffs: &[f64], s: f64, y: &mut [f64]) {
     for (c, yi) in coeffs.chunks_exact(M).zip(y.iter_mut()) {
@@ -246,6 +323,31 @@ mod tests {
         let conpar = c[4] + s * (c[5] + s1 * (c[6] + s * c[7]));
         let expect = c[0] + s * (c[1] + s1 * (c[2] + s * (c[3] + s1 * conpar)));
         assert_eq!(poly::<8>(&c, s), expect);
+    }
+
+    #[test]
+    fn test_bernstein_matches_the_nested_form() {
+        let c5 = [1.0, -2.0, 3.0, 0.5, 5.0];
+        // closed form of the degree-4 conversion, worked out by hand
+        let expect = [
+            c5[0],
+            c5[0] + c5[1] / 4.0 + c5[2] / 4.0,
+            c5[0] + c5[1] / 2.0 + c5[2] / 3.0 + (c5[3] + c5[4]) / 6.0,
+            c5[0] + 0.75 * c5[1] + (c5[2] + c5[3]) / 4.0,
+            c5[0] + c5[1],
+        ];
+        for (b, e) in bernstein(&c5).iter().zip(expect) {
+            assert!((b - e).abs() <= 1e-15, "{b} vs {e}");
+        }
+        let c8 = [1.0, -2.0, 3.0, 0.5, 5.0, -6.0, 7.0, 0.25];
+        let b8 = bernstein(&c8);
+        for s in [0.0f64, 0.1, 0.35, 0.5, 0.8, 1.0] {
+            let binom = [1.0, 7.0, 21.0, 35.0, 35.0, 21.0, 7.0, 1.0];
+            let v: f64 = (0..8)
+                .map(|k| binom[k] * b8[k] * s.powi(k as i32) * (1.0 - s).powi(7 - k as i32))
+                .sum();
+            assert!((v - poly::<8>(&c8, s)).abs() <= 1e-13, "s = {s}");
+        }
     }
 
     #[test]

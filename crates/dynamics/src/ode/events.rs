@@ -4,13 +4,28 @@
 //! one of them. The set is kept apart from the [`OdeSystem`](super::OdeSystem) because the
 //! half-map, not the model, owns the section conditions.
 //!
-//! After each accepted step the tracker samples every `g_i` at the ends of [`SUBINTERVALS`]
-//! equal parts of the step, using the interpolant (no right-hand-side calls), so that a dip
-//! through zero and back within one step is seen as long as it spans one sample. Sign changes
-//! are filtered by [`Direction`], counted per event, and the earliest crossing that reaches
-//! its event's [`EventSpec::occurrence`] is refined with [`find_root`] on the dense output.
+//! After each accepted step the tracker looks for sign changes of every `g_i` on the
+//! interpolant (no right-hand-side calls). Sign changes are filtered by [`Direction`],
+//! counted per event, and the earliest crossing that reaches its event's
+//! [`EventSpec::occurrence`] is refined with [`find_root`] on the dense output.
+//!
+//! Where to look depends on what the event set says about its functions:
+//!
+//! - A general `g_i(t, y)` is sampled at the ends of [`SUBINTERVALS`] equal parts of the
+//!   step, so that a dip through zero and back within one step is seen as long as it spans
+//!   one sample.
+//! - A level of one state component, `g_i = y_j − c` ([`EventSet::component_level`]), is a
+//!   polynomial in the step's normalised time, and its Bernstein coefficients bound it over
+//!   the step. The step is bisected (de Casteljau) until every piece either provably has no
+//!   root (all coefficients of one sign) or provably exactly one (one sign change in the
+//!   coefficients, by Descartes' rule of signs for the Bernstein basis), down to
+//!   2^−[`MAX_DEPTH`] of the step. The piece ends are the samples. Most steps are settled
+//!   by the first test, at the cost of a few flops instead of evaluating the whole state at
+//!   three interior points, and two crossings inside one step are found however close they
+//!   are (down to that resolution), where sampling misses any pair between two samples.
+//!   Refinement then evaluates that one component only.
 
-use super::dense::DenseStep;
+use super::dense::{bernstein, DenseStep};
 use super::root::find_root;
 
 /// Number of equal parts of each step at whose ends the event functions are sampled.
@@ -18,6 +33,11 @@ pub(crate) const SUBINTERVALS: usize = 4;
 
 /// Absolute tolerance (s) on a located event time; refinement also stops at float resolution.
 pub(crate) const EVENT_T_TOL: f64 = 1e-13;
+
+/// Deepest bisection of a step when isolating the roots of a component level: pieces of
+/// 2^−16 of the step are sampled at their ends instead of being split further (only ever
+/// reached at a tangency or a root within rounding of a piece end).
+pub(crate) const MAX_DEPTH: usize = 16;
 
 /// Which sign changes of an event function count.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,6 +89,19 @@ pub trait EventSet {
     /// Writes all `g_i(t, y)` into `g` (length [`len`](EventSet::len)); `t` in s. Called
     /// several times per step and during root finding: it must not allocate.
     fn eval(&mut self, t: f64, y: &[f64], g: &mut [f64]);
+
+    /// `Some((j, c))` if and only if event function `i` is `g_i(t, y) = y[j] − c` for every
+    /// `t` and `y` (a level of one state component; `c` in the units of `y[j]`). The
+    /// tracker then works on that component's interpolant alone, with roots excluded or
+    /// isolated exactly instead of sampled (see the module documentation); [`eval`]
+    /// is still called at the start of each `integrate()` call. Read once per call.
+    /// Default: `None`.
+    ///
+    /// [`eval`]: EventSet::eval
+    fn component_level(&self, i: usize) -> Option<(usize, f64)> {
+        let _ = i;
+        None
+    }
 }
 
 /// No events.
@@ -107,15 +140,19 @@ fn sign(x: f64) -> i8 {
 pub(crate) struct EventTracker {
     m: usize,
     specs: Vec<EventSpec>,
+    /// `(j, c)` per event when every event is a component level `y_j − c`.
+    levels: Vec<(usize, f64)>,
+    /// True if and only if every event of the current call is a component level.
+    all_levels: bool,
     /// Last nonzero sign of each g (0 if none seen yet in this call).
     sign: Vec<i8>,
-    /// Value of g at the previous sample.
+    /// Time and value of g at the previous sample of each event.
+    t_prev: Vec<f64>,
     g_prev: Vec<f64>,
     g_cur: Vec<f64>,
     g_tmp: Vec<f64>,
     count: Vec<usize>,
     y_tmp: Vec<f64>,
-    t_prev: f64,
 }
 
 impl EventTracker {
@@ -138,6 +175,7 @@ impl EventTracker {
         };
         self.specs.resize(m, fill);
         self.sign.resize(m, 0);
+        self.t_prev.resize(m, 0.0);
         self.g_prev.resize(m, 0.0);
         self.g_cur.resize(m, 0.0);
         self.g_tmp.resize(m, 0.0);
@@ -146,12 +184,44 @@ impl EventTracker {
         for (i, s) in self.specs[..m].iter_mut().enumerate() {
             *s = events.spec(i);
         }
+        self.levels.clear();
+        for i in 0..m {
+            match events.component_level(i) {
+                Some((j, _)) if j >= y.len() => break,
+                Some(level) => self.levels.push(level),
+                None => break,
+            }
+        }
+        self.all_levels = self.levels.len() == m;
         self.count[..m].fill(0);
         events.eval(t, y, &mut self.g_prev[..m]);
         for (s, &g) in self.sign[..m].iter_mut().zip(&self.g_prev[..m]) {
             *s = sign(g);
         }
-        self.t_prev = t;
+        self.t_prev[..m].fill(t);
+    }
+
+    /// Takes the sample `g` of event `i` at time `tj`. Returns true if and only if it
+    /// completes the crossing that reaches the event's occurrence; the crossing then lies
+    /// between the previous sample (`t_prev[i]`, `g_prev[i]`, not yet overwritten) and this
+    /// one. A zero sample carries no sign and changes nothing.
+    #[inline]
+    fn sample(&mut self, i: usize, g: f64) -> bool {
+        let s_new = sign(g);
+        if s_new == 0 {
+            return false;
+        }
+        let s_old = self.sign[i];
+        self.sign[i] = s_new;
+        if s_old == 0 || s_old == s_new {
+            return false;
+        }
+        let spec = self.specs[i];
+        if !spec.direction.accepts(s_old, s_new) {
+            return false;
+        }
+        self.count[i] += 1;
+        self.count[i] == spec.occurrence
     }
 
     /// Scans the step of `dense` (which ends at the state `y_end`). Returns the event index
@@ -162,40 +232,27 @@ impl EventTracker {
         dense: &DenseStep<'_>,
         y_end: &[f64],
     ) -> Option<(usize, f64)> {
+        if self.all_levels {
+            return match dense.n_coef() {
+                5 => self.scan_levels::<5>(dense, y_end),
+                _ => self.scan_levels::<8>(dense, y_end),
+            };
+        }
         let m = self.m;
-        let t0 = dense.t_start();
-        let t1 = dense.t_end();
-        let span = t1 - t0;
         for j in 1..=SUBINTERVALS {
-            let tj = if j == SUBINTERVALS {
-                events.eval(t1, y_end, &mut self.g_cur[..m]);
-                t1
+            let tj = dense.time_at(j as f64 / SUBINTERVALS as f64);
+            if j == SUBINTERVALS {
+                events.eval(tj, y_end, &mut self.g_cur[..m]);
             } else {
-                let tj = t0 + span * (j as f64 / SUBINTERVALS as f64);
                 dense.eval_unchecked(tj, &mut self.y_tmp);
                 events.eval(tj, &self.y_tmp, &mut self.g_cur[..m]);
-                tj
-            };
+            }
             let mut best: Option<(usize, f64)> = None;
             for i in 0..m {
-                let s_new = sign(self.g_cur[i]);
-                if s_new == 0 {
+                if !self.sample(i, self.g_cur[i]) {
                     continue;
                 }
-                let s_old = self.sign[i];
-                self.sign[i] = s_new;
-                if s_old == 0 || s_old == s_new {
-                    continue;
-                }
-                let spec = self.specs[i];
-                if !spec.direction.accepts(s_old, s_new) {
-                    continue;
-                }
-                self.count[i] += 1;
-                if self.count[i] != spec.occurrence {
-                    continue;
-                }
-                let te = self.locate(events, dense, i, self.t_prev, tj);
+                let te = self.locate(events, dense, i, tj);
                 match best {
                     Some((_, tb)) if tb <= te => {}
                     _ => best = Some((i, te)),
@@ -205,22 +262,129 @@ impl EventTracker {
                 return best;
             }
             std::mem::swap(&mut self.g_prev, &mut self.g_cur);
-            self.t_prev = tj;
+            self.t_prev[..m].fill(tj);
         }
         None
     }
 
-    /// Refines the crossing of event `i` in `[ta, tb]` on the interpolant.
+    /// [`scan`](Self::scan) when every event is a component level, on interpolants of `M`
+    /// coefficients per component: each event's crossings in the step, isolated on its
+    /// Bernstein form, and the earliest that reaches its occurrence.
+    fn scan_levels<const M: usize>(
+        &mut self,
+        dense: &DenseStep<'_>,
+        y_end: &[f64],
+    ) -> Option<(usize, f64)> {
+        let mut best: Option<(usize, f64)> = None;
+        for i in 0..self.m {
+            let (j, c) = self.levels[i];
+            if self.specs[i].occurrence == 0 {
+                // never stops: counting its crossings cannot change the outcome
+                continue;
+            }
+            let lv = Level { i, j, c };
+            if let Some(te) = self.scan_level::<M>(lv, dense, y_end[j] - c) {
+                match best {
+                    Some((_, tb)) if tb <= te => {}
+                    _ => best = Some((i, te)),
+                }
+            }
+        }
+        best
+    }
+
+    /// The crossings of a level event (`g_end` at the step end), in time order over the
+    /// step; returns the located time of the one that reaches the occurrence.
+    fn scan_level<const M: usize>(
+        &mut self,
+        lv: Level,
+        dense: &DenseStep<'_>,
+        g_end: f64,
+    ) -> Option<f64> {
+        let Level { j, c, .. } = lv;
+        let coeffs = dense.component_coeffs::<M>(j);
+        let mut b = bernstein(coeffs);
+        for v in &mut b {
+            *v -= c;
+        }
+        // Rounding of the coefficients: values this close to zero may be either sign.
+        let margin =
+            8.0 * M as f64 * f64::EPSILON * (c.abs() + coeffs.iter().map(|x| x.abs()).sum::<f64>());
+        if settled(&b, margin) {
+            // the common case: no root in the step, or exactly one
+            return self.piece_end(lv, dense, 1.0, g_end);
+        }
+        self.isolate(lv, dense, b, margin, g_end)
+    }
+
+    /// [`scan_level`](Self::scan_level) on a step whose coefficients `b` leave the roots
+    /// open: bisects into pieces until each is [`settled`].
+    #[inline(never)]
+    fn isolate<const M: usize>(
+        &mut self,
+        lv: Level,
+        dense: &DenseStep<'_>,
+        b: [f64; M],
+        margin: f64,
+        g_end: f64,
+    ) -> Option<f64> {
+        // Depth-first, left piece first: pieces come off the stack in time order. A piece
+        // of depth d leaves at most d right halves pending.
+        let mut stack = [(0.0, 1.0, [0.0; M], 0usize); MAX_DEPTH + 1];
+        stack[0].2 = b;
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let (s0, s1, q, depth) = stack[top];
+            if depth < MAX_DEPTH && !settled(&q, margin) {
+                let mid = 0.5 * (s0 + s1);
+                let (left, right) = split_half(&q);
+                stack[top] = (mid, s1, right, depth + 1);
+                stack[top + 1] = (s0, mid, left, depth + 1);
+                top += 2;
+                continue;
+            }
+            let g = if s1 == 1.0 { g_end } else { q[M - 1] };
+            if let Some(te) = self.piece_end(lv, dense, s1, g) {
+                return Some(te);
+            }
+        }
+        None
+    }
+
+    /// Takes the sample `g` of the level event at the end `s1` (normalised) of a piece; if
+    /// it completes the stopping crossing, returns its located time.
+    #[inline]
+    fn piece_end(&mut self, lv: Level, dense: &DenseStep<'_>, s1: f64, g: f64) -> Option<f64> {
+        let Level { i, j, c } = lv;
+        let tj = dense.time_at(s1);
+        if self.sample(i, g) {
+            let (ta, fa) = (self.t_prev[i], self.g_prev[i]);
+            return Some(find_root(
+                |t| dense.eval_component(t, j) - c,
+                ta,
+                tj,
+                fa,
+                g,
+                EVENT_T_TOL,
+            ));
+        }
+        self.t_prev[i] = tj;
+        self.g_prev[i] = g;
+        None
+    }
+
+    /// Refines the crossing of event `i` between its previous sample and `(tb, g_cur[i])`
+    /// on the interpolant.
     fn locate<E: EventSet>(
         &mut self,
         events: &mut E,
         dense: &DenseStep<'_>,
         i: usize,
-        ta: f64,
         tb: f64,
     ) -> f64 {
         let m = self.m;
-        let (fa, fb) = (self.g_prev[i], self.g_cur[i]);
+        let (ta, fa, fb) = (self.t_prev[i], self.g_prev[i], self.g_cur[i]);
         let y_tmp = &mut self.y_tmp;
         let g_tmp = &mut self.g_tmp[..m];
         find_root(
@@ -236,6 +400,48 @@ impl EventTracker {
             EVENT_T_TOL,
         )
     }
+}
+
+/// Event `i` of a set whose events are all component levels: `g_i = y_j − c`.
+#[derive(Debug, Clone, Copy)]
+struct Level {
+    i: usize,
+    j: usize,
+    c: f64,
+}
+
+/// Returns true if and only if the polynomial with Bernstein coefficients `q` on a piece
+/// has no root there (all coefficients beyond `margin` and of one sign) or exactly one
+/// (no coefficient within `margin` of zero and one sign change between neighbours, which by
+/// Descartes' rule for the Bernstein basis bounds the number of roots and fixes its parity).
+#[inline]
+fn settled<const M: usize>(q: &[f64; M], margin: f64) -> bool {
+    let mut changes = 0;
+    for k in 0..M {
+        if !(q[k].abs() > margin) {
+            return false;
+        }
+        if k > 0 && (q[k] > 0.0) != (q[k - 1] > 0.0) {
+            changes += 1;
+        }
+    }
+    changes <= 1
+}
+
+/// De Casteljau subdivision at the midpoint: the Bernstein coefficients of the two halves.
+#[inline]
+fn split_half<const M: usize>(q: &[f64; M]) -> ([f64; M], [f64; M]) {
+    let mut left = [0.0; M];
+    let mut right = [0.0; M];
+    let mut w = *q;
+    for r in 0..M {
+        left[r] = w[0];
+        right[M - 1 - r] = w[M - 1 - r];
+        for k in 0..M - 1 - r {
+            w[k] = 0.5 * (w[k] + w[k + 1]);
+        }
+    }
+    (left, right)
 }
 
 #[cfg(test)]
