@@ -116,6 +116,21 @@ impl DormandPrince45 {
     }
 }
 
+/// Evaluates `$body` with `$n` bound to `$dim`, as a literal for the state sizes of small
+/// models (1 to 4 coordinates) so that the component loops of the inlined body unroll
+/// without a remainder loop, and as the run-time value otherwise.
+macro_rules! with_small_dim {
+    ($dim:expr, $n:ident => $body:expr) => {
+        with_small_dim!(@sizes $dim, $n => $body; 2 4 6 8)
+    };
+    (@sizes $dim:expr, $n:ident => $body:expr; $($k:literal)*) => {
+        match $dim {
+            $($k => { let $n = $k; $body })*
+            $n => $body,
+        }
+    };
+}
+
 solver_api!(DormandPrince45);
 
 impl Scheme for DormandPrince45 {
@@ -142,8 +157,30 @@ impl Scheme for DormandPrince45 {
 
     #[inline]
     fn attempt<S: OdeSystem>(&mut self, sys: &mut S, h: f64) -> Result<f64, IntegrateError> {
+        with_small_dim!(self.core.n, n => self.attempt_n(sys, h, n))
+    }
+
+    #[inline]
+    fn accept<S: OdeSystem>(
+        &mut self,
+        _sys: &mut S,
+        h: f64,
+        t_new: f64,
+    ) -> Result<(), IntegrateError> {
+        with_small_dim!(self.core.n, n => self.accept_n(h, t_new, n))
+    }
+}
+
+impl DormandPrince45 {
+    /// [`Scheme::attempt`] for `n == self.core.n`.
+    #[inline(always)]
+    fn attempt_n<S: OdeSystem>(
+        &mut self,
+        sys: &mut S,
+        h: f64,
+        n: usize,
+    ) -> Result<f64, IntegrateError> {
         let Core {
-            n,
             t,
             y,
             k1,
@@ -162,7 +199,6 @@ impl Scheme for DormandPrince45 {
             y_stage,
             y_new,
         } = &mut self.work;
-        let n = *n;
         let t = *t;
         // Re-slicing everything to `n` lets the compiler drop the bounds checks below.
         let (y, k1) = (&y[..n], &k1[..n]);
@@ -217,23 +253,18 @@ impl Scheme for DormandPrince45 {
         Ok(if n == 0 { 0.0 } else { (err / n as f64).sqrt() })
     }
 
-    #[inline]
-    fn accept<S: OdeSystem>(
-        &mut self,
-        _sys: &mut S,
-        h: f64,
-        t_new: f64,
-    ) -> Result<(), IntegrateError> {
+    /// [`Scheme::accept`] for `n == self.core.n`.
+    #[inline(always)]
+    fn accept_n(&mut self, h: f64, t_new: f64, n: usize) -> Result<(), IntegrateError> {
         let c = &mut self.core;
         let w = &mut self.work;
-        let n = c.n;
-        if !all_finite(&w.y_new) {
+        if !all_finite(&w.y_new[..n]) {
             return Err(IntegrateError::NonFiniteState { t: c.t + h });
         }
         {
             let (y, k1, yn) = (&c.y[..n], &c.k1[..n], &w.y_new[..n]);
             let (k3, k4, k5, k6, k7) = (&w.k3[..n], &w.k4[..n], &w.k5[..n], &w.k6[..n], &w.k7[..n]);
-            for (i, cc) in c.cont.chunks_exact_mut(5).enumerate().take(n) {
+            for (i, cc) in c.cont[..5 * n].chunks_exact_mut(5).enumerate() {
                 let ydiff = yn[i] - y[i];
                 let bspl = h * k1[i] - ydiff;
                 cc[0] = y[i];
