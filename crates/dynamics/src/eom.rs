@@ -55,6 +55,9 @@ pub struct Eom {
     /// k, the joint on body j of the child that leads toward k (`a_jk`); `None` otherwise.
     /// Dense by coordinate, so that assembly loops run over compile-time index ranges.
     pair_at: Vec<Option<Vec2>>,
+    /// The same pairs as a list `(cj, ck, a_jk)` in the order of `pair_at`, for models
+    /// too large for the stack path, where the dense table would cost O(n²) visits.
+    pairs: Vec<(usize, usize, Vec2)>,
     forces: Vec<Force>,
     /// For each body: the chain (ancestor, vector on ancestor) from the root down to its
     /// proximal joint.
@@ -211,6 +214,9 @@ impl Eom {
             chain.reverse();
             chains[k] = chain;
         }
+        let pairs = (0..n * n)
+            .filter_map(|c| pair_at[c].map(|a| (c / n, c % n, a)))
+            .collect();
         let root_at = match model.root {
             Root::Pinned { at } => at,
             Root::Floating => [0.0, 0.0],
@@ -225,6 +231,7 @@ impl Eom {
             h,
             diag,
             pair_at,
+            pairs,
             forces: model.forces.clone(),
             chains,
             body_names: model.bodies.iter().map(|b| b.name.clone()).collect(),
@@ -303,20 +310,28 @@ impl Eom {
                 ws.b[1] += hw[1] * w2;
             }
         }
-        let pair_at = &self.pair_at[..n * n];
-        for bj in 0..n {
-            for bk in 0..n {
-                let Some(a) = pair_at[bj * n + bk] else {
-                    continue;
-                };
-                let a = rot(a, ws.sc[bj]);
-                let hk = ws.hw[bk];
-                let dot = a[0] * hk[0] + a[1] * hk[1];
-                let cr = a[0] * hk[1] - a[1] * hk[0];
-                ws.m[bj * n + bk] = dot;
-                ws.m[bk * n + bj] = dot;
-                ws.b[bj] += cr * (qd[bk] * qd[bk]);
-                ws.b[bk] -= cr * (qd[bj] * qd[bj]);
+        let mut couple = |bj: usize, bk: usize, a: Vec2| {
+            let a = rot(a, ws.sc[bj]);
+            let hk = ws.hw[bk];
+            let dot = a[0] * hk[0] + a[1] * hk[1];
+            let cr = a[0] * hk[1] - a[1] * hk[0];
+            ws.m[bj * n + bk] = dot;
+            ws.m[bk * n + bj] = dot;
+            ws.b[bj] += cr * (qd[bk] * qd[bk]);
+            ws.b[bk] -= cr * (qd[bj] * qd[bj]);
+        };
+        if n <= SMALL {
+            let pair_at = &self.pair_at[..n * n];
+            for bj in 0..n {
+                for bk in 0..n {
+                    if let Some(a) = pair_at[bj * n + bk] {
+                        couple(bj, bk, a);
+                    }
+                }
+            }
+        } else {
+            for &(bj, bk, a) in &self.pairs {
+                couple(bj, bk, a);
             }
         }
         for f in &self.forces {
@@ -332,9 +347,9 @@ impl Eom {
                         None => q[base + a],
                     };
                     let tau = (rel - S::cst(rest)) * (-stiffness);
-                    add_at(ws.b, base + a, tau);
+                    add_at(n, ws.b, base + a, tau);
                     if let Some(b) = b {
-                        add_at(ws.b, base + b, -tau);
+                        add_at(n, ws.b, base + b, -tau);
                     }
                 }
                 Force::Damper { a, b, coefficient } => {
@@ -343,18 +358,18 @@ impl Eom {
                         None => qd[base + a],
                     };
                     let tau = rel * (-coefficient);
-                    add_at(ws.b, base + a, tau);
+                    add_at(n, ws.b, base + a, tau);
                     if let Some(b) = b {
-                        add_at(ws.b, base + b, -tau);
+                        add_at(n, ws.b, base + b, -tau);
                     }
                 }
                 Force::InertialCoupling { a, b, inertia } => {
                     let (ia, ib) = (base + a, base + b);
                     let c = S::cst(0.25 * inertia);
-                    add_at(ws.m, ia * n + ia, c);
-                    add_at(ws.m, ib * n + ib, c);
-                    add_at(ws.m, ia * n + ib, -c);
-                    add_at(ws.m, ib * n + ia, -c);
+                    add_at(n, ws.m, ia * n + ia, c);
+                    add_at(n, ws.m, ib * n + ib, c);
+                    add_at(n, ws.m, ia * n + ib, -c);
+                    add_at(n, ws.m, ib * n + ia, -c);
                 }
             }
         }
@@ -437,11 +452,11 @@ impl Eom {
         self.assemble_to(n, q, qd, &mut ws);
         for &i in &self.locked {
             for j in 0..n {
-                set_at(ws.m, i * n + j, S::cst(0.0));
-                set_at(ws.m, j * n + i, S::cst(0.0));
+                set_at(n, ws.m, i * n + j, S::cst(0.0));
+                set_at(n, ws.m, j * n + i, S::cst(0.0));
             }
-            set_at(ws.m, i * n + i, S::cst(1.0));
-            set_at(ws.b, i, S::cst(0.0));
+            set_at(n, ws.m, i * n + i, S::cst(1.0));
+            set_at(n, ws.b, i, S::cst(0.0));
         }
         ldlt_solve(n, ws.m, ws.b)?;
         // Element loops, not copy_from_slice: for a handful of coordinates the memcpy call
@@ -650,12 +665,13 @@ impl Eom {
     }
 }
 
-/// `v[i] = f(v[i])`. On a buffer of at most `SMALL²` entries (a compile-time length on the
-/// stack path) this is a scan of selects over constant indices rather than a store at a
-/// computed address, so that the buffer need not live in memory (see [`SMALL`]).
+/// `v[i] = f(v[i])` on a buffer of a model with `n` coordinates. On the stack path
+/// (`n ≤ SMALL`, a compile-time constant there) this is a scan of selects over constant
+/// indices rather than a store at a computed address, so that the buffer need not live in
+/// memory (see [`SMALL`]).
 #[inline(always)]
-fn update_at<S: Scalar>(v: &mut [S], i: usize, f: impl Fn(S) -> S) {
-    if v.len() <= SMALL * SMALL {
+fn update_at<S: Scalar>(n: usize, v: &mut [S], i: usize, f: impl Fn(S) -> S) {
+    if n <= SMALL {
         for (k, e) in v.iter_mut().enumerate() {
             if k == i {
                 *e = f(*e);
@@ -668,14 +684,14 @@ fn update_at<S: Scalar>(v: &mut [S], i: usize, f: impl Fn(S) -> S) {
 
 /// `v[i] += x` by [`update_at`].
 #[inline(always)]
-fn add_at<S: Scalar>(v: &mut [S], i: usize, x: S) {
-    update_at(v, i, |e| e + x);
+fn add_at<S: Scalar>(n: usize, v: &mut [S], i: usize, x: S) {
+    update_at(n, v, i, |e| e + x);
 }
 
 /// `v[i] = x` by [`update_at`].
 #[inline(always)]
-fn set_at<S: Scalar>(v: &mut [S], i: usize, x: S) {
-    update_at(v, i, |_| x);
+fn set_at<S: Scalar>(n: usize, v: &mut [S], i: usize, x: S) {
+    update_at(n, v, i, |_| x);
 }
 
 /// Copies the rates `qd` into `dq` when given. Element loops, not `copy_from_slice`: for a
