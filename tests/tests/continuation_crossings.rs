@@ -141,12 +141,12 @@ fn a_time_triggered_release_has_the_angle_triggered_gait_as_its_root() {
 }
 
 #[test]
-fn the_five_link_release_crossing_is_recounted_then_lost() {
+fn the_five_link_branch_stalls_next_to_a_release_crossing_change() {
     // Going down in the elbow coupling from the gibbon-like five-link gait at 22.3°: the
-    // branch folds near eps ≈ 0.9875, an earlier release crossing appears near 0.9906 (the
-    // forearm touches theta_rel before the tracked release: re-counted), and near 0.9945 the
-    // tracked release crossing vanishes (the branch ends there). Found with this code; no
-    // published value.
+    // branch folds near eps ≈ 0.9875 and then stalls near 0.9906, where the support
+    // forearm touches theta_rel before the tracked release (an earlier crossing appears).
+    // The corrector cannot cross it (the event-time derivative blows up at the tangency);
+    // the stop says so. Found with this code; no published value.
     use gaitfind_acceptance::{model_source, search_spec};
     // Models past eps = 1 (the difference quotient in eps) have a singular mass matrix: the
     // build reports it as an error instead of panicking.
@@ -175,17 +175,14 @@ fn the_five_link_release_crossing_is_recounted_then_lost() {
         .unwrap();
     assert_eq!(branch.folds.len(), 1);
     assert!((branch.points[branch.folds[0]].p - 0.9875).abs() < 1e-3);
-    let c = &branch.crossings[0];
-    assert_eq!(
-        (c.phase, c.occurrence),
-        (0, (1, 2)),
-        "{:?}",
-        branch.crossings
-    );
-    assert!((c.p.0 - 0.9906).abs() < 1e-3, "{c:?}");
-    let ContinuationStop::CrossingLost { p, phase } = branch.stop else {
+    let ContinuationStop::MinStep { p, near_crossing } = branch.stop else {
         panic!("{:?}", branch.stop);
     };
-    assert_eq!(phase, 0);
-    assert!((p - 0.9945).abs() < 1e-3, "{p}");
+    assert!((p - 0.9906).abs() < 1e-3, "{p}");
+    let (phase, _, t_at, t_there) = near_crossing.expect("the crossing change is found");
+    assert_eq!(phase, 0, "the release");
+    assert!(
+        t_there < t_at - 0.01,
+        "an earlier release crossing: {t_at} -> {t_there}"
+    );
 }

@@ -425,7 +425,7 @@ fn pseudo_arclength_follows_a_fold_that_natural_stepping_cannot() {
     );
     let nat = go(Stepping::Natural);
     match nat.stop {
-        ContinuationStop::MinStep { p } => assert!(
+        ContinuationStop::MinStep { p, .. } => assert!(
             (p - 1.2265).abs() < 1e-3,
             "natural stepping stalls at the fold, here {p}"
         ),

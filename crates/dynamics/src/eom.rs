@@ -39,13 +39,6 @@ use crate::ode::{OdeSystem, RhsError};
 use crate::scalar::{Dual, Scalar};
 use crate::ModelError;
 
-#[derive(Debug, Clone)]
-struct Pair {
-    j: usize,
-    k: usize,
-    a: Vec2,
-}
-
 /// The precomputed equations of motion of one model (immutable, shareable across
 /// threads).
 #[derive(Debug, Clone)]
@@ -58,7 +51,13 @@ pub struct Eom {
     m_tot: f64,
     h: Vec<Vec2>,
     diag: Vec<f64>,
-    pairs: Vec<Pair>,
+    /// `pair_at[cj·n + ck]`: for coordinates of bodies j and k with j a strict ancestor of
+    /// k, the joint on body j of the child that leads toward k (`a_jk`); `None` otherwise.
+    /// Dense by coordinate, so that assembly loops run over compile-time index ranges.
+    pair_at: Vec<Option<Vec2>>,
+    /// The same pairs as a list `(cj, ck, a_jk)` in the order of `pair_at`, for models
+    /// too large for the stack path, where the dense table would cost O(n²) visits.
+    pairs: Vec<(usize, usize, Vec2)>,
     forces: Vec<Force>,
     /// For each body: the chain (ancestor, vector on ancestor) from the root down to its
     /// proximal joint.
@@ -79,15 +78,49 @@ pub struct Workspace<S> {
 }
 
 impl<S: Scalar> Workspace<S> {
-    fn new(n: usize, nb: usize) -> Self {
+    fn new(n: usize) -> Self {
         Self {
             m: vec![S::cst(0.0); n * n],
             b: vec![S::cst(0.0); n],
-            hw: vec![[S::cst(0.0); 2]; nb],
-            sc: vec![(S::cst(0.0), S::cst(1.0)); nb],
+            hw: vec![[S::cst(0.0); 2]; n],
+            sc: vec![(S::cst(0.0), S::cst(1.0)); n],
+        }
+    }
+
+    fn scratch(&mut self) -> Scratch<'_, S> {
+        Scratch {
+            m: &mut self.m,
+            b: &mut self.b,
+            hw: &mut self.hw,
+            sc: &mut self.sc,
         }
     }
 }
+
+/// The buffers of one evaluation, borrowed from a [`Workspace`] or from stack arrays of a
+/// size known at compile time (see [`SMALL`]).
+struct Scratch<'a, S> {
+    /// Mass matrix, row-major n×n.
+    m: &'a mut [S],
+    /// Right-hand side, then the accelerations.
+    b: &'a mut [S],
+    /// `R(θ_j) h_j` per body, at the index of the body's coordinate.
+    hw: &'a mut [[S; 2]],
+    /// `(sin θ_j, cos θ_j)` per body, at the index of the body's coordinate.
+    sc: &'a mut [(S, S)],
+}
+
+/// Models with at most this many coordinates are evaluated on stack arrays whose size is a
+/// compile-time constant: the assembly and the LDLᵀ loops then unroll, the bounds checks
+/// and the zeroing fold away, and the copies stay in registers instead of becoming `memcpy`
+/// calls (which LLVM substitutes for element loops of unknown length). With the memory
+/// traffic gone, a two-link RHS is its two `sin_cos` calls plus a few dozen flops.
+///
+/// For that to work every access to these buffers must have an index that is constant
+/// after unrolling: the assembly loops over coordinates (skipping the floating root's two
+/// with a branch, not a shifted range), and the few writes at indices read from the model
+/// (forces, locked coordinates) go through [`update_at`].
+const SMALL: usize = 4;
 
 /// Position, velocity, acceleration and jerk of a point (world frame, SI units).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -166,27 +199,30 @@ impl Eom {
                 diag[p] += m_sub[c] * (b.joint[0] * b.joint[0] + b.joint[1] * b.joint[1]);
             }
         }
-        let mut pairs = Vec::new();
+        let n = nb + base;
+        let mut pair_at = vec![None; n * n];
         let mut chains = vec![Vec::new(); nb];
         for k in 0..nb {
             let mut child = k;
             let mut chain = Vec::new();
             while let Some(p) = model.bodies[child].parent {
                 let a = model.bodies[child].joint;
-                pairs.push(Pair { j: p, k, a });
+                pair_at[(base + p) * n + base + k] = Some(a);
                 chain.push((p, a));
                 child = p;
             }
             chain.reverse();
             chains[k] = chain;
         }
-        pairs.sort_by_key(|p| (p.j, p.k));
+        let pairs = (0..n * n)
+            .filter_map(|c| pair_at[c].map(|a| (c / n, c % n, a)))
+            .collect();
         let root_at = match model.root {
             Root::Pinned { at } => at,
             Root::Floating => [0.0, 0.0],
         };
         Self {
-            n: nb + base,
+            n,
             nb,
             base,
             root_at,
@@ -194,6 +230,7 @@ impl Eom {
             m_tot: model.total_mass(),
             h,
             diag,
+            pair_at,
             pairs,
             forces: model.forces.clone(),
             chains,
@@ -224,32 +261,44 @@ impl Eom {
 
     /// A workspace for evaluations in scalar type `S`.
     pub fn workspace<S: Scalar>(&self) -> Workspace<S> {
-        Workspace::new(self.n, self.nb)
+        Workspace::new(self.n)
     }
 
     /// Fills the mass matrix (row-major, n×n) and right-hand side `Q − C q̇²` into the
     /// workspace.
-    #[inline]
     fn assemble<S: Scalar>(&self, q: &[S], qd: &[S], ws: &mut Workspace<S>) {
-        let n = self.n;
+        self.assemble_to(self.n, q, qd, &mut ws.scratch());
+    }
+
+    /// [`Eom::assemble`] into borrowed buffers; `n == self.n`, passed in so that a
+    /// compile-time constant can take its place.
+    #[inline(always)]
+    fn assemble_to<S: Scalar>(&self, n: usize, q: &[S], qd: &[S], ws: &mut Scratch<'_, S>) {
+        debug_assert_eq!(n, self.n);
         let base = self.base;
         let z = S::cst(0.0);
-        ws.m.iter_mut().for_each(|x| *x = z);
-        ws.b.iter_mut().for_each(|x| *x = z);
-        for j in 0..self.nb {
-            let sc = q[base + j].sin_cos();
-            ws.sc[j] = sc;
-            ws.hw[j] = rot(self.h[j], sc);
+        let (q, qd) = (&q[..n], &qd[..n]);
+        ws.m[..n * n].fill(z);
+        ws.b[..n].fill(z);
+        for bj in 0..n {
+            if bj < base {
+                continue;
+            }
+            let sc = q[bj].sin_cos();
+            ws.sc[bj] = sc;
+            ws.hw[bj] = rot(self.h[bj - base], sc);
         }
         if base == 2 {
             ws.m[0] = S::cst(self.m_tot);
             ws.m[n + 1] = S::cst(self.m_tot);
             ws.b[1] = S::cst(-self.g * self.m_tot);
         }
-        for j in 0..self.nb {
-            let bj = base + j;
-            let hw = ws.hw[j];
-            ws.m[bj * n + bj] = S::cst(self.diag[j]);
+        for bj in 0..n {
+            if bj < base {
+                continue;
+            }
+            let hw = ws.hw[bj];
+            ws.m[bj * n + bj] = S::cst(self.diag[bj - base]);
             ws.b[bj] -= hw[0] * self.g;
             if base == 2 {
                 let w2 = qd[bj] * qd[bj];
@@ -261,16 +310,29 @@ impl Eom {
                 ws.b[1] += hw[1] * w2;
             }
         }
-        for p in &self.pairs {
-            let (bj, bk) = (base + p.j, base + p.k);
-            let a = rot(p.a, ws.sc[p.j]);
-            let hk = ws.hw[p.k];
+        let mut couple = |bj: usize, bk: usize, a: Vec2| {
+            let a = rot(a, ws.sc[bj]);
+            let hk = ws.hw[bk];
             let dot = a[0] * hk[0] + a[1] * hk[1];
             let cr = a[0] * hk[1] - a[1] * hk[0];
             ws.m[bj * n + bk] = dot;
             ws.m[bk * n + bj] = dot;
             ws.b[bj] += cr * (qd[bk] * qd[bk]);
             ws.b[bk] -= cr * (qd[bj] * qd[bj]);
+        };
+        if n <= SMALL {
+            let pair_at = &self.pair_at[..n * n];
+            for bj in 0..n {
+                for bk in 0..n {
+                    if let Some(a) = pair_at[bj * n + bk] {
+                        couple(bj, bk, a);
+                    }
+                }
+            }
+        } else {
+            for &(bj, bk, a) in &self.pairs {
+                couple(bj, bk, a);
+            }
         }
         for f in &self.forces {
             match *f {
@@ -285,9 +347,9 @@ impl Eom {
                         None => q[base + a],
                     };
                     let tau = (rel - S::cst(rest)) * (-stiffness);
-                    ws.b[base + a] += tau;
+                    add_at(n, ws.b, base + a, tau);
                     if let Some(b) = b {
-                        ws.b[base + b] -= tau;
+                        add_at(n, ws.b, base + b, -tau);
                     }
                 }
                 Force::Damper { a, b, coefficient } => {
@@ -296,18 +358,18 @@ impl Eom {
                         None => qd[base + a],
                     };
                     let tau = rel * (-coefficient);
-                    ws.b[base + a] += tau;
+                    add_at(n, ws.b, base + a, tau);
                     if let Some(b) = b {
-                        ws.b[base + b] -= tau;
+                        add_at(n, ws.b, base + b, -tau);
                     }
                 }
                 Force::InertialCoupling { a, b, inertia } => {
                     let (ia, ib) = (base + a, base + b);
                     let c = S::cst(0.25 * inertia);
-                    ws.m[ia * n + ia] += c;
-                    ws.m[ib * n + ib] += c;
-                    ws.m[ia * n + ib] -= c;
-                    ws.m[ib * n + ia] -= c;
+                    add_at(n, ws.m, ia * n + ia, c);
+                    add_at(n, ws.m, ib * n + ib, c);
+                    add_at(n, ws.m, ia * n + ib, -c);
+                    add_at(n, ws.m, ib * n + ia, -c);
                 }
             }
         }
@@ -326,17 +388,77 @@ impl Eom {
         qdd: &mut [S],
         ws: &mut Workspace<S>,
     ) -> Result<(), RhsError> {
-        self.assemble(q, qd, ws);
-        let n = self.n;
+        self.derivative_to(q, qd, None, qdd, ws)
+    }
+
+    /// `q̈` into `qdd` and, if given, a copy of `q̇` into `dq` (the first half of the
+    /// state derivative), dispatching small models to [`Eom::qdd_small`].
+    #[inline(always)]
+    fn derivative_to<S: Scalar>(
+        &self,
+        q: &[S],
+        qd: &[S],
+        dq: Option<&mut [S]>,
+        qdd: &mut [S],
+        ws: &mut Workspace<S>,
+    ) -> Result<(), RhsError> {
+        match self.n {
+            1 => self.qdd_small::<S, 1>(q, qd, dq, qdd),
+            2 => self.qdd_small::<S, 2>(q, qd, dq, qdd),
+            3 => self.qdd_small::<S, 3>(q, qd, dq, qdd),
+            4 => self.qdd_small::<S, 4>(q, qd, dq, qdd),
+            n => {
+                copy_rates(n, qd, dq);
+                self.qdd_with(n, q, qd, qdd, ws.scratch())
+            }
+        }
+    }
+
+    /// [`Eom::derivative_to`] on stack buffers for `N == self.n ≤ SMALL` coordinates.
+    #[inline]
+    fn qdd_small<S: Scalar, const N: usize>(
+        &self,
+        q: &[S],
+        qd: &[S],
+        dq: Option<&mut [S]>,
+        qdd: &mut [S],
+    ) -> Result<(), RhsError> {
+        const { assert!(N <= SMALL) };
+        copy_rates(N, qd, dq);
+        let z = S::cst(0.0);
+        let mut m = [[z; N]; N];
+        let mut b = [z; N];
+        let mut hw = [[z; 2]; N];
+        let mut sc = [(z, z); N];
+        let ws = Scratch {
+            m: m.as_flattened_mut(),
+            b: &mut b,
+            hw: &mut hw,
+            sc: &mut sc,
+        };
+        self.qdd_with(N, q, qd, qdd, ws)
+    }
+
+    /// Assembles and solves `M q̈ = Q − C q̇²` in `ws`; `n == self.n`.
+    #[inline(always)]
+    fn qdd_with<S: Scalar>(
+        &self,
+        n: usize,
+        q: &[S],
+        qd: &[S],
+        qdd: &mut [S],
+        mut ws: Scratch<'_, S>,
+    ) -> Result<(), RhsError> {
+        self.assemble_to(n, q, qd, &mut ws);
         for &i in &self.locked {
             for j in 0..n {
-                ws.m[i * n + j] = S::cst(0.0);
-                ws.m[j * n + i] = S::cst(0.0);
+                set_at(n, ws.m, i * n + j, S::cst(0.0));
+                set_at(n, ws.m, j * n + i, S::cst(0.0));
             }
-            ws.m[i * n + i] = S::cst(1.0);
-            ws.b[i] = S::cst(0.0);
+            set_at(n, ws.m, i * n + i, S::cst(1.0));
+            set_at(n, ws.b, i, S::cst(0.0));
         }
-        ldlt_solve(self.n, &mut ws.m, &mut ws.b)?;
+        ldlt_solve(n, ws.m, ws.b)?;
         // Element loops, not copy_from_slice: for a handful of coordinates the memcpy call
         // costs more than the copy (5 % of a two-link RHS in callgrind).
         for (o, v) in qdd[..n].iter_mut().zip(&ws.b[..n]) {
@@ -475,7 +597,7 @@ impl Eom {
         };
         let mut moment_y = self.m_tot * y_root;
         for j in 0..self.nb {
-            moment_y += ws.hw[j][1];
+            moment_y += ws.hw[self.base + j][1];
         }
         let mut spring = 0.0;
         for f in &self.forces {
@@ -543,12 +665,56 @@ impl Eom {
     }
 }
 
+/// `v[i] = f(v[i])` on a buffer of a model with `n` coordinates. On the stack path
+/// (`n ≤ SMALL`, a compile-time constant there) this is a scan of selects over constant
+/// indices rather than a store at a computed address, so that the buffer need not live in
+/// memory (see [`SMALL`]).
+#[inline(always)]
+fn update_at<S: Scalar>(n: usize, v: &mut [S], i: usize, f: impl Fn(S) -> S) {
+    if n <= SMALL {
+        for (k, e) in v.iter_mut().enumerate() {
+            if k == i {
+                *e = f(*e);
+            }
+        }
+    } else {
+        v[i] = f(v[i]);
+    }
+}
+
+/// `v[i] += x` by [`update_at`].
+#[inline(always)]
+fn add_at<S: Scalar>(n: usize, v: &mut [S], i: usize, x: S) {
+    update_at(n, v, i, |e| e + x);
+}
+
+/// `v[i] = x` by [`update_at`].
+#[inline(always)]
+fn set_at<S: Scalar>(n: usize, v: &mut [S], i: usize, x: S) {
+    update_at(n, v, i, |_| x);
+}
+
+/// Copies the rates `qd` into `dq` when given. Element loops, not `copy_from_slice`: for a
+/// handful of coordinates the `memcpy` call costs more than the copy.
+#[inline(always)]
+fn copy_rates<S: Scalar>(n: usize, qd: &[S], dq: Option<&mut [S]>) {
+    if let Some(dq) = dq {
+        for (o, v) in dq[..n].iter_mut().zip(&qd[..n]) {
+            *o = *v;
+        }
+    }
+}
+
 /// In-place LDLᵀ solve of the symmetric system `m x = b` (row-major `m`, overwritten);
 /// `b` becomes `x`.
 #[allow(non_snake_case)]
+#[inline(always)]
 fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsError> {
-    // The two-link models spend a fifth of their time here: unroll the 1×1 and 2×2 cases
-    // (same arithmetic as the loops below, without the loop and bounds-check overhead).
+    // The two-link models spend a fifth of their time here: unroll the 1×1 and 2×2 cases.
+    // The 2×2 solve is Cramer's rule, x = adj(M) b / det with det = d0·d1: the same pivots
+    // as the loops below, but its two divisions are independent, whereas the LDLᵀ
+    // substitution chains three (l = m10/d0, then x1 = …/d1, then x0 = …/d0), and that
+    // latency chain was the most expensive part of a two-link RHS after the trigonometry.
     if n <= 2 {
         let (m, b) = (&mut m[..n * n], &mut b[..n]);
         let d0 = m[0];
@@ -559,13 +725,15 @@ fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsEr
             b[0] = b[0] / d0;
             return Ok(());
         }
-        let l = m[2] / d0;
-        let d1 = m[3] - l * m[2];
-        if !(d1.re() > 1e-13 * m[3].re().abs().max(f64::MIN_POSITIVE)) || !d1.re().is_finite() {
+        // The pivot test of the loops below, d1 = det/d0 > 1e-13·|m11|, multiplied by d0 > 0.
+        let det = d0 * m[3] - m[2] * m[2];
+        let scale = m[3].re().abs().max(f64::MIN_POSITIVE);
+        if !(det.re() > 1e-13 * scale * d0.re()) || !det.re().is_finite() {
             return Err(RhsError::SingularMassMatrix { pivot: 1 });
         }
-        let x1 = (b[1] - l * b[0]) / d1;
-        b[0] = (b[0] - m[2] * x1) / d0;
+        let x0 = (m[3] * b[0] - m[2] * b[1]) / det;
+        let x1 = (d0 * b[1] - m[2] * b[0]) / det;
+        b[0] = x0;
         b[1] = x1;
         return Ok(());
     }
@@ -702,10 +870,7 @@ impl OdeSystem for MultibodySystem {
         let n = self.eom.n;
         let (q, qd) = y.split_at(n);
         let (dq, dqd) = dydt.split_at_mut(n);
-        for (o, v) in dq.iter_mut().zip(qd) {
-            *o = *v;
-        }
-        self.eom.qdd_to(q, qd, dqd, &mut self.ws)
+        self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.ws)
     }
 
     /// Exact `∂f/∂y` by dual numbers, one column (one seeded evaluation of `q̈`) per state

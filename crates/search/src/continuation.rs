@@ -138,6 +138,11 @@ pub enum ContinuationStop {
     MinStep {
         /// Parameter value of the last good point.
         p: f64,
+        /// When the map at the last point's unknowns changes which crossing ends a phase
+        /// within a small change of the parameter (probed up to ±128 difference steps): the
+        /// phase, the parameter value where the end time jumped, and the end times before
+        /// and after. A likely reason the corrector failed.
+        near_crossing: Option<(usize, f64, f64, f64)>,
     },
     /// The half-map could not be evaluated (e.g. the section event is no longer crossed,
     /// or the mass matrix became singular).
@@ -218,20 +223,37 @@ fn evaluate(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Eval, String> {
     let mut rr = vec![0.0; m];
     map.eval_jacobian(x, &mut rr, &mut jx, &mut ws)
         .map_err(|e| e.to_string())?;
+    // ∂r/∂p by a central difference; next to a change of crossing (an end time that jumps
+    // within the difference step) by the one-sided difference on the smooth side.
     let h = 1e-6 * p.abs().max(1.0);
-    let mut rp = vec![0.0; m];
-    let mut rm = vec![0.0; m];
-    let mp = build(p + h).map_err(|e| e.to_string())?;
-    mp.eval(x, &mut rp, &mut mp.workspace())
-        .map_err(|e| e.to_string())?;
-    let mm = build(p - h).map_err(|e| e.to_string())?;
-    mm.eval(x, &mut rm, &mut mm.workspace())
-        .map_err(|e| e.to_string())?;
-    let jp = rp
-        .iter()
-        .zip(&rm)
-        .map(|(a, b)| (a - b) / (2.0 * h))
-        .collect();
+    let side = |q: f64| -> Result<Option<Vec<f64>>, String> {
+        let mq = build(q).map_err(|e| e.to_string())?;
+        let mut wq = mq.workspace();
+        let mut rq = vec![0.0; m];
+        match mq.eval(x, &mut rq, &mut wq) {
+            Ok(cq) => {
+                let scale = 1e-3 * c.t.abs().max(1e-9);
+                let smooth = wq
+                    .phase_times()
+                    .iter()
+                    .zip(&phase_times)
+                    .all(|(a, b)| (a - b).abs() < scale)
+                    && (cq.t - c.t).abs() < scale;
+                Ok(smooth.then_some(rq))
+            }
+            Err(_) => Ok(None),
+        }
+    };
+    let jp = match (side(p + h)?, side(p - h)?) {
+        (Some(rp), Some(rm)) => rp.iter().zip(&rm).map(|(a, b)| (a - b) / (2.0 * h)).collect(),
+        (Some(rp), None) => rp.iter().zip(&r).map(|(a, b)| (a - b) / h).collect(),
+        (None, Some(rm)) => r.iter().zip(&rm).map(|(a, b)| (a - b) / h).collect(),
+        (None, None) => {
+            return Err(format!(
+                "the map is not smooth in the parameter within ±{h:e} of {p} (a crossing changes on both sides)"
+            ))
+        }
+    };
     Ok(Eval {
         r,
         jx,
@@ -253,6 +275,30 @@ fn done(
         crossings,
         stop,
     }
+}
+
+/// Probes the map at the unknowns of `last` for parameter changes of 1, 2, 4, … 128
+/// difference steps either way: the first where a phase's end time jumps (by more than
+/// 1e-3 of the half period), as `(phase, p, t at the point, t there)`.
+fn crossing_near(build: &MapAt<'_>, last: &BranchPoint) -> Option<(usize, f64, f64, f64)> {
+    let h = 1e-6 * last.p.abs().max(1.0);
+    let scale = 1e-3 * last.half_period.abs().max(1e-9);
+    for k in 0..8 {
+        for sign in [1.0, -1.0] {
+            let p = last.p + sign * h * f64::from(1u32 << k);
+            let Ok(t) = phase_times_at(build, &last.x, p) else {
+                continue;
+            };
+            let jump = t
+                .iter()
+                .zip(&last.phase_times)
+                .position(|(a, b)| (a - b).abs() > scale);
+            if let Some(i) = jump {
+                return Some((i, p, last.phase_times[i], t[i]));
+            }
+        }
+    }
+    None
 }
 
 /// What to do after comparing a new point's phase end times with the last point's.
@@ -501,7 +547,10 @@ impl Continuation {
                                         points,
                                         folds,
                                         crossings,
-                                        ContinuationStop::MinStep { p: last.p },
+                                        ContinuationStop::MinStep {
+                                            p: last.p,
+                                            near_crossing: crossing_near(build, &last),
+                                        },
                                     ));
                                 }
                                 continue;
@@ -570,9 +619,10 @@ impl Continuation {
                     }
                 }
                 Err(reason) => {
-                    // A corrector that fails may have met a crossing change: the map jumps
-                    // between the last point and the predictor.
-                    if pending.is_none() {
+                    // A corrector that still fails at tiny steps may have met a crossing
+                    // change: the map jumps between the last point and the predictor. (At
+                    // larger steps the end times may just be far from linear.)
+                    if pending.is_none() && ds < 64.0 * self.min_step {
                         if let Ok(tp) = phase_times_at(build, &pred_z[..n], pred_z[n]) {
                             match recount(
                                 build,
@@ -607,7 +657,10 @@ impl Continuation {
                                 reason: reason.trim_start_matches("map:").trim().to_string(),
                             }
                         } else {
-                            ContinuationStop::MinStep { p: last.p }
+                            ContinuationStop::MinStep {
+                                p: last.p,
+                                near_crossing: crossing_near(build, &last),
+                            }
                         };
                         return Ok(done(points, folds, crossings, stop));
                     }

@@ -20,7 +20,7 @@ use std::ops::ControlFlow;
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    DenseStep, Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver,
+    DenseStep, Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver, Stats,
     StepObserver, Stop, Tolerances,
 };
 use gaitfind_dynamics::{
@@ -164,6 +164,9 @@ impl EventSet for SectionEvent {
     }
     fn spec(&self, _i: usize) -> EventSpec {
         self.spec
+    }
+    fn component_level(&self, _i: usize) -> Option<(usize, f64)> {
+        self.direct.map(|j| (j, 0.0))
     }
     fn eval(&mut self, t: f64, y: &[f64], g: &mut [f64]) {
         if let Some(i) = self.direct {
@@ -316,16 +319,20 @@ impl HalfMapWorkspace {
     pub fn phase_times(&self) -> &[f64] {
         &self.phase_times
     }
-    /// Integrator statistics of the last evaluation, summed over its phases (the state
-    /// integration only, not the variational one of a Jacobian evaluation).
-    pub fn stats(&self) -> gaitfind_dynamics::ode::Stats {
-        let mut s = gaitfind_dynamics::ode::Stats::default();
-        for p in &self.phases {
+    /// Work counters of the last evaluation, summed over the phases it reached
+    /// (right-hand-side calls, attempted, accepted and rejected steps, and an implicit
+    /// method's Jacobians and factorisations), the state integration only.
+    pub fn stats(&self) -> Stats {
+        let reached = (self.phase_times.len() + 1).min(self.phases.len());
+        let mut s = Stats::default();
+        for p in &self.phases[..reached] {
             let q = p.solver.stats();
             s.n_rhs += q.n_rhs;
             s.n_steps += q.n_steps;
             s.n_accepted += q.n_accepted;
             s.n_rejected += q.n_rejected;
+            s.n_jacobian += q.n_jacobian;
+            s.n_lu += q.n_lu;
         }
         s
     }

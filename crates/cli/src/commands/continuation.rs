@@ -170,7 +170,13 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
     bar.finish_and_clear();
     let stop = match &branch.stop {
         ContinuationStop::Reached => "reached".to_string(),
-        ContinuationStop::MinStep { p } => format!("min_step at {} = {p}", o.param),
+        ContinuationStop::MinStep { p, near_crossing } => match near_crossing {
+            None => format!("min_step at {} = {p}", o.param),
+            Some((phase, q, a, b)) => format!(
+                "min_step at {} = {p}; near it the exit of phase {phase} changes crossing (at {} = {q} its end time jumps from {a} to {b} s): a time-triggered exit may help",
+                o.param, o.param
+            ),
+        },
         ContinuationStop::MapFailed { p, reason } => {
             format!("map_failed at {} = {p}: {reason}", o.param)
         }
