@@ -315,3 +315,43 @@ fn stiff_spring_coupling_needs_fewer_evaluations_with_radau5() {
         );
     }
 }
+
+#[test]
+fn a_link_added_at_its_centre_of_mass_starts_uncoupled_and_ends_as_the_double_pendulum() {
+    // SPEC §5, the fourth homotopy, from models/add_link_at_com.toml.
+    use gaitfind_acceptance::model_with;
+    use gaitfind_dynamics::Eom;
+    let states = [
+        ([0.3, -1.1], [0.7, 2.0]),
+        ([2.0, 0.4], [-1.5, 0.3]),
+        ([-0.8, 2.9], [0.0, -3.0]),
+    ];
+    // eps = 0: the added rod's angular acceleration is zero in any state; the upper rod is a
+    // pendulum with a point mass m at its tip.
+    let m0 = model_with("add_link_at_com", &[("eps", 0.0)]);
+    let e0 = Eom::new(&m0);
+    let mut ws = e0.workspace();
+    for (q, qd) in states {
+        let mut qdd = [0.0; 2];
+        e0.qdd_to(&q, &qd, &mut qdd, &mut ws).unwrap();
+        assert!(qdd[1].abs() < 1e-12, "the added rod spins freely: {qdd:?}");
+        // (I_rod + m l²/4 + m l²) θ̈ = −(m l/2 + m l) g sin θ
+        let want = -(0.5 + 1.0) * q[0].sin() / (1.0 / 12.0 + 0.25 + 1.0);
+        assert!((qdd[0] - want).abs() < 1e-12, "{} vs {want}", qdd[0]);
+    }
+    // eps = 1: the same equations as the homogeneous double pendulum.
+    let m1 = model_with("add_link_at_com", &[("eps", 1.0)]);
+    let (e1, ed) = (
+        Eom::new(&m1),
+        Eom::new(&gaitfind_acceptance::model("double_pendulum")),
+    );
+    let (mut w1, mut wd) = (e1.workspace(), ed.workspace());
+    for (q, qd) in states {
+        let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+        e1.qdd_to(&q, &qd, &mut a, &mut w1).unwrap();
+        ed.qdd_to(&q, &qd, &mut b, &mut wd).unwrap();
+        for i in 0..2 {
+            assert!((a[i] - b[i]).abs() < 1e-12, "{a:?} vs {b:?}");
+        }
+    }
+}
