@@ -12,6 +12,7 @@ mkdir -p "$out"
 run() { local name=$1; shift; "$g" "$@" --svg "$out/$name" -q >/dev/null; }
 run two_link search models/two_link.toml --grid 91,50
 run three_link search models/three_link.toml --start 9.99,3.50,-6.92
+run five_link search models/five_link.toml --start 10.10,10.10,1.82,1.82,-8.63
 run rimless_wheel search models/rimless_wheel.toml --start -10.2
 run rimless_wheel_double_stance search models/rimless_wheel_double_stance.toml
 run walker search models/walker.toml --start 1.38,-31.37
