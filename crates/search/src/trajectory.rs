@@ -210,13 +210,47 @@ pub fn body_infos(model: &Model) -> Vec<BodyInfo> {
         .collect()
 }
 
-/// Samples one phase's steps every `dt` into frames.
+/// Samples the accepted steps of an integration at `t = k·dt`, `k = 0, 1, 2, …` (times
+/// counted, not summed, so they do not drift).
+#[derive(Debug, Clone, Default)]
+pub struct EveryDt {
+    dt: f64,
+    k: u64,
+    y: Vec<f64>,
+}
+
+impl EveryDt {
+    /// Samples every `dt` seconds from `t = 0`.
+    pub fn new(dt: f64) -> Self {
+        Self {
+            dt,
+            k: 0,
+            y: Vec::new(),
+        }
+    }
+
+    /// Calls `f(t, y)` with the interpolated state at every sample time in the step of
+    /// `dense` (up to and including its end) not yet taken.
+    pub fn sample(&mut self, dense: &DenseStep<'_>, mut f: impl FnMut(f64, &[f64])) {
+        self.y.resize(dense.dim(), 0.0);
+        loop {
+            let t = self.k as f64 * self.dt;
+            if t > dense.t_end() {
+                break;
+            }
+            if dense.eval_to(t, &mut self.y).is_ok() {
+                f(t, &self.y);
+            }
+            self.k += 1;
+        }
+    }
+}
+
+/// Samples the phases' steps every `dt` into frames.
 struct Sampler<'a> {
     map: &'a ModelHalfMap,
     posers: Vec<Poser>,
-    dt: f64,
-    next: f64,
-    y: Vec<f64>,
+    every: EveryDt,
     frames: Vec<Frame>,
 }
 
@@ -241,15 +275,9 @@ impl Sampler<'_> {
 
 impl PhaseObserver for Sampler<'_> {
     fn on_phase_step(&mut self, phase: usize, dense: &DenseStep<'_>) -> ControlFlow<()> {
-        let mut y = std::mem::take(&mut self.y);
-        y.resize(dense.dim(), 0.0);
-        while self.next <= dense.t_end() {
-            if dense.eval_to(self.next, &mut y).is_ok() {
-                self.push(phase, self.next, &y);
-            }
-            self.next = (self.frames.len() as f64) * self.dt;
-        }
-        self.y = y;
+        let mut every = std::mem::take(&mut self.every);
+        every.sample(dense, |t, y| self.push(phase, t, y));
+        self.every = every;
         ControlFlow::Continue(())
     }
 }
@@ -280,9 +308,7 @@ pub fn gait_trajectory(map: &ModelHalfMap, x: &[f64], dt: f64) -> Result<Traject
     let mut s = Sampler {
         map,
         posers,
-        dt,
-        next: 0.0,
-        y: Vec::new(),
+        every: EveryDt::new(dt),
         frames: Vec::new(),
     };
     let t_end = map.run_traced(x, &mut ws, &mut s)?.t;

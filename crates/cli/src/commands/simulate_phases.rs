@@ -7,7 +7,7 @@ use std::ops::ControlFlow;
 
 use anyhow::{anyhow, Result};
 use gaitfind_dynamics::ode::DenseStep;
-use gaitfind_search::trajectory::{body_infos, BodyInfo, Poser};
+use gaitfind_search::trajectory::{body_infos, BodyInfo, EveryDt, Poser};
 use gaitfind_search::{HalfMap, ModelHalfMap, PhaseObserver};
 
 use crate::error::{coded, INTEGRATION_FAILED};
@@ -21,12 +21,12 @@ struct PhaseCsv<'a, 'w> {
     infos: Vec<BodyInfo>,
     /// The union of the phases' coordinate names, in first-seen order.
     coords: Vec<String>,
-    dt: f64,
-    next: f64,
-    y: Vec<f64>,
+    every: EveryDt,
     out: Option<&'w mut dyn Write>,
     err: Option<std::io::Error>,
     rows: usize,
+    /// Time of the last row written (s).
+    last_t: Option<f64>,
 }
 
 impl PhaseCsv<'_, '_> {
@@ -78,20 +78,15 @@ impl PhaseCsv<'_, '_> {
             }
         }
         self.rows += 1;
+        self.last_t = Some(t);
     }
 }
 
 impl PhaseObserver for PhaseCsv<'_, '_> {
     fn on_phase_step(&mut self, phase: usize, dense: &DenseStep<'_>) -> ControlFlow<()> {
-        let mut y = std::mem::take(&mut self.y);
-        y.resize(dense.dim(), 0.0);
-        while self.next <= dense.t_end() {
-            if dense.eval_to(self.next, &mut y).is_ok() {
-                self.row(phase, self.next, &y);
-            }
-            self.next += self.dt;
-        }
-        self.y = y;
+        let mut every = std::mem::take(&mut self.every);
+        every.sample(dense, |t, y| self.row(phase, t, y));
+        self.every = every;
         if self.err.is_some() {
             ControlFlow::Break(())
         } else {
@@ -128,12 +123,11 @@ pub fn run(
             .collect(),
         infos,
         coords,
-        dt,
-        next: 0.0,
-        y: Vec::new(),
+        every: EveryDt::new(dt),
         out,
         err: None,
         rows: 0,
+        last_t: None,
     };
     let h = csv.header();
     if let Some(w) = csv.out.as_mut() {
@@ -151,7 +145,7 @@ pub fn run(
         )
     })?;
     let end = ws.end_state().to_vec();
-    if csv.rows == 0 || csv.next - csv.dt < crossing.t - 1e-12 {
+    if csv.last_t.is_none_or(|t| t < crossing.t - 1e-12) {
         csv.row(np - 1, crossing.t, &end);
     }
     if let Some(w) = csv.out.as_mut() {
