@@ -51,13 +51,12 @@ pub struct Eom {
     m_tot: f64,
     h: Vec<Vec2>,
     diag: Vec<f64>,
-    /// `pair_at[cj·n + ck]`: for coordinates of bodies j and k with j a strict ancestor of
-    /// k, the joint on body j of the child that leads toward k (`a_jk`); `None` otherwise.
-    /// Dense by coordinate, so that assembly loops run over compile-time index ranges.
-    pair_at: Vec<Option<Vec2>>,
-    /// The same pairs as a list `(cj, ck, a_jk)` in the order of `pair_at`, for models
-    /// too large for the stack path, where the dense table would cost O(n²) visits.
+    /// The coupled pairs `(cj, ck, a_jk)`: coordinates of bodies j and k with j a strict
+    /// ancestor of k, and the joint on body j of the child that leads toward k, in
+    /// row-major order of `(cj, ck)`.
     pairs: Vec<(usize, usize, Vec2)>,
+    /// The same tables held inline for models with at most [`SMALL`] coordinates.
+    small: SmallTables,
     forces: Vec<Force>,
     /// For each body: the chain (ancestor, vector on ancestor) from the root down to its
     /// proximal joint.
@@ -66,6 +65,23 @@ pub struct Eom {
     /// Coordinates held fixed (a wheel resting on two feet): their accelerations are zero
     /// and their rows drop out of the solve.
     locked: Vec<usize>,
+}
+
+/// `h`, the diagonal and the pairs of [`Eom`] in fixed-size arrays inside the struct, for
+/// models with at most [`SMALL`] coordinates. Read through a pointer to `Vec` storage, every
+/// access is a dependent load and a bounds check that the optimizer cannot drop; here the
+/// lengths are compile-time constants, and the pair table is dense by coordinate so that
+/// the assembly loops over constant index ranges and never stores at a computed address.
+#[derive(Debug, Clone, Copy, Default)]
+struct SmallTables {
+    /// `h` per body.
+    h: [Vec2; SMALL],
+    /// The constant diagonal per body.
+    diag: [f64; SMALL],
+    /// `pair[cj][ck]`: `a_jk` where `(cj, ck)` is a coupled pair, zero otherwise.
+    pair: [[Vec2; SMALL]; SMALL],
+    /// Bit `cj·SMALL + ck` is set for every coupled pair.
+    mask: u32,
 }
 
 /// Scratch memory of one evaluation: allocate once per thread, reuse for every call.
@@ -160,7 +176,7 @@ fn rot<S: Scalar>(v: Vec2, (s, c): (S, S)) -> [S; 2] {
 
 #[inline(always)]
 fn rotf(v: Vec2, th: f64) -> Vec2 {
-    let (s, c) = th.sin_cos();
+    let (s, c) = libm::sincos(th);
     [s * v[0] + c * v[1], -c * v[0] + s * v[1]]
 }
 
@@ -200,23 +216,30 @@ impl Eom {
             }
         }
         let n = nb + base;
-        let mut pair_at = vec![None; n * n];
+        let mut pairs = Vec::new();
         let mut chains = vec![Vec::new(); nb];
         for k in 0..nb {
             let mut child = k;
             let mut chain = Vec::new();
             while let Some(p) = model.bodies[child].parent {
                 let a = model.bodies[child].joint;
-                pair_at[(base + p) * n + base + k] = Some(a);
+                pairs.push((base + p, base + k, a));
                 chain.push((p, a));
                 child = p;
             }
             chain.reverse();
             chains[k] = chain;
         }
-        let pairs = (0..n * n)
-            .filter_map(|c| pair_at[c].map(|a| (c / n, c % n, a)))
-            .collect();
+        pairs.sort_by_key(|&(cj, ck, _)| (cj, ck));
+        let mut small = SmallTables::default();
+        if n <= SMALL {
+            small.h[..nb].copy_from_slice(&h);
+            small.diag[..nb].copy_from_slice(&diag);
+            for &(cj, ck, a) in &pairs {
+                small.pair[cj][ck] = a;
+                small.mask |= 1 << (cj * SMALL + ck);
+            }
+        }
         let root_at = match model.root {
             Root::Pinned { at } => at,
             Root::Floating => [0.0, 0.0],
@@ -230,8 +253,8 @@ impl Eom {
             m_tot: model.total_mass(),
             h,
             diag,
-            pair_at,
             pairs,
+            small,
             forces: model.forces.clone(),
             chains,
             body_names: model.bodies.iter().map(|b| b.name.clone()).collect(),
@@ -278,6 +301,11 @@ impl Eom {
         let base = self.base;
         let z = S::cst(0.0);
         let (q, qd) = (&q[..n], &qd[..n]);
+        let (h, diag) = if n <= SMALL {
+            (&self.small.h[..], &self.small.diag[..])
+        } else {
+            (&self.h[..], &self.diag[..])
+        };
         ws.m[..n * n].fill(z);
         ws.b[..n].fill(z);
         for bj in 0..n {
@@ -286,7 +314,7 @@ impl Eom {
             }
             let sc = q[bj].sin_cos();
             ws.sc[bj] = sc;
-            ws.hw[bj] = rot(self.h[bj - base], sc);
+            ws.hw[bj] = rot(h[bj - base], sc);
         }
         if base == 2 {
             ws.m[0] = S::cst(self.m_tot);
@@ -298,7 +326,7 @@ impl Eom {
                 continue;
             }
             let hw = ws.hw[bj];
-            ws.m[bj * n + bj] = S::cst(self.diag[bj - base]);
+            ws.m[bj * n + bj] = S::cst(diag[bj - base]);
             ws.b[bj] -= hw[0] * self.g;
             if base == 2 {
                 let w2 = qd[bj] * qd[bj];
@@ -310,28 +338,18 @@ impl Eom {
                 ws.b[1] += hw[1] * w2;
             }
         }
-        let mut couple = |bj: usize, bk: usize, a: Vec2| {
-            let a = rot(a, ws.sc[bj]);
-            let hk = ws.hw[bk];
-            let dot = a[0] * hk[0] + a[1] * hk[1];
-            let cr = a[0] * hk[1] - a[1] * hk[0];
-            ws.m[bj * n + bk] = dot;
-            ws.m[bk * n + bj] = dot;
-            ws.b[bj] += cr * (qd[bk] * qd[bk]);
-            ws.b[bk] -= cr * (qd[bj] * qd[bj]);
-        };
         if n <= SMALL {
-            let pair_at = &self.pair_at[..n * n];
+            let t = &self.small;
             for bj in 0..n {
                 for bk in 0..n {
-                    if let Some(a) = pair_at[bj * n + bk] {
-                        couple(bj, bk, a);
+                    if t.mask & (1 << (bj * SMALL + bk)) != 0 {
+                        couple(n, ws, qd, bj, bk, t.pair[bj][bk]);
                     }
                 }
             }
         } else {
             for &(bj, bk, a) in &self.pairs {
-                couple(bj, bk, a);
+                couple(n, ws, qd, bj, bk, a);
             }
         }
         for f in &self.forces {
@@ -415,7 +433,11 @@ impl Eom {
     }
 
     /// [`Eom::derivative_to`] on stack buffers for `N == self.n ≤ SMALL` coordinates.
-    #[inline]
+    ///
+    /// Never inlined: inlined into the dispatch, the arms for different `N` are the same
+    /// code but for the constant, and LLVM merges them back into one body of run-time
+    /// length, with `memcpy` calls for the copies (a quarter of a two-link RHS).
+    #[inline(never)]
     fn qdd_small<S: Scalar, const N: usize>(
         &self,
         q: &[S],
@@ -680,6 +702,19 @@ fn update_at<S: Scalar>(n: usize, v: &mut [S], i: usize, f: impl Fn(S) -> S) {
     } else {
         v[i] = f(v[i]);
     }
+}
+
+/// The inertial and velocity terms of the coupled pair `(bj, bk)` with joint vector `a`.
+#[inline(always)]
+fn couple<S: Scalar>(n: usize, ws: &mut Scratch<'_, S>, qd: &[S], bj: usize, bk: usize, a: Vec2) {
+    let a = rot(a, ws.sc[bj]);
+    let hk = ws.hw[bk];
+    let dot = a[0] * hk[0] + a[1] * hk[1];
+    let cr = a[0] * hk[1] - a[1] * hk[0];
+    ws.m[bj * n + bk] = dot;
+    ws.m[bk * n + bj] = dot;
+    ws.b[bj] += cr * (qd[bk] * qd[bk]);
+    ws.b[bk] -= cr * (qd[bj] * qd[bj]);
 }
 
 /// `v[i] += x` by [`update_at`].
