@@ -29,7 +29,10 @@ pub trait Scalar:
     fn cst(x: f64) -> Self;
     /// The primal (real) part.
     fn re(self) -> f64;
-    /// `(sin x, cos x)`.
+    /// `(sin x, cos x)`, from the `libm` crate (musl's kernels, error below 1 ulp) rather
+    /// than the platform's `sincos`: glibc's saves and restores the rounding mode on every
+    /// call and takes about 1.4× the instructions on the angles of a gait, and `libm` gives
+    /// the same bits on every platform.
     fn sin_cos(self) -> (Self, Self);
     /// Square root.
     fn sqrt(self) -> Self;
@@ -46,7 +49,7 @@ impl Scalar for f64 {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        f64::sin_cos(self)
+        libm::sincos(self)
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
@@ -144,7 +147,7 @@ impl Scalar for Dual {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        let (s, c) = self.re.sin_cos();
+        let (s, c) = libm::sincos(self.re);
         (Self::new(s, c * self.eps), Self::new(c, -s * self.eps))
     }
     #[inline(always)]
