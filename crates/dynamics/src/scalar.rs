@@ -31,8 +31,8 @@ pub trait Scalar:
     fn re(self) -> f64;
     /// `(sin x, cos x)`, from the `libm` crate (musl's kernels, error below 1 ulp) rather
     /// than the platform's `sincos`: glibc's saves and restores the rounding mode on every
-    /// call and takes about 1.4× the instructions on the angles of a gait, and `libm` gives
-    /// the same bits on every platform.
+    /// call and is slower on the angles of a gait, and `libm` gives the same bits on every
+    /// platform.
     fn sin_cos(self) -> (Self, Self);
     /// Square root.
     fn sqrt(self) -> Self;
