@@ -290,15 +290,21 @@ impl Eom {
     /// Fills the mass matrix (row-major, n×n) and right-hand side `Q − C q̇²` into the
     /// workspace.
     fn assemble<S: Scalar>(&self, q: &[S], qd: &[S], ws: &mut Workspace<S>) {
-        self.assemble_to(self.n, q, qd, &mut ws.scratch());
+        self.assemble_to(self.n, self.base, q, qd, &mut ws.scratch());
     }
 
-    /// [`Eom::assemble`] into borrowed buffers; `n == self.n`, passed in so that a
-    /// compile-time constant can take its place.
+    /// [`Eom::assemble`] into borrowed buffers; `n == self.n` and `base == self.base`,
+    /// passed in so that compile-time constants can take their place.
     #[inline(always)]
-    fn assemble_to<S: Scalar>(&self, n: usize, q: &[S], qd: &[S], ws: &mut Scratch<'_, S>) {
-        debug_assert_eq!(n, self.n);
-        let base = self.base;
+    fn assemble_to<S: Scalar>(
+        &self,
+        n: usize,
+        base: usize,
+        q: &[S],
+        qd: &[S],
+        ws: &mut Scratch<'_, S>,
+    ) {
+        debug_assert_eq!((n, base), (self.n, self.base));
         let z = S::cst(0.0);
         let (q, qd) = (&q[..n], &qd[..n]);
         let (h, diag) = if n <= SMALL {
@@ -420,25 +426,55 @@ impl Eom {
         qdd: &mut [S],
         ws: &mut Workspace<S>,
     ) -> Result<(), RhsError> {
-        match self.n {
-            1 => self.qdd_small::<S, 1>(q, qd, dq, qdd),
-            2 => self.qdd_small::<S, 2>(q, qd, dq, qdd),
-            3 => self.qdd_small::<S, 3>(q, qd, dq, qdd),
-            4 => self.qdd_small::<S, 4>(q, qd, dq, qdd),
-            n => {
+        match (self.n, self.base) {
+            (1, 0) => self.qdd_small_outlined::<S, 1, 0>(q, qd, dq, qdd),
+            (2, 0) => self.qdd_small_outlined::<S, 2, 0>(q, qd, dq, qdd),
+            (3, 0) => self.qdd_small_outlined::<S, 3, 0>(q, qd, dq, qdd),
+            (4, 0) => self.qdd_small_outlined::<S, 4, 0>(q, qd, dq, qdd),
+            (3, 2) => self.qdd_small_outlined::<S, 3, 2>(q, qd, dq, qdd),
+            (4, 2) => self.qdd_small_outlined::<S, 4, 2>(q, qd, dq, qdd),
+            (n, base) => {
                 copy_rates(n, qd, dq);
-                self.qdd_with(n, q, qd, qdd, ws.scratch())
+                self.qdd_with(n, base, q, qd, qdd, ws.scratch())
             }
         }
     }
 
-    /// [`Eom::derivative_to`] on stack buffers for `N == self.n ≤ SMALL` coordinates.
-    ///
-    /// Never inlined: inlined into the dispatch, the arms for different `N` are the same
-    /// code but for the constant, and LLVM merges them back into one body of run-time
-    /// length, with `memcpy` calls for the copies (a quarter of a two-link RHS).
+    /// The state derivative of a small model as a plain function, chosen once in
+    /// [`MultibodySystem::new`] so that a right-hand-side call goes straight to the kernel
+    /// for its size instead of through the dispatch of [`Eom::derivative_to`].
+    fn small_rhs(&self) -> Option<SmallRhs> {
+        Some(match (self.n, self.base) {
+            (1, 0) => small_rhs::<1, 0>,
+            (2, 0) => small_rhs::<2, 0>,
+            (3, 0) => small_rhs::<3, 0>,
+            (4, 0) => small_rhs::<4, 0>,
+            (3, 2) => small_rhs::<3, 2>,
+            (4, 2) => small_rhs::<4, 2>,
+            _ => return None,
+        })
+    }
+
+    /// [`Eom::qdd_small`] as a function of its own, for the dispatch of
+    /// [`Eom::derivative_to`]. Never inlined: inlined into the dispatch, the arms for
+    /// different `N` are the same code but for the constant, and LLVM merges them back into
+    /// one body of run-time length, with `memcpy` calls for the copies (a quarter of a
+    /// two-link RHS).
     #[inline(never)]
-    fn qdd_small<S: Scalar, const N: usize>(
+    fn qdd_small_outlined<S: Scalar, const N: usize, const B: usize>(
+        &self,
+        q: &[S],
+        qd: &[S],
+        dq: Option<&mut [S]>,
+        qdd: &mut [S],
+    ) -> Result<(), RhsError> {
+        self.qdd_small::<S, N, B>(q, qd, dq, qdd)
+    }
+
+    /// [`Eom::derivative_to`] on stack buffers for `N == self.n ≤ SMALL` coordinates of
+    /// which `B` are a floating root's.
+    #[inline(always)]
+    fn qdd_small<S: Scalar, const N: usize, const B: usize>(
         &self,
         q: &[S],
         qd: &[S],
@@ -458,7 +494,7 @@ impl Eom {
             hw: &mut hw,
             sc: &mut sc,
         };
-        self.qdd_with(N, q, qd, qdd, ws)
+        self.qdd_with(N, B, q, qd, qdd, ws)
     }
 
     /// Assembles and solves `M q̈ = Q − C q̇²` in `ws`; `n == self.n`.
@@ -466,12 +502,13 @@ impl Eom {
     fn qdd_with<S: Scalar>(
         &self,
         n: usize,
+        base: usize,
         q: &[S],
         qd: &[S],
         qdd: &mut [S],
         mut ws: Scratch<'_, S>,
     ) -> Result<(), RhsError> {
-        self.assemble_to(n, q, qd, &mut ws);
+        self.assemble_to(n, base, q, qd, &mut ws);
         for &i in &self.locked {
             for j in 0..n {
                 set_at(n, ws.m, i * n + j, S::cst(0.0));
@@ -872,6 +909,21 @@ pub(crate) fn check_mass_matrix_at_rest(model: &Model) -> Result<(), ModelError>
     })
 }
 
+/// `[q̇, q̈]` at `y = [q, q̇]` for a model of a size known at compile time.
+type SmallRhs = fn(&Eom, &[f64], &mut [f64]) -> Result<(), RhsError>;
+
+/// [`SmallRhs`] for `N` coordinates of which `B` are a floating root's: the whole
+/// evaluation in one function.
+fn small_rhs<const N: usize, const B: usize>(
+    eom: &Eom,
+    y: &[f64],
+    dydt: &mut [f64],
+) -> Result<(), RhsError> {
+    let (q, qd) = y.split_at(N);
+    let (dq, dqd) = dydt.split_at_mut(N);
+    eom.qdd_small::<f64, N, B>(q, qd, Some(dq), dqd)
+}
+
 /// The model as a first-order ODE, state `y = [q, q̇]`.
 #[derive(Debug, Clone)]
 pub struct MultibodySystem {
@@ -880,6 +932,8 @@ pub struct MultibodySystem {
     /// Dual-number workspace and `[q, q̇, q̈]` buffer of the Jacobian.
     wsd: Workspace<Dual>,
     dbuf: Vec<Dual>,
+    /// The kernel of a small model, if it is one.
+    small: Option<SmallRhs>,
 }
 
 impl MultibodySystem {
@@ -888,7 +942,14 @@ impl MultibodySystem {
         let ws = eom.workspace();
         let wsd = eom.workspace();
         let dbuf = vec![Dual::default(); 3 * eom.n];
-        Self { eom, ws, wsd, dbuf }
+        let small = eom.small_rhs();
+        Self {
+            eom,
+            ws,
+            wsd,
+            dbuf,
+            small,
+        }
     }
     /// The equations of motion.
     pub fn eom(&self) -> &Eom {
@@ -902,6 +963,9 @@ impl OdeSystem for MultibodySystem {
     }
     #[inline]
     fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        if let Some(f) = self.small {
+            return f(&self.eom, y, dydt);
+        }
         let n = self.eom.n;
         let (q, qd) = y.split_at(n);
         let (dq, dqd) = dydt.split_at_mut(n);

@@ -79,7 +79,8 @@ pub(crate) struct Core {
     pub(crate) k1_valid: bool,
     /// Proposed size of the next step; 0 until chosen after a reset.
     pub(crate) h: f64,
-    pub(crate) facold: f64,
+    /// `ln(facold)` of `dopri5.f`: the log of the last accepted error, at least 1e-4.
+    pub(crate) ln_facold: f64,
     pub(crate) reject: bool,
     /// Time of the last reset (for the default `max_step`).
     pub(crate) t0: f64,
@@ -178,7 +179,7 @@ impl Core {
             k1: vec![0.0; dim],
             k1_valid: false,
             h: 0.0,
-            facold: 1e-4,
+            ln_facold: LN_FACOLD_MIN,
             reject: false,
             t0: 0.0,
             stats: Stats::default(),
@@ -216,7 +217,7 @@ impl Core {
         self.y.copy_from_slice(y0);
         self.k1_valid = false;
         self.h = 0.0;
-        self.facold = 1e-4;
+        self.ln_facold = LN_FACOLD_MIN;
         self.reject = false;
         self.stats = Stats::default();
         // degenerate interpolant: the constant y0 on [t0, t0]
@@ -435,18 +436,16 @@ pub(crate) fn explicit_step<M: Scheme, S: OdeSystem>(
         c.stats.n_steps += 1;
         let err = m.attempt(sys, h)?;
         let c = m.core_mut();
-        let fac11 = err.powf(expo1);
-        // Lund stabilisation, then keep fac_min <= h_new/h <= fac_max
-        // x^0 is exactly 1: skipping the pow for β = 0 (DOP853) changes no bits
-        let fac = if beta == 0.0 {
-            fac11
-        } else {
-            fac11 / c.facold.powf(beta)
-        };
+        // Lund stabilisation fac = err^expo1 / facold^β as one exponential of logarithms:
+        // one `ln` and one `exp` per step instead of two `pow`, each of which costs about
+        // as much as both (a tenth of a two-link step). err = 0 gives fac = 0, a NaN or
+        // infinite err gives NaN or ∞, as `pow` would; then keep fac_min <= h_new/h <= fac_max.
+        let ln_err = err.ln();
+        let fac = (expo1 * ln_err - beta * c.ln_facold).exp();
         let fac = facc2.max(facc1.min(fac / safety));
         let mut hnew = h / fac;
         if err <= 1.0 {
-            c.facold = err.max(1.0e-4);
+            c.ln_facold = if err > 1.0e-4 { ln_err } else { LN_FACOLD_MIN };
             c.stats.n_accepted += 1;
             let reject = c.reject;
             let t_new = if last { t_end } else { c.t + h };
@@ -468,6 +467,7 @@ pub(crate) fn explicit_step<M: Scheme, S: OdeSystem>(
         }
         // Rejected. A NaN error (overflow in a stage) gives fac11 = NaN, and `min` then picks
         // facc1: the step shrinks by the largest allowed factor.
+        let fac11 = (expo1 * ln_err).exp();
         hnew = h / facc1.min(fac11 / safety);
         c.reject = true;
         if c.stats.n_accepted >= 1 {
@@ -476,6 +476,9 @@ pub(crate) fn explicit_step<M: Scheme, S: OdeSystem>(
         h = hnew;
     }
 }
+
+/// `ln(1e-4)`, the floor of `ln_facold`.
+const LN_FACOLD_MIN: f64 = -9.210_340_371_976_182;
 
 /// `step()`: one accepted step, no further than `t_end`.
 pub(crate) fn step<M: Stepper, S: OdeSystem>(
@@ -799,5 +802,10 @@ mod tests {
                 "{opts:?}"
             );
         }
+    }
+
+    #[test]
+    fn test_ln_facold_floor_is_ln_of_1e_4() {
+        assert_eq!(LN_FACOLD_MIN, 1.0e-4f64.ln());
     }
 }
