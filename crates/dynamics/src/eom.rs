@@ -348,7 +348,7 @@ impl Eom {
             let t = &self.small;
             for bj in 0..n {
                 for bk in 0..n {
-                    if t.mask & (1 << (bj * SMALL + bk)) != 0 {
+                    if bk != bj && t.mask & (1 << (bj * SMALL + bk)) != 0 {
                         couple(n, ws, qd, bj, bk, t.pair[bj][bk]);
                     }
                 }
@@ -790,17 +790,23 @@ fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsEr
     if n <= 2 {
         let (m, b) = (&mut m[..n * n], &mut b[..n]);
         let d0 = m[0];
-        if !(d0.re() > 1e-13 * d0.re().abs().max(f64::MIN_POSITIVE)) || !d0.re().is_finite() {
+        // The pivot tests of the loops below in fewer instructions: for finite d0,
+        // d0 > 1e-13·|d0| is d0 > 0; d1 = det/d0 > 1e-13·|m11| is the test on det
+        // multiplied by d0 > 0; `< ∞` and the comparisons' failure on NaN replace the
+        // finiteness tests (an infinite d0 makes det infinite or NaN). Written as two tests,
+        // `d0 > 0 && d0 < ∞` becomes thirty instructions of bit classification.
+        if !(d0.re() > 0.0) {
             return Err(RhsError::SingularMassMatrix { pivot: 0 });
         }
         if n == 1 {
+            if !(d0.re() < f64::INFINITY) {
+                return Err(RhsError::SingularMassMatrix { pivot: 0 });
+            }
             b[0] = b[0] / d0;
             return Ok(());
         }
-        // The pivot test of the loops below, d1 = det/d0 > 1e-13·|m11|, multiplied by d0 > 0.
         let det = d0 * m[3] - m[2] * m[2];
-        let scale = m[3].re().abs().max(f64::MIN_POSITIVE);
-        if !(det.re() > 1e-13 * scale * d0.re()) || !det.re().is_finite() {
+        if !(det.re() > 1e-13 * m[3].re().abs() * d0.re() && det.re() < f64::INFINITY) {
             return Err(RhsError::SingularMassMatrix { pivot: 1 });
         }
         let x0 = (m[3] * b[0] - m[2] * b[1]) / det;
