@@ -268,8 +268,44 @@ impl DenseStep<'_> {
 ///
 /// R. T. Farouki, V. T. Rajan, "On the numerical condition of polynomials in Bernstein
 /// form", Comput. Aided Geom. Des. 4 (1987) 191–216.
+///
+/// The map is linear in `c`; it is applied as a matrix built at compile time by the
+/// recurrence above ([`bernstein_matrix`]), so that a step's conversion is a few dozen
+/// multiply-adds with no divisions or branches (as a loop, it was a tenth of a two-link
+/// half-map).
 #[inline(always)]
 pub(crate) fn bernstein<const M: usize>(c: &[f64; M]) -> [f64; M] {
+    let t = const { bernstein_matrix::<M>() };
+    let mut b = [0.0; M];
+    for (bi, row) in b.iter_mut().zip(&t) {
+        for (tk, ck) in row.iter().zip(c) {
+            *bi += tk * ck;
+        }
+    }
+    b
+}
+
+/// The matrix of [`bernstein`]: column k is the recurrence applied to the k-th unit vector.
+const fn bernstein_matrix<const M: usize>() -> [[f64; M]; M] {
+    let mut t = [[0.0; M]; M];
+    let mut col = 0;
+    while col < M {
+        let mut c = [0.0; M];
+        c[col] = 1.0;
+        let b = bernstein_recurrence(&c);
+        let mut row = 0;
+        while row < M {
+            t[row][col] = b[row];
+            row += 1;
+        }
+        col += 1;
+    }
+    t
+}
+
+/// The inside-out evaluation of the nested form in Bernstein arithmetic (see
+/// [`bernstein`]), as a `const fn`.
+const fn bernstein_recurrence<const M: usize>(c: &[f64; M]) -> [f64; M] {
     let mut b = [0.0; M];
     b[0] = c[M - 1];
     let mut d = 0;
@@ -277,20 +313,26 @@ pub(crate) fn bernstein<const M: usize>(c: &[f64; M]) -> [f64; M] {
     while j > 0 {
         let dn = (d + 1) as f64;
         if j % 2 == 1 {
-            for k in (1..=d + 1).rev() {
+            let mut k = d + 1;
+            while k >= 1 {
                 b[k] = k as f64 / dn * b[k - 1];
+                k -= 1;
             }
             b[0] = 0.0;
         } else {
             b[d + 1] = 0.0;
-            for k in 0..=d {
+            let mut k = 0;
+            while k <= d {
                 b[k] *= (d + 1 - k) as f64 / dn;
+                k += 1;
             }
         }
         d += 1;
         j -= 1;
-        for v in &mut b[..=d] {
-            *v += c[j];
+        let mut k = 0;
+        while k <= d {
+            b[k] += c[j];
+            k += 1;
         }
     }
     b
