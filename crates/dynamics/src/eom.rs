@@ -961,21 +961,29 @@ impl MultibodySystem {
     pub fn eom(&self) -> &Eom {
         &self.eom
     }
+
+    /// [`OdeSystem::rhs`] for models without a small kernel.
+    #[inline(never)]
+    fn rhs_general(&mut self, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        let n = self.eom.n;
+        let (q, qd) = y.split_at(n);
+        let (dq, dqd) = dydt.split_at_mut(n);
+        self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.ws)
+    }
 }
 
 impl OdeSystem for MultibodySystem {
     fn dim(&self) -> usize {
         2 * self.eom.n
     }
-    #[inline]
+    /// Inlined into the integrator's stages down to the call of the small-model kernel;
+    /// the general path is a function of its own.
+    #[inline(always)]
     fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
         if let Some(f) = self.small {
             return f(&self.eom, y, dydt);
         }
-        let n = self.eom.n;
-        let (q, qd) = y.split_at(n);
-        let (dq, dqd) = dydt.split_at_mut(n);
-        self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.ws)
+        self.rhs_general(y, dydt)
     }
 
     /// Exact `∂f/∂y` by dual numbers, one column (one seeded evaluation of `q̈`) per state

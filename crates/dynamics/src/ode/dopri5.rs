@@ -237,7 +237,10 @@ impl DormandPrince45 {
         for i in 0..n {
             let e =
                 (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) * h;
-            let sk = atol[i] + rtol * y[i].abs().max(yn[i].abs());
+            // `f64::max` would handle NaN in five more instructions; a NaN here makes the
+            // error NaN either way, which rejects the step.
+            let (a, b) = (y[i].abs(), yn[i].abs());
+            let sk = atol[i] + rtol * if a > b { a } else { b };
             let r = e / sk;
             err += r * r;
         }

@@ -304,13 +304,19 @@ impl EventTracker {
     ) -> Option<f64> {
         let Level { j, c, .. } = lv;
         let coeffs = dense.component_coeffs::<M>(j);
+        let tail: f64 = coeffs[1..].iter().map(|x| x.abs()).sum();
+        // Rounding of the coefficients: values this close to zero may be either sign.
+        let margin = 8.0 * M as f64 * f64::EPSILON * (c.abs() + coeffs[0].abs() + tail);
+        // Every multiplier of the nested form (θ or 1 − θ) lies in [0, 1], so the component
+        // stays within Σ_{k≥1} |c_k| of c_0 over the step: far from the level, no root and
+        // no Bernstein form needed (most steps).
+        if (coeffs[0] - c).abs() > tail + margin {
+            return self.piece_end(lv, dense, 1.0, g_end);
+        }
         let mut b = bernstein(coeffs);
         for v in &mut b {
             *v -= c;
         }
-        // Rounding of the coefficients: values this close to zero may be either sign.
-        let margin =
-            8.0 * M as f64 * f64::EPSILON * (c.abs() + coeffs.iter().map(|x| x.abs()).sum::<f64>());
         if settled(&b, margin) {
             // the common case: no root in the step, or exactly one
             return self.piece_end(lv, dense, 1.0, g_end);
