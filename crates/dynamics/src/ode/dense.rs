@@ -373,6 +373,32 @@ mod tests {
         assert_eq!(poly::<5>(&c, s), expect);
     }
 
+    /// The bound behind the events' fast exclusion: over the step the nested form stays
+    /// within Σ_{k≥1} |c_k| of c_0, with equality reachable.
+    #[test]
+    fn test_nested_form_stays_within_the_sum_of_its_tail() {
+        let mut seed: u64 = 12345;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..2000 {
+            let c5: [f64; 5] = std::array::from_fn(|_| next());
+            let c8: [f64; 8] = std::array::from_fn(|_| next());
+            let tail5: f64 = c5[1..].iter().map(|x| x.abs()).sum();
+            let tail8: f64 = c8[1..].iter().map(|x| x.abs()).sum();
+            for k in 0..=20 {
+                let s = f64::from(k) / 20.0;
+                assert!((poly::<5>(&c5, s) - c5[0]).abs() <= tail5 * (1.0 + 1e-15));
+                assert!((poly::<8>(&c8, s) - c8[0]).abs() <= tail8 * (1.0 + 1e-15));
+            }
+        }
+        // c = (0, 1, 0, 0, 0) reaches the bound at θ = 1
+        assert_eq!(poly::<5>(&[0.0, 1.0, 0.0, 0.0, 0.0], 1.0), 1.0);
+    }
+
     #[test]
     fn test_poly_matches_contd8_form() {
         let c = [1.0, -2.0, 3.0, 0.5, 5.0, -6.0, 7.0, 0.25];
