@@ -314,13 +314,24 @@ impl Eom {
         };
         ws.m[..n * n].fill(z);
         ws.b[..n].fill(z);
+        // The bodies' angles two at a time (see `Scalar::sin_cos2`).
+        let mut bj = base;
+        while bj < n {
+            if bj + 1 < n {
+                let [a, b] = S::sin_cos2(q[bj], q[bj + 1]);
+                ws.sc[bj] = a;
+                ws.sc[bj + 1] = b;
+                bj += 2;
+            } else {
+                ws.sc[bj] = q[bj].sin_cos();
+                bj += 1;
+            }
+        }
         for bj in 0..n {
             if bj < base {
                 continue;
             }
-            let sc = q[bj].sin_cos();
-            ws.sc[bj] = sc;
-            ws.hw[bj] = rot(h[bj - base], sc);
+            ws.hw[bj] = rot(h[bj - base], ws.sc[bj]);
         }
         if base == 2 {
             ws.m[0] = S::cst(self.m_tot);
@@ -518,11 +529,9 @@ impl Eom {
             set_at(n, ws.b, i, S::cst(0.0));
         }
         ldlt_solve(n, ws.m, ws.b)?;
-        // Element loops, not copy_from_slice: for a handful of coordinates the memcpy call
-        // costs more than the copy (5 % of a two-link RHS in callgrind).
-        for (o, v) in qdd[..n].iter_mut().zip(&ws.b[..n]) {
-            *o = *v;
-        }
+        // Not copy_from_slice: for a handful of coordinates the memcpy call costs more than
+        // the copy (5 % of a two-link RHS in callgrind).
+        S::copy_short(&mut qdd[..n], &ws.b[..n]);
         Ok(())
     }
 
@@ -771,9 +780,7 @@ fn set_at<S: Scalar>(n: usize, v: &mut [S], i: usize, x: S) {
 #[inline(always)]
 fn copy_rates<S: Scalar>(n: usize, qd: &[S], dq: Option<&mut [S]>) {
     if let Some(dq) = dq {
-        for (o, v) in dq[..n].iter_mut().zip(&qd[..n]) {
-            *o = *v;
-        }
+        S::copy_short(&mut dq[..n], &qd[..n]);
     }
 }
 

@@ -48,6 +48,7 @@ pub mod impact;
 pub mod model;
 pub mod ode;
 pub mod scalar;
+mod trig;
 
 pub use eom::{Energy, Eom, MultibodySystem, PointKinematics, VariationalSystem, Workspace};
 pub use error::ModelError;

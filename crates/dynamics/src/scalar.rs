@@ -34,8 +34,23 @@ pub trait Scalar:
     /// call and is slower on the angles of a gait, and `libm` gives the same bits on every
     /// platform.
     fn sin_cos(self) -> (Self, Self);
+    /// [`Scalar::sin_cos`] of two values, the same bits as two calls; for `f64` (and the
+    /// primal part of a [`Dual`]) both are computed together, in half the instructions.
+    #[inline(always)]
+    fn sin_cos2(a: Self, b: Self) -> [(Self, Self); 2] {
+        [a.sin_cos(), b.sin_cos()]
+    }
     /// Square root.
     fn sqrt(self) -> Self;
+    /// `dst.copy_from_slice(src)` for a handful of values, without a `memcpy` call. For
+    /// `f64` the values move in pairs, as 16-byte stores that the integrator's 16-byte loads
+    /// of the same pairs can be forwarded from (see `ode::lanes`).
+    #[inline(always)]
+    fn copy_short(dst: &mut [Self], src: &[Self]) {
+        for (o, v) in dst.iter_mut().zip(src) {
+            *o = *v;
+        }
+    }
 }
 
 impl Scalar for f64 {
@@ -50,6 +65,23 @@ impl Scalar for f64 {
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
         libm::sincos(self)
+    }
+    #[inline(always)]
+    fn sin_cos2(a: Self, b: Self) -> [(Self, Self); 2] {
+        crate::trig::sin_cos2([a, b])
+    }
+    #[inline(always)]
+    fn copy_short(dst: &mut [Self], src: &[Self]) {
+        let n = dst.len().min(src.len());
+        let mut i = 0;
+        while i + 2 <= n {
+            let v = wide::f64x2::new([src[i], src[i + 1]]);
+            dst[i..i + 2].copy_from_slice(&v.to_array());
+            i += 2;
+        }
+        if i < n {
+            dst[i] = src[i];
+        }
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
@@ -149,6 +181,14 @@ impl Scalar for Dual {
     fn sin_cos(self) -> (Self, Self) {
         let (s, c) = libm::sincos(self.re);
         (Self::new(s, c * self.eps), Self::new(c, -s * self.eps))
+    }
+    #[inline(always)]
+    fn sin_cos2(a: Self, b: Self) -> [(Self, Self); 2] {
+        let [(sa, ca), (sb, cb)] = crate::trig::sin_cos2([a.re, b.re]);
+        [
+            (Self::new(sa, ca * a.eps), Self::new(ca, -sa * a.eps)),
+            (Self::new(sb, cb * b.eps), Self::new(cb, -sb * b.eps)),
+        ]
     }
     #[inline(always)]
     fn sqrt(self) -> Self {

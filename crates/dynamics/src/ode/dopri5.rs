@@ -5,6 +5,7 @@
 //! follow `dopri5.f`; see [`DormandPrince45`].
 
 use super::control::{all_finite, call_rhs, explicit_step, solver_api, stepper_impl, Core, Scheme};
+use super::lanes::{lanes, Lane};
 use super::{DopriOptions, IntegrateError, OdeSystem};
 
 // Butcher tableau of Dormand & Prince (1980), as written in dopri5.f (CDOPRI).
@@ -203,47 +204,86 @@ impl DormandPrince45 {
         );
         let (ys, yn) = (&mut y_stage[..n], &mut y_new[..n]);
 
-        for i in 0..n {
-            ys[i] = y[i] + h * A21 * k1[i];
-        }
+        // Every stage combination runs over pairs of components (see `Lane`), the same
+        // expressions as the scalar loop, so the same bits.
+        lanes!(n, |i, L| L::at(y, i) + L::at(k1, i) * L::c(h * A21), ys);
         call_rhs(sys, stats, t + C2 * h, ys, k2)?;
-        for i in 0..n {
-            ys[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i]);
-        }
+        lanes!(
+            n,
+            |i, L| L::at(y, i) + L::c(h) * (L::c(A31) * L::at(k1, i) + L::c(A32) * L::at(k2, i)),
+            ys
+        );
         call_rhs(sys, stats, t + C3 * h, ys, k3)?;
-        for i in 0..n {
-            ys[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
-        }
+        lanes!(
+            n,
+            |i, L| L::at(y, i)
+                + L::c(h)
+                    * (L::c(A41) * L::at(k1, i)
+                        + L::c(A42) * L::at(k2, i)
+                        + L::c(A43) * L::at(k3, i)),
+            ys
+        );
         call_rhs(sys, stats, t + C4 * h, ys, k4)?;
-        for i in 0..n {
-            ys[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
-        }
+        lanes!(
+            n,
+            |i, L| L::at(y, i)
+                + L::c(h)
+                    * (L::c(A51) * L::at(k1, i)
+                        + L::c(A52) * L::at(k2, i)
+                        + L::c(A53) * L::at(k3, i)
+                        + L::c(A54) * L::at(k4, i)),
+            ys
+        );
         call_rhs(sys, stats, t + C5 * h, ys, k5)?;
-        for i in 0..n {
-            ys[i] =
-                y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
-        }
+        lanes!(
+            n,
+            |i, L| L::at(y, i)
+                + L::c(h)
+                    * (L::c(A61) * L::at(k1, i)
+                        + L::c(A62) * L::at(k2, i)
+                        + L::c(A63) * L::at(k3, i)
+                        + L::c(A64) * L::at(k4, i)
+                        + L::c(A65) * L::at(k5, i)),
+            ys
+        );
         let tph = t + h;
         call_rhs(sys, stats, tph, ys, k6)?;
-        for i in 0..n {
-            yn[i] =
-                y[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
-        }
+        lanes!(
+            n,
+            |i, L| L::at(y, i)
+                + L::c(h)
+                    * (L::c(A71) * L::at(k1, i)
+                        + L::c(A73) * L::at(k3, i)
+                        + L::c(A74) * L::at(k4, i)
+                        + L::c(A75) * L::at(k5, i)
+                        + L::c(A76) * L::at(k6, i)),
+            yn
+        );
         call_rhs(sys, stats, tph, yn, k7)?;
 
         let rtol = opts.tol.rel_tol;
         let atol = &atol[..n];
+        // The error terms by pairs too; their squares are summed in component order.
         let mut err = 0.0;
-        for i in 0..n {
-            let e =
-                (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]) * h;
-            // `f64::max` would handle NaN in five more instructions; a NaN here makes the
-            // error NaN either way, which rejects the step.
-            let (a, b) = (y[i].abs(), yn[i].abs());
-            let sk = atol[i] + rtol * if a > b { a } else { b };
+        let mut sq = [0.0; 2];
+        lanes!(n, |i, L| {
+            let e = (L::c(E1) * L::at(k1, i)
+                + L::c(E3) * L::at(k3, i)
+                + L::c(E4) * L::at(k4, i)
+                + L::c(E5) * L::at(k5, i)
+                + L::c(E6) * L::at(k6, i)
+                + L::c(E7) * L::at(k7, i))
+                * L::c(h);
+            // `if a > b { a } else { b }`, which a NaN makes NaN either way (it rejects the
+            // step); cheaper than `f64::max`.
+            let sk =
+                L::at(atol, i) + L::c(rtol) * L::at(y, i).abs().max_or_second(L::at(yn, i).abs());
             let r = e / sk;
-            err += r * r;
-        }
+            (r * r).put(&mut sq, 0);
+            for s in &sq[..L::WIDTH] {
+                err += s;
+            }
+        });
         Ok(if n == 0 { 0.0 } else { (err / n as f64).sqrt() })
     }
 

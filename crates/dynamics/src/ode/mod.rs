@@ -65,6 +65,7 @@ mod dense;
 mod dop853;
 mod dopri5;
 mod events;
+mod lanes;
 mod radau;
 mod root;
 mod rosenbrock;
