@@ -6,8 +6,8 @@
 //! chain of branches, reduces it, evaluates two polynomials and selects by quadrant, one
 //! argument at a time. Here both arguments go through one reduction and one evaluation of
 //! each polynomial in the two lanes of an SSE2 register (every x86-64 has one; `wide`
-//! provides the type), and the quadrant is applied by masks rather than jumps: 87k → 43k
-//! instructions per two-link half-map.
+//! provides the type), and the quadrant is applied by masks rather than jumps. A two-link
+//! half-map takes 36k fewer instructions (of 280k; the two calls cost 87k).
 //!
 //! The polynomial coefficients, the split constants of π/2 and the expression trees are
 //! those of fdlibm (`__kernel_sin`, `__kernel_cos`, `__ieee754_rem_pio2`; Sun
@@ -15,9 +15,10 @@
 //! results are the same bits. Where fdlibm's reduction takes another branch than
 //! `k = rint(2x/π)` (within 10⁻⁵ of an odd multiple of π/4, where it chooses `k` by the
 //! high word of `x`; a reduction that cancels more than 15 bits, which includes every
-//! |x| > 2¹⁵·π/4; |x| < 2⁻²⁶) the lane is recomputed by [`libm::sincos`] itself. On a gait
-//! that happens about once in 10⁵ arguments. The tests compare with `libm` bit for bit on
-//! millions of arguments, densely around every one of those boundaries.
+//! |x| > 2¹⁵·π/4; |x| < 2⁻²⁶) the lane is recomputed by [`libm::sincos`] itself. In the
+//! peers' two-link scan that is about 2 of the 974 arguments of a half-map, nearly all of
+//! them the start angles θ = 0 (callgrind call counts). The tests compare with `libm` bit for
+//! bit on millions of arguments, densely around every one of those boundaries.
 
 use std::f64::consts::FRAC_PI_4;
 
