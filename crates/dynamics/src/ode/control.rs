@@ -52,7 +52,9 @@ pub(crate) trait Scheme: Stepper {
     fn expo1(beta: f64) -> f64;
 
     /// Computes the stages of a step of size `h` from `(t, y, k1)` and the candidate new
-    /// state, and returns the scaled error norm (`≤ 1` means acceptable).
+    /// state, and returns the square of the scaled error norm (`≤ 1` means acceptable). The
+    /// square, because the step control needs only its logarithm, and a square root would
+    /// sit on the chain from one step's last stage to the next step's first.
     fn attempt<S: OdeSystem>(&mut self, sys: &mut S, h: f64) -> Result<f64, IntegrateError>;
 
     /// Completes an accepted step of size `h`: checks the new state, forms the dense output,
@@ -418,7 +420,6 @@ pub(crate) fn explicit_step<M: Scheme, S: OdeSystem>(
     } = c.opts;
     let expo1 = M::expo1(beta);
     let facc1 = 1.0 / fac_min;
-    let facc2 = 1.0 / fac_max;
     let mut h = c.h.min(hmax);
     loop {
         let c = m.core_mut();
@@ -434,18 +435,27 @@ pub(crate) fn explicit_step<M: Scheme, S: OdeSystem>(
             h = t_end - c.t;
         }
         c.stats.n_steps += 1;
-        let err = m.attempt(sys, h)?;
+        let err_sq = m.attempt(sys, h)?;
         let c = m.core_mut();
         // Lund stabilisation fac = err^expo1 / facold^β as one exponential of logarithms:
         // one `ln` and one `exp` per step instead of two `pow`, each of which costs about
-        // as much as both (a tenth of a two-link step). err = 0 gives fac = 0, a NaN or
-        // infinite err gives NaN or ∞, as `pow` would; then keep fac_min <= h_new/h <= fac_max.
-        let ln_err = err.ln();
-        let fac = (expo1 * ln_err - beta * c.ln_facold).exp();
-        let fac = facc2.max(facc1.min(fac / safety));
-        let mut hnew = h / fac;
-        if err <= 1.0 {
-            c.ln_facold = if err > 1.0e-4 { ln_err } else { LN_FACOLD_MIN };
+        // as much as both (a tenth of a two-link step), and ln err = ln(err²)/2 without the
+        // root. The new step is h·(safety/fac) clamped to [fac_min, fac_max]·h, that is
+        // dopri5.f's h/clamp(fac/safety, 1/fac_max, 1/fac_min) with a product where it
+        // divides: every operation from the error to the next step's first stage is on the
+        // critical path of the integration, and a division or root costs four products.
+        // err = 0 gives ln err = −∞ and the largest step, a NaN or infinite err gives NaN or
+        // ∞, and `max` then picks the smallest factor, as dopri5.f's `pow` would.
+        let ln_err = 0.5 * err_sq.ln();
+        let inv = safety * (beta * c.ln_facold - expo1 * ln_err).exp();
+        let mut hnew = h * fac_max.min(fac_min.max(inv));
+        if err_sq <= 1.0 {
+            // facold = max(err, 1e-4)
+            c.ln_facold = if err_sq > 1.0e-8 {
+                ln_err
+            } else {
+                LN_FACOLD_MIN
+            };
             c.stats.n_accepted += 1;
             let reject = c.reject;
             let t_new = if last { t_end } else { c.t + h };

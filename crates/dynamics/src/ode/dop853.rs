@@ -401,7 +401,8 @@ impl Scheme for Dop853 {
         if deno <= 0.0 {
             deno = 1.0;
         }
-        Ok(h.abs() * err5 * (1.0 / (n as f64 * deno)).sqrt())
+        // err² (see `Scheme::attempt`)
+        Ok(h * h * err5 * err5 / (n as f64 * deno))
     }
 
     fn accept<S: OdeSystem>(

@@ -75,6 +75,11 @@ struct Work {
 /// last step:         if t + 1.01 h > t_end then h = t_end − t
 /// ```
 ///
+/// These are evaluated without the root (from `err²`, as `ln err = ln(err²)/2`) and with
+/// products where `dopri5.f` divides (`e_i·(1/sk_i)`, `h·(safety/fac)`): the same formulas,
+/// with differences in the last bits of `h`, and a shorter chain of dependent operations
+/// between one step's last stage and the next step's first.
+///
 /// The initial step comes from `HINIT` (one extra right-hand-side call). All work vectors are
 /// allocated in [`new`](Self::new); stepping never allocates.
 ///
@@ -278,13 +283,14 @@ impl DormandPrince45 {
             // step); cheaper than `f64::max`.
             let sk =
                 L::at(atol, i) + L::c(rtol) * L::at(y, i).abs().max_or_second(L::at(yn, i).abs());
-            let r = e / sk;
+            // e·(1/sk): the reciprocal waits only for y_new, the product for k7.
+            let r = e * (L::c(1.0) / sk);
             (r * r).put(&mut sq, 0);
             for s in &sq[..L::WIDTH] {
                 err += s;
             }
         });
-        Ok(if n == 0 { 0.0 } else { (err / n as f64).sqrt() })
+        Ok(if n == 0 { 0.0 } else { err / n as f64 })
     }
 
     /// [`Scheme::accept`] for `n == self.core.n`.
