@@ -791,8 +791,8 @@ fn copy_rates<S: Scalar>(n: usize, qd: &[S], dq: Option<&mut [S]>) {
 fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsError> {
     // The two-link models spend a fifth of their time here: unroll the 1×1 and 2×2 cases.
     // The 2×2 solve is Cramer's rule, x = adj(M) b / det with det = d0·d1: the same pivots
-    // as the loops below, but its two divisions are independent, whereas the LDLᵀ
-    // substitution chains three (l = m10/d0, then x1 = …/d1, then x0 = …/d0), and that
+    // as the loops below, but its one division (1/det) depends on M alone, whereas the
+    // LDLᵀ substitution chains three (l = m10/d0, then x1 = …/d1, then x0 = …/d0), and that
     // latency chain was the most expensive part of a two-link RHS after the trigonometry.
     if n <= 2 {
         let (m, b) = (&mut m[..n * n], &mut b[..n]);
@@ -816,8 +816,12 @@ fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsEr
         if !(det.re() > 1e-13 * m[3].re().abs() * d0.re() && det.re() < f64::INFINITY) {
             return Err(RhsError::SingularMassMatrix { pivot: 1 });
         }
-        let x0 = (m[3] * b[0] - m[2] * b[1]) / det;
-        let x1 = (d0 * b[1] - m[2] * b[0]) / det;
+        // Times 1/det rather than divided by det: M depends on q alone, so 1/det is ready
+        // while b (which needs q̇²) is still being formed, and the chain from q̇ to q̈ ends
+        // with a product instead of a division.
+        let inv = S::cst(1.0) / det;
+        let x0 = (m[3] * b[0] - m[2] * b[1]) * inv;
+        let x1 = (d0 * b[1] - m[2] * b[0]) * inv;
         b[0] = x0;
         b[1] = x1;
         return Ok(());

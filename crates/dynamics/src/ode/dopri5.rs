@@ -209,23 +209,26 @@ impl DormandPrince45 {
         );
         let (ys, yn) = (&mut y_stage[..n], &mut y_new[..n]);
 
-        // Every stage combination runs over pairs of components (see `Lane`), the same
-        // expressions as the scalar loop, so the same bits.
+        // Every stage combination runs over pairs of components (see `Lane`). The newest
+        // stage's term is added last, outside the sum, as y + h·Σ_{j<i} a_j k_j + (h·a_i)·k_i
+        // (and so is k7's in the error): the rest of the sum is ready before k_i is, and
+        // what is left on the chain from one stage to the next is one product and one sum
+        // instead of two of each. dopri5.f's h·(Σ a_j k_j) differs in the last bits.
         lanes!(n, |i, L| L::at(y, i) + L::at(k1, i) * L::c(h * A21), ys);
         call_rhs(sys, stats, t + C2 * h, ys, k2)?;
         lanes!(
             n,
-            |i, L| L::at(y, i) + L::c(h) * (L::c(A31) * L::at(k1, i) + L::c(A32) * L::at(k2, i)),
+            |i, L| L::at(y, i)
+                + L::c(h) * (L::c(A31) * L::at(k1, i))
+                + L::at(k2, i) * L::c(h * A32),
             ys
         );
         call_rhs(sys, stats, t + C3 * h, ys, k3)?;
         lanes!(
             n,
             |i, L| L::at(y, i)
-                + L::c(h)
-                    * (L::c(A41) * L::at(k1, i)
-                        + L::c(A42) * L::at(k2, i)
-                        + L::c(A43) * L::at(k3, i)),
+                + L::c(h) * (L::c(A41) * L::at(k1, i) + L::c(A42) * L::at(k2, i))
+                + L::at(k3, i) * L::c(h * A43),
             ys
         );
         call_rhs(sys, stats, t + C4 * h, ys, k4)?;
@@ -235,8 +238,8 @@ impl DormandPrince45 {
                 + L::c(h)
                     * (L::c(A51) * L::at(k1, i)
                         + L::c(A52) * L::at(k2, i)
-                        + L::c(A53) * L::at(k3, i)
-                        + L::c(A54) * L::at(k4, i)),
+                        + L::c(A53) * L::at(k3, i))
+                + L::at(k4, i) * L::c(h * A54),
             ys
         );
         call_rhs(sys, stats, t + C5 * h, ys, k5)?;
@@ -247,8 +250,8 @@ impl DormandPrince45 {
                     * (L::c(A61) * L::at(k1, i)
                         + L::c(A62) * L::at(k2, i)
                         + L::c(A63) * L::at(k3, i)
-                        + L::c(A64) * L::at(k4, i)
-                        + L::c(A65) * L::at(k5, i)),
+                        + L::c(A64) * L::at(k4, i))
+                + L::at(k5, i) * L::c(h * A65),
             ys
         );
         let tph = t + h;
@@ -260,8 +263,8 @@ impl DormandPrince45 {
                     * (L::c(A71) * L::at(k1, i)
                         + L::c(A73) * L::at(k3, i)
                         + L::c(A74) * L::at(k4, i)
-                        + L::c(A75) * L::at(k5, i)
-                        + L::c(A76) * L::at(k6, i)),
+                        + L::c(A75) * L::at(k5, i))
+                + L::at(k6, i) * L::c(h * A76),
             yn
         );
         call_rhs(sys, stats, tph, yn, k7)?;
@@ -276,9 +279,9 @@ impl DormandPrince45 {
                 + L::c(E3) * L::at(k3, i)
                 + L::c(E4) * L::at(k4, i)
                 + L::c(E5) * L::at(k5, i)
-                + L::c(E6) * L::at(k6, i)
-                + L::c(E7) * L::at(k7, i))
-                * L::c(h);
+                + L::c(E6) * L::at(k6, i))
+                * L::c(h)
+                + L::at(k7, i) * L::c(h * E7);
             // `if a > b { a } else { b }`, which a NaN makes NaN either way (it rejects the
             // step); cheaper than `f64::max`.
             let sk =
