@@ -444,8 +444,9 @@ pub(crate) fn explicit_step<M: Scheme, S: OdeSystem>(
         // dopri5.f's h/clamp(fac/safety, 1/fac_max, 1/fac_min) with a product where it
         // divides: every operation from the error to the next step's first stage is on the
         // critical path of the integration, and a division or root costs four products.
-        // err = 0 gives ln err = −∞ and the largest step, a NaN or infinite err gives NaN or
-        // ∞, and `max` then picks the smallest factor, as dopri5.f's `pow` would.
+        // err = 0 gives the largest factor; an infinite err gives safety/fac = 0 and a NaN
+        // err gives NaN, which `max` ignores: both the smallest factor, as with dopri5.f's
+        // `pow`.
         let ln_err = 0.5 * err_sq.ln();
         let inv = safety * (beta * c.ln_facold - expo1 * ln_err).exp();
         let mut hnew = h * fac_max.min(fac_min.max(inv));
