@@ -104,6 +104,12 @@ impl Dual {
     pub const fn new(re: f64, eps: f64) -> Self {
         Self { re, eps }
     }
+
+    /// `(sin x, cos x)` of this dual number `x`, given those of its primal part.
+    #[inline(always)]
+    fn with_sin_cos(self, (s, c): (f64, f64)) -> (Self, Self) {
+        (Self::new(s, c * self.eps), Self::new(c, -s * self.eps))
+    }
 }
 
 impl Add for Dual {
@@ -179,16 +185,12 @@ impl Scalar for Dual {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        let (s, c) = libm::sincos(self.re);
-        (Self::new(s, c * self.eps), Self::new(c, -s * self.eps))
+        self.with_sin_cos(libm::sincos(self.re))
     }
     #[inline(always)]
     fn sin_cos2(a: Self, b: Self) -> [(Self, Self); 2] {
-        let [(sa, ca), (sb, cb)] = crate::trig::sin_cos2([a.re, b.re]);
-        [
-            (Self::new(sa, ca * a.eps), Self::new(ca, -sa * a.eps)),
-            (Self::new(sb, cb * b.eps), Self::new(cb, -sb * b.eps)),
-        ]
+        let [sca, scb] = crate::trig::sin_cos2([a.re, b.re]);
+        [a.with_sin_cos(sca), b.with_sin_cos(scb)]
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
