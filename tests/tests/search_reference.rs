@@ -3,7 +3,9 @@
 use std::num::NonZeroUsize;
 
 use gaitfind_acceptance::{half_map, model, model_with};
-use gaitfind_search::{default_grid, search, HalfMap, Newton, Par, SearchOptions, Travel};
+use gaitfind_search::{
+    default_grid, search, HalfMap, Newton, Par, PointFailure, SearchOptions, Travel,
+};
 
 const GAIT_A: [f64; 2] = [1.5505189108054311, 11.73304389640534];
 
@@ -135,6 +137,56 @@ fn scan_is_bitwise_identical_for_one_and_two_threads() {
             assert_eq!(t1.to_bits(), t2.to_bits());
             assert!(r1.iter().zip(r2).all(|(u, v)| u.to_bits() == v.to_bits()));
         }
+    }
+}
+
+#[test]
+fn scans_in_pairs_equal_single_point_evaluations() {
+    // A scan hands its points to `HalfMap::eval2` two at a time; single-phase DOPRI5
+    // searches integrate the two side by side (`DormandPrince45x2`). Every point must be
+    // bit for bit what `eval` gives it alone. Odd grids leave one point to `eval`.
+    for (file, search, dims) in [
+        ("two_link", "k1", &[37, 23][..]),
+        ("two_link", "k3", &[9, 8]),
+        ("rigid_body_arm", "continuous", &[7, 9]),
+        ("walker", "step", &[6, 7]),
+        ("rimless_wheel", "transfer", &[5]),
+        ("three_link", "ricochet", &[3, 3, 3]),
+    ] {
+        let m = model(file);
+        let map = half_map(file, &m, search);
+        let mut dims = dims.to_vec();
+        dims.resize(map.n_unknowns(), 4);
+        let grid = default_grid(&map, Some(&dims)).unwrap();
+        let scan = grid.run(&map, Par::Seq, &|_| {}).unwrap();
+        let mut ws = map.workspace();
+        let mut r = vec![0.0; map.n_conditions()];
+        let mut ok = 0;
+        for p in scan.points.iter().filter(|p| !p.x.is_empty()) {
+            let alone = map.eval(&p.x, &mut r, &mut ws).map(|c| (r.clone(), c.t));
+            let bits = |o: &Result<(Vec<f64>, f64), PointFailure>| {
+                o.as_ref()
+                    .map(|(r, t)| {
+                        (
+                            r.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                            t.to_bits(),
+                        )
+                    })
+                    .map_err(Clone::clone)
+            };
+            assert_eq!(
+                bits(&p.outcome),
+                bits(&alone),
+                "{file}.{search}: point {} at {:?}",
+                p.index,
+                p.x
+            );
+            ok += usize::from(alone.is_ok());
+        }
+        assert!(
+            ok * 2 > scan.points.len(),
+            "{file}.{search}: most points have values ({ok})"
+        );
     }
 }
 

@@ -34,8 +34,10 @@
 
 use std::sync::Arc;
 
+use wide::f64x2;
+
 use crate::model::{Force, Model, Root, Vec2};
-use crate::ode::{OdeSystem, RhsError};
+use crate::ode::{OdeSystem, OdeSystem2, RhsError};
 use crate::scalar::{Dual, Scalar};
 use crate::ModelError;
 
@@ -454,14 +456,14 @@ impl Eom {
     /// The state derivative of a small model as a plain function, chosen once in
     /// [`MultibodySystem::new`] so that a right-hand-side call goes straight to the kernel
     /// for its size instead of through the dispatch of [`Eom::derivative_to`].
-    fn small_rhs(&self) -> Option<SmallRhs> {
+    fn small_rhs<S: Scalar>(&self) -> Option<SmallRhs<S>> {
         Some(match (self.n, self.base) {
-            (1, 0) => small_rhs::<1, 0>,
-            (2, 0) => small_rhs::<2, 0>,
-            (3, 0) => small_rhs::<3, 0>,
-            (4, 0) => small_rhs::<4, 0>,
-            (3, 2) => small_rhs::<3, 2>,
-            (4, 2) => small_rhs::<4, 2>,
+            (1, 0) => small_rhs::<S, 1, 0>,
+            (2, 0) => small_rhs::<S, 2, 0>,
+            (3, 0) => small_rhs::<S, 3, 0>,
+            (4, 0) => small_rhs::<S, 4, 0>,
+            (3, 2) => small_rhs::<S, 3, 2>,
+            (4, 2) => small_rhs::<S, 4, 2>,
             _ => return None,
         })
     }
@@ -802,18 +804,23 @@ fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsEr
         // multiplied by d0 > 0; `< ∞` and the comparisons' failure on NaN replace the
         // finiteness tests (an infinite d0 makes det infinite or NaN). Written as two tests,
         // `d0 > 0 && d0 < ∞` becomes thirty instructions of bit classification.
-        if !(d0.re() > 0.0) {
+        // Every test holds in every lane (one loop pass for `f64`).
+        if !(0..S::LANES).all(|j| d0.lane(j) > 0.0) {
             return Err(RhsError::SingularMassMatrix { pivot: 0 });
         }
         if n == 1 {
-            if !(d0.re() < f64::INFINITY) {
+            if !(0..S::LANES).all(|j| d0.lane(j) < f64::INFINITY) {
                 return Err(RhsError::SingularMassMatrix { pivot: 0 });
             }
             b[0] = b[0] / d0;
             return Ok(());
         }
         let det = d0 * m[3] - m[2] * m[2];
-        if !(det.re() > 1e-13 * m[3].re().abs() * d0.re() && det.re() < f64::INFINITY) {
+        let regular = |j: usize| {
+            let (det, m11, d0) = (det.lane(j), m[3].lane(j), d0.lane(j));
+            det > 1e-13 * m11.abs() * d0 && det < f64::INFINITY
+        };
+        if !(0..S::LANES).all(regular) {
             return Err(RhsError::SingularMassMatrix { pivot: 1 });
         }
         // Times 1/det rather than divided by det: M depends on q alone, so 1/det is ready
@@ -833,8 +840,11 @@ fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsEr
             let l = m[j * n + k];
             d -= l * l * m[k * n + k];
         }
-        let scale = m[j * n + j].re().abs().max(f64::MIN_POSITIVE);
-        if !(d.re() > 1e-13 * scale) || !d.re().is_finite() {
+        let regular = |l: usize| {
+            let (d, scale) = (d.lane(l), m[j * n + j].lane(l).abs().max(f64::MIN_POSITIVE));
+            d > 1e-13 * scale && d.is_finite()
+        };
+        if !(0..S::LANES).all(regular) {
             return Err(RhsError::SingularMassMatrix { pivot: j });
         }
         m[j * n + j] = d;
@@ -927,18 +937,18 @@ pub(crate) fn check_mass_matrix_at_rest(model: &Model) -> Result<(), ModelError>
 }
 
 /// `[q̇, q̈]` at `y = [q, q̇]` for a model of a size known at compile time.
-type SmallRhs = fn(&Eom, &[f64], &mut [f64]) -> Result<(), RhsError>;
+type SmallRhs<S> = fn(&Eom, &[S], &mut [S]) -> Result<(), RhsError>;
 
 /// [`SmallRhs`] for `N` coordinates of which `B` are a floating root's: the whole
 /// evaluation in one function.
-fn small_rhs<const N: usize, const B: usize>(
+fn small_rhs<S: Scalar, const N: usize, const B: usize>(
     eom: &Eom,
-    y: &[f64],
-    dydt: &mut [f64],
+    y: &[S],
+    dydt: &mut [S],
 ) -> Result<(), RhsError> {
     let (q, qd) = y.split_at(N);
     let (dq, dqd) = dydt.split_at_mut(N);
-    eom.qdd_small::<f64, N, B>(q, qd, Some(dq), dqd)
+    eom.qdd_small::<S, N, B>(q, qd, Some(dq), dqd)
 }
 
 /// The model as a first-order ODE, state `y = [q, q̇]`.
@@ -950,7 +960,10 @@ pub struct MultibodySystem {
     wsd: Workspace<Dual>,
     dbuf: Vec<Dual>,
     /// The kernel of a small model, if it is one.
-    small: Option<SmallRhs>,
+    small: Option<SmallRhs<f64>>,
+    /// The same for two states at once, and the workspace of larger models.
+    small2: Option<SmallRhs<f64x2>>,
+    ws2: Workspace<f64x2>,
 }
 
 impl MultibodySystem {
@@ -960,12 +973,16 @@ impl MultibodySystem {
         let wsd = eom.workspace();
         let dbuf = vec![Dual::default(); 3 * eom.n];
         let small = eom.small_rhs();
+        let small2 = eom.small_rhs();
+        let ws2 = eom.workspace();
         Self {
             eom,
             ws,
             wsd,
             dbuf,
             small,
+            small2,
+            ws2,
         }
     }
     /// The equations of motion.
@@ -980,6 +997,29 @@ impl MultibodySystem {
         let (q, qd) = y.split_at(n);
         let (dq, dqd) = dydt.split_at_mut(n);
         self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.ws)
+    }
+}
+
+/// Two states at once, evaluated on [`f64x2`]: each lane bit for bit [`OdeSystem::rhs`] of
+/// its state (see [`crate::scalar`]).
+impl OdeSystem2 for MultibodySystem {
+    #[inline(always)]
+    fn rhs2(&mut self, _t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+        if let Some(f) = self.small2 {
+            return f(&self.eom, y, dydt);
+        }
+        self.rhs2_general(y, dydt)
+    }
+}
+
+impl MultibodySystem {
+    /// [`OdeSystem2::rhs2`] for models without a small kernel.
+    #[inline(never)]
+    fn rhs2_general(&mut self, y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+        let n = self.eom.n;
+        let (q, qd) = y.split_at(n);
+        let (dq, dqd) = dydt.split_at_mut(n);
+        self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.ws2)
     }
 }
 

@@ -1,4 +1,5 @@
-//! The scalar type of the equations of motion: `f64`, or a forward-mode dual number.
+//! The scalar type of the equations of motion: `f64`, a forward-mode dual number, or two
+//! `f64` side by side.
 //!
 //! The equations of motion are written once, generic over [`Scalar`]. Evaluated on
 //! [`Dual`] numbers whose tangent is a direction `δy` in state space, they return
@@ -6,10 +7,18 @@
 //! the variational (sensitivity) equations and a point's jerk need. This avoids both
 //! hand-derived Jacobians (which would be per-model) and finite differences.
 //!
+//! Evaluated on [`f64x2`], each lane holds the state of a different trajectory: one
+//! evaluation computes two right-hand sides in the two lanes of SSE2 registers, each bit
+//! for bit what the `f64` evaluation of its lane gives (IEEE operations are exact per lane,
+//! and the trigonometry is `trig::sin_cos2`, which equals `libm`). That is what
+//! [`crate::ode::DormandPrince45x2`] integrates.
+//!
 //! ## Reference
 //! Griewank & Walther, *Evaluating Derivatives*, 2nd ed., SIAM 2008, ch. 3 (tangent mode).
 
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
+
+use wide::f64x2;
 
 /// Arithmetic the equations of motion need.
 pub trait Scalar:
@@ -25,10 +34,12 @@ pub trait Scalar:
     + MulAssign
     + Mul<f64, Output = Self>
 {
-    /// A constant.
+    /// Independent values held side by side (1, or 2 for [`f64x2`]).
+    const LANES: usize = 1;
+    /// A constant (in every lane).
     fn cst(x: f64) -> Self;
-    /// The primal (real) part.
-    fn re(self) -> f64;
+    /// The primal (real) part of lane `j < LANES`.
+    fn lane(self, j: usize) -> f64;
     /// `(sin x, cos x)`, from the `libm` crate (musl's kernels, error below 1 ulp) rather
     /// than the platform's `sincos`: glibc's saves and restores the rounding mode on every
     /// call and is slower on the angles of a gait, and `libm` gives the same bits on every
@@ -59,7 +70,7 @@ impl Scalar for f64 {
         x
     }
     #[inline(always)]
-    fn re(self) -> f64 {
+    fn lane(self, _j: usize) -> f64 {
         self
     }
     #[inline(always)]
@@ -180,7 +191,7 @@ impl Scalar for Dual {
         Self::new(x, 0.0)
     }
     #[inline(always)]
-    fn re(self) -> f64 {
+    fn lane(self, _j: usize) -> f64 {
         self.re
     }
     #[inline(always)]
@@ -196,6 +207,29 @@ impl Scalar for Dual {
     fn sqrt(self) -> Self {
         let r = self.re.sqrt();
         Self::new(r, self.eps / (2.0 * r))
+    }
+}
+
+/// Two independent values per variable: lane `j` of every result is what the `f64`
+/// operations on lane `j` give, bit for bit (`Neg` flips the sign bit, as `f64`'s does).
+impl Scalar for f64x2 {
+    const LANES: usize = 2;
+    #[inline(always)]
+    fn cst(x: f64) -> Self {
+        f64x2::splat(x)
+    }
+    #[inline(always)]
+    fn lane(self, j: usize) -> f64 {
+        self.to_array()[j]
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        let [a, b] = crate::trig::sin_cos2(self.to_array());
+        (f64x2::new([a.0, b.0]), f64x2::new([a.1, b.1]))
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64x2::sqrt(self)
     }
 }
 

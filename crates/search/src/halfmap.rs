@@ -20,8 +20,8 @@ use std::ops::ControlFlow;
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    DenseStep, Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Solver, Stats,
-    StepObserver, Stop, Tolerances,
+    DenseStep, Direction, DopriOptions, DormandPrince45x2, EventSet, EventSpec, IntegrateError,
+    Method, OdeSystem, Solver, Stats, StepObserver, Stop, Tolerances,
 };
 use gaitfind_dynamics::{
     Dual, Eom, Model, MultibodySystem, Root, VariationalSystem, Vec2, Workspace,
@@ -97,6 +97,19 @@ pub trait HalfMap: Sync {
         r: &mut [f64],
         ws: &mut Self::Workspace,
     ) -> Result<Crossing, PointFailure>;
+    /// [`eval`](HalfMap::eval) at two points, `r[j]` the residuals at `x[j]`: the results
+    /// are those of two calls, bit for bit, but a map may compute both at once
+    /// ([`ModelHalfMap`] integrates them side by side). What the workspace holds afterwards
+    /// (a last run's state or counters) is unspecified.
+    fn eval2(
+        &self,
+        x: [&[f64]; 2],
+        r: [&mut [f64]; 2],
+        ws: &mut Self::Workspace,
+    ) -> [Result<Crossing, PointFailure>; 2] {
+        let [r0, r1] = r;
+        [self.eval(x[0], r0, ws), self.eval(x[1], r1, ws)]
+    }
     /// Residuals and Jacobian `jac` (m×n, row-major).
     ///
     /// # Errors
@@ -284,10 +297,19 @@ struct PhaseWorkspace {
     event: SectionEvent,
 }
 
+/// The integrator and events of [`HalfMap::eval2`] on two points side by side.
+#[derive(Debug)]
+struct PairWorkspace {
+    solver: DormandPrince45x2,
+    events: [SectionEvent; 2],
+}
+
 /// Scratch of one thread for a [`ModelHalfMap`].
 #[derive(Debug)]
 pub struct HalfMapWorkspace {
     phases: Vec<PhaseWorkspace>,
+    /// For single-phase DOPRI5 searches.
+    pair: Option<PairWorkspace>,
     y0: Vec<f64>,
     yv: Vec<f64>,
     grad: Vec<f64>,
@@ -984,6 +1006,26 @@ impl ModelHalfMap {
         Ok(Crossing { t })
     }
 
+    /// The single-phase runs of `x[0]` and `x[1]` side by side, if this search has a
+    /// [`PairWorkspace`] and both start states exist; `None` if not or if the paired
+    /// integration gave up (then [`HalfMap::eval`] has the answers).
+    fn run2(
+        &self,
+        x: [&[f64]; 2],
+        ws: &mut HalfMapWorkspace,
+    ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+        let pair = ws.pair.as_mut()?;
+        for (j, x) in x.iter().enumerate() {
+            self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)
+                .ok()?;
+            pair.solver.reset(j, 0.0, &ws.y0).ok()?;
+            pair.events[j].x.copy_from_slice(x);
+        }
+        let [e0, e1] = &mut pair.events;
+        pair.solver
+            .integrate(&mut ws.phases[0].sys, [e0, e1], self.spec.section.t_max)
+    }
+
     fn residuals(
         &self,
         t: f64,
@@ -1126,8 +1168,28 @@ impl HalfMap for ModelHalfMap {
             .expect("invariant")
             .eom
             .clone();
+        let pair = match (self.method, &self.phases[..]) {
+            (Method::Dopri5, [p]) => {
+                let event = || {
+                    SectionEvent::new(p.qeom.clone(), p.exit.clone(), p.exit_spec, &vec![0.0; nu])
+                };
+                Some(PairWorkspace {
+                    solver: DormandPrince45x2::new(
+                        2 * p.eom.n_coords(),
+                        DopriOptions {
+                            tol: tol.clone(),
+                            ..Method::Dopri5.default_options(1.0, 1.0)
+                        },
+                    )
+                    .expect("invariant: tolerance validated in new()"),
+                    events: [event(), event()],
+                })
+            }
+            _ => None,
+        };
         HalfMapWorkspace {
             phases,
+            pair,
             y0: vec![0.0; 2 * self.eom.n_coords()],
             yv: vec![0.0; dmax * (1 + nu)],
             grad: vec![0.0; nu],
@@ -1155,6 +1217,37 @@ impl HalfMap for ModelHalfMap {
         let c = self.run(x, ws)?;
         self.residuals(c.t, x, r, ws)?;
         Ok(c)
+    }
+
+    fn eval2(
+        &self,
+        x: [&[f64]; 2],
+        r: [&mut [f64]; 2],
+        ws: &mut HalfMapWorkspace,
+    ) -> [Result<Crossing, PointFailure>; 2] {
+        let [r0, r1] = r;
+        let Some(stops) = self.run2(x, ws) else {
+            return [self.eval(x[0], r0, ws), self.eval(x[1], r1, ws)];
+        };
+        let t_max = self.spec.section.t_max;
+        let mut out = [r0, r1];
+        let mut j = 0;
+        stops.map(|stop| {
+            let lane = j;
+            j += 1;
+            let t = match stop? {
+                Stop::Event { t, .. } => t,
+                _ => return Err(PointFailure::EventNotFound { t_max }),
+            };
+            let pair = ws.pair.as_ref().expect("invariant: run2 used the pair");
+            let (_, y) = pair.solver.state(lane);
+            ws.end.clear();
+            ws.end.extend_from_slice(y);
+            ws.phase_times.clear();
+            ws.phase_times.push(t);
+            self.residuals(t, x[lane], out[lane], ws)?;
+            Ok(Crossing { t })
+        })
     }
 
     fn eval_jacobian(

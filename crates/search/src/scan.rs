@@ -157,42 +157,66 @@ impl GridScan {
         let step = (total / 200).max(1);
         let dim = self.axes.len();
         let m = map.n_conditions();
-        let eval = |ws: &mut M::Workspace, index: usize| -> ScanPoint {
-            let mut grid = vec![0.0; dim];
-            self.coords(index, &mut grid);
-            let mut x = vec![0.0; dim];
-            let outcome = match map.grid_to_unknowns(&grid, &mut x, ws) {
-                Err(e) => {
-                    x.clear();
-                    Err(e)
-                }
-                Ok(()) => {
-                    let mut r = vec![0.0; m];
-                    map.eval(&x, &mut r, ws).map(|c| (r, c.t))
+        // Points go to the map two at a time (`HalfMap::eval2`, which may integrate them side
+        // by side), always the same pairs of neighbours (2p, 2p + 1) whatever the threads.
+        let eval = |ws: &mut M::Workspace, pair: usize| -> Vec<ScanPoint> {
+            let indices = 2 * pair..(2 * pair + 2).min(total);
+            let mut pts: Vec<ScanPoint> = indices
+                .map(|index| {
+                    let mut grid = vec![0.0; dim];
+                    self.coords(index, &mut grid);
+                    let mut x = vec![0.0; dim];
+                    let outcome = match map.grid_to_unknowns(&grid, &mut x, ws) {
+                        Err(e) => {
+                            x.clear();
+                            Err(e)
+                        }
+                        Ok(()) => Ok((vec![0.0; m], f64::NAN)),
+                    };
+                    ScanPoint {
+                        index,
+                        grid,
+                        x,
+                        outcome,
+                    }
+                })
+                .collect();
+            let eval_one = |p: &mut ScanPoint, ws: &mut M::Workspace| {
+                if let Ok((r, _)) = &mut p.outcome {
+                    p.outcome = map.eval(&p.x, r, ws).map(|c| (std::mem::take(r), c.t));
                 }
             };
-            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-            if d.is_multiple_of(step) || d == total {
+            match &mut pts[..] {
+                [a, b] if a.outcome.is_ok() && b.outcome.is_ok() => {
+                    let (Ok((ra, _)), Ok((rb, _))) = (&mut a.outcome, &mut b.outcome) else {
+                        unreachable!("both checked above")
+                    };
+                    let [ca, cb] = map.eval2([&a.x, &b.x], [ra, rb], ws);
+                    a.outcome = ca.map(|c| (std::mem::take(ra), c.t));
+                    b.outcome = cb.map(|c| (std::mem::take(rb), c.t));
+                }
+                pts => pts.iter_mut().for_each(|p| eval_one(p, ws)),
+            }
+            let k = pts.len();
+            let d = done.fetch_add(k, Ordering::Relaxed) + k;
+            if d / step != (d - k) / step || d == total {
                 progress(Progress { done: d, total });
             }
-            ScanPoint {
-                index,
-                grid,
-                x,
-                outcome,
-            }
+            pts
         };
+        let pairs = total.div_ceil(2);
         let points: Vec<ScanPoint> = match par {
             Par::Seq => {
                 let mut ws = map.workspace();
-                (0..total).map(|i| eval(&mut ws, i)).collect()
+                (0..pairs).flat_map(|p| eval(&mut ws, p)).collect()
             }
             Par::Threads(t) => {
                 let pool = thread_pool(t)?;
                 pool.install(|| {
-                    (0..total)
+                    (0..pairs)
                         .into_par_iter()
-                        .map_init(|| map.workspace(), |ws, i| eval(ws, i))
+                        .map_init(|| map.workspace(), |ws, p| eval(ws, p))
+                        .flat_map_iter(|v| v)
                         .collect()
                 })
             }

@@ -356,7 +356,20 @@ fn prepare<M: Stepper, S: OdeSystem>(
     sys: &mut S,
     t_end: f64,
 ) -> Result<bool, IntegrateError> {
-    let c = m.core();
+    let (c, y1, f1) = m.core_and_scratch();
+    prepare_core(c, sys, t_end, M::HINIT_ORDER, y1, f1)
+}
+
+/// [`prepare`] on a bare [`Core`], with `HINIT`'s order and its two scratch vectors of
+/// length `dim`.
+pub(crate) fn prepare_core<S: OdeSystem>(
+    c: &mut Core,
+    sys: &mut S,
+    t_end: f64,
+    hinit_order: f64,
+    y1: &mut [f64],
+    f1: &mut [f64],
+) -> Result<bool, IntegrateError> {
     if sys.dim() != c.n {
         return Err(IntegrateError::DimensionMismatch {
             expected: c.n,
@@ -369,7 +382,6 @@ fn prepare<M: Stepper, S: OdeSystem>(
     if t_end == c.t {
         return Ok(false);
     }
-    let (c, y1, f1) = m.core_and_scratch();
     if !c.k1_valid {
         call_rhs(sys, &mut c.stats, c.t, &c.y, &mut c.k1)?;
         if !all_finite(&c.k1) {
@@ -393,7 +405,7 @@ fn prepare<M: Stepper, S: OdeSystem>(
                 &c.atol,
                 c.opts.tol.rel_tol,
                 hmax,
-                M::HINIT_ORDER,
+                hinit_order,
                 y1,
                 f1,
             )?,
@@ -402,89 +414,172 @@ fn prepare<M: Stepper, S: OdeSystem>(
     Ok(true)
 }
 
+/// The step-size controller of one call towards `t_end` (`dopri5.f`'s constants).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Control {
+    pub(crate) hmax: f64,
+    safety: f64,
+    fac_min: f64,
+    fac_max: f64,
+    beta: f64,
+    max_steps: usize,
+    expo1: f64,
+    /// `1/fac_min`.
+    facc1: f64,
+}
+
+impl Control {
+    /// The controller for a call from `c`'s state to `t_end`, with `EXPO1` from `expo1`.
+    #[inline(always)]
+    pub(crate) fn new(c: &Core, t_end: f64, expo1: fn(f64) -> f64) -> Self {
+        let DopriOptions {
+            safety,
+            fac_min,
+            fac_max,
+            beta,
+            max_steps,
+            ..
+        } = c.opts;
+        Self {
+            hmax: c.hmax(t_end),
+            safety,
+            fac_min,
+            fac_max,
+            beta,
+            max_steps,
+            expo1: expo1(beta),
+            facc1: 1.0 / fac_min,
+        }
+    }
+}
+
+/// An attempt of [`plan_attempt`]: its size, the size it was planned with, and whether it
+/// is the last one (ending at `t_end`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Planned {
+    pub(crate) h: f64,
+    h_planned: f64,
+    last: bool,
+}
+
+/// The verdict of [`judge`] on an attempt.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Judged {
+    /// Accepted: the step ends at `t_new`; `hnew` and `reject` go to [`finish_accept`].
+    Accept { t_new: f64, hnew: f64, reject: bool },
+    /// Rejected: try again with `h`.
+    Reject { h: f64 },
+}
+
+/// The checks before an attempt of size `h` and the last-step rule; counts the attempt.
+#[inline(always)]
+pub(crate) fn plan_attempt(
+    c: &mut Core,
+    ctl: &Control,
+    mut h: f64,
+    t_end: f64,
+) -> Result<Planned, IntegrateError> {
+    if c.stats.n_steps >= ctl.max_steps {
+        return Err(IntegrateError::MaxSteps {
+            t: c.t,
+            max_steps: ctl.max_steps,
+        });
+    }
+    if 0.1 * h.abs() <= c.t.abs() * UROUND || h.abs() < H_FLOOR {
+        return Err(IntegrateError::StepSizeUnderflow { t: c.t, h });
+    }
+    let h_planned = h;
+    let last = c.t + 1.01 * h - t_end > 0.0;
+    if last {
+        h = t_end - c.t;
+    }
+    c.stats.n_steps += 1;
+    Ok(Planned { h, h_planned, last })
+}
+
+/// Accepts or rejects the attempt `p` with squared error norm `err_sq` and proposes the
+/// next step.
+#[inline(always)]
+pub(crate) fn judge(c: &mut Core, ctl: &Control, p: &Planned, err_sq: f64, t_end: f64) -> Judged {
+    // Lund stabilisation fac = err^expo1 / facold^β as one exponential of logarithms:
+    // one `ln` and one `exp` per step instead of two `pow`, each of which costs about
+    // as much as both (a tenth of a two-link step), and ln err = ln(err²)/2 without the
+    // root. The new step is h·(safety/fac) clamped to [fac_min, fac_max]·h, that is
+    // dopri5.f's h/clamp(fac/safety, 1/fac_max, 1/fac_min) with a product where it
+    // divides: every operation from the error to the next step's first stage is on the
+    // critical path of the integration, and a division or root costs four products.
+    // err = 0 gives the largest factor; an infinite err gives safety/fac = 0 and a NaN
+    // err gives NaN, which `max` ignores: both the smallest factor, as with dopri5.f's
+    // `pow`.
+    let ln_err = 0.5 * err_sq.ln();
+    let inv = ctl.safety * (ctl.beta * c.ln_facold - ctl.expo1 * ln_err).exp();
+    let hnew = p.h * ctl.fac_max.min(ctl.fac_min.max(inv));
+    if err_sq <= 1.0 {
+        // facold = max(err, 1e-4)
+        c.ln_facold = if err_sq > 1.0e-8 {
+            ln_err
+        } else {
+            LN_FACOLD_MIN
+        };
+        c.stats.n_accepted += 1;
+        let t_new = if p.last { t_end } else { c.t + p.h };
+        return Judged::Accept {
+            t_new,
+            hnew,
+            reject: c.reject,
+        };
+    }
+    // Rejected. A NaN error (overflow in a stage) gives fac11 = NaN, and `min` then picks
+    // facc1: the step shrinks by the largest allowed factor.
+    let fac11 = (ctl.expo1 * ln_err).exp();
+    c.reject = true;
+    if c.stats.n_accepted >= 1 {
+        c.stats.n_rejected += 1;
+    }
+    Judged::Reject {
+        h: p.h / ctl.facc1.min(fac11 / ctl.safety),
+    }
+}
+
+/// Stores the proposal for the step after the accepted attempt `p` (`reject`: whether the
+/// attempt before it was rejected).
+#[inline(always)]
+pub(crate) fn finish_accept(c: &mut Core, ctl: &Control, p: &Planned, hnew: f64, reject: bool) {
+    c.h = if p.last {
+        // dopri5.f returns the raw proposal here. The proposal survives into the next
+        // call, so a step shortened to hit t_end must not shrink it.
+        hnew.max(p.h_planned)
+    } else if reject {
+        hnew.min(ctl.hmax).min(p.h)
+    } else {
+        hnew.min(ctl.hmax)
+    };
+    c.reject = false;
+}
+
 /// One accepted step towards `t_end > t`, with `dopri5.f`'s control (attempt, reject, retry).
 pub(crate) fn explicit_step<M: Scheme, S: OdeSystem>(
     m: &mut M,
     sys: &mut S,
     t_end: f64,
 ) -> Result<(), IntegrateError> {
-    let c = m.core();
-    let hmax = c.hmax(t_end);
-    let DopriOptions {
-        safety,
-        fac_min,
-        fac_max,
-        beta,
-        max_steps,
-        ..
-    } = c.opts;
-    let expo1 = M::expo1(beta);
-    let facc1 = 1.0 / fac_min;
-    let mut h = c.h.min(hmax);
+    let ctl = Control::new(m.core(), t_end, M::expo1);
+    let mut h = m.core().h.min(ctl.hmax);
     loop {
-        let c = m.core_mut();
-        if c.stats.n_steps >= max_steps {
-            return Err(IntegrateError::MaxSteps { t: c.t, max_steps });
-        }
-        if 0.1 * h.abs() <= c.t.abs() * UROUND || h.abs() < H_FLOOR {
-            return Err(IntegrateError::StepSizeUnderflow { t: c.t, h });
-        }
-        let h_planned = h;
-        let last = c.t + 1.01 * h - t_end > 0.0;
-        if last {
-            h = t_end - c.t;
-        }
-        c.stats.n_steps += 1;
-        let err_sq = m.attempt(sys, h)?;
-        let c = m.core_mut();
-        // Lund stabilisation fac = err^expo1 / facold^β as one exponential of logarithms:
-        // one `ln` and one `exp` per step instead of two `pow`, each of which costs about
-        // as much as both (a tenth of a two-link step), and ln err = ln(err²)/2 without the
-        // root. The new step is h·(safety/fac) clamped to [fac_min, fac_max]·h, that is
-        // dopri5.f's h/clamp(fac/safety, 1/fac_max, 1/fac_min) with a product where it
-        // divides: every operation from the error to the next step's first stage is on the
-        // critical path of the integration, and a division or root costs four products.
-        // err = 0 gives the largest factor; an infinite err gives safety/fac = 0 and a NaN
-        // err gives NaN, which `max` ignores: both the smallest factor, as with dopri5.f's
-        // `pow`.
-        let ln_err = 0.5 * err_sq.ln();
-        let inv = safety * (beta * c.ln_facold - expo1 * ln_err).exp();
-        let mut hnew = h * fac_max.min(fac_min.max(inv));
-        if err_sq <= 1.0 {
-            // facold = max(err, 1e-4)
-            c.ln_facold = if err_sq > 1.0e-8 {
-                ln_err
-            } else {
-                LN_FACOLD_MIN
-            };
-            c.stats.n_accepted += 1;
-            let reject = c.reject;
-            let t_new = if last { t_end } else { c.t + h };
-            m.accept(sys, h, t_new)?;
-            let c = m.core_mut();
-            if last {
-                // dopri5.f returns the raw proposal here. The proposal survives into the next
-                // call, so a step shortened to hit t_end must not shrink it.
-                hnew = hnew.max(h_planned);
-            } else {
-                hnew = hnew.min(hmax);
-                if reject {
-                    hnew = hnew.min(h);
-                }
+        let p = plan_attempt(m.core_mut(), &ctl, h, t_end)?;
+        let err_sq = m.attempt(sys, p.h)?;
+        match judge(m.core_mut(), &ctl, &p, err_sq, t_end) {
+            Judged::Accept {
+                t_new,
+                hnew,
+                reject,
+            } => {
+                m.accept(sys, p.h, t_new)?;
+                finish_accept(m.core_mut(), &ctl, &p, hnew, reject);
+                return Ok(());
             }
-            c.reject = false;
-            c.h = hnew;
-            return Ok(());
+            Judged::Reject { h: h_next } => h = h_next,
         }
-        // Rejected. A NaN error (overflow in a stage) gives fac11 = NaN, and `min` then picks
-        // facc1: the step shrinks by the largest allowed factor.
-        let fac11 = (expo1 * ln_err).exp();
-        hnew = h / facc1.min(fac11 / safety);
-        c.reject = true;
-        if c.stats.n_accepted >= 1 {
-            c.stats.n_rejected += 1;
-        }
-        h = hnew;
     }
 }
 
@@ -521,31 +616,10 @@ pub(crate) fn integrate<M: Stepper, S: OdeSystem, E: EventSet, O: StepObserver>(
     loop {
         m.accepted_step(sys, t_end)?;
         let c = m.core_mut();
-        if c.tracker.active() {
-            let Core {
-                tracker,
-                cont,
-                y,
-                t,
-                k1_valid,
-                t_old,
-                h_acc,
-                n,
-                n_coef,
-                ..
-            } = c;
-            let dense = DenseStep::new(*t_old, *h_acc, *t, *n, *n_coef, cont);
-            if let Some((index, te)) = tracker.scan(events, &dense, &y[..]) {
-                if te != *t {
-                    dense.eval_unchecked(te, &mut y[..]);
-                    *t = te;
-                    // FSAL derivative belongs to the step end: restart needs a fresh one.
-                    *k1_valid = false;
-                }
-                // An event ends the call whatever the observer answers.
-                let _ = obs.on_step(&dense.truncated(te));
-                return Ok(Stop::Event { index, t: te });
-            }
+        if let Some((index, te)) = locate_event(c, events) {
+            // An event ends the call whatever the observer answers.
+            let _ = obs.on_step(&c.dense().truncated(te));
+            return Ok(Stop::Event { index, t: te });
         }
         if obs.on_step(&c.dense()).is_break() {
             return Ok(Stop::Observer { t: c.t });
@@ -554,6 +628,37 @@ pub(crate) fn integrate<M: Stepper, S: OdeSystem, E: EventSet, O: StepObserver>(
             return Ok(Stop::Reached { t: t_end });
         }
     }
+}
+
+/// Looks for the stopping event in the step just accepted; when there is one, rewinds the
+/// state to its time (the interpolant still covers the whole step) and returns its index and
+/// time.
+#[inline]
+pub(crate) fn locate_event<E: EventSet>(c: &mut Core, events: &mut E) -> Option<(usize, f64)> {
+    if !c.tracker.active() {
+        return None;
+    }
+    let Core {
+        tracker,
+        cont,
+        y,
+        t,
+        k1_valid,
+        t_old,
+        h_acc,
+        n,
+        n_coef,
+        ..
+    } = c;
+    let dense = DenseStep::new(*t_old, *h_acc, *t, *n, *n_coef, cont);
+    let (index, te) = tracker.scan(events, &dense, &y[..])?;
+    if te != *t {
+        dense.eval_unchecked(te, &mut y[..]);
+        *t = te;
+        // FSAL derivative belongs to the step end: restart needs a fresh one.
+        *k1_valid = false;
+    }
+    Some((index, te))
 }
 
 /// Implements [`Stepper`] for a solver type whose shared state is its field `core`:

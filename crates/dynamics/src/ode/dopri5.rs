@@ -9,44 +9,44 @@ use super::lanes::{lanes, Lane};
 use super::{DopriOptions, IntegrateError, OdeSystem};
 
 // Butcher tableau of Dormand & Prince (1980), as written in dopri5.f (CDOPRI).
-const C2: f64 = 0.2;
-const C3: f64 = 0.3;
-const C4: f64 = 0.8;
-const C5: f64 = 8.0 / 9.0;
-const A21: f64 = 0.2;
-const A31: f64 = 3.0 / 40.0;
-const A32: f64 = 9.0 / 40.0;
-const A41: f64 = 44.0 / 45.0;
-const A42: f64 = -56.0 / 15.0;
-const A43: f64 = 32.0 / 9.0;
-const A51: f64 = 19372.0 / 6561.0;
-const A52: f64 = -25360.0 / 2187.0;
-const A53: f64 = 64448.0 / 6561.0;
-const A54: f64 = -212.0 / 729.0;
-const A61: f64 = 9017.0 / 3168.0;
-const A62: f64 = -355.0 / 33.0;
-const A63: f64 = 46732.0 / 5247.0;
-const A64: f64 = 49.0 / 176.0;
-const A65: f64 = -5103.0 / 18656.0;
-const A71: f64 = 35.0 / 384.0;
-const A73: f64 = 500.0 / 1113.0;
-const A74: f64 = 125.0 / 192.0;
-const A75: f64 = -2187.0 / 6784.0;
-const A76: f64 = 11.0 / 84.0;
+pub(super) const C2: f64 = 0.2;
+pub(super) const C3: f64 = 0.3;
+pub(super) const C4: f64 = 0.8;
+pub(super) const C5: f64 = 8.0 / 9.0;
+pub(super) const A21: f64 = 0.2;
+pub(super) const A31: f64 = 3.0 / 40.0;
+pub(super) const A32: f64 = 9.0 / 40.0;
+pub(super) const A41: f64 = 44.0 / 45.0;
+pub(super) const A42: f64 = -56.0 / 15.0;
+pub(super) const A43: f64 = 32.0 / 9.0;
+pub(super) const A51: f64 = 19372.0 / 6561.0;
+pub(super) const A52: f64 = -25360.0 / 2187.0;
+pub(super) const A53: f64 = 64448.0 / 6561.0;
+pub(super) const A54: f64 = -212.0 / 729.0;
+pub(super) const A61: f64 = 9017.0 / 3168.0;
+pub(super) const A62: f64 = -355.0 / 33.0;
+pub(super) const A63: f64 = 46732.0 / 5247.0;
+pub(super) const A64: f64 = 49.0 / 176.0;
+pub(super) const A65: f64 = -5103.0 / 18656.0;
+pub(super) const A71: f64 = 35.0 / 384.0;
+pub(super) const A73: f64 = 500.0 / 1113.0;
+pub(super) const A74: f64 = 125.0 / 192.0;
+pub(super) const A75: f64 = -2187.0 / 6784.0;
+pub(super) const A76: f64 = 11.0 / 84.0;
 // Difference of the 5th- and 4th-order weights.
-const E1: f64 = 71.0 / 57600.0;
-const E3: f64 = -71.0 / 16695.0;
-const E4: f64 = 71.0 / 1920.0;
-const E5: f64 = -17253.0 / 339200.0;
-const E6: f64 = 22.0 / 525.0;
-const E7: f64 = -1.0 / 40.0;
+pub(super) const E1: f64 = 71.0 / 57600.0;
+pub(super) const E3: f64 = -71.0 / 16695.0;
+pub(super) const E4: f64 = 71.0 / 1920.0;
+pub(super) const E5: f64 = -17253.0 / 339200.0;
+pub(super) const E6: f64 = 22.0 / 525.0;
+pub(super) const E7: f64 = -1.0 / 40.0;
 // Dense output of Shampine (1986).
-const D1: f64 = -12715105075.0 / 11282082432.0;
-const D3: f64 = 87487479700.0 / 32700410799.0;
-const D4: f64 = -10690763975.0 / 1880347072.0;
-const D5: f64 = 701980252875.0 / 199316789632.0;
-const D6: f64 = -1453857185.0 / 822651844.0;
-const D7: f64 = 69997945.0 / 29380423.0;
+pub(super) const D1: f64 = -12715105075.0 / 11282082432.0;
+pub(super) const D3: f64 = 87487479700.0 / 32700410799.0;
+pub(super) const D4: f64 = -10690763975.0 / 1880347072.0;
+pub(super) const D5: f64 = 701980252875.0 / 199316789632.0;
+pub(super) const D6: f64 = -1453857185.0 / 822651844.0;
+pub(super) const D7: f64 = 69997945.0 / 29380423.0;
 
 /// Stage storage, sized once.
 #[derive(Debug, Clone)]
@@ -136,6 +136,8 @@ macro_rules! with_small_dim {
         }
     };
 }
+
+pub(super) use with_small_dim;
 
 solver_api!(DormandPrince45);
 
@@ -308,14 +310,8 @@ impl DormandPrince45 {
             let (y, k1, yn) = (&c.y[..n], &c.k1[..n], &w.y_new[..n]);
             let (k3, k4, k5, k6, k7) = (&w.k3[..n], &w.k4[..n], &w.k5[..n], &w.k6[..n], &w.k7[..n]);
             for (i, cc) in c.cont[..5 * n].chunks_exact_mut(5).enumerate() {
-                let ydiff = yn[i] - y[i];
-                let bspl = h * k1[i] - ydiff;
-                cc[0] = y[i];
-                cc[1] = ydiff;
-                cc[2] = bspl;
-                cc[3] = -h * k7[i] + ydiff - bspl;
-                cc[4] = h
-                    * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]);
+                let k = [k1[i], k3[i], k4[i], k5[i], k6[i], k7[i]];
+                cc.copy_from_slice(&dense_coefficients(h, y[i], yn[i], k));
             }
         }
         std::mem::swap(&mut c.k1, &mut w.k7);
@@ -323,4 +319,31 @@ impl DormandPrince45 {
         c.advance(h, t_new);
         Ok(())
     }
+}
+
+/// The five coefficients of Shampine's dense output (`CONTD5`) of one component over a step
+/// of size `h` from `y` to `y_new`, with that component's stages `k = [k1, k3, k4, k5, k6,
+/// k7]` (of one trajectory, or of two side by side).
+#[inline(always)]
+pub(super) fn dense_coefficients<L: Lane + std::ops::Neg<Output = L>>(
+    h: L,
+    y: L,
+    y_new: L,
+    k: [L; 6],
+) -> [L; 5] {
+    let [k1, k3, k4, k5, k6, k7] = k;
+    let ydiff = y_new - y;
+    let bspl = h * k1 - ydiff;
+    [
+        y,
+        ydiff,
+        bspl,
+        -h * k7 + ydiff - bspl,
+        h * (L::c(D1) * k1
+            + L::c(D3) * k3
+            + L::c(D4) * k4
+            + L::c(D5) * k5
+            + L::c(D6) * k6
+            + L::c(D7) * k7),
+    ]
 }

@@ -18,7 +18,10 @@
 //! `radau5.f`), which shares the state, the drivers and the dense-output view with the
 //! pairs, so events and observers work the same way.
 //!
-//! [`Solver`] wraps any of them behind one type when the method is chosen at run time.
+//! [`Solver`] wraps any of them behind one type when the method is chosen at run time, and
+//! [`DormandPrince45x2`] integrates two trajectories of one system side by side in the two
+//! lanes of SIMD registers (an [`OdeSystem2`]), each with the bits it would get alone, for
+//! grid scans.
 //!
 //! The driver [`DormandPrince45::integrate`] advances until a target time, an event or an
 //! observer's request, and reports which as a [`Stop`]. Events are located on the dense output
@@ -66,6 +69,7 @@ mod dop853;
 mod dopri5;
 mod events;
 mod lanes;
+mod pair;
 mod radau;
 mod root;
 mod rosenbrock;
@@ -75,10 +79,13 @@ pub use dense::{DenseStep, InterpolationError};
 pub use dop853::Dop853;
 pub use dopri5::DormandPrince45;
 pub use events::{Direction, EventSet, EventSpec};
+pub use pair::{DormandPrince45x2, OdeSystem2};
 pub use radau::Radau5;
 pub use root::find_root;
 pub use rosenbrock::{OdeJacobian, Ros2, StiffStats};
 pub use solver::{Method, Solver};
+/// The two-lane SIMD type of [`OdeSystem2`] (from the `wide` crate).
+pub use wide::f64x2;
 
 use std::ops::ControlFlow;
 

@@ -1,0 +1,454 @@
+//! Two trajectories of one system integrated side by side: [`DormandPrince45x2`].
+
+use wide::f64x2;
+
+use super::control::{
+    finish_accept, judge, locate_event, plan_attempt, prepare_core, Control, Core, Judged, Scheme,
+};
+use super::dopri5::{
+    dense_coefficients, with_small_dim, A21, A31, A32, A41, A42, A43, A51, A52, A53, A54, A61, A62,
+    A63, A64, A65, A71, A73, A74, A75, A76, C2, C3, C4, C5, E1, E3, E4, E5, E6, E7,
+};
+use super::lanes::Lane;
+use super::{
+    DenseStep, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem, RhsError, Stats,
+    Stop,
+};
+
+/// A system whose right-hand side can be evaluated for two states at once.
+pub trait OdeSystem2: OdeSystem {
+    /// [`OdeSystem::rhs`] of two states: lane `j` of `y` (length [`dim`](OdeSystem::dim))
+    /// is a state at time `t[j]`, and lane `j` of `dydt` must receive bit for bit what
+    /// `rhs(t[j], y_j, …)` writes. It must not allocate.
+    ///
+    /// # Errors
+    ///
+    /// A [`RhsError`] when the derivative of either lane cannot be formed.
+    fn rhs2(&mut self, t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError>;
+}
+
+/// One lane's state: everything a [`DormandPrince45`] holds but its stages.
+#[derive(Debug, Clone)]
+struct LaneState {
+    core: Core,
+    /// `HINIT`'s scratch.
+    y1: Vec<f64>,
+    f1: Vec<f64>,
+}
+
+/// The stages of both lanes, lane `j` of each entry belonging to lane `j`. `y` and `k1`
+/// mirror the lanes' `Core::y` and `Core::k1`.
+#[derive(Debug, Clone)]
+struct Work2 {
+    y: Vec<f64x2>,
+    k1: Vec<f64x2>,
+    k2: Vec<f64x2>,
+    k3: Vec<f64x2>,
+    k4: Vec<f64x2>,
+    k5: Vec<f64x2>,
+    k6: Vec<f64x2>,
+    k7: Vec<f64x2>,
+    y_stage: Vec<f64x2>,
+    y_new: Vec<f64x2>,
+}
+
+/// Two [`DormandPrince45`] integrations of the same system advanced together in the two
+/// lanes of SSE2 registers, each lane with the result it would have alone.
+///
+/// A grid scan integrates thousands of independent trajectories of one small system. A
+/// DOPRI5 step of a two-link model is a chain of dependent operations (stage to stage, step
+/// to step) that leaves most of a core's arithmetic units idle, so a second trajectory
+/// computed in the other lane of the same registers adds only part of the cost of the
+/// first: a paired two-link right-hand side takes about 1.5 times as long as a scalar one
+/// (measured by sampling), a paired half-map about 0.8 times as long as two scalar ones.
+/// [`DormandPrince45x2`] advances two trajectories in lockstep: one attempt of each per
+/// round of seven stage evaluations by [`OdeSystem2::rhs2`], with its own step size,
+/// acceptance, events and end. Each lane gets bit for bit what
+/// [`DormandPrince45::integrate`] gives it alone:
+///
+/// - the stage sums and the error norm are the scalar code's expressions, evaluated lane by
+///   lane (IEEE arithmetic is exact per lane, and no operation mixes the lanes);
+/// - the step control, the dense output and the event location are the scalar code's
+///   functions, called for each lane with its own state;
+/// - the initial derivative and `HINIT` use the system's scalar [`OdeSystem::rhs`], as
+///   there.
+///
+/// A lane that has stopped idles, stepping with `h = 0` at its last state, until the other
+/// stops.
+///
+/// ```
+/// use gaitfind_dynamics::ode::{
+///     f64x2, DopriOptions, DormandPrince45, DormandPrince45x2, OdeSystem, OdeSystem2, RhsError,
+/// };
+///
+/// /// The pendulum θ'' = −sin θ.
+/// struct Pendulum;
+/// impl OdeSystem for Pendulum {
+///     fn dim(&self) -> usize { 2 }
+///     fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+///         dydt[0] = y[1];
+///         dydt[1] = -y[0].sin();
+///         Ok(())
+///     }
+/// }
+/// impl OdeSystem2 for Pendulum {
+///     fn rhs2(&mut self, _t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+///         let [a, b] = y[0].to_array();
+///         dydt[0] = y[1];
+///         dydt[1] = f64x2::new([-a.sin(), -b.sin()]);
+///         Ok(())
+///     }
+/// }
+///
+/// let opts = DopriOptions::dopri5(1e-10, 1e-10);
+/// let mut pair = DormandPrince45x2::new(2, opts.clone())?;
+/// pair.reset(0, 0.0, &[0.5, 0.0])?;
+/// pair.reset(1, 0.0, &[2.5, 0.0])?;
+/// let stops = pair.integrate(&mut Pendulum, [&mut (), &mut ()], 10.0).expect("rhs is fine");
+///
+/// let mut alone = DormandPrince45::new(2, opts)?;
+/// alone.reset(0.0, &[2.5, 0.0])?;
+/// let stop = alone.integrate(&mut Pendulum, &mut (), 10.0, &mut ())?;
+/// assert_eq!(stops[1], Ok(stop));
+/// assert_eq!(pair.state(1), alone.state()); // the same bits
+/// assert_eq!(pair.stats(1), alone.stats());
+/// # Ok::<(), gaitfind_dynamics::ode::IntegrateError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct DormandPrince45x2 {
+    lanes: [LaneState; 2],
+    work: Work2,
+}
+
+impl DormandPrince45x2 {
+    /// A pair of solvers for systems of dimension `dim`, with all storage allocated here.
+    /// Reset both lanes before the first call (until then each state is `t = 0`, `y = 0`).
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
+    /// [`DopriOptions`]).
+    pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
+        let lane = LaneState {
+            core: Core::new(dim, opts, 5)?,
+            y1: vec![0.0; dim],
+            f1: vec![0.0; dim],
+        };
+        let v = || vec![f64x2::splat(0.0); dim];
+        Ok(Self {
+            lanes: [lane.clone(), lane],
+            work: Work2 {
+                y: v(),
+                k1: v(),
+                k2: v(),
+                k3: v(),
+                k4: v(),
+                k5: v(),
+                k6: v(),
+                k7: v(),
+                y_stage: v(),
+                y_new: v(),
+            },
+        })
+    }
+
+    /// Starts a new trajectory in lane `lane` (0 or 1) at time `t0` (s) and state `y0`, as
+    /// [`DormandPrince45::reset`].
+    ///
+    /// # Errors
+    ///
+    /// As [`DormandPrince45::reset`].
+    ///
+    /// # Panics
+    ///
+    /// If `lane > 1`.
+    pub fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
+        self.lanes[lane].core.reset(t0, y0)
+    }
+
+    /// Time (s) and state of lane `lane`, as [`DormandPrince45::state`].
+    ///
+    /// # Panics
+    ///
+    /// If `lane > 1`.
+    #[must_use]
+    pub fn state(&self, lane: usize) -> (f64, &[f64]) {
+        let c = &self.lanes[lane].core;
+        (c.t, &c.y)
+    }
+
+    /// Counters of lane `lane` since its last reset.
+    ///
+    /// # Panics
+    ///
+    /// If `lane > 1`.
+    #[must_use]
+    pub fn stats(&self, lane: usize) -> Stats {
+        self.lanes[lane].core.stats
+    }
+
+    /// The interpolant of lane `lane`'s last accepted step, as [`DormandPrince45::dense`].
+    ///
+    /// # Panics
+    ///
+    /// If `lane > 1`.
+    #[must_use]
+    pub fn dense(&self, lane: usize) -> DenseStep<'_> {
+        self.lanes[lane].core.dense()
+    }
+
+    /// Integrates both lanes from their current states towards `t_end` (s), lane `j` with the
+    /// events `events[j]`, until each has stopped. Lane `j`'s result, state, interpolant and
+    /// counters are then bit for bit those of [`DormandPrince45::integrate`] from the same
+    /// state with the same options, events and no observer.
+    ///
+    /// Returns `None`, with both lanes in an unspecified state, if a paired evaluation
+    /// [`OdeSystem2::rhs2`] fails: it does not say which lane failed, so integrate both
+    /// alone to learn what happens to each.
+    pub fn integrate<S: OdeSystem2, E: EventSet>(
+        &mut self,
+        sys: &mut S,
+        events: [&mut E; 2],
+        t_end: f64,
+    ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+        let n = self.lanes[0].core.n;
+        let mut done: [Option<Result<Stop, IntegrateError>>; 2] = [None, None];
+        for (j, lane) in self.lanes.iter_mut().enumerate() {
+            let LaneState { core: c, y1, f1 } = lane;
+            match prepare_core(c, sys, t_end, 5.0, y1, f1) {
+                Err(e) => done[j] = Some(Err(e)),
+                Ok(false) => done[j] = Some(Ok(Stop::Reached { t: t_end })),
+                Ok(true) => {
+                    c.tracker.begin(&mut *events[j], c.t, &c.y);
+                    for i in 0..n {
+                        set_lane(&mut self.work.y[i], j, c.y[i]);
+                        set_lane(&mut self.work.k1[i], j, c.k1[i]);
+                    }
+                }
+            }
+        }
+        // A lane that stops before its first step idles at the other lane's start, where
+        // the right-hand side is known to be fine.
+        for j in 0..2 {
+            if done[j].is_some() && done[1 - j].is_none() {
+                let w = &mut self.work;
+                for i in 0..n {
+                    let (y, k1) = (w.y[i].to_array()[1 - j], w.k1[i].to_array()[1 - j]);
+                    set_lane(&mut w.y[i], j, y);
+                    set_lane(&mut w.k1[i], j, k1);
+                }
+            }
+        }
+        let ctl = [0, 1].map(|j| Control::new(&self.lanes[j].core, t_end, DormandPrince45::expo1));
+        let mut h = [0, 1].map(|j| self.lanes[j].core.h.min(ctl[j].hmax));
+        loop {
+            let mut planned = [None; 2];
+            for j in 0..2 {
+                if done[j].is_none() {
+                    match plan_attempt(&mut self.lanes[j].core, &ctl[j], h[j], t_end) {
+                        Ok(p) => planned[j] = Some(p),
+                        Err(e) => done[j] = Some(Err(e)),
+                    }
+                }
+            }
+            if planned.iter().all(Option::is_none) {
+                break;
+            }
+            let hv = planned.map(|p| p.map_or(0.0, |p| p.h));
+            let t = [self.lanes[0].core.t, self.lanes[1].core.t];
+            let (atol, rtol) = (
+                &self.lanes[0].core.atol,
+                self.lanes[0].core.opts.tol.rel_tol,
+            );
+            let err_sq =
+                with_small_dim!(n, m => self.work.attempt(sys, t, hv, atol, rtol, m)).ok()?;
+            for j in 0..2 {
+                let Some(p) = planned[j] else { continue };
+                let c = &mut self.lanes[j].core;
+                c.stats.n_rhs += 6;
+                match judge(c, &ctl[j], &p, err_sq[j], t_end) {
+                    Judged::Reject { h: h_next } => h[j] = h_next,
+                    Judged::Accept {
+                        t_new,
+                        hnew,
+                        reject,
+                    } => {
+                        if let Err(e) = self.work.accept(c, j, p.h, t_new) {
+                            done[j] = Some(Err(e));
+                            continue;
+                        }
+                        finish_accept(c, &ctl[j], &p, hnew, reject);
+                        if let Some((index, te)) = locate_event(c, &mut *events[j]) {
+                            done[j] = Some(Ok(Stop::Event { index, t: te }));
+                        } else if c.t == t_end {
+                            done[j] = Some(Ok(Stop::Reached { t: t_end }));
+                        } else {
+                            h[j] = c.h.min(ctl[j].hmax);
+                        }
+                    }
+                }
+            }
+        }
+        let [a, b] = done;
+        Some([
+            a.expect("invariant: lane 0 stopped"),
+            b.expect("invariant: lane 1 stopped"),
+        ])
+    }
+}
+
+/// Sets lane `j` of `v` to `x`.
+#[inline(always)]
+fn set_lane(v: &mut f64x2, j: usize, x: f64) {
+    let mut a = v.to_array();
+    a[j] = x;
+    *v = f64x2::new(a);
+}
+
+impl Work2 {
+    /// The stages of an attempt of size `h[j]` in each lane `j` from times `t`, for
+    /// `n == dim`: [`DormandPrince45`]'s stage sums and error norm, lane by lane, with the
+    /// same expressions (`atol` and `rtol` are both lanes' tolerances). Returns the squared
+    /// error norm of each lane.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn attempt<S: OdeSystem2>(
+        &mut self,
+        sys: &mut S,
+        t: [f64; 2],
+        h: [f64; 2],
+        atol: &[f64],
+        rtol: f64,
+        n: usize,
+    ) -> Result<[f64; 2], RhsError> {
+        let Work2 {
+            y,
+            k1,
+            k2,
+            k3,
+            k4,
+            k5,
+            k6,
+            k7,
+            y_stage,
+            y_new,
+        } = self;
+        let (y, k1) = (&y[..n], &k1[..n]);
+        let (k2, k3, k4, k5, k6, k7) = (
+            &mut k2[..n],
+            &mut k3[..n],
+            &mut k4[..n],
+            &mut k5[..n],
+            &mut k6[..n],
+            &mut k7[..n],
+        );
+        let (ys, yn) = (&mut y_stage[..n], &mut y_new[..n]);
+        let c = f64x2::splat;
+        let hv = f64x2::new(h);
+        let at = |ci: f64| [t[0] + ci * h[0], t[1] + ci * h[1]];
+        for i in 0..n {
+            ys[i] = y[i] + k1[i] * (hv * c(A21));
+        }
+        sys.rhs2(at(C2), ys, k2)?;
+        for i in 0..n {
+            ys[i] = y[i] + hv * (c(A31) * k1[i]) + k2[i] * (hv * c(A32));
+        }
+        sys.rhs2(at(C3), ys, k3)?;
+        for i in 0..n {
+            ys[i] = y[i] + hv * (c(A41) * k1[i] + c(A42) * k2[i]) + k3[i] * (hv * c(A43));
+        }
+        sys.rhs2(at(C4), ys, k4)?;
+        for i in 0..n {
+            ys[i] = y[i]
+                + hv * (c(A51) * k1[i] + c(A52) * k2[i] + c(A53) * k3[i])
+                + k4[i] * (hv * c(A54));
+        }
+        sys.rhs2(at(C5), ys, k5)?;
+        for i in 0..n {
+            ys[i] = y[i]
+                + hv * (c(A61) * k1[i] + c(A62) * k2[i] + c(A63) * k3[i] + c(A64) * k4[i])
+                + k5[i] * (hv * c(A65));
+        }
+        let tph = [t[0] + h[0], t[1] + h[1]];
+        sys.rhs2(tph, ys, k6)?;
+        for i in 0..n {
+            yn[i] = y[i]
+                + hv * (c(A71) * k1[i] + c(A73) * k3[i] + c(A74) * k4[i] + c(A75) * k5[i])
+                + k6[i] * (hv * c(A76));
+        }
+        sys.rhs2(tph, yn, k7)?;
+        let atol = &atol[..n];
+        let mut err = c(0.0);
+        for i in 0..n {
+            let e = (c(E1) * k1[i] + c(E3) * k3[i] + c(E4) * k4[i] + c(E5) * k5[i] + c(E6) * k6[i])
+                * hv
+                + k7[i] * (hv * c(E7));
+            let sk = c(atol[i]) + c(rtol) * y[i].abs().max_or_second(yn[i].abs());
+            let r = e * (c(1.0) / sk);
+            err += r * r;
+        }
+        Ok(if n == 0 {
+            [0.0; 2]
+        } else {
+            (err / c(n as f64)).to_array()
+        })
+    }
+
+    /// Completes lane `j`'s accepted step of size `h` to `t_new` in its state `c`, as
+    /// [`DormandPrince45`]'s accept: checks the new state, forms the dense output, takes
+    /// the FSAL derivative as the next `k1` and advances.
+    fn accept(&mut self, c: &mut Core, j: usize, h: f64, t_new: f64) -> Result<(), IntegrateError> {
+        with_small_dim!(c.n, n => if j == 0 {
+            self.accept_n::<0>(c, h, t_new, n)
+        } else {
+            self.accept_n::<1>(c, h, t_new, n)
+        })
+    }
+
+    /// [`Work2::accept`] for lane `J` and `n == c.n`. The dense output is formed in both
+    /// lanes (the same expressions as the scalar code's) and lane `J` kept.
+    #[inline(always)]
+    fn accept_n<const J: usize>(
+        &mut self,
+        c: &mut Core,
+        h: f64,
+        t_new: f64,
+        n: usize,
+    ) -> Result<(), IntegrateError> {
+        let lane = |v: f64x2| v.to_array()[J];
+        let (y, yn) = (&mut self.y[..n], &self.y_new[..n]);
+        let k1 = &mut self.k1[..n];
+        let (k3, k4, k5, k6, k7) = (
+            &self.k3[..n],
+            &self.k4[..n],
+            &self.k5[..n],
+            &self.k6[..n],
+            &self.k7[..n],
+        );
+        if !yn.iter().all(|v| lane(*v).is_finite()) {
+            return Err(IntegrateError::NonFiniteState { t: c.t + h });
+        }
+        let hv = f64x2::splat(h);
+        let (cy, ck1) = (&mut c.y[..n], &mut c.k1[..n]);
+        for (i, cc) in c.cont[..5 * n].chunks_exact_mut(5).enumerate() {
+            let k = [k1[i], k3[i], k4[i], k5[i], k6[i], k7[i]];
+            let d = dense_coefficients(hv, y[i], yn[i], k);
+            for (o, v) in cc.iter_mut().zip(d) {
+                *o = lane(v);
+            }
+            cy[i] = lane(yn[i]);
+            ck1[i] = lane(k7[i]);
+            y[i] = keep_lane::<J>(y[i], yn[i]);
+            k1[i] = keep_lane::<J>(k1[i], k7[i]);
+        }
+        c.advance(h, t_new);
+        Ok(())
+    }
+}
+
+/// `old` with lane `J` replaced by that of `new`.
+#[inline(always)]
+fn keep_lane<const J: usize>(old: f64x2, new: f64x2) -> f64x2 {
+    let (o, n) = (old.to_array(), new.to_array());
+    f64x2::new(if J == 0 { [n[0], o[1]] } else { [o[0], n[1]] })
+}

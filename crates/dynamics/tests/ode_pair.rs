@@ -1,0 +1,317 @@
+//! `DormandPrince45x2` against `DormandPrince45`: every lane's result, state, interpolant and
+//! counters must be the same bits as integrating that lane alone; and `MultibodySystem`'s
+//! paired right-hand side must equal its scalar one lane by lane for every model file.
+
+use std::sync::Arc;
+
+use gaitfind_dynamics::ode::{
+    f64x2, Direction, DopriOptions, DormandPrince45, DormandPrince45x2, EventSet, EventSpec,
+    IntegrateError, OdeSystem, OdeSystem2, RhsError, Stop,
+};
+use gaitfind_dynamics::{Eom, Model, MultibodySystem};
+
+/// A pendulum coupled by a spring to an oscillator (4 states); the right-hand side fails
+/// where |θ| exceeds `limit`.
+struct Pendulum {
+    limit: f64,
+}
+
+impl OdeSystem for Pendulum {
+    fn dim(&self) -> usize {
+        4
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        if y[0].abs() > self.limit {
+            return Err(RhsError::NonFinite);
+        }
+        dydt[0] = y[2];
+        dydt[1] = y[3];
+        dydt[2] = -9.81 * y[0].sin() + 0.1 * (y[1] - y[0]);
+        dydt[3] = -4.0 * y[1] - 0.1 * (y[1] - y[0]);
+        Ok(())
+    }
+}
+
+/// Lane by lane through the scalar right-hand side, which is what `rhs2` must equal.
+impl OdeSystem2 for Pendulum {
+    fn rhs2(&mut self, t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+        let mut out = [[0.0; 4]; 2];
+        for (j, o) in out.iter_mut().enumerate() {
+            let yj: Vec<f64> = y.iter().map(|v| v.to_array()[j]).collect();
+            self.rhs(t[j], &yj, o)?;
+        }
+        for (i, d) in dydt.iter_mut().enumerate() {
+            *d = f64x2::new([out[0][i], out[1][i]]);
+        }
+        Ok(())
+    }
+}
+
+/// Stops at the `k`-th falling zero of θ̇; also counts zeros of θ in either direction.
+#[derive(Clone)]
+struct Events {
+    k: usize,
+}
+
+impl EventSet for Events {
+    fn len(&self) -> usize {
+        2
+    }
+    fn spec(&self, i: usize) -> EventSpec {
+        match i {
+            0 => EventSpec {
+                direction: Direction::Either,
+                occurrence: 0,
+            },
+            _ => EventSpec {
+                direction: Direction::Falling,
+                occurrence: self.k,
+            },
+        }
+    }
+    fn eval(&mut self, _t: f64, y: &[f64], g: &mut [f64]) {
+        g[0] = y[0];
+        g[1] = y[2];
+    }
+}
+
+struct Case {
+    opts: DopriOptions,
+    starts: [(f64, [f64; 4]); 2],
+    events: [Events; 2],
+    t_end: f64,
+    limit: f64,
+}
+
+impl Case {
+    fn new(starts: [(f64, [f64; 4]); 2], t_end: f64) -> Self {
+        Self {
+            opts: DopriOptions::dopri5(1e-9, 1e-9),
+            starts,
+            events: [Events { k: 3 }, Events { k: 3 }],
+            t_end,
+            limit: f64::INFINITY,
+        }
+    }
+
+    /// Runs the pair and each lane alone, asserts that they agree bit for bit, and returns
+    /// the lanes' results.
+    fn check(&self) -> [Result<Stop, IntegrateError>; 2] {
+        let mut sys = Pendulum { limit: self.limit };
+        let mut pair = DormandPrince45x2::new(4, self.opts.clone()).expect("valid options");
+        for (j, (t0, y0)) in self.starts.iter().enumerate() {
+            pair.reset(j, *t0, y0).expect("valid start");
+        }
+        let [mut e0, mut e1] = self.events.clone();
+        let got = pair
+            .integrate(&mut sys, [&mut e0, &mut e1], self.t_end)
+            .expect("rhs2 succeeds");
+        for (j, (t0, y0)) in self.starts.iter().enumerate() {
+            let mut alone = DormandPrince45::new(4, self.opts.clone()).expect("valid options");
+            alone.reset(*t0, y0).expect("valid start");
+            let mut ev = self.events[j].clone();
+            let want = alone.integrate(&mut sys, &mut ev, self.t_end, &mut ());
+            assert_eq!(got[j], want, "lane {j}: result");
+            let bits = |(t, y): (f64, &[f64])| {
+                (
+                    t.to_bits(),
+                    y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                )
+            };
+            assert_eq!(bits(pair.state(j)), bits(alone.state()), "lane {j}: state");
+            assert_eq!(pair.stats(j), alone.stats(), "lane {j}: counters");
+            let (dp, da) = (pair.dense(j), alone.dense());
+            assert_eq!(
+                (dp.t_start().to_bits(), dp.t_end().to_bits()),
+                (da.t_start().to_bits(), da.t_end().to_bits()),
+                "lane {j}: interpolant span"
+            );
+            for s in [0.0, 0.3, 0.7, 1.0] {
+                let t = da.t_start() + s * (da.t_end() - da.t_start());
+                for c in 0..4 {
+                    assert_eq!(
+                        dp.eval_component(t, c).to_bits(),
+                        da.eval_component(t, c).to_bits(),
+                        "lane {j}: interpolant at {t}"
+                    );
+                }
+            }
+        }
+        got
+    }
+}
+
+#[test]
+fn lanes_of_different_lengths_match_their_scalar_runs() {
+    // Small and large swings: different periods, so one lane stops long before the other
+    // and idles; the second pair starts at different times.
+    let got = Case::new(
+        [(0.0, [0.3, 0.0, 0.0, 0.1]), (0.0, [2.5, 0.2, 0.0, 0.0])],
+        100.0,
+    )
+    .check();
+    assert!(
+        got.iter()
+            .all(|r| matches!(r, Ok(Stop::Event { index: 1, .. }))),
+        "{got:?}"
+    );
+    let got = Case::new(
+        [(1.5, [-1.0, 0.0, 0.5, 0.0]), (-2.0, [0.1, 1.0, 0.0, 0.0])],
+        100.0,
+    )
+    .check();
+    assert!(
+        got.iter()
+            .all(|r| matches!(r, Ok(Stop::Event { index: 1, .. }))),
+        "{got:?}"
+    );
+}
+
+#[test]
+fn a_lane_reaching_the_end_time_or_starting_there_matches() {
+    // Lane 0's third falling zero (of a long period) comes after t_end = 10, lane 1's
+    // (about 6 s) before it.
+    let mut case = Case::new(
+        [(0.0, [2.8, 0.0, 0.0, 0.0]), (0.0, [0.2, 0.0, 0.0, 0.0])],
+        10.0,
+    );
+    let got = case.check();
+    assert_eq!(got[0], Ok(Stop::Reached { t: 10.0 }));
+    assert!(matches!(got[1], Ok(Stop::Event { .. })), "{got:?}");
+    // A lane that starts at t_end has nothing to do.
+    case.starts[1].0 = 10.0;
+    let got = case.check();
+    assert_eq!(got[1], Ok(Stop::Reached { t: 10.0 }));
+}
+
+#[test]
+fn rejected_steps_and_errors_in_one_lane_match() {
+    // A far too large first step: rejections before the first acceptance and after.
+    let mut case = Case::new(
+        [(0.0, [1.0, 0.0, 0.0, 0.0]), (0.0, [2.0, 0.5, 0.0, 0.0])],
+        50.0,
+    );
+    case.opts.initial_step = Some(2.0);
+    let got = case.check();
+    assert!(got.iter().all(Result::is_ok), "{got:?}");
+    let mut alone = DormandPrince45::new(4, case.opts.clone()).expect("valid");
+    alone.reset(0.0, &case.starts[1].1).expect("valid");
+    alone
+        .integrate(
+            &mut Pendulum {
+                limit: f64::INFINITY,
+            },
+            &mut Events { k: 3 },
+            50.0,
+            &mut (),
+        )
+        .expect("runs");
+    assert!(
+        alone.stats().n_steps > alone.stats().n_accepted,
+        "the case has rejections: {:?}",
+        alone.stats()
+    );
+    // Too few steps for the slow lane: it fails with MaxSteps, the fast one finishes.
+    let mut case = Case::new(
+        [(0.0, [0.3, 0.0, 0.0, 0.0]), (0.0, [0.3, 0.0, 0.0, 0.0])],
+        50.0,
+    );
+    case.events[1].k = 40;
+    case.opts.max_steps = 400;
+    let got = case.check();
+    assert!(matches!(got[0], Ok(Stop::Event { .. })), "{got:?}");
+    assert!(
+        matches!(got[1], Err(IntegrateError::MaxSteps { .. })),
+        "{got:?}"
+    );
+    // A start whose derivative cannot be formed fails at once in its lane only.
+    let mut case = Case::new(
+        [(0.0, [0.3, 0.0, 0.0, 0.0]), (0.0, [2.0, 0.0, 0.0, 0.0])],
+        50.0,
+    );
+    case.limit = 1.0;
+    let got = case.check();
+    assert!(matches!(got[0], Ok(Stop::Event { .. })), "{got:?}");
+    assert!(matches!(got[1], Err(IntegrateError::Rhs { .. })), "{got:?}");
+}
+
+#[test]
+fn a_failing_paired_evaluation_gives_none() {
+    // Lane 1 starts inside the limit but swings out of it during the run: the paired
+    // right-hand side fails, and the pair says so instead of guessing which lane it was.
+    let mut sys = Pendulum { limit: 1.0 };
+    let mut pair = DormandPrince45x2::new(4, DopriOptions::dopri5(1e-9, 1e-9)).expect("valid");
+    pair.reset(0, 0.0, &[0.3, 0.0, 0.0, 0.0]).expect("valid");
+    pair.reset(1, 0.0, &[0.9, 0.0, 2.0, 0.0]).expect("valid");
+    let (mut e0, mut e1) = (Events { k: 3 }, Events { k: 3 });
+    assert!(pair.integrate(&mut sys, [&mut e0, &mut e1], 50.0).is_none());
+    // Alone, the lane fails with the right-hand side's error.
+    let mut alone = DormandPrince45::new(4, DopriOptions::dopri5(1e-9, 1e-9)).expect("valid");
+    alone.reset(0.0, &[0.9, 0.0, 2.0, 0.0]).expect("valid");
+    let r = alone.integrate(&mut sys, &mut Events { k: 3 }, 50.0, &mut ());
+    assert!(matches!(r, Err(IntegrateError::Rhs { .. })), "{r:?}");
+}
+
+#[test]
+fn multibody_rhs2_equals_rhs_lane_by_lane_for_every_model() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models");
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .expect("models directory")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 10, "{files:?}");
+    // A fixed pseudo-random sequence of states, angles up to ±8 rad and rates up to ±12.
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+    let mut rnd = move |scale: f64| {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        scale * ((seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0)
+    };
+    for f in files {
+        let m = Model::from_toml_str(&std::fs::read_to_string(&f).expect("readable"))
+            .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        let mut sys = MultibodySystem::new(Arc::new(Eom::new(&m)));
+        let d = sys.dim();
+        let n = d / 2;
+        for _ in 0..200 {
+            let lanes: [Vec<f64>; 2] = [0, 1].map(|_| {
+                (0..d)
+                    .map(|i| rnd(if i < n { 8.0 } else { 12.0 }))
+                    .collect()
+            });
+            let y2: Vec<f64x2> = (0..d)
+                .map(|i| f64x2::new([lanes[0][i], lanes[1][i]]))
+                .collect();
+            let mut d2 = vec![f64x2::splat(0.0); d];
+            let paired = sys.rhs2([0.0, 0.0], &y2, &mut d2);
+            let mut ok = true;
+            for (j, y) in lanes.iter().enumerate() {
+                let mut dy = vec![0.0; d];
+                match sys.rhs(0.0, y, &mut dy) {
+                    Ok(()) => {
+                        if paired.is_ok() {
+                            for i in 0..d {
+                                assert_eq!(
+                                    d2[i].to_array()[j].to_bits(),
+                                    dy[i].to_bits(),
+                                    "{}: lane {j}, component {i} at {y:?}",
+                                    f.display()
+                                );
+                            }
+                        }
+                    }
+                    Err(_) => ok = false,
+                }
+            }
+            assert_eq!(
+                paired.is_ok(),
+                ok,
+                "{}: paired and scalar agree on failure",
+                f.display()
+            );
+        }
+    }
+}
