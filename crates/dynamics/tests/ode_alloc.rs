@@ -183,3 +183,37 @@ fn multibody_integration_does_not_allocate() {
         );
     }
 }
+
+#[test]
+fn paired_integration_does_not_allocate() {
+    // Two trajectories of the two-link model side by side (`DormandPrince45x2`), each
+    // stopping at its third falling zero of the first rate.
+    use gaitfind_dynamics::ode::{DopriOptions, DormandPrince45x2};
+    use std::sync::Arc;
+    let src = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/two_link.toml"
+    ))
+    .expect("model file");
+    let m = gaitfind_dynamics::Model::from_toml_str(&src).expect("valid model");
+    let mut sys =
+        gaitfind_dynamics::MultibodySystem::new(Arc::new(gaitfind_dynamics::Eom::new(&m)));
+    let mut pair = DormandPrince45x2::new(4, DopriOptions::dopri5(1e-10, 1e-10)).expect("valid");
+    let (mut e0, mut e1) = (Events, Events);
+    let mut go = |pair: &mut DormandPrince45x2| {
+        pair.reset(0, 0.0, &[0.0, 0.0, 4.0, 9.0]).expect("valid");
+        pair.reset(1, 0.0, &[0.0, 0.0, -3.0, 12.0]).expect("valid");
+        pair.integrate(&mut sys, [&mut e0, &mut e1], 20.0)
+            .expect("paired right-hand side succeeds")
+    };
+    go(&mut pair);
+    let before = allocations();
+    let stops = go(&mut pair);
+    let n = allocations() - before;
+    assert!(
+        stops.iter().all(Result::is_ok) && pair.stats(0).n_accepted > 20,
+        "{stops:?} {:?}",
+        pair.stats(0)
+    );
+    assert_eq!(n, 0, "{n} heap allocations during the paired integration");
+}
