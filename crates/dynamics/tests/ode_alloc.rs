@@ -206,9 +206,10 @@ fn paired_integration_does_not_allocate() {
         pair.integrate(&mut sys, [&mut e0, &mut e1], 20.0)
             .expect("paired right-hand side succeeds")
     };
-    go(&mut pair);
+    let warm = go(&mut pair); // sizes the event buffers
     let before = allocations();
     let stops = go(&mut pair);
+    assert_eq!(warm, stops, "reset makes runs identical");
     let n = allocations() - before;
     assert!(
         stops.iter().all(Result::is_ok) && pair.stats(0).n_accepted > 20,

@@ -1026,6 +1026,31 @@ impl ModelHalfMap {
             .integrate(&mut ws.phases[0].sys, [e0, e1], self.spec.section.t_max)
     }
 
+    /// The residuals `r` at `x` from lane `lane` of [`run2`](Self::run2), which stopped
+    /// with `stop`.
+    fn finish_lane(
+        &self,
+        lane: usize,
+        stop: Result<Stop, IntegrateError>,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<Crossing, PointFailure> {
+        let Stop::Event { t, .. } = stop? else {
+            return Err(PointFailure::EventNotFound {
+                t_max: self.spec.section.t_max,
+            });
+        };
+        let pair = ws.pair.as_ref().expect("invariant: run2 used the pair");
+        let (_, y) = pair.solver.state(lane);
+        ws.end.clear();
+        ws.end.extend_from_slice(y);
+        ws.phase_times.clear();
+        ws.phase_times.push(t);
+        self.residuals(t, x, r, ws)?;
+        Ok(Crossing { t })
+    }
+
     fn residuals(
         &self,
         t: f64,
@@ -1229,25 +1254,11 @@ impl HalfMap for ModelHalfMap {
         let Some(stops) = self.run2(x, ws) else {
             return [self.eval(x[0], r0, ws), self.eval(x[1], r1, ws)];
         };
-        let t_max = self.spec.section.t_max;
-        let mut out = [r0, r1];
-        let mut j = 0;
-        stops.map(|stop| {
-            let lane = j;
-            j += 1;
-            let t = match stop? {
-                Stop::Event { t, .. } => t,
-                _ => return Err(PointFailure::EventNotFound { t_max }),
-            };
-            let pair = ws.pair.as_ref().expect("invariant: run2 used the pair");
-            let (_, y) = pair.solver.state(lane);
-            ws.end.clear();
-            ws.end.extend_from_slice(y);
-            ws.phase_times.clear();
-            ws.phase_times.push(t);
-            self.residuals(t, x[lane], out[lane], ws)?;
-            Ok(Crossing { t })
-        })
+        let [s0, s1] = stops;
+        [
+            self.finish_lane(0, s0, x[0], r0, ws),
+            self.finish_lane(1, s1, x[1], r1, ws),
+        ]
     }
 
     fn eval_jacobian(

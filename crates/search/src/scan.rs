@@ -1,7 +1,9 @@
 //! Grid scans over the unknowns (or other grid coordinates), in parallel and
 //! deterministic: every point is computed independently from a reset integrator, and
 //! results are collected in grid order, so the output is bitwise identical for any
-//! thread count.
+//! thread count. Points go to the map two at a time ([`HalfMap::eval2`]), always the same
+//! pairs of grid neighbours; a [`ModelHalfMap`](crate::ModelHalfMap) of one DOPRI5 phase
+//! integrates the two side by side in SIMD lanes, each with the bits it gets alone.
 //!
 //! From a scan come Newton seeds (cells in which every residual component changes sign)
 //! and, for two-dimensional grids, the zero sets of each residual component (points on
