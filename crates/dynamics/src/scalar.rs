@@ -224,8 +224,7 @@ impl Scalar for f64x2 {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        let [a, b] = crate::trig::sin_cos2(self.to_array());
-        (f64x2::new([a.0, b.0]), f64x2::new([a.1, b.1]))
+        crate::trig::sin_cos_x2(self)
     }
     #[inline(always)]
     fn sqrt(self) -> Self {

@@ -53,7 +53,15 @@ const C6: f64 = f64::from_bits(0xBDA8_FAE9_BE88_38D4);
 /// below 1 ulp).
 #[inline(always)]
 pub fn sin_cos2(x: [f64; 2]) -> [(f64, f64); 2] {
-    let xv = f64x2::new(x);
+    let (sin, cos) = sin_cos_x2(f64x2::new(x));
+    let (sin, cos) = (sin.to_array(), cos.to_array());
+    [(sin[0], cos[0]), (sin[1], cos[1])]
+}
+
+/// [`sin_cos2`] lane by lane on a vector: `(sin x, cos x)`, each lane bit for bit
+/// [`libm::sincos`].
+#[inline(always)]
+pub fn sin_cos_x2(xv: f64x2) -> (f64x2, f64x2) {
     // k = rint(x·2/π), round to nearest: the integer lands in the low bits of `tmp`.
     let tmp = xv * f64x2::splat(INV_PIO2) + f64x2::splat(TO_INT);
     let k = tmp - f64x2::splat(TO_INT);
@@ -100,17 +108,17 @@ pub fn sin_cos2(x: [f64; 2]) -> [(f64, f64); 2] {
     let neg_c: f64x2 = cast(((q + one) & two) << 62);
     let sin = odd.bitselect(c, s) ^ neg_s;
     let cos = odd.bitselect(s, c) ^ neg_c;
-    let (sin, cos) = (sin.to_array(), cos.to_array());
-    let mut out = [(sin[0], cos[0]), (sin[1], cos[1])];
     let fallback = fallback.to_bitmask();
-    if fallback != 0 {
-        for l in 0..2 {
-            if fallback & (1 << l) != 0 {
-                out[l] = libm::sincos(x[l]);
-            }
+    if fallback == 0 {
+        return (sin, cos);
+    }
+    let (x, mut sin, mut cos) = (xv.to_array(), sin.to_array(), cos.to_array());
+    for l in 0..2 {
+        if fallback & (1 << l) != 0 {
+            (sin[l], cos[l]) = libm::sincos(x[l]);
         }
     }
-    out
+    (f64x2::new(sin), f64x2::new(cos))
 }
 
 #[cfg(test)]

@@ -10,6 +10,7 @@
 
 use super::dense::DenseStep;
 use super::events::{EventSet, EventTracker};
+use super::expln;
 use super::{
     AbsTol, DopriOptions, IntegrateError, OdeSystem, Stats, StepObserver, Stop, Tolerances,
 };
@@ -501,18 +502,48 @@ pub(crate) fn plan_attempt(
 /// next step.
 #[inline(always)]
 pub(crate) fn judge(c: &mut Core, ctl: &Control, p: &Planned, err_sq: f64, t_end: f64) -> Judged {
-    // Lund stabilisation fac = err^expo1 / facold^β as one exponential of logarithms:
-    // one `ln` and one `exp` per step instead of two `pow`, each of which costs about
-    // as much as both (a tenth of a two-link step), and ln err = ln(err²)/2 without the
-    // root. The new step is h·(safety/fac) clamped to [fac_min, fac_max]·h, that is
-    // dopri5.f's h/clamp(fac/safety, 1/fac_max, 1/fac_min) with a product where it
-    // divides: every operation from the error to the next step's first stage is on the
-    // critical path of the integration, and a division or root costs four products.
-    // err = 0 gives the largest factor; an infinite err gives safety/fac = 0 and a NaN
-    // err gives NaN, which `max` ignores: both the smallest factor, as with dopri5.f's
-    // `pow`.
-    let ln_err = 0.5 * err_sq.ln();
-    let inv = ctl.safety * (ctl.beta * c.ln_facold - ctl.expo1 * ln_err).exp();
+    let ln_err = 0.5 * expln::ln(err_sq);
+    let inv = ctl.safety * expln::exp(ctl.exponent(c, ln_err));
+    judge_with(c, ctl, p, err_sq, ln_err, inv, t_end)
+}
+
+impl Control {
+    /// The exponent of the step factor `safety/fac = safety·exp(…)` after an error with
+    /// logarithm `ln_err`.
+    ///
+    /// Lund stabilisation fac = err^expo1 / facold^β as one exponential of logarithms: one
+    /// `ln` and one `exp` per step instead of two `pow`, each of which costs about as much
+    /// as both (a tenth of a two-link step), and ln err = ln(err²)/2 without the root.
+    #[inline(always)]
+    pub(crate) fn exponent(&self, c: &Core, ln_err: f64) -> f64 {
+        self.beta * c.ln_facold - self.expo1 * ln_err
+    }
+
+    /// `safety` of the options.
+    #[inline(always)]
+    pub(crate) fn safety(&self) -> f64 {
+        self.safety
+    }
+}
+
+/// [`judge`] with `ln_err = ln(err_sq)/2` and the factor `inv = safety·exp(exponent)` given
+/// (`DormandPrince45x2` computes them for both lanes at once).
+#[inline(always)]
+pub(crate) fn judge_with(
+    c: &mut Core,
+    ctl: &Control,
+    p: &Planned,
+    err_sq: f64,
+    ln_err: f64,
+    inv: f64,
+    t_end: f64,
+) -> Judged {
+    // The new step is h·(safety/fac) clamped to [fac_min, fac_max]·h, that is dopri5.f's
+    // h/clamp(fac/safety, 1/fac_max, 1/fac_min) with a product where it divides: every
+    // operation from the error to the next step's first stage is on the critical path of
+    // the integration, and a division or root costs four products. err = 0 gives the
+    // largest factor; an infinite err gives safety/fac = 0 and a NaN err gives NaN, which
+    // `max` ignores: both the smallest factor, as with dopri5.f's `pow`.
     let hnew = p.h * ctl.fac_max.min(ctl.fac_min.max(inv));
     if err_sq <= 1.0 {
         // facold = max(err, 1e-4)
@@ -531,7 +562,7 @@ pub(crate) fn judge(c: &mut Core, ctl: &Control, p: &Planned, err_sq: f64, t_end
     }
     // Rejected. A NaN error (overflow in a stage) gives fac11 = NaN, and `min` then picks
     // facc1: the step shrinks by the largest allowed factor.
-    let fac11 = (ctl.expo1 * ln_err).exp();
+    let fac11 = expln::exp(ctl.expo1 * ln_err);
     c.reject = true;
     if c.stats.n_accepted >= 1 {
         c.stats.n_rejected += 1;

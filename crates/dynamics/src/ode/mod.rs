@@ -68,6 +68,7 @@ mod dense;
 mod dop853;
 mod dopri5;
 mod events;
+mod expln;
 mod lanes;
 mod pair;
 mod radau;

@@ -3,12 +3,14 @@
 use wide::f64x2;
 
 use super::control::{
-    finish_accept, judge, locate_event, plan_attempt, prepare_core, Control, Core, Judged, Scheme,
+    finish_accept, judge_with, locate_event, plan_attempt, prepare_core, Control, Core, Judged,
+    Scheme,
 };
 use super::dopri5::{
     dense_coefficients, with_small_dim, A21, A31, A32, A41, A42, A43, A51, A52, A53, A54, A61, A62,
     A63, A64, A65, A71, A73, A74, A75, A76, C2, C3, C4, C5, E1, E3, E4, E5, E6, E7,
 };
+use super::expln::{exp_x2, ln_x2};
 use super::lanes::Lane;
 use super::{
     DenseStep, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem, RhsError, Stats,
@@ -262,11 +264,17 @@ impl DormandPrince45x2 {
             );
             let err_sq =
                 with_small_dim!(n, m => self.work.attempt(sys, t, hv, atol, rtol, m)).ok()?;
+            // The controller's logarithm and exponential for both lanes at once (an idle
+            // lane's values are not used).
+            let ln_err = (f64x2::splat(0.5) * ln_x2(f64x2::new(err_sq))).to_array();
+            let arg = [0, 1].map(|j| ctl[j].exponent(&self.lanes[j].core, ln_err[j]));
+            let fac = exp_x2(f64x2::new(arg)).to_array();
             for j in 0..2 {
                 let Some(p) = planned[j] else { continue };
                 let c = &mut self.lanes[j].core;
                 c.stats.n_rhs += 6;
-                match judge(c, &ctl[j], &p, err_sq[j], t_end) {
+                let inv = ctl[j].safety() * fac[j];
+                match judge_with(c, &ctl[j], &p, err_sq[j], ln_err[j], inv, t_end) {
                     Judged::Reject { h: h_next } => h[j] = h_next,
                     Judged::Accept {
                         t_new,
