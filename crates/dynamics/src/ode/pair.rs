@@ -61,8 +61,9 @@ struct Work2 {
 /// DOPRI5 step of a two-link model is a chain of dependent operations (stage to stage, step
 /// to step) that leaves most of a core's arithmetic units idle, so a second trajectory
 /// computed in the other lane of the same registers adds only part of the cost of the
-/// first: a paired two-link right-hand side takes about 1.5 times as long as a scalar one
-/// (measured by sampling), a paired half-map about 0.8 times as long as two scalar ones.
+/// first: a paired two-link right-hand side takes 1.6 times as long as a scalar one (42 ns
+/// against 26 ns in the `eom` benchmark), and a scan of the peers' two-link grid runs 1.2
+/// times as fast as one half-map at a time.
 /// [`DormandPrince45x2`] advances two trajectories in lockstep: one attempt of each per
 /// round of seven stage evaluations by [`OdeSystem2::rhs2`], with its own step size,
 /// acceptance, events and end. Each lane gets bit for bit what
