@@ -230,8 +230,10 @@ impl DormandPrince45x2 {
                 }
             }
         }
-        // A lane that stops before its first step idles at the other lane's start, where
-        // the right-hand side is known to be fine.
+        // An idle lane steps with h = 0 at the state its stage vectors hold, where the
+        // right-hand side is known to be fine, and at that state's time `t_idle`. A lane that
+        // stops before its first step idles at the other lane's start.
+        let mut t_idle = [self.lanes[0].core.t, self.lanes[1].core.t];
         for j in 0..2 {
             if done[j].is_some() && done[1 - j].is_none() {
                 let w = &mut self.work;
@@ -240,6 +242,7 @@ impl DormandPrince45x2 {
                     set_lane(&mut w.y[i], j, y);
                     set_lane(&mut w.k1[i], j, k1);
                 }
+                t_idle[j] = self.lanes[1 - j].core.t;
             }
         }
         let ctl = [0, 1].map(|j| Control::new(&self.lanes[j].core, t_end, DormandPrince45::expo1));
@@ -248,9 +251,13 @@ impl DormandPrince45x2 {
             let mut planned = [None; 2];
             for j in 0..2 {
                 if done[j].is_none() {
-                    match plan_attempt(&mut self.lanes[j].core, &ctl[j], h[j], t_end) {
+                    let c = &mut self.lanes[j].core;
+                    match plan_attempt(c, &ctl[j], h[j], t_end) {
                         Ok(p) => planned[j] = Some(p),
-                        Err(e) => done[j] = Some(Err(e)),
+                        Err(e) => {
+                            done[j] = Some(Err(e));
+                            t_idle[j] = c.t;
+                        }
                     }
                 }
             }
@@ -258,7 +265,11 @@ impl DormandPrince45x2 {
                 break;
             }
             let hv = planned.map(|p| p.map_or(0.0, |p| p.h));
-            let t = [self.lanes[0].core.t, self.lanes[1].core.t];
+            let t = [0, 1].map(|j| match planned[j] {
+                Some(_) => self.lanes[j].core.t,
+                None => t_idle[j],
+            });
+            // Both lanes were built with the same options (there is no per-lane setter).
             let (atol, rtol) = (
                 &self.lanes[0].core.atol,
                 self.lanes[0].core.opts.tol.rel_tol,
@@ -266,8 +277,9 @@ impl DormandPrince45x2 {
             let err_sq =
                 with_small_dim!(n, m => self.work.attempt(sys, t, hv, atol, rtol, m)).ok()?;
             // The controller's logarithm and exponential for both lanes at once (an idle
-            // lane's values are not used).
-            let ln_err = (f64x2::splat(0.5) * ln_x2(f64x2::new(err_sq))).to_array();
+            // lane's are not used: it takes err = 1, which needs no fallback to `libm`).
+            let err_in = [0, 1].map(|j| if planned[j].is_some() { err_sq[j] } else { 1.0 });
+            let ln_err = (f64x2::splat(0.5) * ln_x2(f64x2::new(err_in))).to_array();
             let arg = [0, 1].map(|j| ctl[j].exponent(&self.lanes[j].core, ln_err[j]));
             let fac = exp_x2(f64x2::new(arg)).to_array();
             for j in 0..2 {
@@ -284,9 +296,13 @@ impl DormandPrince45x2 {
                     } => {
                         if let Err(e) = self.work.accept(c, j, p.h, t_new) {
                             done[j] = Some(Err(e));
+                            t_idle[j] = c.t;
                             continue;
                         }
                         finish_accept(c, &ctl[j], &p, hnew, reject);
+                        // The stage vectors now hold the step's end, also after an event
+                        // rewinds the lane's state.
+                        t_idle[j] = c.t;
                         if let Some((index, te)) = locate_event(c, &mut *events[j]) {
                             done[j] = Some(Ok(Stop::Event { index, t: te }));
                         } else if c.t == t_end {
