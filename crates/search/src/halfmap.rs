@@ -20,8 +20,8 @@ use std::ops::ControlFlow;
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    DenseStep, Direction, DopriOptions, DormandPrince45x2, EventSet, EventSpec, IntegrateError,
-    Method, OdeSystem, Solver, Stats, StepObserver, Stop, Tolerances,
+    DenseStep, Direction, DormandPrince45x2, EventSet, EventSpec, IntegrateError, Method,
+    OdeSystem, Solver, Stats, StepObserver, Stop, Tolerances,
 };
 use gaitfind_dynamics::{
     Dual, Eom, Model, MultibodySystem, Root, VariationalSystem, Vec2, Workspace,
@@ -1201,10 +1201,7 @@ impl HalfMap for ModelHalfMap {
                 Some(PairWorkspace {
                     solver: DormandPrince45x2::new(
                         2 * p.eom.n_coords(),
-                        DopriOptions {
-                            tol: tol.clone(),
-                            ..Method::Dopri5.default_options(1.0, 1.0)
-                        },
+                        Method::Dopri5.default_options(self.tol, self.tol),
                     )
                     .expect("invariant: tolerance validated in new()"),
                     events: [event(), event()],
