@@ -1,5 +1,6 @@
 """Reads an MCAP file written by `gaitfind --mcap` with the independent Python `mcap` reader
-and checks its contract; run by crates/cli/tests/mcap.rs.
+and checks its contract; run by crates/cli/tests/mcap.rs when GAITFIND_PYTHON_MCAP=1 (which
+makes the same checks with the Rust `mcap` crate in every run).
 
 Usage: read_mcap.py FILE --energy E --energy-tol TOL --kind KIND --model-file PATH
                     [--frames N] [--search NAME] [--solution] [--trace]
