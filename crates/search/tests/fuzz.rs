@@ -47,8 +47,8 @@ struct Stats {
 }
 
 /// Runs `f(input)` in a thread of its own: `Err` says that it panicked (with the panic's
-/// message) or took longer than [`LIMIT`].
-fn bounded(input: &str, f: fn(&str)) -> Result<Duration, String> {
+/// message) or took longer than `limit`.
+fn bounded(input: &str, f: fn(&str), limit: Duration) -> Result<Duration, String> {
     let (tx, rx) = mpsc::channel();
     let owned = input.to_string();
     std::thread::Builder::new()
@@ -65,11 +65,27 @@ fn bounded(input: &str, f: fn(&str)) -> Result<Duration, String> {
             let _ = tx.send((msg, t.elapsed()));
         })
         .expect("spawns a thread");
-    match rx.recv_timeout(LIMIT) {
+    match rx.recv_timeout(limit) {
         Ok((None, dt)) => Ok(dt),
         Ok((Some(msg), _)) => Err(format!("panicked: {msg}")),
-        Err(_) => Err(format!("took longer than {LIMIT:?}")),
+        Err(_) => Err(format!("took longer than {limit:?}")),
     }
+}
+
+/// The harness sees a panic and an overrun.
+#[test]
+fn bounded_reports_panics_and_overruns() {
+    let ms = Duration::from_millis;
+    let fine = bounded("x", |s| assert_eq!(s, "x"), ms(1000));
+    assert!(fine.as_ref().is_ok_and(|dt| *dt < ms(1000)), "{fine:?}");
+    let boom = bounded("x", |s| panic!("boom at {s}"), ms(1000));
+    assert_eq!(boom, Err("panicked: boom at x".to_string()));
+    let slow = bounded(
+        "x",
+        |_| std::thread::sleep(Duration::from_millis(500)),
+        ms(20),
+    );
+    assert_eq!(slow, Err("took longer than 20ms".to_string()));
 }
 
 /// The seed and case count of a long run (environment) or the short one (fixed).
@@ -108,7 +124,7 @@ where
     let mut runner = TestRunner::new(config);
     let result = runner.run(&strategy, |input| {
         let input = input.as_ref();
-        let dt = bounded(input, f)
+        let dt = bounded(input, f, LIMIT)
             .map_err(|e| TestCaseError::fail(format!("{e}; input:\n{input}\n(input {input:?})")))?;
         let mut s = stats.lock().expect("not poisoned");
         s.cases += 1;
