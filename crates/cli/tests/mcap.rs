@@ -421,15 +421,22 @@ fn plain(energy: f64, frames: usize) -> Expect<'static> {
     }
 }
 
-#[test]
-fn plain_simulate_reads_back() {
-    let dir = scratch("plain");
+/// Plain `simulate --dt 0.01 --t-end T --mcap` into scratch directory `name`: the
+/// directory, the file and the summary.
+fn simulate_plain(name: &str, t_end: &str) -> (PathBuf, PathBuf, Summary) {
+    let dir = scratch(name);
     let f = dir.join("plain.mcap");
     let path = f.to_str().unwrap();
     let args = [
-        "--start", "1,-2", "--t-end", "0.5", "--dt", "0.01", "--mcap", path,
+        "--start", "1,-2", "--t-end", t_end, "--dt", "0.01", "--mcap", path,
     ];
     let s: Summary = two_link("simulate", &args);
+    (dir, f, s)
+}
+
+#[test]
+fn plain_simulate_reads_back() {
+    let (dir, f, s) = simulate_plain("plain", "0.5");
     let n = s.frames.unwrap();
     assert_eq!(n, 51, "samples at 0, 0.01, …, 0.5 s");
     read_back(&f, &plain(s.energy_start.unwrap(), n));
@@ -440,13 +447,7 @@ fn plain_simulate_reads_back() {
 /// truncated file.
 #[test]
 fn rust_reader_rejects_a_file_that_breaks_the_contract() {
-    let dir = scratch("reject");
-    let f = dir.join("plain.mcap");
-    let path = f.to_str().unwrap();
-    let args = [
-        "--start", "1,-2", "--t-end", "0.1", "--dt", "0.01", "--mcap", path,
-    ];
-    let s: Summary = two_link("simulate", &args);
+    let (dir, f, s) = simulate_plain("reject", "0.1");
     let (e, n) = (s.energy_start.unwrap(), s.frames.unwrap());
     let model = models().join("two_link.toml");
     let good = plain(e, n);
