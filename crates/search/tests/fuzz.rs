@@ -590,13 +590,21 @@ struct Searches {
     search: BTreeMap<String, SearchSpec>,
 }
 
-/// Loads the model and compiles each of its searches; errors are fine, panics are not.
+/// Loads the model, also with one parameter set to 0 and to -1e9 (`--set`), and compiles
+/// each of its searches; errors are fine, panics are not.
 fn check_model(src: &str) {
     let Ok(model) = Model::from_toml_str(src) else {
         return;
     };
     for (name, v) in model.parameters().iter() {
         assert!(v.is_finite(), "parameter {name} = {v}");
+    }
+    let names: Vec<String> = model.parameters().iter().map(|(n, _)| n.into()).collect();
+    if !names.is_empty() {
+        let name = &names[src.len() % names.len()];
+        for v in [0.0, -1e9] {
+            let _ = model.with_parameters(&[(name.clone(), v)]);
+        }
     }
     let Ok(searches) = toml::from_str::<Searches>(src) else {
         return;
