@@ -32,7 +32,7 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
     if let Some(c) = e.downcast_ref::<Coded>() {
         return c.0;
     }
-    if e.downcast_ref::<std::io::Error>().is_some() {
+    if e.downcast_ref::<std::io::Error>().is_some() || io_error_kind(e).is_some() {
         return IO_ERROR;
     }
     INVALID_INPUT
@@ -40,8 +40,18 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 
 /// Returns true if and only if the error is a broken pipe (`gaitfind … | head`).
 pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| {
+    io_error_kind(e) == Some(std::io::ErrorKind::BrokenPipe)
+}
+
+/// The kind of the I/O error behind `e`, if any, also where serde_json wrapped it (it does
+/// for `to_writer`).
+fn io_error_kind(e: &anyhow::Error) -> Option<std::io::ErrorKind> {
+    e.chain().find_map(|c| {
         c.downcast_ref::<std::io::Error>()
-            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            .map(std::io::Error::kind)
+            .or_else(|| {
+                c.downcast_ref::<serde_json::Error>()
+                    .and_then(serde_json::Error::io_error_kind)
+            })
     })
 }

@@ -1,9 +1,13 @@
 //! `gaitfind`: find collisionless periodic gaits of passive planar locomotion models.
+// A closed pipe or a full disk must not panic: results go through `io::stdout`,
+// diagnostics through `io::note!`.
+#![deny(clippy::print_stdout, clippy::print_stderr)]
 
 mod args;
 mod commands;
 mod config;
 mod error;
+mod io;
 mod output;
 mod progress;
 
@@ -19,7 +23,7 @@ fn main() -> ExitCode {
             if error::is_broken_pipe(&e) {
                 return ExitCode::SUCCESS;
             }
-            eprintln!("error: {e:#}");
+            crate::io::note!("error: {e:#}");
             error::exit_code(&e).into()
         }
     }

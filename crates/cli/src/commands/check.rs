@@ -12,7 +12,7 @@ use crate::error::SUCCESS;
 pub fn run(o: &CheckOpts) -> Result<u8> {
     let l = config::load(&o.model, &o.set)?;
     let m = &l.model;
-    let mut out = std::io::stdout().lock();
+    let mut out = crate::io::stdout();
     writeln!(
         out,
         "model `{}`: {} bodies, {} coordinates",

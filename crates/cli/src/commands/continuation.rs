@@ -150,9 +150,11 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         }
         c.initial_step = s;
     }
-    eprintln!(
+    crate::io::note!(
         "continuing search `{search_name}` in `{}` from {} to {}",
-        o.param, o.from, o.to
+        o.param,
+        o.from,
+        o.to
     );
     // Progress as the per-mille of the parameter range covered (a fold may move it back).
     let bar = crate::progress::bar(1000, o.quiet, &o.param, "‰ of the range");
@@ -191,20 +193,22 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         _ => "observer".into(),
     };
     for &f in &branch.folds {
-        eprintln!(
+        crate::io::note!(
             "fold near {} = {} (x = {:?})",
-            o.param, branch.points[f].p, branch.points[f].x
+            o.param,
+            branch.points[f].p,
+            branch.points[f].x
         );
     }
     for c in &branch.crossings {
         if c.occurrence.0 != c.occurrence.1 {
-            eprintln!(
+            crate::io::note!(
                 "crossing change between {} = {} and {}: phase {} now ends at crossing {} (was {}; the old count jumped from t = {} to {} s)",
                 o.param, c.p.0, c.p.1, c.phase, c.occurrence.1, c.occurrence.0, c.t.0, c.t.1
             );
         }
     }
-    eprintln!("{} points; stop: {stop}", branch.points.len());
+    crate::io::note!("{} points; stop: {stop}", branch.points.len());
     let out = BranchOut {
         schema_version: 1,
         model: loaded.model.name().to_string(),
@@ -301,7 +305,7 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
                 serde_json::to_string_pretty(&sol)? + "\n",
             )?;
         }
-        eprintln!("wrote {}", dir.display());
+        crate::io::note!("wrote {}", dir.display());
     }
     if let Some(dir) = &o.svg {
         let title = format!("{} — search {search_name}", out.model);
@@ -320,9 +324,9 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
             let t = format!("{title}, end point {} = {}", o.param, last.p);
             written.extend(gait_pictures(&map, &last.x, dir, "end", &t)?);
         }
-        eprintln!("wrote {} pictures into {}", written.len(), dir.display());
+        crate::io::note!("wrote {} pictures into {}", written.len(), dir.display());
     }
-    let mut stdout = std::io::stdout().lock();
+    let mut stdout = crate::io::stdout();
     match o.format {
         BranchFormat::Csv => csv(&mut stdout)?,
         BranchFormat::Json => writeln!(stdout, "{}", serde_json::to_string_pretty(&out)?)?,

@@ -351,7 +351,7 @@ pub fn run(o: &RenderOpts) -> Result<u8> {
         ));
     }
     for p in &written {
-        eprintln!("wrote {}", p.display());
+        crate::io::note!("wrote {}", p.display());
     }
     Ok(SUCCESS)
 }

@@ -38,7 +38,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         map = map.with_method(m.into());
     }
     let (n, m, fam) = map.counting();
-    eprintln!(
+    crate::io::note!(
         "search `{}` of `{}`: {n} unknowns ({}), {m} conditions ({}) -> expect {}",
         map.name(),
         l.model.name(),
@@ -130,7 +130,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         None
     };
     if let Some(g) = &grid {
-        eprintln!(
+        crate::io::note!(
             "scanning {} grid points ({}) at tol {:e}",
             g.len(),
             g.axes
@@ -173,13 +173,13 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 NewtonStatus::PointFailed(e) => format!("the half-map failed: {e}"),
                 s => format!("{s:?}"),
             };
-            eprintln!(
+            crate::io::note!(
                 "Newton from {x0:?} did not converge: {why}; after {} iterations |r| = {:.2e} at {:?}",
                 nr.iterations, nr.residual_norm, nr.x
             );
         }
     }
-    eprintln!(
+    crate::io::note!(
         "{} Newton starts, {} converged, {} distinct solutions; {} grid points failed",
         report.starts.len(),
         converged,
@@ -288,7 +288,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         serde_json::to_writer_pretty(&mut w, &out)?;
         writeln!(w)?;
         w.flush()?;
-        eprintln!("wrote {}", dir.display());
+        crate::io::note!("wrote {}", dir.display());
     }
     if let Some(dir) = &o.svg {
         let mut written = Vec::new();
@@ -322,12 +322,12 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 &title,
             )?);
         }
-        eprintln!("wrote {} pictures into {}", written.len(), dir.display());
+        crate::io::note!("wrote {} pictures into {}", written.len(), dir.display());
     }
     if let Some(dir) = &o.mcap {
         write_gaits(dir, &l, &map, &out)?;
     }
-    let mut stdout = std::io::stdout().lock();
+    let mut stdout = crate::io::stdout();
     match o.format {
         Format::Json => {
             serde_json::to_writer_pretty(&mut stdout, &out)?;
@@ -462,6 +462,6 @@ fn write_gaits(
         write_mcap(&dir.join(format!("gait_{i}.mcap")), &tr, &info)?;
         n += 1;
     }
-    eprintln!("wrote {n} MCAP files to {}", dir.display());
+    crate::io::note!("wrote {n} MCAP files to {}", dir.display());
     Ok(())
 }

@@ -162,7 +162,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         let title = format!("{} — search {}, x = {x:?}", m.name(), mp.name());
         let written = gait_pictures(mp, &x, dir, "gait", &title)?;
         for p in &written {
-            eprintln!("wrote {}", p.display());
+            crate::io::note!("wrote {}", p.display());
         }
     }
     if let Some(mp) = map
@@ -264,7 +264,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         .collect();
     let out: Option<Box<dyn Write>> = match &o.csv {
         None => None,
-        Some(p) if p.as_os_str() == "-" => Some(Box::new(BufWriter::new(std::io::stdout().lock()))),
+        Some(p) if p.as_os_str() == "-" => Some(Box::new(BufWriter::new(crate::io::stdout()))),
         Some(p) => Some(Box::new(BufWriter::new(
             File::create(p).with_context(|| format!("creating {}", p.display()))?,
         ))),
@@ -370,9 +370,9 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     let to_stdout = o.csv.as_ref().is_some_and(|p| p.as_os_str() == "-");
     let json = serde_json::to_string_pretty(&summary)?;
     if to_stdout {
-        eprintln!("{json}");
+        crate::io::note!("{json}");
     } else {
-        println!("{json}");
+        writeln!(crate::io::stdout(), "{json}")?;
     }
     if o.until.is_some() && event_time.is_none() {
         return Err(coded(
@@ -423,7 +423,7 @@ fn run_phases(
     let out: Option<&mut dyn Write> = match &o.csv {
         None => None,
         Some(p) if p.as_os_str() == "-" => {
-            stdout = BufWriter::new(std::io::stdout().lock());
+            stdout = BufWriter::new(crate::io::stdout());
             Some(&mut stdout)
         }
         Some(p) => {
@@ -449,9 +449,9 @@ fn run_phases(
     }
     let json = serde_json::to_string_pretty(&summary)?;
     if o.csv.as_ref().is_some_and(|p| p.as_os_str() == "-") {
-        eprintln!("{json}");
+        crate::io::note!("{json}");
     } else {
-        println!("{json}");
+        writeln!(crate::io::stdout(), "{json}")?;
     }
     Ok(SUCCESS)
 }
@@ -642,7 +642,11 @@ fn run_steps(
         stats,
         frames: written,
     };
-    println!("{}", serde_json::to_string_pretty(&out)?);
+    writeln!(
+        crate::io::stdout(),
+        "{}",
+        serde_json::to_string_pretty(&out)?
+    )?;
     Ok(SUCCESS)
 }
 
