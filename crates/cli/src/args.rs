@@ -207,10 +207,15 @@ pub struct SearchOpts {
     /// `search -o` or `continue -o`; give the same --set as the file's parameters_set).
     #[arg(long, value_name = "FILE", conflicts_with = "start")]
     pub from_solution: Option<PathBuf>,
-    /// Worker threads (default: all cores).
+    /// Worker threads (default: all cores; at most 4 x the cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Integrator tolerance (default: the search's, else 1e-10).
+    /// Refuse grids of more points than this (the message estimates their memory and
+    /// time); raise it to run a larger grid anyway.
+    #[arg(long, value_name = "N", default_value_t = crate::limits::MAX_GRID_POINTS)]
+    pub max_grid_points: usize,
+    /// Integrator tolerance (default: the search's, else 1e-10; at least 2.2e-14, 100 x
+    /// the double-precision epsilon).
     #[arg(long)]
     pub tol: Option<f64>,
     /// Integration method (default: the search's `method`, else dopri5).

@@ -8,6 +8,7 @@ mod commands;
 mod config;
 mod error;
 mod io;
+mod limits;
 mod output;
 mod progress;
 

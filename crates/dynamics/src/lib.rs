@@ -53,5 +53,5 @@ mod trig;
 pub use eom::{Energy, Eom, MultibodySystem, PointKinematics, VariationalSystem, Workspace};
 pub use error::ModelError;
 pub use impact::{plastic_impact, ImpactReport};
-pub use model::{Body, Force, Model, Root, Vec2};
+pub use model::{Body, Force, Model, Root, Vec2, MAX_BODIES};
 pub use scalar::{Dual, Scalar};

@@ -75,6 +75,58 @@ pub enum PointFailure {
         /// The event function's time derivative.
         rate: f64,
     },
+    /// A slice passed to the map has the wrong length.
+    #[error("`{what}` has {found} entries, expected {expected}")]
+    DimensionMismatch {
+        /// Which argument (`x`, `r`, `jac`, `y0`).
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Found length.
+        found: usize,
+    },
+}
+
+/// Err unless `found == expected`.
+fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), PointFailure> {
+    if found == expected {
+        Ok(())
+    } else {
+        Err(PointFailure::DimensionMismatch {
+            what,
+            expected,
+            found,
+        })
+    }
+}
+
+/// The smallest integrator tolerance (relative = absolute) a search accepts: 100 ε ≈
+/// 2.2e-14, with ε = 2.2e-16 the spacing of doubles at 1.
+///
+/// A step's result is rounded to about ε·|y| however small the step, so a tolerance
+/// within a few ε cannot be verified by the error estimate: the step size shrinks until the
+/// step limit or an underflow ends every run (1e-30 fails at every point after 100 000
+/// steps). Hairer's RADAU5 refuses `rtol ≤ 10·UROUND`; the convergence test
+/// ([`SearchOptions::convergence_test`](crate::SearchOptions)) re-solves at a tenth of the
+/// tolerance, which at this floor is 10 ε, at that limit.
+pub const MIN_TOLERANCE: f64 = 100.0 * f64::EPSILON;
+
+/// Why `tol` is not a tolerance a search accepts, if it is not.
+fn tolerance_problem(tol: f64) -> Option<String> {
+    if !(tol.is_finite() && tol > 0.0 && tol < 1.0) {
+        Some(format!("must be in (0, 1), is {tol}"))
+    } else if tol < MIN_TOLERANCE {
+        Some(format!(
+            "{tol:e} is below {MIN_TOLERANCE:.1e} (100 x the double-precision epsilon), which double precision cannot meet"
+        ))
+    } else {
+        None
+    }
+}
+
+/// Returns true if and only if the integrators take `tol` (finite and positive).
+fn usable(tol: f64) -> bool {
+    tol.is_finite() && tol > 0.0
 }
 
 /// A root-finding problem r(x) = 0 defined by integrating a model.
@@ -655,10 +707,10 @@ impl ModelHalfMap {
             });
         }
         let tol = spec.tolerance.unwrap_or(1e-10);
-        if !(tol > 0.0 && tol < 1.0) {
+        if let Some(reason) = tolerance_problem(tol) {
             return Err(SearchError::Invalid {
                 place: place("tolerance"),
-                reason: format!("must be in (0, 1), is {tol}"),
+                reason,
             });
         }
         let max_vars = start_angles
@@ -697,11 +749,52 @@ impl ModelHalfMap {
         })
     }
 
-    /// The same half-map at another integrator tolerance (relative = absolute).
+    /// The same half-map at another integrator tolerance (relative = absolute), not
+    /// checked: a tolerance the integrators refuse (not finite, or ≤ 0) makes every
+    /// evaluation fail with [`PointFailure::Integration`]. [`try_with_tolerance`]
+    /// (Self::try_with_tolerance) checks it.
     pub fn with_tolerance(&self, tol: f64) -> Self {
         let mut s = self.clone();
         s.tol = tol;
         s
+    }
+
+    /// The same half-map at another integrator tolerance (relative = absolute).
+    ///
+    /// # Errors
+    /// [`SearchError::Invalid`] at `search.NAME.tolerance` unless `tol` is in
+    /// [[`MIN_TOLERANCE`], 1).
+    pub fn try_with_tolerance(&self, tol: f64) -> Result<Self, SearchError> {
+        match tolerance_problem(tol) {
+            Some(reason) => Err(SearchError::Invalid {
+                place: format!("search.{}.tolerance", self.name),
+                reason,
+            }),
+            None => Ok(self.with_tolerance(tol)),
+        }
+    }
+
+    /// The tolerance the workspace's integrators are built with: a placeholder when
+    /// [`with_tolerance`](Self::with_tolerance) was given one they refuse (every run then
+    /// fails in [`check_tolerance`](Self::check_tolerance) before it starts).
+    fn solver_tol(&self) -> f64 {
+        if usable(self.tol) {
+            self.tol
+        } else {
+            1e-10
+        }
+    }
+
+    fn check_tolerance(&self) -> Result<(), PointFailure> {
+        if usable(self.tol) {
+            Ok(())
+        } else {
+            Err(PointFailure::Integration(
+                IntegrateError::InvalidTolerance {
+                    what: "rel_tol must be finite and > 0",
+                },
+            ))
+        }
     }
     /// The same half-map with another integration method.
     pub fn with_method(&self, method: Method) -> Self {
@@ -828,6 +921,19 @@ impl ModelHalfMap {
     ) -> Result<(), PointFailure> {
         let nc = self.eom.n_coords();
         let d = 2 * nc;
+        check_len("x", self.n_unknowns(), x.len())?;
+        check_len("y0", d, y0.len())?;
+        check_len("grad", self.n_unknowns(), grad.len())?;
+        if buf.len() < self.max_vars {
+            return Err(PointFailure::DimensionMismatch {
+                what: "buf",
+                expected: self.max_vars,
+                found: buf.len(),
+            });
+        }
+        if let Some(dy) = dy0.as_deref() {
+            check_len("dy0", d * self.n_unknowns(), dy.len())?;
+        }
         for (i, c) in self
             .start_angles
             .iter()
@@ -972,6 +1078,7 @@ impl ModelHalfMap {
         ws: &mut HalfMapWorkspace,
         obs: &mut O,
     ) -> Result<Crossing, PointFailure> {
+        self.check_tolerance()?;
         self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)?;
         let mut t = 0.0;
         let t_max = self.spec.section.t_max;
@@ -1014,6 +1121,7 @@ impl ModelHalfMap {
         x: [&[f64]; 2],
         ws: &mut HalfMapWorkspace,
     ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+        self.check_tolerance().ok()?;
         let pair = ws.pair.as_mut()?;
         for (j, x) in x.iter().enumerate() {
             self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)
@@ -1163,7 +1271,7 @@ impl HalfMap for ModelHalfMap {
     }
     fn workspace(&self) -> HalfMapWorkspace {
         let nu = self.n_unknowns();
-        let tol = Tolerances::scalar(self.tol, self.tol);
+        let tol = Tolerances::scalar(self.solver_tol(), self.solver_tol());
         let dmax = self
             .phases
             .iter()
@@ -1201,7 +1309,7 @@ impl HalfMap for ModelHalfMap {
                 Some(PairWorkspace {
                     solver: DormandPrince45x2::new(
                         2 * p.eom.n_coords(),
-                        Method::Dopri5.default_options(self.tol, self.tol),
+                        Method::Dopri5.default_options(self.solver_tol(), self.solver_tol()),
                     )
                     .expect("invariant: tolerance validated in new()"),
                     events: [event(), event()],
@@ -1236,6 +1344,7 @@ impl HalfMap for ModelHalfMap {
         r: &mut [f64],
         ws: &mut HalfMapWorkspace,
     ) -> Result<Crossing, PointFailure> {
+        check_len("r", self.n_conditions(), r.len())?;
         let c = self.run(x, ws)?;
         self.residuals(c.t, x, r, ws)?;
         Ok(c)
@@ -1266,6 +1375,9 @@ impl HalfMap for ModelHalfMap {
         ws: &mut HalfMapWorkspace,
     ) -> Result<Crossing, PointFailure> {
         let nu = self.n_unknowns();
+        check_len("x", nu, x.len())?;
+        check_len("r", self.n_conditions(), r.len())?;
+        check_len("jac", self.n_conditions() * nu, jac.len())?;
         let t_max = self.spec.section.t_max;
         let mut dt_total = vec![0.0; nu];
         let mut t = 0.0;

@@ -36,6 +36,7 @@ pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapA
 pub use error::SearchError;
 pub use halfmap::{
     Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PhaseObserver, PointFailure, SectionEvent,
+    MIN_TOLERANCE,
 };
 pub use newton::{Newton, NewtonReport, NewtonStatus};
 pub use report::{

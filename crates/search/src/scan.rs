@@ -111,9 +111,28 @@ pub struct ScanReport {
 }
 
 impl GridScan {
-    /// Total number of points.
+    /// Total number of points (`usize::MAX` if the product overflows; see
+    /// [`try_len`](Self::try_len)).
     pub fn len(&self) -> usize {
-        self.axes.iter().map(|a| a.points).product()
+        self.try_len().unwrap_or(usize::MAX)
+    }
+    /// Total number of points, or `None` if their number does not fit in a `usize`.
+    pub fn try_len(&self) -> Option<usize> {
+        self.axes
+            .iter()
+            .try_fold(1usize, |n, a| n.checked_mul(a.points))
+    }
+    /// An estimate of the memory (bytes) a [`ScanReport`] of this grid holds for a map
+    /// with `n_conditions` conditions: every [`ScanPoint`] with its three vectors (grid
+    /// coordinates, unknowns, residuals), each counted with the allocator's 16-byte
+    /// granule and header. A float, so that it also estimates grids too large to count.
+    pub fn estimated_bytes(&self, n_conditions: usize) -> f64 {
+        let granule = |len: usize| ((len * 8).div_ceil(16) * 16 + 16) as f64;
+        let dim = self.axes.len();
+        let per_point =
+            std::mem::size_of::<ScanPoint>() as f64 + 2.0 * granule(dim) + granule(n_conditions);
+        let points: f64 = self.axes.iter().map(|a| a.points as f64).product();
+        points * per_point
     }
     /// Returns true if and only if the grid has no points.
     pub fn is_empty(&self) -> bool {
@@ -130,8 +149,9 @@ impl GridScan {
     /// Evaluates the map at every grid point.
     ///
     /// # Errors
-    /// [`SearchError::Invalid`] for an axis with fewer than 2 points or a grid whose
-    /// dimension differs from the map's number of unknowns.
+    /// [`SearchError::Invalid`] for an axis with fewer than 2 points or more points than
+    /// fit in a `usize`; [`SearchError::DimensionMismatch`] for a grid whose dimension
+    /// differs from the map's number of unknowns.
     pub fn run<M: HalfMap>(
         &self,
         map: &M,
@@ -154,7 +174,18 @@ impl GridScan {
                 reason: format!("axis {a:?} needs at least 2 points and finite bounds"),
             });
         }
-        let total = self.len();
+        let total = self.try_len().ok_or_else(|| SearchError::Invalid {
+            place: "grid".into(),
+            reason: format!(
+                "{} points overflow a {}-bit count",
+                self.axes
+                    .iter()
+                    .map(|a| a.points.to_string())
+                    .collect::<Vec<_>>()
+                    .join(" x "),
+                usize::BITS
+            ),
+        })?;
         let done = AtomicUsize::new(0);
         let step = (total / 200).max(1);
         let dim = self.axes.len();

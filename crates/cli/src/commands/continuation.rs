@@ -123,10 +123,12 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         spec.method = Some(m.into());
     }
     if let Some(t) = o.tol {
-        if !(t > 0.0 && t < 1.0) {
-            return Err(bad(anyhow!("--tol must be in (0, 1)")));
+        spec.tolerance = Some(crate::limits::tolerance("--tol", t)?);
+    }
+    for (flag, dir) in [("-o", &o.out), ("--svg", &o.svg)] {
+        if let Some(d) = dir {
+            crate::limits::writable_dir(flag, d)?;
         }
-        spec.tolerance = Some(t);
     }
     let build = |p: f64| {
         let mut set = sets.clone();
@@ -279,58 +281,67 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         }
         Ok(())
     };
-    if let Some(dir) = &o.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let mut f = std::fs::File::create(dir.join("branch.csv"))?;
-        csv(&mut f)?;
-        std::fs::write(
-            dir.join("branch.json"),
-            serde_json::to_string_pretty(&out)? + "\n",
-        )?;
-        if let Some(last) = branch.points.last() {
-            let mut set = sets.clone();
-            set.retain(|(n, _)| *n != o.param);
-            set.push((o.param.clone(), last.p));
-            let sol = SolutionFile {
-                schema_version: 1,
-                model: out.model.clone(),
-                model_file: out.model_file.clone(),
-                search: search_name.clone(),
-                unknowns: out.unknowns.clone(),
-                parameters_set: set,
-                solutions: vec![SolutionX { x: last.x.clone() }],
+    // The files first (a closed stdout must not cost them), but the branch reaches stdout
+    // even when a file cannot be written.
+    let files = (|| -> Result<()> {
+        if let Some(dir) = &o.out {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            let write = |name: &str, text: String| {
+                let p = dir.join(name);
+                std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
             };
-            std::fs::write(
-                dir.join("solutions.json"),
-                serde_json::to_string_pretty(&sol)? + "\n",
+            let mut table = Vec::new();
+            csv(&mut table)?;
+            write(
+                "branch.csv",
+                String::from_utf8(table).expect("invariant: CSV is UTF-8"),
             )?;
+            write("branch.json", serde_json::to_string_pretty(&out)? + "\n")?;
+            if let Some(last) = branch.points.last() {
+                let mut set = sets.clone();
+                set.retain(|(n, _)| *n != o.param);
+                set.push((o.param.clone(), last.p));
+                let sol = SolutionFile {
+                    schema_version: 1,
+                    model: out.model.clone(),
+                    model_file: out.model_file.clone(),
+                    search: search_name.clone(),
+                    unknowns: out.unknowns.clone(),
+                    parameters_set: set,
+                    solutions: vec![SolutionX { x: last.x.clone() }],
+                };
+                write("solutions.json", serde_json::to_string_pretty(&sol)? + "\n")?;
+            }
+            crate::io::note!("wrote {}", dir.display());
         }
-        crate::io::note!("wrote {}", dir.display());
-    }
-    if let Some(dir) = &o.svg {
-        let title = format!("{} — search {search_name}", out.model);
-        let mut written = vec![branch_picture(
-            &BranchView {
-                title: &title,
-                parameter: &o.param,
-                unknowns: &out.unknowns,
-                points: out.points.iter().map(|p| (p.p, p.x.as_slice())).collect(),
-                folds: &out.folds,
-            },
-            dir,
-        )?];
-        if let Some(last) = branch.points.last() {
-            let map = build(last.p).map_err(|e| bad(e.into()))?;
-            let t = format!("{title}, end point {} = {}", o.param, last.p);
-            written.extend(gait_pictures(&map, &last.x, dir, "end", &t)?);
+        if let Some(dir) = &o.svg {
+            let title = format!("{} — search {search_name}", out.model);
+            let mut written = vec![branch_picture(
+                &BranchView {
+                    title: &title,
+                    parameter: &o.param,
+                    unknowns: &out.unknowns,
+                    points: out.points.iter().map(|p| (p.p, p.x.as_slice())).collect(),
+                    folds: &out.folds,
+                },
+                dir,
+            )?];
+            if let Some(last) = branch.points.last() {
+                let map = build(last.p).map_err(|e| bad(e.into()))?;
+                let t = format!("{title}, end point {} = {}", o.param, last.p);
+                written.extend(gait_pictures(&map, &last.x, dir, "end", &t)?);
+            }
+            crate::io::note!("wrote {} pictures into {}", written.len(), dir.display());
         }
-        crate::io::note!("wrote {} pictures into {}", written.len(), dir.display());
-    }
+        Ok(())
+    })();
     let mut stdout = crate::io::stdout();
     match o.format {
         BranchFormat::Csv => csv(&mut stdout)?,
         BranchFormat::Json => writeln!(stdout, "{}", serde_json::to_string_pretty(&out)?)?,
     }
+    stdout.flush()?;
+    files?;
     Ok(if branch.stop == ContinuationStop::Reached {
         SUCCESS
     } else {

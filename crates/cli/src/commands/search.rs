@@ -2,15 +2,14 @@
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::num::NonZeroUsize;
 use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
-    default_grid, search, GridKind, ModelHalfMap, Newton, NewtonStatus, Par, Progress,
-    SearchOptions, Travel,
+    default_grid, search, GridKind, ModelHalfMap, Newton, NewtonStatus, Progress, SearchOptions,
+    SearchReport, Travel,
 };
 
 use crate::args::{Format, SearchOpts};
@@ -29,10 +28,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
     let l = config::load(&o.model, &o.set)?;
     let mut map = l.half_map(&o.model, o.search.as_deref())?;
     if let Some(t) = o.tol {
-        if !(t > 0.0 && t < 1.0) {
-            return Err(coded(INVALID_INPUT, anyhow!("--tol must be in (0, 1)")));
-        }
-        map = map.with_tolerance(t);
+        map = map.with_tolerance(crate::limits::tolerance("--tol", t)?);
     }
     if let Some(m) = o.method {
         map = map.with_method(m.into());
@@ -46,17 +42,8 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         map.condition_texts().join(", "),
         family(fam)
     );
-    let par = match o.threads {
-        Some(0) => {
-            return Err(coded(
-                INVALID_INPUT,
-                anyhow!("--threads must be at least 1"),
-            ))
-        }
-        Some(1) => Par::Seq,
-        Some(t) => Par::Threads(NonZeroUsize::new(t).expect("invariant: t > 1")),
-        None => Par::all(),
-    };
+    let par = crate::limits::threads(o.threads)?;
+    outputs(o)?;
     let opts = SearchOptions {
         newton: Newton::default(),
         par,
@@ -130,6 +117,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         None
     };
     if let Some(g) = &grid {
+        crate::limits::grid(&map, g, &grid_place(o, &map), o.max_grid_points, par)?;
         crate::io::note!(
             "scanning {} grid points ({}) at tol {:e}",
             g.len(),
@@ -264,69 +252,9 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         failures: report.failures(),
         wall_seconds: started.elapsed().as_secs_f64(),
     };
-    if let Some(dir) = &o.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let create = |name: &str| -> Result<BufWriter<File>> {
-            let p = dir.join(name);
-            Ok(BufWriter::new(
-                File::create(&p).with_context(|| format!("creating {}", p.display()))?,
-            ))
-        };
-        if let Some(scan) = &report.scan {
-            let mut w = create("scan.csv")?;
-            write_scan(&mut w, &grid_names, map.unknown_names(), m, scan)?;
-            w.flush()?;
-            if scan.axes.len() == 2 {
-                for c in 0..m {
-                    let mut w = create(&format!("zeros_r{c}.csv"))?;
-                    write_zeros(&mut w, &grid_names, m, &scan.zero_set(c, 0.1))?;
-                    w.flush()?;
-                }
-            }
-        }
-        let mut w = create("solutions.json")?;
-        serde_json::to_writer_pretty(&mut w, &out)?;
-        writeln!(w)?;
-        w.flush()?;
-        crate::io::note!("wrote {}", dir.display());
-    }
-    if let Some(dir) = &o.svg {
-        let mut written = Vec::new();
-        if let Some(scan) = &report.scan {
-            let xs: Vec<Vec<f64>> = out
-                .solutions
-                .iter()
-                .filter(|s| s.converged)
-                .map(|s| s.x.clone())
-                .collect();
-            written.extend(scan_pictures(&map, scan, &grid_names, &xs, dir)?);
-        }
-        for (i, s) in out
-            .solutions
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.converged)
-        {
-            let title = gait_title(
-                &out.model,
-                &out.search,
-                i,
-                Some(s.half_period),
-                s.energy_ratio,
-            );
-            written.extend(gait_pictures(
-                &map,
-                &s.x,
-                dir,
-                &format!("gait_{i}"),
-                &title,
-            )?);
-        }
-        crate::io::note!("wrote {} pictures into {}", written.len(), dir.display());
-    }
-    if let Some(dir) = &o.mcap {
-        write_gaits(dir, &l, &map, &out)?;
-    }
+    // The files first (a closed stdout must not cost them), but the results reach stdout
+    // even when a file cannot be written.
+    let files = write_files(o, &l, &map, &report, &out, &grid_names);
     let mut stdout = crate::io::stdout();
     match o.format {
         Format::Json => {
@@ -418,11 +346,114 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             }
         }
     }
+    stdout.flush()?;
+    files?;
     Ok(if out.solutions.is_empty() {
         NO_SOLUTION
     } else {
         SUCCESS
     })
+}
+
+/// Where the grid's point counts come from, for messages.
+fn grid_place(o: &SearchOpts, map: &ModelHalfMap) -> String {
+    if let Some(g) = &o.grid {
+        format!("--grid {g}")
+    } else if map.spec().grid.points.is_some() {
+        format!("{}: search.{}.grid.points", o.model.display(), map.name())
+    } else {
+        format!(
+            "{}: the default grid of search `{}`",
+            o.model.display(),
+            map.name()
+        )
+    }
+}
+
+/// Checks before the work that `-o`, `--svg` and `--mcap` can be written.
+fn outputs(o: &SearchOpts) -> Result<()> {
+    for (flag, dir) in [("-o", &o.out), ("--svg", &o.svg), ("--mcap", &o.mcap)] {
+        if let Some(d) = dir {
+            crate::limits::writable_dir(flag, d)?;
+        }
+    }
+    Ok(())
+}
+
+/// `-o`, `--svg` and `--mcap`.
+fn write_files(
+    o: &SearchOpts,
+    l: &config::Loaded,
+    map: &ModelHalfMap,
+    report: &SearchReport,
+    out: &SearchOutput,
+    grid_names: &[String],
+) -> Result<()> {
+    let m = map.counting().1;
+    if let Some(dir) = &o.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let create = |name: &str| -> Result<BufWriter<File>> {
+            let p = dir.join(name);
+            Ok(BufWriter::new(
+                File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+            ))
+        };
+        if let Some(scan) = &report.scan {
+            let mut w = create("scan.csv")?;
+            write_scan(&mut w, &grid_names, map.unknown_names(), m, scan)?;
+            w.flush()?;
+            if scan.axes.len() == 2 {
+                for c in 0..m {
+                    let mut w = create(&format!("zeros_r{c}.csv"))?;
+                    write_zeros(&mut w, &grid_names, m, &scan.zero_set(c, 0.1))?;
+                    w.flush()?;
+                }
+            }
+        }
+        let mut w = create("solutions.json")?;
+        serde_json::to_writer_pretty(&mut w, &out)?;
+        writeln!(w)?;
+        w.flush()?;
+        crate::io::note!("wrote {}", dir.display());
+    }
+    if let Some(dir) = &o.svg {
+        let mut written = Vec::new();
+        if let Some(scan) = &report.scan {
+            let xs: Vec<Vec<f64>> = out
+                .solutions
+                .iter()
+                .filter(|s| s.converged)
+                .map(|s| s.x.clone())
+                .collect();
+            written.extend(scan_pictures(&map, scan, &grid_names, &xs, dir)?);
+        }
+        for (i, s) in out
+            .solutions
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.converged)
+        {
+            let title = gait_title(
+                &out.model,
+                &out.search,
+                i,
+                Some(s.half_period),
+                s.energy_ratio,
+            );
+            written.extend(gait_pictures(
+                &map,
+                &s.x,
+                dir,
+                &format!("gait_{i}"),
+                &title,
+            )?);
+        }
+        crate::io::note!("wrote {} pictures into {}", written.len(), dir.display());
+    }
+    if let Some(dir) = &o.mcap {
+        write_gaits(dir, l, map, out)?;
+    }
+    Ok(())
 }
 
 /// `--mcap DIR`: `gait_<i>.mcap` for every converged solution `i`.

@@ -140,12 +140,12 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     let n = m.n_coords();
     let eom = Arc::new(Eom::new(m));
     let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
-    let valid = o.tol > 0.0 && o.tol < 1.0 && o.dt > 0.0 && o.t_end > 0.0 && o.t_end.is_finite();
+    let valid = o.dt > 0.0 && o.t_end > 0.0 && o.t_end.is_finite();
     if !valid {
-        return Err(bad(anyhow!(
-            "--tol must be in (0, 1), --dt and --t-end positive"
-        )));
+        return Err(bad(anyhow!("--dt and --t-end must be positive")));
     }
+    crate::limits::tolerance("--tol", o.tol)?;
+    outputs(o)?;
     let mut y0 = vec![0.0; 2 * n];
     let mut event: Option<SectionEvent> = None;
     let map = match &o.search {
@@ -343,8 +343,9 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
             model_text: &l.source,
             solution_json: None,
         };
-        written = Some(write_mcap(path, &tr, &info)?);
+        written = Some(write_mcap(path, &tr, &info));
     }
+    let written = late(written);
     let st = solver.stats();
     let (stop_reason, event_time) = match stop {
         Stop::Event { t, .. } => ("event", Some(t)),
@@ -365,7 +366,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
         energy_drift: (e1 - e0) / e0.abs().max(1e-300),
         stats: st.into(),
         rows: sampler.rows,
-        frames: written,
+        frames: written.0,
     };
     let to_stdout = o.csv.as_ref().is_some_and(|p| p.as_os_str() == "-");
     let json = serde_json::to_string_pretty(&summary)?;
@@ -374,6 +375,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     } else {
         writeln!(crate::io::stdout(), "{json}")?;
     }
+    written.1?;
     if o.until.is_some() && event_time.is_none() {
         return Err(coded(
             INTEGRATION_FAILED,
@@ -434,6 +436,7 @@ fn run_phases(
         }
     };
     let mut summary = super::simulate_phases::run(mp, &x, o.dt, out)?;
+    let mut late = Ok(());
     if let Some(path) = &o.mcap {
         let tr = gait_cycle(o, mp, &x)?;
         let info = McapInfo {
@@ -445,7 +448,7 @@ fn run_phases(
             model_text: &l.source,
             solution_json: None,
         };
-        summary.frames = Some(write_mcap(path, &tr, &info)?);
+        late = write_mcap(path, &tr, &info).map(|f| summary.frames = Some(f));
     }
     let json = serde_json::to_string_pretty(&summary)?;
     if o.csv.as_ref().is_some_and(|p| p.as_os_str() == "-") {
@@ -453,6 +456,7 @@ fn run_phases(
     } else {
         writeln!(crate::io::stdout(), "{json}")?;
     }
+    late?;
     Ok(SUCCESS)
 }
 
@@ -625,8 +629,9 @@ fn run_steps(
             model_text: &l.source,
             solution_json: None,
         };
-        written = Some(write_mcap(path, &tr, &info)?);
+        written = Some(write_mcap(path, &tr, &info));
     }
+    let written = late(written);
     let max_energy_loss = impacts.iter().map(|i| i.energy_loss).fold(0.0, f64::max);
     let total_energy_loss = impacts.iter().map(|i| i.energy_loss).sum();
     bar.finish_and_clear();
@@ -640,13 +645,14 @@ fn run_steps(
         total_energy_loss,
         t_final: t,
         stats,
-        frames: written,
+        frames: written.0,
     };
     writeln!(
         crate::io::stdout(),
         "{}",
         serde_json::to_string_pretty(&out)?
     )?;
+    written.1?;
     Ok(SUCCESS)
 }
 
@@ -692,4 +698,26 @@ fn plain_trajectory(
         mirror_x: None,
         trace: None,
     }
+}
+
+/// A file written after the run, split into what goes into the summary and the error to
+/// return once the summary is out (a failed write must not cost the printed results).
+fn late<T>(written: Option<Result<T>>) -> (Option<T>, Result<()>) {
+    match written.transpose() {
+        Ok(w) => (w, Ok(())),
+        Err(e) => (None, Err(e)),
+    }
+}
+
+/// Checks before the run that `--svg`, `--mcap` and `--csv` can be written.
+fn outputs(o: &SimulateOpts) -> Result<()> {
+    if let Some(d) = &o.svg {
+        crate::limits::writable_dir("--svg", d)?;
+    }
+    for (flag, f) in [("--mcap", &o.mcap), ("--csv", &o.csv)] {
+        if let Some(f) = f {
+            crate::limits::writable_file(flag, f)?;
+        }
+    }
+    Ok(())
 }

@@ -9,6 +9,12 @@ use super::params::{self, Expr, NumOrExpr, ParamFailure, Parameters, RawParam};
 use super::{Body, Force, Model, Root, Vec2};
 use crate::ModelError;
 
+/// The most bodies a model file may have. Planar locomotion models have tens; the
+/// equations of motion and `check`'s mass matrix grow as the cube and the square of the
+/// count (a 10 000-body chain took minutes and gigabytes), and 256 bodies still load and
+/// check in a fraction of a second.
+pub const MAX_BODIES: usize = 256;
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FileSpec {
@@ -226,6 +232,17 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
     let ctx = Ctx { lines, params };
 
     // Bodies.
+    if let Some(b) = spec.bodies.get(MAX_BODIES) {
+        return Err(ModelError::Invalid {
+            toml_path: "body".into(),
+            reason: format!(
+                "{} bodies: at most {MAX_BODIES} are supported (this is body {})",
+                spec.bodies.len(),
+                MAX_BODIES + 1
+            ),
+            line: ctx.lines.of(b.name.span().start),
+        });
+    }
     let mut bodies: Vec<Body> = Vec::with_capacity(spec.bodies.len());
     for (i, b) in spec.bodies.iter().enumerate() {
         let name = b.name.get_ref().clone();

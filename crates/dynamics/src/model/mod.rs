@@ -15,6 +15,7 @@ pub mod params;
 
 mod file;
 
+pub use file::MAX_BODIES;
 pub use params::{Expr, ExprError, NumOrExpr, Parameters};
 
 /// A 2-vector `[s, p]` in a body frame or `[x, y]` in the world, metres.
