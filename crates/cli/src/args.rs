@@ -67,8 +67,9 @@ pub struct ContinueOpts {
     /// Integration method (default: the search's `method`, else dopri5).
     #[arg(long, value_enum)]
     pub method: Option<MethodArg>,
-    /// Integrator tolerance (default: the search's, else 1e-10). The corrector asks for
-    /// |r| below 1e-10, so the map must be smoother than that: 1e-12 for radau5.
+    /// Integrator tolerance (default: the search's, else 1e-10; at least 2.2e-14). The
+    /// corrector asks for |r| below 1e-10, so the map must be smoother than that: 1e-12 for
+    /// radau5.
     #[arg(long)]
     pub tol: Option<f64>,
     /// Natural-parameter stepping instead of pseudo-arclength.
@@ -80,7 +81,9 @@ pub struct ContinueOpts {
     /// Output format of the branch on stdout.
     #[arg(long, value_enum, default_value_t = BranchFormat::Csv)]
     pub format: BranchFormat,
-    /// Write branch.csv, branch.json and solutions.json (the end point) into this directory.
+    /// Write branch.csv, branch.json and solutions.json (the end point) into this directory
+    /// (created and checked writable before the work; the branch still goes to stdout if a
+    /// file fails).
     #[arg(short = 'o', long = "out", value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// No progress bar on stderr.
@@ -155,7 +158,8 @@ pub struct SimulateOpts {
     /// Stop at this time if no event fires first (s).
     #[arg(long, default_value_t = 10.0)]
     pub t_end: f64,
-    /// Integrator tolerance (relative = absolute).
+    /// Integrator tolerance (relative = absolute; at least 2.2e-14, 100 x the
+    /// double-precision epsilon).
     #[arg(long, default_value_t = 1e-10)]
     pub tol: f64,
     /// Integration method.
@@ -224,7 +228,8 @@ pub struct SearchOpts {
     /// Output format on stdout.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     pub format: Format,
-    /// Write scan.csv, zeros_r{i}.csv and solutions.json into this directory.
+    /// Write scan.csv, zeros_r{i}.csv and solutions.json into this directory (created and
+    /// checked writable before the scan; the results still go to stdout if a file fails).
     #[arg(short = 'o', long = "out", value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Write the pictures into this directory: the initial-condition and modified plots of

@@ -168,3 +168,40 @@ pub fn writable_file(flag: &str, path: &Path) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The default grid of every search of up to three unknowns of every shipped model is
+    /// within the default limit, so none needs `--max-grid-points`; five unknowns
+    /// (`five_link`, 101⁵ points, terabytes) are refused, as they should be.
+    #[test]
+    fn every_shipped_default_grid_is_within_the_limit() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
+        let mut checked = 0;
+        for f in std::fs::read_dir(&dir).expect("models/") {
+            let path = f.expect("entry").path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            let l = crate::config::load(&path, &[]).expect("a shipped model loads");
+            for (name, _) in &l.searches {
+                let map = l
+                    .half_map(&path, Some(name))
+                    .expect("a shipped search compiles");
+                let Ok(g) = gaitfind_search::default_grid(&map, None) else {
+                    continue; // no ranges: the search runs from --start only
+                };
+                let r = grid(&map, &g, name, MAX_GRID_POINTS, Par::Seq);
+                if g.axes.len() <= 3 {
+                    r.unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+                    checked += 1;
+                } else {
+                    assert!(r.is_err(), "{}: {name}", path.display());
+                }
+            }
+        }
+        assert!(checked > 10, "only {checked} searches");
+    }
+}
