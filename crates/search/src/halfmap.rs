@@ -751,8 +751,8 @@ impl ModelHalfMap {
 
     /// The same half-map at another integrator tolerance (relative = absolute), not
     /// checked: a tolerance the integrators refuse (not finite, or ≤ 0) makes every
-    /// evaluation fail with [`PointFailure::Integration`]. [`try_with_tolerance`]
-    /// (Self::try_with_tolerance) checks it.
+    /// evaluation fail with [`PointFailure::Integration`];
+    /// [`try_with_tolerance`](Self::try_with_tolerance) checks it.
     pub fn with_tolerance(&self, tol: f64) -> Self {
         let mut s = self.clone();
         s.tol = tol;

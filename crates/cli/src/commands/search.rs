@@ -400,12 +400,12 @@ fn write_files(
         };
         if let Some(scan) = &report.scan {
             let mut w = create("scan.csv")?;
-            write_scan(&mut w, &grid_names, map.unknown_names(), m, scan)?;
+            write_scan(&mut w, grid_names, map.unknown_names(), m, scan)?;
             w.flush()?;
             if scan.axes.len() == 2 {
                 for c in 0..m {
                     let mut w = create(&format!("zeros_r{c}.csv"))?;
-                    write_zeros(&mut w, &grid_names, m, &scan.zero_set(c, 0.1))?;
+                    write_zeros(&mut w, grid_names, m, &scan.zero_set(c, 0.1))?;
                     w.flush()?;
                 }
             }
@@ -425,7 +425,7 @@ fn write_files(
                 .filter(|s| s.converged)
                 .map(|s| s.x.clone())
                 .collect();
-            written.extend(scan_pictures(&map, scan, &grid_names, &xs, dir)?);
+            written.extend(scan_pictures(map, scan, grid_names, &xs, dir)?);
         }
         for (i, s) in out
             .solutions
@@ -440,13 +440,7 @@ fn write_files(
                 Some(s.half_period),
                 s.energy_ratio,
             );
-            written.extend(gait_pictures(
-                &map,
-                &s.x,
-                dir,
-                &format!("gait_{i}"),
-                &title,
-            )?);
+            written.extend(gait_pictures(map, &s.x, dir, &format!("gait_{i}"), &title)?);
         }
         crate::io::note!("wrote {} pictures into {}", written.len(), dir.display());
     }
