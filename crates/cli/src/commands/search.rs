@@ -2,15 +2,14 @@
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::num::NonZeroUsize;
 use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
-    default_grid, search, GridKind, ModelHalfMap, Newton, NewtonStatus, Par, Progress,
-    SearchOptions, Travel,
+    default_grid, search, GridKind, ModelHalfMap, Newton, NewtonStatus, Progress, SearchOptions,
+    SearchReport, Travel,
 };
 
 use crate::args::{Format, SearchOpts};
@@ -29,16 +28,13 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
     let l = config::load(&o.model, &o.set)?;
     let mut map = l.half_map(&o.model, o.search.as_deref())?;
     if let Some(t) = o.tol {
-        if !(t > 0.0 && t < 1.0) {
-            return Err(coded(INVALID_INPUT, anyhow!("--tol must be in (0, 1)")));
-        }
-        map = map.with_tolerance(t);
+        map = map.with_tolerance(crate::limits::tolerance("--tol", t)?);
     }
     if let Some(m) = o.method {
         map = map.with_method(m.into());
     }
     let (n, m, fam) = map.counting();
-    eprintln!(
+    crate::io::note!(
         "search `{}` of `{}`: {n} unknowns ({}), {m} conditions ({}) -> expect {}",
         map.name(),
         l.model.name(),
@@ -46,17 +42,8 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         map.condition_texts().join(", "),
         family(fam)
     );
-    let par = match o.threads {
-        Some(0) => {
-            return Err(coded(
-                INVALID_INPUT,
-                anyhow!("--threads must be at least 1"),
-            ))
-        }
-        Some(1) => Par::Seq,
-        Some(t) => Par::Threads(NonZeroUsize::new(t).expect("invariant: t > 1")),
-        None => Par::all(),
-    };
+    let par = crate::limits::threads(o.threads)?;
+    outputs(o)?;
     let opts = SearchOptions {
         newton: Newton::default(),
         par,
@@ -130,7 +117,8 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         None
     };
     if let Some(g) = &grid {
-        eprintln!(
+        crate::limits::grid(&map, g, &grid_place(o, &map), o.max_grid_points, par)?;
+        crate::io::note!(
             "scanning {} grid points ({}) at tol {:e}",
             g.len(),
             g.axes
@@ -173,13 +161,13 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 NewtonStatus::PointFailed(e) => format!("the half-map failed: {e}"),
                 s => format!("{s:?}"),
             };
-            eprintln!(
+            crate::io::note!(
                 "Newton from {x0:?} did not converge: {why}; after {} iterations |r| = {:.2e} at {:?}",
                 nr.iterations, nr.residual_norm, nr.x
             );
         }
     }
-    eprintln!(
+    crate::io::note!(
         "{} Newton starts, {} converged, {} distinct solutions; {} grid points failed",
         report.starts.len(),
         converged,
@@ -264,70 +252,10 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         failures: report.failures(),
         wall_seconds: started.elapsed().as_secs_f64(),
     };
-    if let Some(dir) = &o.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let create = |name: &str| -> Result<BufWriter<File>> {
-            let p = dir.join(name);
-            Ok(BufWriter::new(
-                File::create(&p).with_context(|| format!("creating {}", p.display()))?,
-            ))
-        };
-        if let Some(scan) = &report.scan {
-            let mut w = create("scan.csv")?;
-            write_scan(&mut w, &grid_names, map.unknown_names(), m, scan)?;
-            w.flush()?;
-            if scan.axes.len() == 2 {
-                for c in 0..m {
-                    let mut w = create(&format!("zeros_r{c}.csv"))?;
-                    write_zeros(&mut w, &grid_names, m, &scan.zero_set(c, 0.1))?;
-                    w.flush()?;
-                }
-            }
-        }
-        let mut w = create("solutions.json")?;
-        serde_json::to_writer_pretty(&mut w, &out)?;
-        writeln!(w)?;
-        w.flush()?;
-        eprintln!("wrote {}", dir.display());
-    }
-    if let Some(dir) = &o.svg {
-        let mut written = Vec::new();
-        if let Some(scan) = &report.scan {
-            let xs: Vec<Vec<f64>> = out
-                .solutions
-                .iter()
-                .filter(|s| s.converged)
-                .map(|s| s.x.clone())
-                .collect();
-            written.extend(scan_pictures(&map, scan, &grid_names, &xs, dir)?);
-        }
-        for (i, s) in out
-            .solutions
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.converged)
-        {
-            let title = gait_title(
-                &out.model,
-                &out.search,
-                i,
-                Some(s.half_period),
-                s.energy_ratio,
-            );
-            written.extend(gait_pictures(
-                &map,
-                &s.x,
-                dir,
-                &format!("gait_{i}"),
-                &title,
-            )?);
-        }
-        eprintln!("wrote {} pictures into {}", written.len(), dir.display());
-    }
-    if let Some(dir) = &o.mcap {
-        write_gaits(dir, &l, &map, &out)?;
-    }
-    let mut stdout = std::io::stdout().lock();
+    // The files first (a closed stdout must not cost them), but the results reach stdout
+    // even when a file cannot be written.
+    let files = write_files(o, &l, &map, &report, &out, &grid_names);
+    let mut stdout = crate::io::stdout();
     match o.format {
         Format::Json => {
             serde_json::to_writer_pretty(&mut stdout, &out)?;
@@ -418,11 +346,108 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             }
         }
     }
+    stdout.flush()?;
+    files?;
     Ok(if out.solutions.is_empty() {
         NO_SOLUTION
     } else {
         SUCCESS
     })
+}
+
+/// Where the grid's point counts come from, for messages.
+fn grid_place(o: &SearchOpts, map: &ModelHalfMap) -> String {
+    if let Some(g) = &o.grid {
+        format!("--grid {g}")
+    } else if map.spec().grid.points.is_some() {
+        format!("{}: search.{}.grid.points", o.model.display(), map.name())
+    } else {
+        format!(
+            "{}: the default grid of search `{}`",
+            o.model.display(),
+            map.name()
+        )
+    }
+}
+
+/// Checks before the work that `-o`, `--svg` and `--mcap` can be written.
+fn outputs(o: &SearchOpts) -> Result<()> {
+    for (flag, dir) in [("-o", &o.out), ("--svg", &o.svg), ("--mcap", &o.mcap)] {
+        if let Some(d) = dir {
+            crate::limits::writable_dir(flag, d)?;
+        }
+    }
+    Ok(())
+}
+
+/// `-o`, `--svg` and `--mcap`.
+fn write_files(
+    o: &SearchOpts,
+    l: &config::Loaded,
+    map: &ModelHalfMap,
+    report: &SearchReport,
+    out: &SearchOutput,
+    grid_names: &[String],
+) -> Result<()> {
+    let m = map.counting().1;
+    if let Some(dir) = &o.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let create = |name: &str| -> Result<BufWriter<File>> {
+            let p = dir.join(name);
+            Ok(BufWriter::new(
+                File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+            ))
+        };
+        if let Some(scan) = &report.scan {
+            let mut w = create("scan.csv")?;
+            write_scan(&mut w, grid_names, map.unknown_names(), m, scan)?;
+            w.flush()?;
+            if scan.axes.len() == 2 {
+                for c in 0..m {
+                    let mut w = create(&format!("zeros_r{c}.csv"))?;
+                    write_zeros(&mut w, grid_names, m, &scan.zero_set(c, 0.1))?;
+                    w.flush()?;
+                }
+            }
+        }
+        let mut w = create("solutions.json")?;
+        serde_json::to_writer_pretty(&mut w, &out)?;
+        writeln!(w)?;
+        w.flush()?;
+        crate::io::note!("wrote {}", dir.display());
+    }
+    if let Some(dir) = &o.svg {
+        let mut written = Vec::new();
+        if let Some(scan) = &report.scan {
+            let xs: Vec<Vec<f64>> = out
+                .solutions
+                .iter()
+                .filter(|s| s.converged)
+                .map(|s| s.x.clone())
+                .collect();
+            written.extend(scan_pictures(map, scan, grid_names, &xs, dir)?);
+        }
+        for (i, s) in out
+            .solutions
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.converged)
+        {
+            let title = gait_title(
+                &out.model,
+                &out.search,
+                i,
+                Some(s.half_period),
+                s.energy_ratio,
+            );
+            written.extend(gait_pictures(map, &s.x, dir, &format!("gait_{i}"), &title)?);
+        }
+        crate::io::note!("wrote {} pictures into {}", written.len(), dir.display());
+    }
+    if let Some(dir) = &o.mcap {
+        write_gaits(dir, l, map, out)?;
+    }
+    Ok(())
 }
 
 /// `--mcap DIR`: `gait_<i>.mcap` for every converged solution `i`.
@@ -462,6 +487,6 @@ fn write_gaits(
         write_mcap(&dir.join(format!("gait_{i}.mcap")), &tr, &info)?;
         n += 1;
     }
-    eprintln!("wrote {n} MCAP files to {}", dir.display());
+    crate::io::note!("wrote {n} MCAP files to {}", dir.display());
     Ok(())
 }
