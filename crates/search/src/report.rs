@@ -23,6 +23,22 @@ pub enum Travel {
     Returns,
 }
 
+/// The direction of travel of a gait with handhold or step spacing `spacing` (m); `None`
+/// when the spacing is NaN or infinite (the spacing expression failed at the end state),
+/// which has no direction: a NaN compares false with everything and would read as backward.
+fn travel(spacing: f64) -> Option<Travel> {
+    if !spacing.is_finite() {
+        return None;
+    }
+    Some(if spacing.abs() < 1e-6 {
+        Travel::Returns
+    } else if spacing > 0.0 {
+        Travel::Forward
+    } else {
+        Travel::Backward
+    })
+}
+
 /// The grabbing or touching-down point at the end of the mirrored half (SPEC §4.6's
 /// collisionless-touchdown conditions: zero height and velocity; for a touchdown that
 /// shares the load smoothly also zero vertical acceleration and negative vertical jerk).
@@ -63,7 +79,7 @@ pub struct GaitReport {
     pub energy_ratio: Option<f64>,
     /// Handhold spacing or step length (m), when the search defines it.
     pub spacing: Option<f64>,
-    /// Direction of travel, when the spacing is defined.
+    /// Direction of travel, when the spacing is defined and finite.
     pub travel: Option<Travel>,
     /// Sign reversals of each coordinate's rate over the first phase.
     pub reversals: Vec<usize>,
@@ -408,15 +424,7 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
         half_period,
         energy,
         energy_ratio: map.energy_ref().map(|e| energy / e),
-        travel: spacing.map(|s| {
-            if s.abs() < 1e-6 {
-                Travel::Returns
-            } else if s > 0.0 {
-                Travel::Forward
-            } else {
-                Travel::Backward
-            }
-        }),
+        travel: spacing.and_then(travel),
         spacing,
         touchdown: touchdown_check(map, &nr.x),
         contact: crate::trajectory::contact_report(map, &nr.x).ok().flatten(),
@@ -543,4 +551,23 @@ pub fn search(
         newton,
         solutions,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{travel, Travel};
+
+    #[test]
+    fn travel_follows_the_sign_of_the_spacing() {
+        assert_eq!(travel(1.7), Some(Travel::Forward));
+        assert_eq!(travel(-0.2), Some(Travel::Backward));
+        assert_eq!(travel(3e-7), Some(Travel::Returns));
+        assert_eq!(travel(-3e-7), Some(Travel::Returns));
+    }
+
+    #[test]
+    fn travel_of_a_nan_spacing_is_none() {
+        assert_eq!(travel(f64::NAN), None);
+        assert_eq!(travel(f64::INFINITY), None);
+    }
 }
