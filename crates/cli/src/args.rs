@@ -45,8 +45,9 @@ pub struct ContinueOpts {
     /// Which [search.NAME] of the file (default: the first).
     #[arg(long)]
     pub search: Option<String>,
-    /// Override a parameter: name=value (repeatable).
-    #[arg(long = "set", value_name = "NAME=VALUE")]
+    /// Override a parameter: a number or an expression of the file's parameters, as in the
+    /// file (repeatable; a later one of the same name wins).
+    #[arg(long = "set", value_name = "NAME=EXPR")]
     pub set: Vec<String>,
     /// The parameter to vary.
     #[arg(long)]
@@ -61,7 +62,8 @@ pub struct ContinueOpts {
     #[arg(long, value_name = "V1,V2,…", allow_hyphen_values = true)]
     pub start: Option<String>,
     /// Take the start from a solutions.json written by `search -o` or `continue -o` (its
-    /// first solution).
+    /// first solution), with the file's parameters_set except --param (a --set of the same
+    /// name wins).
     #[arg(long, value_name = "FILE")]
     pub from_solution: Option<PathBuf>,
     /// Integration method (default: the search's `method`, else dopri5).
@@ -126,8 +128,9 @@ impl From<MethodArg> for gaitfind_dynamics::ode::Method {
 pub struct CheckOpts {
     /// Model file (TOML).
     pub model: PathBuf,
-    /// Override a parameter: name=value (repeatable).
-    #[arg(long = "set", value_name = "NAME=VALUE")]
+    /// Override a parameter: a number or an expression of the file's parameters, as in the
+    /// file (repeatable; a later one of the same name wins).
+    #[arg(long = "set", value_name = "NAME=EXPR")]
     pub set: Vec<String>,
 }
 
@@ -135,15 +138,22 @@ pub struct CheckOpts {
 pub struct SimulateOpts {
     /// Model file (TOML).
     pub model: PathBuf,
-    /// Override a parameter: name=value (repeatable).
-    #[arg(long = "set", value_name = "NAME=VALUE")]
+    /// Override a parameter: a number or an expression of the file's parameters, as in the
+    /// file (repeatable; a later one of the same name wins).
+    #[arg(long = "set", value_name = "NAME=EXPR")]
     pub set: Vec<String>,
     /// Start rates (rad/s), comma separated, one per coordinate; with --search: the
     /// search's unknowns instead.
     #[arg(long, value_name = "V1,V2,…", allow_hyphen_values = true)]
     pub start: Option<String>,
-    /// Start angles (rad), comma separated (default all 0; ignored with --search).
-    #[arg(long, value_name = "A1,A2,…", allow_hyphen_values = true)]
+    /// Start angles (rad), comma separated (default all 0; not with --search, whose start
+    /// expressions give the angles).
+    #[arg(
+        long,
+        value_name = "A1,A2,…",
+        allow_hyphen_values = true,
+        conflicts_with = "search"
+    )]
     pub angles: Option<String>,
     /// Take the start state and the section event from this search of the model file.
     #[arg(long)]
@@ -194,17 +204,24 @@ pub struct SearchOpts {
     /// Which [search.NAME] of the file (default: the first).
     #[arg(long)]
     pub search: Option<String>,
-    /// Override a parameter: name=value (repeatable).
-    #[arg(long = "set", value_name = "NAME=VALUE")]
+    /// Override a parameter: a number or an expression of the file's parameters, as in the
+    /// file (repeatable; a later one of the same name wins).
+    #[arg(long = "set", value_name = "NAME=EXPR")]
     pub set: Vec<String>,
     /// Grid points per axis: one number for all axes or one per axis.
     #[arg(long, value_name = "N[,M…]")]
     pub grid: Option<String>,
+    /// Scan unknown NAME over [LO, HI] instead of the file's range (repeatable; grid kind
+    /// `unknowns` only).
+    #[arg(long = "range", value_name = "NAME=LO,HI", allow_hyphen_values = true,
+          conflicts_with_all = ["start", "from_solution"])]
+    pub range: Vec<String>,
     /// Skip the scan and run Newton from these unknowns.
     #[arg(long, value_name = "V1,V2,…", allow_hyphen_values = true)]
     pub start: Option<String>,
     /// Skip the scan and run Newton from the solutions in this solutions.json (written by
-    /// `search -o` or `continue -o`; give the same --set as the file's parameters_set).
+    /// `search -o` or `continue -o`), with the file's parameters_set (a --set of the same
+    /// name wins).
     #[arg(long, value_name = "FILE", conflicts_with = "start")]
     pub from_solution: Option<PathBuf>,
     /// Worker threads (default: all cores).

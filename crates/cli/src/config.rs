@@ -3,31 +3,159 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, Result};
+use gaitfind_dynamics::model::Expr;
 use gaitfind_dynamics::Model;
-use gaitfind_search::{ModelHalfMap, SearchSpec};
+use gaitfind_search::{GridKind, ModelHalfMap, SearchSpec};
 use serde::Deserialize;
 
 use crate::error::{coded, INVALID_INPUT};
 
-/// `--set name=value` pairs.
-pub fn parse_sets(sets: &[String]) -> Result<Vec<(String, f64)>> {
-    sets.iter()
-        .map(|s| {
-            let (n, v) = s
-                .split_once('=')
-                .ok_or_else(|| anyhow!("--set `{s}`: expected NAME=VALUE"))?;
-            let v: f64 = v
-                .trim()
-                .parse()
-                .map_err(|_| anyhow!("--set `{s}`: `{v}` is not a number"))?;
-            if !v.is_finite() {
-                bail!("--set `{s}`: value must be finite");
+/// Splits `--set NAME=EXPR` into the name and the value's text.
+fn split_set(s: &str) -> Result<(&str, &str)> {
+    match s.split_once('=') {
+        Some((n, v)) if !n.trim().is_empty() => Ok((n.trim(), v.trim())),
+        _ => Err(coded(
+            INVALID_INPUT,
+            anyhow!("--set `{s}`: expected NAME=VALUE"),
+        )),
+    }
+}
+
+/// Evaluates the `--set NAME=EXPR` overrides, in order (a later one of the same name wins).
+///
+/// A value is a number or an expression in the model file's syntax; an expression may use
+/// the file's parameters (`pi` and `g` included), evaluated with the earlier overrides
+/// applied, so `--set w=2*w` doubles the file's value.
+fn eval_sets(source: &str, path: &Path, sets: &[String]) -> Result<Vec<(String, f64)>> {
+    let mut done: Vec<(String, f64)> = Vec::with_capacity(sets.len());
+    for s in sets {
+        let (name, text) = split_set(s)?;
+        let bad = |e: &dyn std::fmt::Display| coded(INVALID_INPUT, anyhow!("--set `{s}`: {e}"));
+        let v = match text.parse::<f64>() {
+            Ok(v) => v,
+            Err(_) => {
+                let e = Expr::parse(text).map_err(|e| bad(&e))?;
+                if e.var_names().is_empty() {
+                    e.eval_slice(&[])
+                } else {
+                    let m =
+                        Model::from_toml_str_with(source, &done).map_err(|e| in_file(path, e))?;
+                    m.parameters().eval(&e)
+                }
+                .map_err(|e| bad(&e))?
             }
-            Ok((n.trim().to_string(), v))
-        })
-        .collect::<Result<_>>()
-        .map_err(|e| coded(INVALID_INPUT, e))
+        };
+        if !v.is_finite() {
+            return Err(bad(&"value must be finite"));
+        }
+        done.retain(|(n, _)| n != name);
+        done.push((name.to_string(), v));
+    }
+    Ok(done)
+}
+
+/// Invalid input (exit code 2) in the model file `path`.
+fn in_file(path: &Path, e: impl std::fmt::Display) -> anyhow::Error {
+    coded(INVALID_INPUT, anyhow!("{}: {e}", path.display()))
+}
+
+/// Reads an input file (a model, a result, a solutions file) as text.
+///
+/// # Errors
+/// Invalid input (exit code 2) naming the file and the cause: missing, a directory, not
+/// UTF-8, unreadable.
+pub fn read_input(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path)
+        .map_err(|e| coded(INVALID_INPUT, anyhow!("reading {}: {e}", path.display())))
+}
+
+/// A `solutions.json` written by `search -o` or `continue -o`, as `--from-solution` reads it.
+pub struct Solutions {
+    path: std::path::PathBuf,
+    /// The parameters the solutions were computed with.
+    parameters_set: Vec<(String, f64)>,
+    xs: Vec<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+struct SolutionsIn {
+    #[serde(default)]
+    parameters_set: Vec<(String, f64)>,
+    solutions: Vec<XIn>,
+}
+
+#[derive(Deserialize)]
+struct XIn {
+    x: Vec<f64>,
+}
+
+/// Reads a `solutions.json` for `--from-solution`.
+fn read_solutions(path: &Path) -> Result<Solutions> {
+    let text = read_input(path)?;
+    let doc: SolutionsIn = serde_json::from_str(&text).map_err(|e| {
+        coded(
+            INVALID_INPUT,
+            anyhow!("{}: not a solutions.json of gaitfind ({e})", path.display()),
+        )
+    })?;
+    Ok(Solutions {
+        path: path.to_path_buf(),
+        parameters_set: doc.parameters_set,
+        xs: doc.solutions.into_iter().map(|s| s.x).collect(),
+    })
+}
+
+impl Solutions {
+    /// The solutions' unknowns, checked to be `n` each (and at least one).
+    pub fn starts(&self, n: usize) -> Result<Vec<Vec<f64>>> {
+        if self.xs.is_empty() || self.xs.iter().any(|x| x.len() != n) {
+            return Err(coded(
+                INVALID_INPUT,
+                anyhow!(
+                    "{}: expected \"solutions\": [{{\"x\": [{n} numbers]}}, …]",
+                    self.path.display()
+                ),
+            ));
+        }
+        Ok(self.xs.clone())
+    }
+}
+
+/// The `--set` arguments with the `parameters_set` of a `--from-solution` file in front:
+/// the file's values apply unless the command line sets the same name, and `except` (the
+/// parameter `continue` varies, with its `--from` value) is left out. Says on stderr what it
+/// took from the file and what the command line replaced.
+fn sets_with(
+    sets: &[String],
+    file: Option<&Solutions>,
+    except: Option<(&str, f64)>,
+) -> Vec<String> {
+    let Some(file) = file else {
+        return sets.to_vec();
+    };
+    let mut out = Vec::with_capacity(file.parameters_set.len() + sets.len());
+    for (name, v) in &file.parameters_set {
+        let given = sets
+            .iter()
+            .find(|s| split_set(s).is_ok_and(|(n, _)| n == name));
+        let f = file.path.display();
+        if let Some(s) = given {
+            let same = split_set(s).is_ok_and(|(_, t)| t.parse::<f64>() == Ok(*v));
+            if !same {
+                eprintln!("note: --set {s} replaces {name} = {v} of the parameters_set of {f}");
+            }
+        } else if let Some((p, from)) = except.filter(|(p, _)| p == name) {
+            if *v != from {
+                eprintln!("note: {f} has {p} = {v}; the branch starts at --from {from}");
+            }
+        } else {
+            eprintln!("note: {name} = {v} from the parameters_set of {f}");
+            out.push(format!("{name}={v}"));
+        }
+    }
+    out.extend(sets.iter().cloned());
+    out
 }
 
 /// A comma-separated list of numbers.
@@ -54,6 +182,8 @@ pub struct Loaded {
     pub source: String,
     pub model: Model,
     pub searches: Vec<(String, SearchSpec)>,
+    /// The `--set` overrides as evaluated (one per name, in the order given).
+    pub sets: Vec<(String, f64)>,
 }
 
 #[derive(Deserialize)]
@@ -62,13 +192,24 @@ struct SearchesOnly {
     search: BTreeMap<String, toml::Spanned<SearchSpec>>,
 }
 
+/// [`load`] with the `parameters_set` of a `--from-solution` file (if any) in front of the
+/// `--set` arguments, as [`sets_with`] merges them; returns the solutions too.
+pub fn load_with_solutions(
+    path: &Path,
+    sets: &[String],
+    from_solution: Option<&Path>,
+    except: Option<(&str, f64)>,
+) -> Result<(Loaded, Option<Solutions>)> {
+    let solutions = from_solution.map(read_solutions).transpose()?;
+    let loaded = load(path, &sets_with(sets, solutions.as_ref(), except))?;
+    Ok((loaded, solutions))
+}
+
 /// Reads and validates a model file with parameter overrides.
 pub fn load(path: &Path, sets: &[String]) -> Result<Loaded> {
-    let overrides = parse_sets(sets)?;
-    let source =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let model = Model::from_toml_str_with(&source, &overrides)
-        .map_err(|e| coded(INVALID_INPUT, anyhow!("{}: {e}", path.display())))?;
+    let source = read_input(path)?;
+    let overrides = eval_sets(&source, path, sets)?;
+    let model = Model::from_toml_str_with(&source, &overrides).map_err(|e| in_file(path, e))?;
     let parsed: SearchesOnly = toml::from_str(&source).map_err(|e| {
         let line = e
             .span()
@@ -93,12 +234,36 @@ pub fn load(path: &Path, sets: &[String]) -> Result<Loaded> {
         source,
         model,
         searches: searches.into_iter().map(|(_, n, s)| (n, s)).collect(),
+        sets: overrides,
     })
 }
 
 impl Loaded {
     /// Compiles search `name` (default: the first in the file).
     pub fn half_map(&self, path: &Path, name: Option<&str>) -> Result<ModelHalfMap> {
+        let (n, spec) = self.search_spec(path, name)?;
+        ModelHalfMap::new(&self.model, n, spec).map_err(|e| in_file(path, e))
+    }
+
+    /// As [`Loaded::half_map`], with the scan ranges of unknowns replaced by `--range
+    /// NAME=LO,HI` arguments.
+    pub fn half_map_with_ranges(
+        &self,
+        path: &Path,
+        name: Option<&str>,
+        ranges: &[String],
+    ) -> Result<ModelHalfMap> {
+        if ranges.is_empty() {
+            return self.half_map(path, name);
+        }
+        let (n, spec) = self.search_spec(path, name)?;
+        let mut spec = spec.clone();
+        set_ranges(n, &mut spec, ranges)?;
+        ModelHalfMap::new(&self.model, n, &spec).map_err(|e| in_file(path, e))
+    }
+
+    /// Search `name` (default: the first in the file) and its name.
+    fn search_spec(&self, path: &Path, name: Option<&str>) -> Result<(&str, &SearchSpec)> {
         let (n, spec) = match name {
             Some(n) => self.searches.iter().find(|(m, _)| m == n).ok_or_else(|| {
                 let known: Vec<&str> = self.searches.iter().map(|(m, _)| m.as_str()).collect();
@@ -125,7 +290,52 @@ impl Loaded {
                 )
             })?,
         };
-        ModelHalfMap::new(&self.model, n, spec)
-            .map_err(|e| coded(INVALID_INPUT, anyhow!("{}: {e}", path.display())))
+        Ok((n, spec))
     }
+}
+
+/// Applies `--range NAME=LO,HI` arguments to the unknowns of search `search`.
+fn set_ranges(search: &str, spec: &mut SearchSpec, ranges: &[String]) -> Result<()> {
+    if spec.grid.kind == GridKind::PhaseEnergy {
+        return Err(coded(
+            INVALID_INPUT,
+            anyhow!(
+                "--range: search `{search}` has a phase_energy grid, which scans the phase and \
+                 the energy ratio, not the unknowns' ranges (set grid.phase and grid.energy \
+                 in the file)"
+            ),
+        ));
+    }
+    for r in ranges {
+        let bad = |why: String| coded(INVALID_INPUT, anyhow!("--range `{r}`: {why}"));
+        let (name, lo_hi) = r
+            .split_once('=')
+            .ok_or_else(|| bad("expected NAME=LO,HI".into()))?;
+        let bounds: Vec<&str> = lo_hi.split(',').collect();
+        let [lo, hi] = bounds[..] else {
+            return Err(bad("expected NAME=LO,HI".into()));
+        };
+        let num = |t: &str| {
+            t.trim()
+                .parse::<f64>()
+                .map_err(|_| bad(format!("`{t}` is not a number")))
+        };
+        let (lo, hi) = (num(lo)?, num(hi)?);
+        if !(lo.is_finite() && hi.is_finite()) {
+            return Err(bad("LO and HI must be finite".into()));
+        }
+        if lo >= hi {
+            return Err(bad("needs lo < hi".into()));
+        }
+        let name = name.trim();
+        let Some(u) = spec.unknowns.iter_mut().find(|u| u.name == name) else {
+            let known: Vec<&str> = spec.unknowns.iter().map(|u| u.name.as_str()).collect();
+            return Err(bad(format!(
+                "search `{search}` has no unknown `{name}` (known: {})",
+                known.join(", ")
+            )));
+        };
+        u.range = Some([lo, hi]);
+    }
+    Ok(())
 }

@@ -4,9 +4,12 @@
 pub const SUCCESS: u8 = 0;
 /// A search ran but no solution converged.
 pub const NO_SOLUTION: u8 = 1;
-/// The model file, a search description or the arguments are invalid.
+/// The model file, a search description or the arguments are invalid, or an input file
+/// (model, solutions, result) cannot be read.
 pub const INVALID_INPUT: u8 = 2;
-/// The integration failed (simulate), or the requested event never fired.
+/// The integration failed (simulate), the requested event never fired, or a continuation
+/// stopped before the end of its range (`min_step`, `map_failed`, `crossing_lost`,
+/// `max_points`).
 pub const INTEGRATION_FAILED: u8 = 3;
 /// Writing output failed.
 pub const IO_ERROR: u8 = 4;

@@ -388,3 +388,394 @@ fn simulate_writes_a_multi_phase_trajectory() {
     assert_eq!(last_t, t_end);
     std::fs::remove_file(&csv).ok();
 }
+
+/// A fresh scratch directory for one test.
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gaitfind-{name}-{}", std::process::id()));
+    std::fs::remove_dir_all(&d).ok();
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Runs `gaitfind args`, asserts exit code `code` and that stderr contains every one of
+/// `says`; returns stderr.
+fn fails(args: &[&str], code: i32, says: &[&str]) -> String {
+    let out = gaitfind(args);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(code), "{args:?}: {err}");
+    for s in says {
+        assert!(err.contains(s), "{args:?}: no `{s}` in: {err}");
+    }
+    err
+}
+
+/// Gait A of `models/two_link.toml`, search k1, as a `solutions.json` naming `model_file`.
+fn gait_a_solutions(model_file: &str) -> String {
+    format!(
+        r#"{{"schema_version": 1, "model": "two_link", "model_file": {model_file:?}, "search": "k1",
+"parameters_set": [], "solutions": [{{"x": [1.5505189108054311, 11.73304389640534]}}]}}"#
+    )
+}
+
+#[test]
+fn unreadable_model_exits_2_naming_the_file_and_the_cause() {
+    let dir = scratch("unreadable");
+    let not_utf8 = dir.join("latin1.toml");
+    std::fs::write(&not_utf8, b"name = \"caf\xe9\"\n").unwrap();
+    let missing = dir.join("missing.toml");
+    let missing = missing.to_str().unwrap();
+    for (p, cause) in [
+        (missing, "No such file"),
+        (dir.to_str().unwrap(), "directory"),
+        (not_utf8.to_str().unwrap(), "UTF-8"),
+    ] {
+        for cmd in ["check", "search", "simulate"] {
+            fails(&[cmd, p], 2, &[p, cause]);
+        }
+    }
+    // render with a missing model, named by the result or by --model
+    let result = dir.join("solutions.json");
+    let r = result.to_str().unwrap();
+    std::fs::write(&result, gait_a_solutions(missing)).unwrap();
+    fails(&["render", r], 2, &[missing, "No such file"]);
+    let m = models().join("two_link.toml");
+    std::fs::write(&result, gait_a_solutions(m.to_str().unwrap())).unwrap();
+    fails(
+        &["render", r, "--model", missing],
+        2,
+        &[missing, "No such file"],
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn unreadable_result_or_solution_file_exits_2() {
+    let dir = scratch("unreadable-json");
+    let missing = dir.join("nothing.json");
+    let missing = missing.to_str().unwrap();
+    let m = models().join("two_link.toml");
+    let m = m.to_str().unwrap();
+    let continue_from = [
+        "continue",
+        m,
+        "--param",
+        "l_arm",
+        "--from",
+        "0.61",
+        "--to",
+        "0.62",
+        "--from-solution",
+        missing,
+    ];
+    for args in [
+        &["search", m, "--from-solution", missing][..],
+        &continue_from,
+        &["render", missing],
+    ] {
+        fails(args, 2, &[missing, "No such file"]);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn continue_that_turns_back_at_a_fold_exits_0_with_left_range() {
+    // The point mass's spacing has a maximum over the release angle: continuing in D_target
+    // goes round the fold and back out of the range on the `from` side.
+    let m = models().join("point_mass.toml");
+    let out = gaitfind(&[
+        "continue",
+        m.to_str().unwrap(),
+        "--search",
+        "release_angle",
+        "--param",
+        "D_target",
+        "--from",
+        "1.0899884794986687",
+        "--to",
+        "1.3",
+        "--start",
+        "0.5235987755982988",
+        "--format",
+        "json",
+        "--quiet",
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(
+        v["stop"].as_str().unwrap().starts_with("left_range"),
+        "{}",
+        v["stop"]
+    );
+    assert_eq!(v["folds"].as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn simulate_bad_dt_names_dt_alone() {
+    let m = models().join("double_pendulum.toml");
+    let m = m.to_str().unwrap();
+    for dt in ["0", "-1", "NaN", "inf"] {
+        let opt = format!("--dt={dt}");
+        let err = fails(&["simulate", m, &opt], 2, &["--dt"]);
+        assert!(!err.contains("--tol") && !err.contains("--t-end"), "{err}");
+    }
+    let err = fails(&["simulate", m, "--t-end", "0"], 2, &["--t-end"]);
+    assert!(!err.contains("--dt"), "{err}");
+}
+
+#[test]
+fn simulate_angles_with_search_is_an_error() {
+    let m = models().join("two_link.toml");
+    let args = [
+        "simulate",
+        m.to_str().unwrap(),
+        "--search",
+        "k1",
+        "--start",
+        "1.5505189108054311,11.73304389640534",
+        "--angles",
+        "0.1,0",
+    ];
+    fails(&args, 2, &["--angles", "--search"]);
+}
+
+#[test]
+fn tiny_half_period_is_printed_in_scientific_notation() {
+    // A section 3 ns after the start: the table must not print it as 0.000000.
+    let dir = scratch("tiny-time");
+    let f = dir.join("tiny.toml");
+    std::fs::write(
+        &f,
+        r#"name = "tiny"
+[root]
+body = "arm"
+kind = "pinned"
+[[body]]
+name = "arm"
+mass = 1
+inertia = 0
+com = 1
+[search.s]
+unknowns = [{ name = "w", range = [0, 2] }]
+start.rates = { arm = "w" }
+section = { event = "t - 0.000000003", direction = "rising", occurrence = 1, t_max = 1 }
+conditions = ["dth_arm - 1"]
+"#,
+    )
+    .unwrap();
+    let out = gaitfind(&["search", f.to_str().unwrap(), "--start", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = String::from_utf8_lossy(&out.stdout);
+    let row = table.lines().nth(1).expect("one solution row");
+    assert!(
+        row.contains("3.000e-9") && !row.contains("0.000000"),
+        "{table}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn render_finds_a_relative_model_next_to_the_result() {
+    // The result names `two_link.toml` relative to its own directory (not to the current one).
+    let dir = scratch("render-relative");
+    std::fs::copy(models().join("two_link.toml"), dir.join("two_link.toml")).unwrap();
+    let result = dir.join("solutions.json");
+    std::fs::write(&result, gait_a_solutions("two_link.toml")).unwrap();
+    let out = gaitfind(&["render", result.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(dir.join("gait_0_filmstrip.svg").exists());
+    // Found in neither place: both are named.
+    std::fs::remove_file(dir.join("two_link.toml")).unwrap();
+    let beside = dir.join("two_link.toml");
+    fails(
+        &["render", result.to_str().unwrap()],
+        2,
+        &["current directory", beside.to_str().unwrap(), "--model"],
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn set_accepts_an_expression_like_the_file() {
+    let m = models().join("rigid_body_arm.toml");
+    let m = m.to_str().unwrap();
+    let out = gaitfind(&[
+        "check",
+        m,
+        "--set",
+        "theta_rel=50*pi/180",
+        "--set",
+        "w_arm_ric = 2*w_arm_start",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let theta = 50.0 * std::f64::consts::PI / 180.0;
+    assert!(text.contains(&format!("  theta_rel = {theta}\n")), "{text}");
+    assert!(text.contains("  w_arm_ric = 18\n"), "{text}");
+    for (set, what) in [
+        ("theta_rel=50*pi/", "cannot parse"),
+        ("theta_rel=50*nope", "unknown name `nope`"),
+        ("theta_rel=", "cannot parse"),
+        ("theta_rel=1/0", "finite"),
+    ] {
+        fails(&["check", m, "--set", set], 2, &["--set", set, what]);
+    }
+}
+
+/// Unknowns of the first solution of a `search --format json` document.
+fn first_x(doc: &serde_json::Value) -> Vec<f64> {
+    doc["solutions"][0]["x"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn from_solution_applies_the_files_parameters_set() {
+    // Three-link ricochet at 20.5 deg: a solutions.json that records theta_rel.
+    let dir = scratch("from-solution-sets");
+    let m = models().join("three_link.toml");
+    let m = m.to_str().unwrap();
+    let theta = 20.5f64.to_radians();
+    let set = format!("theta_rel={theta}");
+    let search = |extra: &[&str]| {
+        let mut args = vec!["search", m, "--search", "ricochet", "--format", "json"];
+        args.extend_from_slice(extra);
+        let out = gaitfind(&args);
+        let err = stderr(&out);
+        assert!(out.status.success(), "{err}");
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        (v, err)
+    };
+    let (first, _) = search(&[
+        "--set",
+        &set,
+        "--start",
+        "9.99,3.50,-6.92",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    let sol = dir.join("solutions.json");
+    let sol = sol.to_str().unwrap();
+    // without --set: the file's theta_rel applies, with a note
+    let (v, err) = search(&["--from-solution", sol]);
+    assert!(err.contains("theta_rel") && err.contains(sol), "{err}");
+    assert_eq!(v["parameters_set"][0][0], "theta_rel");
+    assert_eq!(v["parameters_set"][0][1].as_f64(), Some(theta));
+    for (a, b) in first_x(&v).iter().zip(first_x(&first)) {
+        assert!((a - b).abs() < 1e-9, "the same gait again: {a} {b}");
+    }
+    // a --set of the same name wins, and the note says so
+    let (v, err) = search(&["--from-solution", sol, "--set", "theta_rel=0.35"]);
+    assert_eq!(v["parameters_set"][0][1].as_f64(), Some(0.35), "{err}");
+    assert!(err.contains("theta_rel") && err.contains("--set"), "{err}");
+    // continue from the file: its other parameters apply, --param starts at --from
+    let out = gaitfind(&[
+        "continue",
+        m,
+        "--search",
+        "ricochet",
+        "--param",
+        "l_torso",
+        "--from",
+        "0.27",
+        "--to",
+        "0.271",
+        "--from-solution",
+        sol,
+        "--format",
+        "json",
+        "--quiet",
+    ]);
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["parameters_set"][0][0], "theta_rel", "{err}");
+    assert_eq!(v["parameters_set"][0][1].as_f64(), Some(theta));
+    assert!(v["points"][0]["residual_norm"].as_f64().unwrap() < 1e-10);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn range_override_finds_the_50_degree_ricochet() {
+    // Released at 50 deg with the arm nearly at rest (0.1 rad/s), the body starts at
+    // +17.46 rad/s: outside the file's range [-20, 5] for w_body. (On a coarser grid Newton
+    // from a cell near w_body = 5 can wander out to it; on this one it does not.)
+    let m = models().join("rigid_body_arm.toml");
+    let m = m.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "search",
+            m,
+            "--search",
+            "ricochet",
+            "--set",
+            "theta_rel=50*pi/180",
+            "--set",
+            "w_arm_ric=0.1",
+            "--grid",
+            "41",
+            "--format",
+            "json",
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        let out = gaitfind(&args);
+        assert!(
+            out.status.code().is_some_and(|c| c <= 1),
+            "{}",
+            stderr(&out)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v["solutions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["x"][0].as_f64().unwrap())
+            .collect::<Vec<f64>>()
+    };
+    let near = |xs: &[f64]| xs.iter().any(|w| (w - 17.4553).abs() < 1e-3);
+    let without = run(&[]);
+    assert!(!near(&without), "the file's range excludes it: {without:?}");
+    let found = run(&["--range", "w_body=-20,20"]);
+    assert!(near(&found), "{found:?}");
+}
+
+#[test]
+fn range_errors_name_the_option_and_the_cause() {
+    let m = models().join("rigid_body_arm.toml");
+    let m = m.to_str().unwrap();
+    for (range, what) in [
+        ("w_arm=0,1", "known: w_body"),
+        ("w_body=5,5", "lo < hi"),
+        ("w_body=5,-5", "lo < hi"),
+        ("w_body=0,inf", "finite"),
+        ("w_body=NaN,1", "finite"),
+        ("w_body=1", "NAME=LO,HI"),
+        ("w_body", "NAME=LO,HI"),
+    ] {
+        let args = ["search", m, "--search", "ricochet", "--range", range];
+        fails(&args, 2, &["--range", range, what]);
+    }
+    // A phase_energy grid does not scan the unknowns.
+    let t = models().join("two_link.toml");
+    let args = ["search", t.to_str().unwrap(), "--range", "w1=0,1"];
+    fails(&args, 2, &["--range", "phase_energy"]);
+    // No scan, nothing to range over.
+    let args = [
+        "search",
+        m,
+        "--search",
+        "ricochet",
+        "--start",
+        "-9",
+        "--range",
+        "w_body=0,1",
+    ];
+    fails(&args, 2, &["--range", "--start"]);
+}

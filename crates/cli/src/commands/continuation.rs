@@ -39,7 +39,8 @@ struct BranchOut {
     folds: Vec<usize>,
     /// Changes of the crossing a phase ends at (see `gaitfind continue --help`).
     crossings: Vec<CrossingOut>,
-    /// `reached`, `min_step`, `map_failed: …`, `max_points`.
+    /// `reached`, `left_range …`, `min_step …`, `map_failed …`, `crossing_lost …`,
+    /// `max_points`.
     stop: String,
     wall_seconds: f64,
 }
@@ -66,21 +67,21 @@ struct SolutionFile {
     solutions: Vec<SolutionX>,
 }
 
-#[derive(Serialize, serde::Deserialize)]
+#[derive(Serialize)]
 struct SolutionX {
     x: Vec<f64>,
-}
-
-#[derive(serde::Deserialize)]
-struct SolutionsIn {
-    solutions: Vec<SolutionX>,
 }
 
 pub fn run(o: &ContinueOpts) -> Result<u8> {
     let started = std::time::Instant::now();
     let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
-    let loaded = config::load(&o.model, &o.set)?;
-    let sets = config::parse_sets(&o.set)?;
+    let (loaded, solutions) = config::load_with_solutions(
+        &o.model,
+        &o.set,
+        o.from_solution.as_deref(),
+        Some((&o.param, o.from)),
+    )?;
+    let sets = loaded.sets.clone();
     if loaded.model.parameters().get(&o.param).is_none() {
         return Err(bad(anyhow!(
             "--param `{}`: the model has no parameter of that name",
@@ -92,27 +93,16 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
     }
     let map0 = loaded.half_map(&o.model, o.search.as_deref())?;
     let search_name = map0.name().to_string();
-    let x0 = match (&o.start, &o.from_solution) {
+    let x0 = match (&o.start, &solutions) {
         (Some(s), None) => config::parse_list("--start", s)?,
-        (None, Some(f)) => {
-            let text =
-                std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
-            let doc: SolutionsIn =
-                serde_json::from_str(&text).map_err(|e| bad(anyhow!("{}: {e}", f.display())))?;
-            doc.solutions
-                .into_iter()
-                .next()
-                .ok_or_else(|| bad(anyhow!("{}: no solutions", f.display())))?
-                .x
-        }
+        (None, Some(f)) => f.starts(map0.unknown_names().len())?.swap_remove(0),
         _ => {
             return Err(bad(anyhow!(
                 "give exactly one of --start and --from-solution"
             )))
         }
     };
-    let source = std::fs::read_to_string(&o.model)
-        .with_context(|| format!("reading {}", o.model.display()))?;
+    let source = &loaded.source;
     let mut spec = loaded
         .searches
         .iter()
@@ -132,7 +122,7 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         let mut set = sets.clone();
         set.retain(|(n, _)| *n != o.param);
         set.push((o.param.clone(), p));
-        let m = gaitfind_dynamics::Model::from_toml_str_with(&source, &set).map_err(|e| {
+        let m = gaitfind_dynamics::Model::from_toml_str_with(source, &set).map_err(|e| {
             gaitfind_search::SearchError::Invalid {
                 place: format!("{} = {p}", o.param),
                 reason: e.to_string(),
@@ -327,9 +317,15 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         BranchFormat::Csv => csv(&mut stdout)?,
         BranchFormat::Json => writeln!(stdout, "{}", serde_json::to_string_pretty(&out)?)?,
     }
-    Ok(if branch.stop == ContinuationStop::Reached {
-        SUCCESS
-    } else {
-        INTEGRATION_FAILED
-    })
+    Ok(exit_code(&branch.stop))
+}
+
+/// `reached`, and `left_range` (the branch turned back at a fold and left the range on the
+/// `--from` side: all of it inside the range has been followed) are successes; any other
+/// stop ended the branch before it was done.
+fn exit_code(stop: &ContinuationStop) -> u8 {
+    match stop {
+        ContinuationStop::Reached | ContinuationStop::LeftRange { .. } => SUCCESS,
+        _ => INTEGRATION_FAILED,
+    }
 }

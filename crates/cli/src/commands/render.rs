@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{GridKind, HalfMap, ModelHalfMap, ScanReport};
 
@@ -47,7 +47,7 @@ pub fn gait_title(
 ) -> String {
     let mut t = format!("{model} — search {search}, gait {i}");
     if let Some(h) = half_period {
-        t.push_str(&format!(": T/2 = {h:.4} s"));
+        t.push_str(&format!(": T/2 = {} s", crate::output::time(h, 4)));
     }
     if let Some(e) = energy_ratio {
         t.push_str(&format!(", E/E_ref = {e:.3}"));
@@ -274,10 +274,31 @@ struct PointIn {
     x: Vec<f64>,
 }
 
+/// The model file a result names: as written if it is absolute or exists relative to the
+/// current directory, else relative to the result's directory (a result moved together with
+/// its model, or written from another directory).
+fn model_next_to(result: &Path, named: &Path) -> Result<PathBuf> {
+    if named.is_absolute() || named.exists() {
+        return Ok(named.to_path_buf());
+    }
+    let beside = result.parent().unwrap_or(Path::new("")).join(named);
+    if beside.exists() {
+        return Ok(beside);
+    }
+    Err(coded(
+        INVALID_INPUT,
+        anyhow!(
+            "{}: its model file {} is neither in the current directory nor at {}; pass --model FILE",
+            result.display(),
+            named.display(),
+            beside.display()
+        ),
+    ))
+}
+
 /// `gaitfind render RESULT.json`.
 pub fn run(o: &RenderOpts) -> Result<u8> {
-    let text = std::fs::read_to_string(&o.result)
-        .with_context(|| format!("reading {}", o.result.display()))?;
+    let text = config::read_input(&o.result)?;
     let r: ResultIn = serde_json::from_str(&text).map_err(|e| {
         coded(
             INVALID_INPUT,
@@ -289,7 +310,7 @@ pub fn run(o: &RenderOpts) -> Result<u8> {
     })?;
     let model_file = match (&o.model, &r.model_file) {
         (Some(m), _) => m.clone(),
-        (None, Some(m)) => m.clone(),
+        (None, Some(m)) => model_next_to(&o.result, m)?,
         (None, None) => {
             return Err(coded(
                 INVALID_INPUT,

@@ -23,11 +23,13 @@ use crate::output::mcap::{write_mcap, McapInfo};
 use crate::output::schema::{
     ContactOut, Counting, LiftOffOut, SearchOutput, SolutionOut, TouchdownOut,
 };
+use crate::output::time;
 
 pub fn run(o: &SearchOpts) -> Result<u8> {
     let started = Instant::now();
-    let l = config::load(&o.model, &o.set)?;
-    let mut map = l.half_map(&o.model, o.search.as_deref())?;
+    let (l, solutions) =
+        config::load_with_solutions(&o.model, &o.set, o.from_solution.as_deref(), None)?;
+    let mut map = l.half_map_with_ranges(&o.model, o.search.as_deref(), &o.range)?;
     if let Some(t) = o.tol {
         if !(t > 0.0 && t < 1.0) {
             return Err(coded(INVALID_INPUT, anyhow!("--tol must be in (0, 1)")));
@@ -62,38 +64,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         par,
         ..SearchOptions::default()
     };
-    let from_file: Option<Vec<Vec<f64>>> = match &o.from_solution {
-        None => None,
-        Some(f) => {
-            let text =
-                std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
-            let v: serde_json::Value = serde_json::from_str(&text)
-                .map_err(|e| coded(INVALID_INPUT, anyhow!("{}: {e}", f.display())))?;
-            let xs: Option<Vec<Vec<f64>>> = v["solutions"].as_array().map(|a| {
-                a.iter()
-                    .filter_map(|s| {
-                        s["x"]
-                            .as_array()
-                            .map(|x| x.iter().filter_map(|e| e.as_f64()).collect())
-                    })
-                    .collect()
-            });
-            match xs {
-                Some(xs) if !xs.is_empty() && xs.iter().all(|x: &Vec<f64>| x.len() == n) => {
-                    Some(xs)
-                }
-                _ => {
-                    return Err(coded(
-                        INVALID_INPUT,
-                        anyhow!(
-                            "{}: expected \"solutions\": [{{\"x\": [{n} numbers]}}, …]",
-                            f.display()
-                        ),
-                    ))
-                }
-            }
-        }
-    };
+    let from_file = solutions.map(|s| s.starts(n)).transpose()?;
     let starts: Vec<Vec<f64>> = match &o.start {
         _ if from_file.is_some() => from_file.expect("invariant: checked"),
         Some(s) => {
@@ -202,7 +173,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             conditions: m,
             family_dimension: fam,
         },
-        parameters_set: config::parse_sets(&o.set)?,
+        parameters_set: l.sets.clone(),
         tolerance: map.tolerance(),
         grid_points: grid
             .as_ref()
@@ -352,7 +323,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 row.extend(s.x.iter().map(|v| format!("{v:>20.15}")));
                 row.push(format!("{:.1e}", s.residual_norm));
                 row.push(format!("{:.1}", s.digits));
-                row.push(format!("{:.6}", s.half_period));
+                row.push(time(s.half_period, 6));
                 row.push(s.energy_ratio.map_or("-".into(), |e| format!("{e:.4}")));
                 row.push(s.spacing.map_or("-".into(), |d| format!("{d:.4}")));
                 row.push(s.travel.clone().unwrap_or_else(|| "-".into()));
@@ -382,8 +353,10 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                     };
                     writeln!(
                         stdout,
-                        "      lift-off of {} at t = {:.6} s (phase {}): {unit} {value:+.4e} {verdict}",
-                        l.point, l.t, l.phase
+                        "      lift-off of {} at t = {} s (phase {}): {unit} {value:+.4e} {verdict}",
+                        l.point,
+                        time(l.t, 6),
+                        l.phase
                     )?;
                 }
                 if let Some(c) = &s.contact {
@@ -395,7 +368,8 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                         };
                         writeln!(
                             stdout,
-                            "      stance normal force: min {f:.4e} N at t = {t:.4} s{pull}"
+                            "      stance normal force: min {f:.4e} N at t = {} s{pull}",
+                            time(t, 4)
                         )?;
                     }
                     if let (Some(p), Some(h), Some(t)) =
@@ -404,15 +378,16 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                         let dip = if h < 0.0 { " (below the ground)" } else { "" };
                         writeln!(
                             stdout,
-                            "      lowest point: {p} at {h:.4e} m, t = {t:.4} s{dip}"
+                            "      lowest point: {p} at {h:.4e} m, t = {} s{dip}",
+                            time(t, 4)
                         )?;
                     }
                 }
                 if let Some(t) = &s.touchdown {
                     writeln!(
                         stdout,
-                        "      touchdown at t = {:.6} s: height {:.2e} m, velocity ({:.2e}, {:.2e}) m/s, vertical acceleration {:.3e} m/s^2, vertical jerk {:.3e} m/s^3",
-                        t.t, t.height, t.velocity[0], t.velocity[1], t.acceleration[1], t.jerk[1]
+                        "      touchdown at t = {} s: height {:.2e} m, velocity ({:.2e}, {:.2e}) m/s, vertical acceleration {:.3e} m/s^2, vertical jerk {:.3e} m/s^3",
+                        time(t.t, 6), t.height, t.velocity[0], t.velocity[1], t.acceleration[1], t.jerk[1]
                     )?;
                 }
             }

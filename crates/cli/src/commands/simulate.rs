@@ -134,18 +134,39 @@ fn search_unknowns(o: &SimulateOpts, map: &gaitfind_search::ModelHalfMap) -> Res
     Ok(x)
 }
 
+/// The numeric options, each with a message of its own.
+fn check_numbers(o: &SimulateOpts) -> Result<()> {
+    let checks = [
+        (o.tol > 0.0 && o.tol < 1.0, "--tol", o.tol, "in (0, 1)"),
+        (
+            o.dt > 0.0 && o.dt.is_finite(),
+            "--dt",
+            o.dt,
+            "positive and finite",
+        ),
+        (
+            o.t_end > 0.0 && o.t_end.is_finite(),
+            "--t-end",
+            o.t_end,
+            "positive and finite",
+        ),
+    ];
+    match checks.iter().find(|c| !c.0) {
+        Some((_, opt, v, want)) => Err(coded(
+            INVALID_INPUT,
+            anyhow!("{opt} must be {want} (got {v})"),
+        )),
+        None => Ok(()),
+    }
+}
+
 pub fn run(o: &SimulateOpts) -> Result<u8> {
     let l = config::load(&o.model, &o.set)?;
     let m = &l.model;
     let n = m.n_coords();
     let eom = Arc::new(Eom::new(m));
     let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
-    let valid = o.tol > 0.0 && o.tol < 1.0 && o.dt > 0.0 && o.t_end > 0.0 && o.t_end.is_finite();
-    if !valid {
-        return Err(bad(anyhow!(
-            "--tol must be in (0, 1), --dt and --t-end positive"
-        )));
-    }
+    check_numbers(o)?;
     let mut y0 = vec![0.0; 2 * n];
     let mut event: Option<SectionEvent> = None;
     let map = match &o.search {
@@ -339,7 +360,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
             search: map.as_ref().map(|mp| mp.name()),
             unknowns: map.as_ref().map_or(&[], |mp| mp.unknown_names()),
             x: &x,
-            parameters_set: &config::parse_sets(&o.set)?,
+            parameters_set: &l.sets,
             model_text: &l.source,
             solution_json: None,
         };
@@ -441,7 +462,7 @@ fn run_phases(
             search: Some(mp.name()),
             unknowns: mp.unknown_names(),
             x: &x,
-            parameters_set: &config::parse_sets(&o.set)?,
+            parameters_set: &l.sets,
             model_text: &l.source,
             solution_json: None,
         };
@@ -621,7 +642,7 @@ fn run_steps(
             search: Some(map.name()),
             unknowns: map.unknown_names(),
             x,
-            parameters_set: &config::parse_sets(&o.set)?,
+            parameters_set: &l.sets,
             model_text: &l.source,
             solution_json: None,
         };
