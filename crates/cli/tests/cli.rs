@@ -615,6 +615,10 @@ fn set_accepts_an_expression_like_the_file() {
     let theta = 50.0 * std::f64::consts::PI / 180.0;
     assert!(text.contains(&format!("  theta_rel = {theta}\n")), "{text}");
     assert!(text.contains("  w_arm_ric = 18\n"), "{text}");
+    // A later --set of the same name wins.
+    let out = gaitfind(&["check", m, "--set", "w_arm_ric=1", "--set", "w_arm_ric=2"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("  w_arm_ric = 2\n"), "{text}");
     for (set, what) in [
         ("theta_rel=50*pi/", "cannot parse"),
         ("theta_rel=50*nope", "unknown name `nope`"),
