@@ -134,16 +134,38 @@ fn search_unknowns(o: &SimulateOpts, map: &gaitfind_search::ModelHalfMap) -> Res
     Ok(x)
 }
 
+/// The numeric options, each with a message of its own.
+fn check_numbers(o: &SimulateOpts) -> Result<()> {
+    let checks = [
+        (
+            o.dt > 0.0 && o.dt.is_finite(),
+            "--dt",
+            o.dt,
+            "positive and finite",
+        ),
+        (
+            o.t_end > 0.0 && o.t_end.is_finite(),
+            "--t-end",
+            o.t_end,
+            "positive and finite",
+        ),
+    ];
+    match checks.iter().find(|c| !c.0) {
+        Some((_, opt, v, want)) => Err(coded(
+            INVALID_INPUT,
+            anyhow!("{opt} must be {want} (got {v})"),
+        )),
+        None => Ok(()),
+    }
+}
+
 pub fn run(o: &SimulateOpts) -> Result<u8> {
     let l = config::load(&o.model, &o.set)?;
     let m = &l.model;
     let n = m.n_coords();
     let eom = Arc::new(Eom::new(m));
     let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
-    let valid = o.dt > 0.0 && o.t_end > 0.0 && o.t_end.is_finite();
-    if !valid {
-        return Err(bad(anyhow!("--dt and --t-end must be positive")));
-    }
+    check_numbers(o)?;
     crate::limits::tolerance("--tol", o.tol)?;
     outputs(o)?;
     let mut y0 = vec![0.0; 2 * n];
@@ -339,7 +361,7 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
             search: map.as_ref().map(|mp| mp.name()),
             unknowns: map.as_ref().map_or(&[], |mp| mp.unknown_names()),
             x: &x,
-            parameters_set: &config::parse_sets(&o.set)?,
+            parameters_set: &l.sets,
             model_text: &l.source,
             solution_json: None,
         };
@@ -444,7 +466,7 @@ fn run_phases(
             search: Some(mp.name()),
             unknowns: mp.unknown_names(),
             x: &x,
-            parameters_set: &config::parse_sets(&o.set)?,
+            parameters_set: &l.sets,
             model_text: &l.source,
             solution_json: None,
         };
@@ -625,7 +647,7 @@ fn run_steps(
             search: Some(map.name()),
             unknowns: map.unknown_names(),
             x,
-            parameters_set: &config::parse_sets(&o.set)?,
+            parameters_set: &l.sets,
             model_text: &l.source,
             solution_json: None,
         };
