@@ -79,6 +79,26 @@ fn norm(r: &[f64]) -> f64 {
 impl Newton {
     /// Solves `map(x) = 0` from `x0`.
     pub fn solve<M: HalfMap>(&self, map: &M, x0: &[f64], ws: &mut M::Workspace) -> NewtonReport {
+        self.solve_at_least(map, x0, ws, 0)
+    }
+
+    /// Like [`solve`](Self::solve), but takes at least one Newton step even when `x0`
+    /// already meets the tolerance. A solution re-solved on a more accurate map (a tighter
+    /// integrator tolerance) must move to that map's root: its residual there is often
+    /// below the tolerance already, and stopping at once would report the old root as the
+    /// new one. A step taken only for this is accepted when it keeps ‖r‖∞ below the
+    /// tolerance.
+    pub fn refine<M: HalfMap>(&self, map: &M, x0: &[f64], ws: &mut M::Workspace) -> NewtonReport {
+        self.solve_at_least(map, x0, ws, 1)
+    }
+
+    fn solve_at_least<M: HalfMap>(
+        &self,
+        map: &M,
+        x0: &[f64],
+        ws: &mut M::Workspace,
+        min_iter: usize,
+    ) -> NewtonReport {
         let n = map.n_unknowns();
         let m = map.n_conditions();
         let mut x = x0.to_vec();
@@ -101,7 +121,8 @@ impl Newton {
         }
         loop {
             let rn = norm(&r);
-            if rn < self.tol {
+            let forced = iterations < min_iter;
+            if rn < self.tol && !forced {
                 return report(x, r, iterations, NewtonStatus::Converged);
             }
             if iterations >= self.max_iter {
@@ -128,7 +149,12 @@ impl Newton {
                 for i in 0..n {
                     trial[i] = x[i] + lambda * dx[i];
                 }
-                if map.eval(&trial, &mut rt, ws).is_ok() && norm(&rt) < (1.0 - 1e-4 * lambda) * rn {
+                let bound = if forced && rn < self.tol {
+                    self.tol
+                } else {
+                    (1.0 - 1e-4 * lambda) * rn
+                };
+                if map.eval(&trial, &mut rt, ws).is_ok() && norm(&rt) < bound {
                     accepted = true;
                     break;
                 }
@@ -140,5 +166,69 @@ impl Newton {
             x.copy_from_slice(&trial);
             r.copy_from_slice(&rt);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::halfmap::Crossing;
+
+    /// r(x) = x − root: a map whose root sits below the Newton tolerance from 0.
+    struct Shifted {
+        root: f64,
+    }
+
+    impl HalfMap for Shifted {
+        type Workspace = ();
+        fn n_unknowns(&self) -> usize {
+            1
+        }
+        fn n_conditions(&self) -> usize {
+            1
+        }
+        fn workspace(&self) {}
+        fn eval(&self, x: &[f64], r: &mut [f64], _: &mut ()) -> Result<Crossing, PointFailure> {
+            r[0] = x[0] - self.root;
+            Ok(Crossing { t: 1.0 })
+        }
+        fn eval_jacobian(
+            &self,
+            x: &[f64],
+            r: &mut [f64],
+            jac: &mut [f64],
+            ws: &mut (),
+        ) -> Result<Crossing, PointFailure> {
+            jac[0] = 1.0;
+            self.eval(x, r, ws)
+        }
+    }
+
+    #[test]
+    fn refine_moves_to_the_root_even_when_the_start_meets_the_tolerance() {
+        let map = Shifted { root: 3e-13 };
+        let newton = Newton::default();
+        let solved = newton.solve(&map, &[0.0], &mut ());
+        assert_eq!(
+            (solved.x[0], solved.iterations),
+            (0.0, 0),
+            "solve stops at once"
+        );
+        let refined = newton.refine(&map, &[0.0], &mut ());
+        assert!(refined.converged(), "{refined:?}");
+        assert_eq!(refined.iterations, 1);
+        assert!((refined.x[0] - 3e-13).abs() < 1e-20, "{}", refined.x[0]);
+    }
+
+    #[test]
+    fn refine_iterates_as_solve_from_a_start_above_the_tolerance() {
+        let map = Shifted { root: 0.5 };
+        let newton = Newton::default();
+        let (a, b) = (
+            newton.solve(&map, &[0.0], &mut ()),
+            newton.refine(&map, &[0.0], &mut ()),
+        );
+        assert_eq!(a, b);
+        assert_eq!(a.iterations, 1);
     }
 }
