@@ -213,6 +213,16 @@ pub struct SearchOpts {
     /// Integrator tolerance (default: the search's, else 1e-10).
     #[arg(long)]
     pub tol: Option<f64>,
+    /// Digits every solution must keep when re-solved at a ten times tighter tolerance;
+    /// while fewer agree, the tolerance is tightened tenfold again, down to 1e-14 (0: one
+    /// re-solve only).
+    #[arg(
+        long,
+        value_name = "D",
+        default_value_t = 9.0,
+        allow_hyphen_values = true
+    )]
+    pub digits: f64,
     /// Integration method (default: the search's `method`, else dopri5).
     #[arg(long, value_enum)]
     pub method: Option<MethodArg>,

@@ -388,3 +388,79 @@ fn simulate_writes_a_multi_phase_trajectory() {
     assert_eq!(last_t, t_end);
     std::fs::remove_file(&csv).ok();
 }
+
+/// `gaitfind search models/<file> --start <start>` plus `extra`: exit code, stdout, stderr.
+fn search_from(file: &str, start: &str, extra: &[&str]) -> (Option<i32>, String, String) {
+    let m = models().join(file);
+    let mut args = vec!["search", m.to_str().unwrap(), "--start", start, "--quiet"];
+    args.extend_from_slice(extra);
+    let out = gaitfind(&args);
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn search_tightens_the_tolerance_until_the_digits_agree() {
+    let start = "10.10,10.10,1.82,1.82,-8.63";
+    let (code, json, stderr) = search_from("five_link.toml", start, &["--format", "json"]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["digits_target"], 9.0);
+    let s = &v["solutions"][0];
+    let (digits, tol) = (s["digits"].as_f64().unwrap(), &s["solve_tolerance"]);
+    assert!(digits >= 9.0, "{digits}");
+    assert!(tol.as_f64().unwrap() < 1e-10, "{tol}");
+    assert_eq!(s["trivial"], false);
+    assert!(
+        stderr.contains("solution 0: fewer than 9 digits at tol 1e-10; re-solved at tol 1.0e-11"),
+        "{stderr}"
+    );
+    // --digits 0: the single re-solve, the search's tolerance.
+    let (_, json, _) = search_from(
+        "five_link.toml",
+        start,
+        &["--format", "json", "--digits", "0"],
+    );
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["solutions"][0]["solve_tolerance"], 1e-10);
+    assert!(v["solutions"][0]["digits"].as_f64().unwrap() < 9.0);
+    // The table's tol column.
+    let (_, table, _) = search_from("five_link.toml", start, &[]);
+    let mut lines = table.lines();
+    assert!(lines.next().unwrap().contains("  digits  tol  T/2 (s)"));
+    assert!(lines.next().unwrap().contains("  1.0e-11  "), "{table}");
+}
+
+#[test]
+fn search_rejects_a_digit_target_out_of_range() {
+    for bad in ["17", "-1", "nan"] {
+        let (code, _, stderr) = search_from("two_link.toml", "1.6,11.7", &["--digits", bad]);
+        assert_eq!(code, Some(2), "--digits {bad}: {stderr}");
+        assert!(
+            stderr.contains("--digits must be between 0 and 16"),
+            "--digits {bad}: {stderr}"
+        );
+    }
+}
+
+#[test]
+fn search_labels_the_walker_at_rest_trivial() {
+    // A grid seed of the default scan from which Newton reaches the walker standing at rest.
+    let seed = "0.5025641025641026,-10.365168539325843";
+    let (code, json, stderr) = search_from("walker.toml", seed, &["--format", "json"]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["solutions"][0]["trivial"], true);
+    assert!(
+        stderr.contains("solution 0 is trivial: the model stays at rest"),
+        "{stderr}"
+    );
+    let (_, table, _) = search_from("walker.toml", seed, &[]);
+    assert!(
+        table.contains("trivial: the model stays at rest (every rate below 1e-6)"),
+        "{table}"
+    );
+}

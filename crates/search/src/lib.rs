@@ -40,6 +40,7 @@ pub use halfmap::{
 pub use newton::{Newton, NewtonReport, NewtonStatus};
 pub use report::{
     default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Touchdown, Travel,
+    REST_RATE, TIGHTEST_TOLERANCE,
 };
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, ZeroPoint};
 pub use spec::{

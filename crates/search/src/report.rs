@@ -51,10 +51,20 @@ pub struct GaitReport {
     pub residual_norm: f64,
     /// Newton converged.
     pub converged: bool,
-    /// Newton iterations.
+    /// Newton iterations from the start (the convergence test's re-solves not counted).
     pub iterations: usize,
-    /// Digits of `x` that agree with a re-solve at ten times tighter integrator tolerance.
+    /// Digits of `x` that agree with a re-solve at a ten times tighter integrator tolerance
+    /// than [`solve_tolerance`](Self::solve_tolerance) (NaN without the convergence test;
+    /// see [`SearchOptions::target_digits`]).
     pub digits: f64,
+    /// The integrator tolerance at which `x` (and everything else reported here) was
+    /// obtained: the search's, or a tighter one when the convergence test had to tighten
+    /// it to reach [`SearchOptions::target_digits`].
+    pub solve_tolerance: f64,
+    /// The model stays at rest over the whole half-map (no rate above [`REST_RATE`]):
+    /// a rest state satisfies the symmetry conditions at any section time, so it is a
+    /// root of the half-map but not a gait. Such solutions are listed after the gaits.
+    pub trivial: bool,
     /// Section time: half the period (s).
     pub half_period: f64,
     /// Start energy above the all-hanging rest state q = 0 (J).
@@ -96,7 +106,23 @@ pub struct SearchOptions {
     pub dedup_tol: f64,
     /// Run the convergence test (default true).
     pub convergence_test: bool,
+    /// Digits the convergence test asks for (default 9). Every solution is re-solved at a
+    /// ten times tighter integrator tolerance and the digits of `x` that agree are counted;
+    /// while fewer than this agree, the tolerance is tightened ten times again (down to
+    /// [`TIGHTEST_TOLERANCE`]) and the last two solutions are compared. The reported
+    /// solution is the one with the most digits so far, with the tolerance it was solved
+    /// at ([`GaitReport::solve_tolerance`]). 0 (or NaN) keeps the single re-solve.
+    pub target_digits: f64,
 }
+
+/// The tightest integrator tolerance the convergence test tightens to (relative = absolute).
+/// Below about 100 ε (ε = 2.2e-16, double precision) the step size control cannot tell
+/// truncation error from rounding, and re-solves stop agreeing better.
+pub const TIGHTEST_TOLERANCE: f64 = 1e-14;
+
+/// A solution whose rates all stay below this (rad/s, or m/s for a floating root's
+/// position) at every sampled instant of the half-map is at rest: [`GaitReport::trivial`].
+pub const REST_RATE: f64 = 1e-6;
 
 impl Default for SearchOptions {
     fn default() -> Self {
@@ -105,6 +131,7 @@ impl Default for SearchOptions {
             par: Par::all(),
             dedup_tol: 1e-7,
             convergence_test: true,
+            target_digits: 9.0,
         }
     }
 }
@@ -118,7 +145,8 @@ pub struct SearchReport {
     pub starts: Vec<Vec<f64>>,
     /// Newton results for every start, in order.
     pub newton: Vec<NewtonReport>,
-    /// Distinct converged solutions, by increasing energy.
+    /// Distinct converged solutions: the gaits by increasing energy, then the trivial ones
+    /// ([`GaitReport::trivial`]).
     pub solutions: Vec<GaitReport>,
 }
 
@@ -323,8 +351,85 @@ fn touchdown_check(map: &ModelHalfMap, x: &[f64]) -> Option<Touchdown> {
     })
 }
 
+/// Digits in which `a` agrees with `b` (relative to the larger of |a| and 1, max-norm),
+/// between 0 and 16.
+fn agreeing_digits(a: &[f64], b: &[f64]) -> f64 {
+    let d = a
+        .iter()
+        .zip(b)
+        .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
+        .fold(0.0f64, f64::max);
+    (-d.max(1e-16).log10()).clamp(0.0, 16.0)
+}
+
+/// The convergence test of one solution (see [`SearchOptions::target_digits`]): the
+/// solution to report (`None`: `nr` on `map` itself, else the tighter map and the re-solve
+/// on it) and its digits.
+fn convergence_test(
+    map: &ModelHalfMap,
+    nr: &NewtonReport,
+    opts: &SearchOptions,
+) -> (Option<(ModelHalfMap, NewtonReport)>, f64) {
+    if !opts.convergence_test {
+        return (None, f64::NAN);
+    }
+    let mut cur: Option<(ModelHalfMap, NewtonReport)> = None;
+    let mut best: (Option<(ModelHalfMap, NewtonReport)>, f64) = (None, f64::NEG_INFINITY);
+    let mut tol = map.tolerance();
+    loop {
+        let x = cur.as_ref().map_or(&nr.x, |c| &c.1.x);
+        tol /= 10.0;
+        let tight = map.with_tolerance(tol);
+        let again = opts.newton.refine(&tight, x, &mut tight.workspace());
+        let converged = again.converged();
+        let digits = if converged {
+            agreeing_digits(x, &again.x)
+        } else {
+            0.0
+        };
+        if digits > best.1 {
+            best = (cur.take(), digits);
+        }
+        // The slack absorbs the rounding of the repeated division.
+        let can_tighten = tol / 10.0 >= TIGHTEST_TOLERANCE * (1.0 - 1e-9);
+        let enough = digits >= opts.target_digits || opts.target_digits.is_nan();
+        if enough || !converged || !can_tighten {
+            return best;
+        }
+        cur = Some((tight, again));
+    }
+}
+
+/// Follows every phase for the largest rate along the half-map (sampled like [`Tracker`]),
+/// and passes the first phase's steps on to the [`Tracker`].
+struct Motion<'a, 'b> {
+    first: &'a mut Tracker<'b>,
+    max_rate: f64,
+}
+
+impl crate::halfmap::PhaseObserver for Motion<'_, '_> {
+    fn on_phase_step(&mut self, phase: usize, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        let (a, b) = (dense.t_start(), dense.t_end());
+        let n = dense.dim() / 2;
+        for k in 0..=4 {
+            let t = a + (b - a) * (k as f64) / 4.0;
+            for i in n..2 * n {
+                self.max_rate = self.max_rate.max(dense.eval_component(t, i).abs());
+            }
+        }
+        if phase == 0 {
+            self.first.on_step(dense)
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+}
+
 /// Builds the report of one converged solution (and runs the convergence test).
 pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) -> GaitReport {
+    let iterations = nr.iterations;
+    let (tightened, digits) = convergence_test(map, nr, opts);
+    let (map, nr) = tightened.as_ref().map_or((map, nr), |(m, r)| (m, r));
     let mut ws = map.workspace();
     let eom0 = map.eom().clone();
     let nc = eom0.n_coords();
@@ -341,7 +446,13 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
         range: vec![(f64::INFINITY, f64::NEG_INFINITY); map.watch_exprs().len()],
         buf: vec![0.0; 64],
     };
-    let (half_period, end_state, spacing) = match map.run_observed(&nr.x, &mut ws, &mut obs) {
+    let mut motion = Motion {
+        first: &mut obs,
+        max_rate: 0.0,
+    };
+    let run = map.run_traced(&nr.x, &mut ws, &mut motion);
+    let at_rest = run.is_ok() && motion.max_rate < REST_RATE;
+    let (half_period, end_state, spacing) = match run {
         Ok(c) => {
             let sp = map
                 .spacing_expr()
@@ -381,30 +492,15 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
         .energy(&start_state[..nc], &start_state[nc..], &mut wsf)
         .total()
         - e_rest;
-    let digits = if opts.convergence_test {
-        let tight = map.with_tolerance(map.tolerance() / 10.0);
-        let mut wst = tight.workspace();
-        let again = opts.newton.solve(&tight, &nr.x, &mut wst);
-        let d =
-            nr.x.iter()
-                .zip(&again.x)
-                .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
-                .fold(0.0f64, f64::max);
-        if again.converged() {
-            (-d.max(1e-16).log10()).clamp(0.0, 16.0)
-        } else {
-            0.0
-        }
-    } else {
-        f64::NAN
-    };
     GaitReport {
         x: nr.x.clone(),
         residual: nr.residual.clone(),
         residual_norm: nr.residual_norm,
         converged: nr.converged(),
-        iterations: nr.iterations,
+        iterations,
         digits,
+        solve_tolerance: map.tolerance(),
+        trivial: at_rest,
         half_period,
         energy,
         energy_ratio: map.energy_ref().map(|e| energy / e),
@@ -532,9 +628,11 @@ pub fn search(
             }
         }
     }
+    // Gaits by increasing energy, then the trivial solutions (at rest).
     solutions.sort_by(|a, b| {
-        a.energy
-            .total_cmp(&b.energy)
+        a.trivial
+            .cmp(&b.trivial)
+            .then_with(|| a.energy.total_cmp(&b.energy))
             .then_with(|| a.x[0].total_cmp(&b.x[0]))
     });
     Ok(SearchReport {

@@ -9,8 +9,8 @@ use std::time::Instant;
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
-    default_grid, search, GridKind, ModelHalfMap, Newton, NewtonStatus, Par, Progress,
-    SearchOptions, Travel,
+    default_grid, search, GaitReport, GridKind, ModelHalfMap, Newton, NewtonStatus, Par, Progress,
+    SearchOptions, Travel, REST_RATE, TIGHTEST_TOLERANCE,
 };
 
 use crate::args::{Format, SearchOpts};
@@ -26,6 +26,12 @@ use crate::output::schema::{
 
 pub fn run(o: &SearchOpts) -> Result<u8> {
     let started = Instant::now();
+    if !(0.0..=16.0).contains(&o.digits) {
+        return Err(coded(
+            INVALID_INPUT,
+            anyhow!("--digits must be between 0 and 16, is {}", o.digits),
+        ));
+    }
     let l = config::load(&o.model, &o.set)?;
     let mut map = l.half_map(&o.model, o.search.as_deref())?;
     if let Some(t) = o.tol {
@@ -60,6 +66,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
     let opts = SearchOptions {
         newton: Newton::default(),
         par,
+        target_digits: o.digits,
         ..SearchOptions::default()
     };
     let from_file: Option<Vec<Vec<f64>>> = match &o.from_solution {
@@ -186,6 +193,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         report.solutions.len(),
         report.failures()
     );
+    report_digits(&report.solutions, &opts, map.tolerance());
     let grid_names: Vec<String> = match map.spec().grid.kind {
         GridKind::PhaseEnergy if grid.is_some() => vec!["phase".into(), "energy_ratio".into()],
         _ => map.unknown_names().to_vec(),
@@ -204,6 +212,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         },
         parameters_set: config::parse_sets(&o.set)?,
         tolerance: map.tolerance(),
+        digits_target: opts.target_digits,
         grid_points: grid
             .as_ref()
             .map(|g| g.axes.iter().map(|a| a.points).collect()),
@@ -219,6 +228,8 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 converged: s.converged,
                 iterations: s.iterations,
                 digits: s.digits,
+                solve_tolerance: s.solve_tolerance,
+                trivial: s.trivial,
                 half_period: s.half_period,
                 energy: s.energy,
                 energy_ratio: s.energy_ratio,
@@ -340,6 +351,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             h.extend([
                 "|r|".into(),
                 "digits".into(),
+                "tol".into(),
                 "T/2 (s)".into(),
                 "E/E_ref".into(),
                 "spacing".into(),
@@ -352,12 +364,19 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
                 row.extend(s.x.iter().map(|v| format!("{v:>20.15}")));
                 row.push(format!("{:.1e}", s.residual_norm));
                 row.push(format!("{:.1}", s.digits));
+                row.push(format!("{:.1e}", s.solve_tolerance));
                 row.push(format!("{:.6}", s.half_period));
                 row.push(s.energy_ratio.map_or("-".into(), |e| format!("{e:.4}")));
                 row.push(s.spacing.map_or("-".into(), |d| format!("{d:.4}")));
                 row.push(s.travel.clone().unwrap_or_else(|| "-".into()));
                 row.push(format!("{:?}", s.reversals));
                 writeln!(stdout, "{}", row.join("  "))?;
+                if s.trivial {
+                    writeln!(
+                        stdout,
+                        "      trivial: the model stays at rest (every rate below {REST_RATE:e}): a root of the half-map, not a gait"
+                    )?;
+                }
                 for (e, lo, hi) in &s.watch {
                     writeln!(
                         stdout,
@@ -423,6 +442,28 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
     } else {
         SUCCESS
     })
+}
+
+/// On stderr: the solutions the convergence test re-solved at a tighter tolerance, those
+/// that still have fewer digits than asked for, and the trivial ones.
+fn report_digits(solutions: &[GaitReport], opts: &SearchOptions, tol: f64) {
+    for (i, s) in solutions.iter().enumerate() {
+        if s.solve_tolerance < tol {
+            eprintln!(
+                "solution {i}: fewer than {} digits at tol {tol:e}; re-solved at tol {:.1e} ({:.1} digits)",
+                opts.target_digits, s.solve_tolerance, s.digits
+            );
+        }
+        if s.digits < opts.target_digits {
+            eprintln!(
+                "solution {i}: only {:.1} digits (asked for {}), the most any tolerance down to {:e} gave",
+                s.digits, opts.target_digits, TIGHTEST_TOLERANCE
+            );
+        }
+        if s.trivial {
+            eprintln!("solution {i} is trivial: the model stays at rest (listed last)");
+        }
+    }
 }
 
 /// `--mcap DIR`: `gait_<i>.mcap` for every converged solution `i`.

@@ -60,6 +60,11 @@ pub struct SolutionOut {
     pub converged: bool,
     pub iterations: usize,
     pub digits: f64,
+    /// The integrator tolerance `x` was solved at (tighter than the search's when the
+    /// convergence test tightened it to reach `digits_target`).
+    pub solve_tolerance: f64,
+    /// The model stays at rest over the half-map: a root, but not a gait (listed last).
+    pub trivial: bool,
     pub half_period: f64,
     pub energy: f64,
     pub energy_ratio: Option<f64>,
@@ -95,6 +100,8 @@ pub struct SearchOutput {
     pub counting: Counting,
     pub parameters_set: Vec<(String, f64)>,
     pub tolerance: f64,
+    /// Digits the convergence test asked for (`--digits`).
+    pub digits_target: f64,
     pub grid_points: Option<Vec<usize>>,
     pub newton_starts: usize,
     pub newton_converged: usize,
