@@ -91,7 +91,7 @@ fn walker_rest_state_is_labelled_trivial_and_listed_last() {
     // Listed after the gait although its energy is lower.
     assert!(rest.energy < gait.energy);
     assert!(!gait.trivial, "{gait:?}");
-    assert!((gait.x[0] - 1.380366042757840).abs() < 1e-9, "{:?}", gait.x);
+    assert!((gait.x[0] - 1.38036604275784).abs() < 1e-9, "{:?}", gait.x);
 }
 
 #[test]

@@ -425,7 +425,8 @@ impl crate::halfmap::PhaseObserver for Motion<'_, '_> {
     }
 }
 
-/// Builds the report of one converged solution (and runs the convergence test).
+/// Builds the report of one converged solution after the convergence test (which may
+/// replace it by its re-solve at a tighter tolerance, see [`SearchOptions::target_digits`]).
 pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) -> GaitReport {
     let iterations = nr.iterations;
     let (tightened, digits) = convergence_test(map, nr, opts);
