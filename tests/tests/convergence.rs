@@ -110,3 +110,22 @@ fn no_gallery_gait_is_trivial() {
         assert!(s.digits >= 9.0, "{file}.{search_name}: {} digits", s.digits);
     }
 }
+
+#[test]
+fn a_re_solved_gait_is_still_reported_travelling_forward() {
+    // Newton from this start reaches the backward image of a k = 5 gait with 8.9 digits at
+    // 1e-10; the convergence test re-solves it at 1e-11 (10 digits). Its mirror image must
+    // then be solved at 1e-11 too: at 1e-10 Newton stalls at |r| = 1.1e-12 from there, and
+    // the backward image would be reported.
+    let sols = solve("two_link", "k5", &[&[-7.43, 2.46]], 9.0);
+    assert_eq!(sols.len(), 1, "{sols:?}");
+    let s = &sols[0];
+    assert_eq!(s.travel, Some(Travel::Forward), "{s:?}");
+    assert!(s.x[0] > 0.0, "{:?}", s.x);
+    assert!(
+        s.digits >= 9.0 && s.solve_tolerance < 1e-10,
+        "{} digits at tol {:e}",
+        s.digits,
+        s.solve_tolerance
+    );
+}

@@ -611,10 +611,16 @@ pub fn search(
         let flip = |s: &mut GaitReport| {
             if s.travel == Some(Travel::Backward) {
                 let mx: Vec<f64> = s.x.iter().zip(&mirror).map(|(v, m)| v * m).collect();
-                let mut ws = map.workspace();
-                let nr = opts.newton.solve(map, &mx, &mut ws);
+                // The mirror image is solved at the tolerance `s` was: a solution the
+                // convergence test tightened need not be within Newton's tolerance of a
+                // root of the search's own map.
+                let tightened = (s.solve_tolerance != map.tolerance())
+                    .then(|| map.with_tolerance(s.solve_tolerance));
+                let at = tightened.as_ref().unwrap_or(map);
+                let mut ws = at.workspace();
+                let nr = opts.newton.solve(at, &mx, &mut ws);
                 if nr.converged() {
-                    let r = gait_report(map, &nr, opts);
+                    let r = gait_report(at, &nr, opts);
                     if r.travel == Some(Travel::Forward) {
                         *s = r;
                     }
