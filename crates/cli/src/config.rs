@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::{anyhow, bail, Context, Result};
 use gaitfind_dynamics::Model;
-use gaitfind_search::{ModelHalfMap, SearchSpec};
+use gaitfind_search::{ModelHalfMap, SearchError, SearchSpec};
 use serde::Deserialize;
 
 use crate::error::{coded, INVALID_INPUT};
@@ -74,13 +74,21 @@ pub fn load(path: &Path, sets: &[String]) -> Result<Loaded> {
             .span()
             .map(|s| source[..s.start].matches('\n').count() + 1)
             .unwrap_or(0);
+        let mut message = e.message().trim().to_string();
+        if message.contains("invalid type: string") && message.contains("expected f64") {
+            message.push_str(
+                " (a search's settings are plain numbers; only its expression keys take expressions)",
+            );
+        }
+        if let Some(text) = line.checked_sub(1).and_then(|i| source.lines().nth(i)) {
+            let text = text.trim();
+            if !text.is_empty() && text.len() < 120 {
+                message = format!("{message} (in `{text}`)");
+            }
+        }
         coded(
             INVALID_INPUT,
-            anyhow!(
-                "{}: line {line}: in [search]: {}",
-                path.display(),
-                e.message().trim()
-            ),
+            anyhow!("{}: line {line}: in [search]: {message}", path.display()),
         )
     })?;
     let mut searches: Vec<(usize, String, SearchSpec)> = parsed
@@ -125,7 +133,80 @@ impl Loaded {
                 )
             })?,
         };
-        ModelHalfMap::new(&self.model, n, spec)
-            .map_err(|e| coded(INVALID_INPUT, anyhow!("{}: {e}", path.display())))
+        ModelHalfMap::new(&self.model, n, spec).map_err(|e| self.search_error(path, n, e))
     }
+
+    /// A search's setup error as an invalid-input error naming the file, the line (of the
+    /// key when it can be found, else of the search's table) and the search.
+    pub fn search_error(&self, path: &Path, search: &str, e: SearchError) -> anyhow::Error {
+        let place = match &e {
+            SearchError::Expression { place, .. }
+            | SearchError::Invalid { place, .. }
+            | SearchError::NameClash { place, .. } => Some(place.as_str()),
+            _ => None,
+        };
+        let prefix = format!("search.{search}");
+        let key = place.and_then(|p| p.strip_prefix(&prefix));
+        let line = match (key, place) {
+            (Some(k), _) => key_line(&self.source, search, k.trim_start_matches('.')),
+            // A key outside the file (`--grid`): no line.
+            (None, Some(_)) => None,
+            (None, None) => key_line(&self.source, search, ""),
+        };
+        let at = line.map_or(String::new(), |l| format!("line {l}: "));
+        let msg = if key.is_some() || matches!(e, SearchError::OverDetermined { .. }) {
+            format!("{at}{e}")
+        } else {
+            format!("{at}search `{search}`: {e}")
+        };
+        coded(INVALID_INPUT, anyhow!("{}: {msg}", path.display()))
+    }
+}
+
+/// The line of key `key` (`unknowns[1].range`, `phases[2].root.body`, `section.t_max`)
+/// of search `search` in `src`: the `[[search.S.K]]` header of the array element, the
+/// `[search.S.K…]` header, or the `K = …` / `K.… = …` line inside `[search.S]`; else the
+/// line of the `[search.S]` header. `None` when the search has no header of its own.
+fn key_line(src: &str, search: &str, key: &str) -> Option<usize> {
+    let first = key.split(['.', '[']).next().unwrap_or("");
+    let index: usize = key
+        .strip_prefix(first)
+        .and_then(|r| r.strip_prefix('['))
+        .and_then(|r| r.split(']').next())
+        .and_then(|i| i.parse().ok())
+        .unwrap_or(0);
+    let table = format!("search.{search}");
+    let sub = format!("{table}.{first}");
+    let mut header = None;
+    let mut in_table = false;
+    let mut elements = 0;
+    for (i, line) in src.lines().enumerate() {
+        let t = line.trim();
+        if let Some(h) = t.strip_prefix("[[").and_then(|h| h.split("]]").next()) {
+            in_table = false;
+            if !first.is_empty() && h.trim() == sub {
+                if elements == index {
+                    return Some(i + 1);
+                }
+                elements += 1;
+            }
+        } else if let Some(h) = t.strip_prefix('[').and_then(|h| h.split(']').next()) {
+            let h = h.trim();
+            in_table = h == table;
+            if in_table {
+                header = Some(i + 1);
+            } else if !first.is_empty()
+                && (h == sub || h.strip_prefix(&sub).is_some_and(|r| r.starts_with('.')))
+            {
+                return Some(i + 1);
+            }
+        } else if in_table && !first.is_empty() {
+            if let Some(r) = t.strip_prefix(first) {
+                if r.trim_start().starts_with(['=', '.']) {
+                    return Some(i + 1);
+                }
+            }
+        }
+    }
+    header
 }

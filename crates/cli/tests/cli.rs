@@ -388,3 +388,206 @@ fn simulate_writes_a_multi_phase_trajectory() {
     assert_eq!(last_t, t_end);
     std::fs::remove_file(&csv).ok();
 }
+
+/// `gaitfind check` on `models/<model>` with the first `from` replaced by `to`: the exit
+/// code and stderr.
+fn check_edited(model: &str, from: &str, to: &str) -> (Option<i32>, String) {
+    let src = std::fs::read_to_string(models().join(model)).unwrap();
+    assert!(src.contains(from), "{model} has no `{from}`");
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("gaitfind-edit-{}-{n}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("edited.toml");
+    std::fs::write(&f, src.replacen(from, to, 1)).unwrap();
+    let out = gaitfind(&["check", f.to_str().unwrap()]);
+    std::fs::remove_dir_all(&dir).ok();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Asserts that `check` refuses the edit with exit code 2 and a message holding every
+/// one of `want` (file, line, key, cause).
+fn assert_check_refuses(model: &str, from: &str, to: &str, want: &[&str]) {
+    let (code, err) = check_edited(model, from, to);
+    assert_eq!(code, Some(2), "{to}: {err}");
+    assert!(err.contains("edited.toml"), "{err}");
+    for w in want {
+        assert!(err.contains(w), "`{to}`: expected `{w}` in: {err}");
+    }
+    assert!(!err.contains("line 0"), "{err}");
+}
+
+#[test]
+fn check_validates_search_ranges_mirrors_and_grids_like_search() {
+    let w1 = r#"{ name = "w1", range = [-15, 15], mirror = -1 }"#;
+    for (to, key, why) in [
+        (
+            r#"{ name = "w1", range = [nan, 1], mirror = -1 }"#,
+            "search.k1.unknowns[0].range",
+            "finite",
+        ),
+        (
+            r#"{ name = "w1", range = [1, 1], mirror = -1 }"#,
+            "search.k1.unknowns[0].range",
+            "lo < hi",
+        ),
+        (
+            r#"{ name = "w1", range = [-15, 15], mirror = 2 }"#,
+            "search.k1.unknowns[0].mirror",
+            "1 or -1",
+        ),
+        (
+            r#"{ name = "w1", range = [-15, 15], mirror = -1, period = -1 }"#,
+            "search.k1.unknowns[0].period",
+            "positive",
+        ),
+    ] {
+        assert_check_refuses("two_link.toml", w1, to, &["line 78", key, why]);
+    }
+    let grid = "points = [181, 100]";
+    assert_check_refuses(
+        "two_link.toml",
+        grid,
+        "points = [0, 20]",
+        &["line 85", "search.k1.grid.points", "at least 2 points"],
+    );
+    assert_check_refuses(
+        "two_link.toml",
+        grid,
+        "points = [1, 2, 3]",
+        &[
+            "line 85",
+            "search.k1.grid.points",
+            "3 point counts for 2 axes",
+        ],
+    );
+    assert_check_refuses(
+        "two_link.toml",
+        grid,
+        "points = [181, 100], energy = [2, 1]",
+        &["line 85", "search.k1.grid.energy", "lo < hi"],
+    );
+}
+
+#[test]
+fn search_grid_errors_name_the_key_not_a_struct() {
+    let m = models().join("two_link.toml");
+    let out = gaitfind(&["search", m.to_str().unwrap(), "--grid", "1,5"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("two_link.toml") && err.contains("--grid") && err.contains("at least 2"),
+        "{err}"
+    );
+    assert!(!err.contains("Axis {"), "{err}");
+}
+
+#[test]
+fn check_refuses_names_with_two_meanings() {
+    // A parameter named like a state quantity would replace it in events and conditions.
+    assert_check_refuses(
+        "two_link.toml",
+        "[parameters]",
+        "[parameters]\nth_support = 0.5",
+        &[
+            "search.k1",
+            "`th_support`",
+            "parameter",
+            "angle of body `support`",
+        ],
+    );
+    assert_check_refuses(
+        "two_link.toml",
+        "[parameters]",
+        "[parameters]\nt = 0.5",
+        &["search.k1", "`t`", "parameter", "time"],
+    );
+    // An unknown named like a point coordinate.
+    assert_check_refuses(
+        "two_link.toml",
+        r#"{ name = "w2", range = [-15, 15], mirror = -1 }"#,
+        r#"{ name = "y_swing_hand", range = [-15, 15], mirror = -1 }"#,
+        &[
+            "search.k1",
+            "`y_swing_hand`",
+            "unknown",
+            "point `hand` of body `swing`",
+        ],
+    );
+    // exmex reads `e` as Euler's number, never as a variable.
+    assert_check_refuses(
+        "two_link.toml",
+        r#"{ name = "w2", range = [-15, 15], mirror = -1 }"#,
+        r#"{ name = "e", range = [-15, 15], mirror = -1 }"#,
+        &["search.k1", "`e`", "constant"],
+    );
+}
+
+#[test]
+fn phase_errors_give_the_phase_line_and_key() {
+    assert_check_refuses(
+        "three_link.toml",
+        r#"root = { body = "support", point = "hand", kind = "floating" }"#,
+        r#"root = { body = "suport", point = "hand", kind = "floating" }"#,
+        &[
+            "line 102",
+            "search.ricochet.phases[1].root.body",
+            "`suport`",
+        ],
+    );
+    assert_check_refuses(
+        "three_link.toml",
+        r#"root = { body = "support", point = "hand", kind = "floating" }"#,
+        r#"root = { body = "support", point = "hnd", kind = "floating" }"#,
+        &["line 102", "search.ricochet.phases[1].root.point", "`hnd`"],
+    );
+}
+
+#[test]
+fn search_settings_that_are_numbers_say_so() {
+    assert_check_refuses(
+        "two_link.toml",
+        "t_max = 5 }",
+        r#"t_max = "2+3" }"#,
+        &["line 83", "plain numbers", "t_max"],
+    );
+}
+
+#[test]
+fn search_expressions_take_scientific_notation_and_refuse_huge_ones() {
+    let (code, err) = check_edited(
+        "two_link.toml",
+        r#"conditions = ["dth_swing", "y_swing_hand"]"#,
+        r#"conditions = ["dth_swing + 0e-3", "y_swing_hand - 2.5E-12*w1"]"#,
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let huge = format!(
+        r#"conditions = ["dth_swing", "y_swing_hand{}"]"#,
+        "+w1".repeat(50_000)
+    );
+    let t = std::time::Instant::now();
+    assert_check_refuses(
+        "two_link.toml",
+        r#"conditions = ["dth_swing", "y_swing_hand"]"#,
+        &huge,
+        &[
+            "line 84",
+            "search.k1.conditions[1]",
+            "longer than the limit",
+        ],
+    );
+    let long = format!(
+        r#"conditions = ["dth_swing", "y_swing_hand{}"]"#,
+        "/w1".repeat(60)
+    );
+    assert_check_refuses(
+        "two_link.toml",
+        r#"conditions = ["dth_swing", "y_swing_hand"]"#,
+        &long,
+        &["line 84", "search.k1.conditions[1]", "60 operators"],
+    );
+    assert!(t.elapsed().as_secs() < 10, "{:?}", t.elapsed());
+}

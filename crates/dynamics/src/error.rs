@@ -108,6 +108,18 @@ pub enum ModelError {
         /// Inertial couplings with a negative rotor inertia, as `a–b (I_c = value)`.
         negative_couplings: Vec<String>,
     },
+    /// Two body/point pairs whose names join to the same quantity name (`y_<body>_<point>`).
+    #[error("line {line}: `{name}` names both {first} and {second}: rename one (quantities such as y_{name} would be ambiguous)")]
+    NameClash {
+        /// The joined name `<body>_<point>`.
+        name: String,
+        /// The first pair.
+        first: String,
+        /// The second pair.
+        second: String,
+        /// 1-based line of the second.
+        line: usize,
+    },
     /// A value that is not allowed for a reason other than its sign.
     #[error("line {line}: `{toml_path}`: {reason}")]
     Invalid {

@@ -268,3 +268,106 @@ fn negative_coupling_inertia_is_named_in_the_singular_matrix_error() {
         e => panic!("wrong error {e}"),
     }
 }
+
+#[test]
+fn scientific_notation_is_a_number() {
+    let src = GOOD
+        .replace("l = 0.5", "l = \"5e-1\"\nk = \"2.5E+4\"\nx_e = \"1e0*2\"")
+        .replace("mass = 0.2", "mass = \"x_e/1E1\"");
+    let m = Model::from_toml_str(&src).expect("scientific notation parses");
+    let p = m.parameters();
+    assert_eq!(
+        (p.get("l"), p.get("k"), p.get("x_e")),
+        (Some(0.5), Some(25000.0), Some(2.0))
+    );
+    assert_eq!(m.bodies()[1].mass, 0.2);
+}
+
+#[test]
+fn parse_errors_describe_the_cause_not_the_parser() {
+    for bad in ["2 3", "2e", "1.2.3"] {
+        let src = GOOD.replace("l = 0.5", &format!("l = \"{bad}\""));
+        let msg = err(&src).to_string();
+        assert!(
+            msg.starts_with("line 5:")
+                && msg.contains("parameters.l")
+                && msg.contains("without an operator"),
+            "{bad}: {msg}"
+        );
+        assert!(!msg.contains("node"), "{msg}");
+    }
+}
+
+#[test]
+fn an_expression_beyond_the_length_limit_is_refused_at_its_line() {
+    let huge = format!("1{}", "+1".repeat(100_000));
+    let src = GOOD.replace("mass = 0.2", &format!("mass = \"{huge}\""));
+    let t = std::time::Instant::now();
+    match err(&src) {
+        ModelError::Expression {
+            toml_path, line, ..
+        } => assert_eq!((toml_path.as_str(), line), ("body.bob.mass", 19)),
+        e => panic!("wrong error {e}"),
+    }
+    assert!(t.elapsed().as_secs_f64() < 1.0, "{:?}", t.elapsed());
+}
+
+#[test]
+fn point_names_that_join_to_the_same_quantity_are_refused() {
+    // Body `rod` with point `x_c` and body `rod_x` with point `c`: both `rod_x_c`.
+    let src = GOOD
+        .replace(
+            "points = { tip = \"l\" }",
+            "points = { tip = \"l\", x_c = 0.1 }",
+        )
+        .replace("name = \"bob\"", "name = \"rod_x\"")
+        .replace("com = 0.1", "com = 0.1\npoints = { c = 0.2 }");
+    match err(&src) {
+        ModelError::NameClash {
+            name,
+            first,
+            second,
+            line,
+        } => {
+            assert_eq!(name, "rod_x_c");
+            assert_eq!(first, "point `x_c` of body `rod`");
+            assert_eq!(second, "point `c` of body `rod_x`");
+            assert_eq!(line, 21);
+        }
+        e => panic!("wrong error {e}"),
+    }
+}
+
+#[test]
+fn a_parameter_named_like_a_parser_constant_is_refused() {
+    let src = GOOD.replace("l = 0.5", "l = 0.5\ne = 3");
+    match err(&src) {
+        ModelError::Invalid {
+            toml_path, line, ..
+        } => assert_eq!((toml_path.as_str(), line), ("parameters.e", 6)),
+        e => panic!("wrong error {e}"),
+    }
+}
+
+#[test]
+fn negative_spring_and_damper_coefficients_are_refused() {
+    for (elem, key) in [
+        (
+            "[[spring]]\nbodies = [\"rod\"]\nstiffness = \"-m\"",
+            "spring[0].stiffness",
+        ),
+        (
+            "[[damper]]\nbodies = [\"rod\", \"bob\"]\ncoefficient = -0.1",
+            "damper[0].coefficient",
+        ),
+    ] {
+        let src = format!("{GOOD}{elem}\n");
+        let want = src.lines().count();
+        match err(&src) {
+            ModelError::Negative {
+                toml_path, line, ..
+            } => assert_eq!((toml_path.as_str(), line), (key, want)),
+            e => panic!("wrong error {e}"),
+        }
+    }
+}

@@ -34,6 +34,18 @@ pub enum SearchError {
         /// Why.
         reason: String,
     },
+    /// A name with two meanings in a search's expressions.
+    #[error("{place}: `{name}` is both {first} and {second}; rename one")]
+    NameClash {
+        /// Where (`search.k1`).
+        place: String,
+        /// The name.
+        name: String,
+        /// One meaning.
+        first: String,
+        /// The other.
+        second: String,
+    },
     /// A vector of the wrong length passed to the API.
     #[error("dimension mismatch: expected {expected}, found {found}")]
     DimensionMismatch {

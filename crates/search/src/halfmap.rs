@@ -263,6 +263,61 @@ struct Phase {
     transfer: Vec<Transfer>,
 }
 
+/// A model error of re-rooting for phase `pplace` (`search.k1.phases[1]`), keyed by the
+/// phase's own key (`….root.body`, `….drop`): the model's line numbers do not apply.
+fn phase_error(pplace: &str, e: gaitfind_dynamics::ModelError) -> SearchError {
+    use gaitfind_dynamics::ModelError as E;
+    let key = |path: &str| format!("{pplace}{}", path.strip_prefix("phase").unwrap_or(path));
+    match e {
+        E::UnknownBody {
+            name, toml_path, ..
+        } => SearchError::Invalid {
+            place: key(&toml_path),
+            reason: format!("unknown body `{name}`"),
+        },
+        E::UnknownPoint {
+            body,
+            point,
+            known,
+            toml_path,
+            ..
+        } => SearchError::Invalid {
+            place: key(&toml_path),
+            reason: format!("body `{body}` has no point `{point}` (it has: {known})"),
+        },
+        E::Invalid {
+            toml_path, reason, ..
+        } => SearchError::Invalid {
+            place: key(&toml_path),
+            reason,
+        },
+        e => SearchError::Invalid {
+            place: pplace.to_string(),
+            reason: e.to_string(),
+        },
+    }
+}
+
+/// Each unknown's `range` (finite, lo < hi), `mirror` (±1) and `period` (positive).
+fn validate_unknowns(spec: &SearchSpec, place: &dyn Fn(&str) -> String) -> Result<(), SearchError> {
+    for (i, u) in spec.unknowns.iter().enumerate() {
+        let bad = |key: &str, reason: String| SearchError::Invalid {
+            place: place(&format!("unknowns[{i}].{key}")),
+            reason: format!("unknown `{}`: {reason}", u.name),
+        };
+        if let Some(r) = u.range {
+            crate::report::finite_range(r, place(&format!("unknowns[{i}].range")))?;
+        }
+        if let Some(m) = u.mirror.filter(|&m| m != 1.0 && m != -1.0) {
+            return Err(bad("mirror", format!("must be 1 or -1, is {m}")));
+        }
+        if let Some(p) = u.period.filter(|&p| !(p > 0.0 && p.is_finite())) {
+            return Err(bad("period", format!("must be positive, is {p}")));
+        }
+    }
+    Ok(())
+}
+
 /// A half-map described by a model file's search.
 #[derive(Debug, Clone)]
 pub struct ModelHalfMap {
@@ -383,6 +438,8 @@ impl ModelHalfMap {
                 });
             }
         }
+        validate_unknowns(spec, &place)?;
+        crate::report::grid_axes(spec, &place, None, false)?;
         let n = unknown_names.len();
         let m = spec.conditions.len();
         if m == 0 {
@@ -417,6 +474,12 @@ impl ModelHalfMap {
                     })
                 }
                 Some(r) => {
+                    if let Some(at) = r.at.filter(|a| !a.iter().all(|v| v.is_finite())) {
+                        return Err(SearchError::Invalid {
+                            place: format!("{pplace}.root.at"),
+                            reason: format!("must be finite, is [{}, {}]", at[0], at[1]),
+                        });
+                    }
                     let root = match r.kind {
                         PhaseRootKind::Pinned => Root::Pinned {
                             at: r.at.unwrap_or([0.0, 0.0]),
@@ -425,10 +488,7 @@ impl ModelHalfMap {
                     };
                     model
                         .rerooted(&r.body, &r.point, root, &ps.drop)
-                        .map_err(|e| SearchError::Invalid {
-                            place: pplace.clone(),
-                            reason: e.to_string(),
-                        })?
+                        .map_err(|e| phase_error(&pplace, e))?
                 }
             };
             let last = k + 1 == phase_specs.len();
@@ -464,6 +524,7 @@ impl ModelHalfMap {
             } else {
                 format!("{pplace}.until.event")
             };
+            crate::quantity::check_names(&pm, &unknown_names, &pplace)?;
             let exit = Compiled::new(&pm, &unknown_names, &ev.event, Scope::State, &what)?;
             let direction: Direction = ev.direction.into();
             let mut transfer = Vec::new();

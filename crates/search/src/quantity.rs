@@ -17,6 +17,7 @@
 //! the expression along a state-space tangent is exact: the quantities are evaluated on
 //! dual numbers and combined with the partials by the chain rule.
 
+use gaitfind_dynamics::model::params::MAX_DIFF_OPS;
 use gaitfind_dynamics::model::Expr;
 use gaitfind_dynamics::{Dual, Eom, Model, Scalar, Vec2};
 
@@ -88,42 +89,63 @@ impl Quantity {
     }
 }
 
-/// Resolves a name to a quantity.
+/// Resolves a name to a quantity (unknowns, time and parameters first, then state
+/// quantities). [`meanings`] lists every reading of a name; a search refuses names with
+/// more than one ([`check_names`]).
 pub fn resolve(model: &Model, unknowns: &[String], name: &str) -> Option<Quantity> {
+    meanings(model, unknowns, name)
+        .into_iter()
+        .next()
+        .map(|m| m.0)
+}
+
+/// Every quantity `name` can mean, with a description of each, in [`resolve`]'s order.
+pub fn meanings(model: &Model, unknowns: &[String], name: &str) -> Vec<(Quantity, String)> {
+    let mut out = Vec::new();
     if let Some(k) = unknowns.iter().position(|u| u == name) {
-        return Some(Quantity::Unknown(k));
+        out.push((Quantity::Unknown(k), format!("unknown `{name}`")));
     }
     if name == "t" {
-        return Some(Quantity::Time);
+        out.push((Quantity::Time, "the time `t`".into()));
     }
     if let Some(v) = model.parameters().get(name) {
-        return Some(Quantity::Const(v));
+        out.push((Quantity::Const(v), format!("parameter `{name}`")));
     }
     let base = model.base_dofs();
     if base == 0 {
         match name {
-            "fx_pin" => return Some(Quantity::PinForce { axis: 0 }),
-            "fy_pin" => return Some(Quantity::PinForce { axis: 1 }),
+            "fx_pin" => out.push((Quantity::PinForce { axis: 0 }, "the pin force".into())),
+            "fy_pin" => out.push((Quantity::PinForce { axis: 1 }, "the pin force".into())),
             _ => {}
         }
     }
     if base == 2 {
-        match name {
-            "x_base" => return Some(Quantity::Coord(0)),
-            "y_base" => return Some(Quantity::Coord(1)),
-            "dx_base" => return Some(Quantity::Rate(0)),
-            "dy_base" => return Some(Quantity::Rate(1)),
-            _ => {}
+        let q = match name {
+            "x_base" => Some(Quantity::Coord(0)),
+            "y_base" => Some(Quantity::Coord(1)),
+            "dx_base" => Some(Quantity::Rate(0)),
+            "dy_base" => Some(Quantity::Rate(1)),
+            _ => None,
+        };
+        if let Some(q) = q {
+            out.push((q, "the floating root point's coordinate".into()));
         }
     }
-    for (prefix, make) in [
-        ("ddth_", Quantity::Accel as fn(usize) -> Quantity),
-        ("dth_", Quantity::Rate),
-        ("th_", Quantity::Coord),
+    for (prefix, make, what) in [
+        (
+            "ddth_",
+            Quantity::Accel as fn(usize) -> Quantity,
+            "acceleration",
+        ),
+        ("dth_", Quantity::Rate, "rate"),
+        ("th_", Quantity::Coord, "angle"),
     ] {
         if let Some(b) = name.strip_prefix(prefix) {
             if let Some(i) = model.body_index(b) {
-                return Some(make(model.angle_coord(i)));
+                out.push((
+                    make(model.angle_coord(i)),
+                    format!("the angular {what} of body `{b}`"),
+                ));
             }
         }
     }
@@ -140,16 +162,62 @@ pub fn resolve(model: &Model, unknowns: &[String], name: &str) -> Option<Quantit
             for (i, _) in rest.match_indices('_') {
                 let (b, p) = (&rest[..i], &rest[i + 1..]);
                 if let Some((body, local)) = model.find_point(b, p) {
-                    return Some(match kind {
+                    let q = match kind {
                         0 => Quantity::Pos { body, local, axis },
                         1 => Quantity::Vel { body, local, axis },
                         _ => Quantity::Acc { body, local, axis },
-                    });
+                    };
+                    out.push((q, format!("a coordinate of point `{p}` of body `{b}`")));
                 }
             }
         }
     }
-    None
+    out
+}
+
+/// Refuses names with two meanings: a parameter or unknown named like a state quantity
+/// of `model` (`th_a`, `y_b_tip`, `t`), two body/point pairs that give the same quantity
+/// name (body `a` with point `b_c` and body `a_b` with point `c` are both `y_a_b_c`), and
+/// unknowns named like exmex's constants (`e`, `PI`). `place` names the search.
+///
+/// # Errors
+/// [`SearchError::NameClash`] naming the name and both meanings.
+pub fn check_names(model: &Model, unknowns: &[String], place: &str) -> Result<(), SearchError> {
+    let clash = |name: &str, m: &[(Quantity, String)]| SearchError::NameClash {
+        place: place.to_string(),
+        name: name.to_string(),
+        first: m[0].1.clone(),
+        second: m[1].1.clone(),
+    };
+    for u in unknowns {
+        if gaitfind_dynamics::model::params::RESERVED_NAMES.contains(&u.as_str()) {
+            return Err(SearchError::NameClash {
+                place: place.to_string(),
+                name: u.clone(),
+                first: format!("unknown `{u}`"),
+                second: "a constant of the expression parser".into(),
+            });
+        }
+    }
+    let mut names: Vec<String> = vec!["t".into()];
+    names.extend(model.parameters().iter().map(|(n, _)| n.to_string()));
+    names.extend(unknowns.iter().cloned());
+    for b in model.bodies() {
+        for p in ["th_", "dth_", "ddth_"] {
+            names.push(format!("{p}{}", b.name));
+        }
+        for (pn, _) in &b.points {
+            // Velocity and acceleration names clash exactly when positions do.
+            names.push(format!("x_{}_{pn}", b.name));
+        }
+    }
+    for n in &names {
+        let m = meanings(model, unknowns, n);
+        if m.len() > 1 {
+            return Err(clash(n, &m));
+        }
+    }
+    Ok(())
 }
 
 /// What an expression may refer to.
@@ -167,7 +235,8 @@ pub struct Compiled {
     text: String,
     expr: Expr,
     vars: Vec<Quantity>,
-    partials: Vec<Expr>,
+    /// `None` for parameters.
+    partials: Vec<Option<Expr>>,
     needs_accel: bool,
     /// True when the expression is its single variable (fast path).
     single: bool,
@@ -205,9 +274,23 @@ impl Compiled {
             reason,
         };
         let expr = Expr::parse(text).map_err(|e| err(e.to_string()))?;
+        let ops = expr.n_operators();
+        if ops > MAX_DIFF_OPS {
+            return Err(err(format!(
+                "{ops} operators, more than the {MAX_DIFF_OPS} a search expression may have \
+                 (define parts of it as parameters)"
+            )));
+        }
         let mut vars = Vec::new();
         for n in expr.var_names() {
-            let q = resolve(model, unknowns, n).ok_or_else(|| {
+            let mut m = meanings(model, unknowns, n);
+            if m.len() > 1 {
+                return Err(err(format!(
+                    "`{n}` is both {} and {}; rename one",
+                    m[0].1, m[1].1
+                )));
+            }
+            let q = m.pop().map(|m| m.0).ok_or_else(|| {
                 err(format!(
                     "unknown name `{n}` (not a parameter, unknown or quantity such as th_<body>, dth_<body>, y_<body>_<point>)"
                 ))
@@ -217,8 +300,12 @@ impl Compiled {
             }
             vars.push(q);
         }
+        // A parameter's partial is never used (its tangent is zero): skip differentiating.
         let partials = (0..vars.len())
-            .map(|i| expr.partial(i).map_err(|e| err(e.to_string())))
+            .map(|i| match vars[i] {
+                Quantity::Const(_) => Ok(None),
+                _ => expr.partial(i).map(Some).map_err(|e| err(e.to_string())),
+            })
             .collect::<Result<Vec<_>, _>>()?;
         let needs_accel = vars.iter().any(Quantity::needs_accel);
         let single = vars.len() == 1 && text.trim() == expr.var_names()[0];
@@ -317,7 +404,7 @@ impl Compiled {
         let mut d = 0.0;
         for i in 0..k {
             if dbuf[i].eps != 0.0 {
-                d += self.partials[i].eval_slice(&buf[..k]).unwrap_or(f64::NAN) * dbuf[i].eps;
+                d += partial_at(&self.partials[i], &buf[..k]) * dbuf[i].eps;
             }
         }
         Dual::new(v, d)
@@ -337,7 +424,7 @@ impl Compiled {
         grad.iter_mut().for_each(|g| *g = 0.0);
         for (i, v) in self.vars.iter().enumerate() {
             if let Quantity::Unknown(u) = *v {
-                grad[u] += self.partials[i].eval_slice(&buf[..k]).unwrap_or(f64::NAN);
+                grad[u] += partial_at(&self.partials[i], &buf[..k]);
             }
         }
         if self.single {
@@ -345,4 +432,11 @@ impl Compiled {
         }
         self.expr.eval_slice(&buf[..k]).unwrap_or(f64::NAN)
     }
+}
+
+/// A partial derivative's value (NaN where it cannot be evaluated; parameters, whose
+/// partial is not kept, never reach here with a nonzero tangent).
+fn partial_at(p: &Option<Expr>, vals: &[f64]) -> f64 {
+    p.as_ref()
+        .map_or(f64::NAN, |p| p.eval_slice(vals).unwrap_or(f64::NAN))
 }

@@ -144,14 +144,18 @@ impl GridScan {
                 found: self.axes.len(),
             });
         }
-        if let Some(a) = self
+        if let Some((k, a)) = self
             .axes
             .iter()
-            .find(|a| a.points < 2 || !a.lo.is_finite() || !a.hi.is_finite())
+            .enumerate()
+            .find(|(_, a)| a.points < 2 || !a.lo.is_finite() || !a.hi.is_finite())
         {
             return Err(SearchError::Invalid {
-                place: "grid".into(),
-                reason: format!("axis {a:?} needs at least 2 points and finite bounds"),
+                place: format!("grid axis {k}"),
+                reason: format!(
+                    "{} points from {} to {}: an axis needs at least 2 points and finite bounds",
+                    a.points, a.lo, a.hi
+                ),
             });
         }
         let total = self.len();

@@ -125,7 +125,10 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
         None => None,
     };
     let grid = if starts.is_empty() {
-        Some(default_grid(&map, points.as_deref()).map_err(|e| coded(INVALID_INPUT, e))?)
+        Some(
+            default_grid(&map, points.as_deref())
+                .map_err(|e| l.search_error(&o.model, map.name(), e))?,
+        )
     } else {
         None
     };

@@ -166,6 +166,30 @@ impl Ctx<'_> {
     }
 }
 
+/// Refuses two body/point pairs whose quantity names coincide: body `a` with point `b_c`
+/// and body `a_b` with point `c` would both be `y_a_b_c` (and `a_b_c` in output columns).
+fn check_point_names(bodies: &[Body], specs: &[BodySpec], lines: &Lines) -> Result<(), ModelError> {
+    let mut seen: std::collections::HashMap<String, (&str, &str)> = Default::default();
+    for (b, s) in bodies.iter().zip(specs) {
+        for (p, _) in &b.points {
+            let joined = format!("{}_{p}", b.name);
+            if let Some((ob, op)) = seen.insert(joined.clone(), (&b.name, p)) {
+                let line = s
+                    .points
+                    .get(p)
+                    .map_or(s.name.span().start, |v| v.span().start);
+                return Err(ModelError::NameClash {
+                    name: joined,
+                    first: format!("point `{op}` of body `{ob}`"),
+                    second: format!("point `{p}` of body `{}`", b.name),
+                    line: lines.of(line),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 fn toml_error(src: &str, e: toml::de::Error) -> ModelError {
     let line = e.span().map(|s| Lines(src).of(s.start)).unwrap_or(0);
     let mut message = e.message().trim().to_string();
@@ -199,6 +223,19 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
         })
         .collect();
     raw.sort_by_key(|r| r.line);
+    if let Some(r) = raw
+        .iter()
+        .find(|r| params::RESERVED_NAMES.contains(&r.name.as_str()))
+    {
+        return Err(ModelError::Invalid {
+            toml_path: format!("parameters.{}", r.name),
+            reason: format!(
+                "`{}` is a constant of the expression parser (e = E = 2.718…, PI = π, TAU = τ = 2π) and cannot name a parameter",
+                r.name
+            ),
+            line: r.line,
+        });
+    }
     let builtins = [("pi", std::f64::consts::PI), ("g", 9.81)];
     for (n, _) in overrides {
         if !raw.iter().any(|r| &r.name == n) && !builtins.iter().any(|(b, _)| b == n) {
@@ -278,6 +315,7 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
             points,
         });
     }
+    check_point_names(&bodies, &spec.bodies, &ctx.lines)?;
     if bodies.is_empty() {
         return Err(ModelError::Invalid {
             toml_path: "body".into(),
@@ -462,7 +500,7 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
     for (i, s) in spec.springs.iter().enumerate() {
         let path = format!("spring[{i}]");
         let (a, b) = pair(&s.bodies, &format!("{path}.bodies"), true)?;
-        let stiffness = ctx.num(&s.stiffness, &format!("{path}.stiffness"))?;
+        let stiffness = ctx.nonneg(&s.stiffness, &format!("{path}.stiffness"))?;
         let rest = match &s.rest {
             Some(r) => ctx.num(r, &format!("{path}.rest"))?,
             None => 0.0,
@@ -477,7 +515,7 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
     for (i, d) in spec.dampers.iter().enumerate() {
         let path = format!("damper[{i}]");
         let (a, b) = pair(&d.bodies, &format!("{path}.bodies"), true)?;
-        let coefficient = ctx.num(&d.coefficient, &format!("{path}.coefficient"))?;
+        let coefficient = ctx.nonneg(&d.coefficient, &format!("{path}.coefficient"))?;
         forces.push(Force::Damper { a, b, coefficient });
     }
     for (i, c) in spec.couplings.iter().enumerate() {

@@ -10,13 +10,60 @@
 use std::collections::HashMap;
 
 use exmex::prelude::*;
+use exmex::{FloatOpsFactory, MatchLiteral};
+
+/// The longest expression text accepted (bytes). Real model expressions are a few dozen
+/// characters; parsing and evaluating one at the limit takes milliseconds.
+pub const MAX_EXPR_LEN: usize = 10_000;
+
+/// The most operators (`+ - * / ^`, function calls) an expression that is differentiated
+/// ([`Expr::partial`]: a search's events, conditions and start states) may have. exmex's
+/// symbolic derivative recurses over the expression tree with large stack frames and
+/// duplicates subtrees (a chain of 50 divisions overflows an 8 MiB stack); at this limit
+/// every shape takes well under a second on the main thread.
+pub const MAX_DIFF_OPS: usize = 32;
+
+/// Names exmex reads as constants, never as variables: a parameter, unknown or body point
+/// with one of these names would silently be replaced by the constant.
+pub const RESERVED_NAMES: [&str; 6] = ["e", "E", "PI", "TAU", "π", "τ"];
+
+/// Number literals: exmex's default (`12`, `1.5`, `.5`, `4.`) plus an optional exponent
+/// (`1e-3`, `2.5E+4`). An exponent needs digits, so the `e` of `2e` or `x_e` stays a name.
+#[derive(Debug, Clone)]
+pub struct SciMatcher;
+
+impl MatchLiteral for SciMatcher {
+    fn is_literal(text: &str) -> Option<&str> {
+        let b = text.as_bytes();
+        let digits = |from: usize| b[from..].iter().take_while(|c| c.is_ascii_digit()).count();
+        let int = digits(0);
+        let mut end = int;
+        if b.get(end) == Some(&b'.') {
+            end += 1 + digits(end + 1);
+        }
+        // Mantissa: at least one digit, and not a lone "."
+        if end == 0 || (int == 0 && end == 1) {
+            return None;
+        }
+        if matches!(b.get(end), Some(b'e' | b'E')) {
+            let sign = usize::from(matches!(b.get(end + 1), Some(b'+' | b'-')));
+            let exp = digits(end + 1 + sign);
+            if exp > 0 {
+                end += 1 + sign + exp;
+            }
+        }
+        Some(&text[..end])
+    }
+}
+
+type Flat = FlatEx<f64, FloatOpsFactory<f64>, SciMatcher>;
 
 /// One parsed expression together with the names of its variables (in exmex's
 /// alphabetical variable order).
 #[derive(Debug, Clone)]
 pub struct Expr {
     text: String,
-    flat: FlatEx<f64>,
+    flat: Flat,
 }
 
 /// Why an expression could not be parsed or evaluated.
@@ -39,6 +86,24 @@ pub enum ExprError {
         /// The expression text.
         text: String,
     },
+    /// The text is longer than [`MAX_EXPR_LEN`].
+    #[error("expression of {len} bytes is longer than the limit of {max}")]
+    TooLong {
+        /// The text's length (bytes).
+        len: usize,
+        /// The limit (bytes).
+        max: usize,
+    },
+    /// A differentiated expression with more than [`MAX_DIFF_OPS`] operators.
+    #[error("expression `{text}` has {ops} operators, more than the {max} allowed where derivatives are taken (split it with parameters)")]
+    TooComplex {
+        /// The expression text.
+        text: String,
+        /// Its number of operators.
+        ops: usize,
+        /// The limit.
+        max: usize,
+    },
     /// Evaluation failed or produced NaN or infinity.
     #[error("expression `{text}` does not evaluate to a finite number")]
     NonFinite {
@@ -53,9 +118,15 @@ impl Expr {
     /// # Errors
     /// [`ExprError::Parse`] if exmex rejects the text.
     pub fn parse(text: &str) -> Result<Self, ExprError> {
-        let flat = FlatEx::<f64>::parse(text).map_err(|e| ExprError::Parse {
+        if text.len() > MAX_EXPR_LEN {
+            return Err(ExprError::TooLong {
+                len: text.len(),
+                max: MAX_EXPR_LEN,
+            });
+        }
+        let flat = Flat::parse(text).map_err(|e| ExprError::Parse {
             text: text.to_string(),
-            message: e.to_string(),
+            message: parse_message(&e.to_string()),
         })?;
         Ok(Self {
             text: text.to_string(),
@@ -108,11 +179,43 @@ impl Expr {
         }
     }
 
+    /// The number of operators: `+ - * / ^` and function calls (a name followed by `(`);
+    /// the sign of a literal's exponent (`1e-3`) is part of the number.
+    pub fn n_operators(&self) -> usize {
+        let t = self.text.as_str();
+        let b = t.as_bytes();
+        let (mut k, mut ops) = (0, 0);
+        while k < b.len() {
+            let c = b[k];
+            if c.is_ascii_digit() || c == b'.' {
+                k += SciMatcher::is_literal(&t[k..]).map_or(1, str::len);
+            } else if c.is_ascii_alphabetic() || c == b'_' {
+                while k < b.len() && (b[k].is_ascii_alphanumeric() || b[k] == b'_') {
+                    k += 1;
+                }
+                ops += usize::from(t[k..].trim_start().starts_with('('));
+            } else {
+                ops += usize::from(matches!(c, b'+' | b'-' | b'*' | b'/' | b'^'));
+                k += 1;
+            }
+        }
+        ops
+    }
+
     /// The symbolic partial derivative with respect to variable `var_names()[i]`.
     ///
     /// # Errors
-    /// [`ExprError::Parse`] if exmex cannot differentiate an operator in the expression.
+    /// [`ExprError::TooComplex`] beyond [`MAX_DIFF_OPS`] operators, [`ExprError::Parse`] if
+    /// exmex cannot differentiate an operator in the expression.
     pub fn partial(&self, i: usize) -> Result<Expr, ExprError> {
+        let ops = self.n_operators();
+        if ops > MAX_DIFF_OPS {
+            return Err(ExprError::TooComplex {
+                text: self.text.clone(),
+                ops,
+                max: MAX_DIFF_OPS,
+            });
+        }
         let d = self.flat.clone().partial(i).map_err(|e| ExprError::Parse {
             text: self.text.clone(),
             message: format!("cannot differentiate: {e}"),
@@ -386,10 +489,66 @@ mod tests {
     }
 
     #[test]
+    fn test_literals_with_exponents_and_names_with_e() {
+        let val = |t: &str| Expr::parse(t).and_then(|e| e.eval_slice(&[]));
+        assert_eq!(val("1e-3"), Ok(1e-3));
+        assert_eq!(val("2.5E+4"), Ok(2.5e4));
+        assert_eq!(val(".5e1"), Ok(5.0));
+        assert_eq!(val("3E2-1e2"), Ok(200.0));
+        let e = Expr::parse("x_e*2e1 + e1x").unwrap();
+        assert_eq!(e.var_names(), &["e1x".to_string(), "x_e".to_string()]);
+        assert!(matches!(Expr::parse("2e"), Err(ExprError::Parse { .. })));
+        assert!(matches!(Expr::parse("1e+"), Err(ExprError::Parse { .. })));
+    }
+
+    #[test]
+    fn test_reserved_names_are_constants() {
+        for n in RESERVED_NAMES {
+            let e = Expr::parse(n).unwrap();
+            assert!(e.var_names().is_empty(), "{n} is read as a variable");
+        }
+        assert_eq!(
+            Expr::parse("e").unwrap().eval_slice(&[]),
+            Ok(std::f64::consts::E)
+        );
+    }
+
+    #[test]
+    fn test_operator_count_and_limit() {
+        assert_eq!(Expr::parse("-a + sin(b)*2e-3^c").unwrap().n_operators(), 5);
+        let long = Expr::parse(&format!("a{}", "/a".repeat(MAX_DIFF_OPS + 1))).unwrap();
+        assert!(matches!(long.partial(0), Err(ExprError::TooComplex { .. })));
+        let t = "1+".repeat(MAX_EXPR_LEN / 2) + "1";
+        assert!(matches!(Expr::parse(&t), Err(ExprError::TooLong { .. })));
+    }
+
+    #[test]
     fn test_partial_derivative() {
         let e = Expr::parse("x^2 + 3*y").unwrap();
         let dx = e.partial(0).unwrap();
         assert_eq!(e.var_names(), &["x".to_string(), "y".to_string()]);
         assert!((dx.eval_slice(&[2.0, 1.0]).unwrap() - 4.0).abs() < 1e-14);
+    }
+}
+
+/// exmex's message for `text`, unless it describes exmex's internals (token and node
+/// counts, token dumps): then a plain description of the likely cause.
+fn parse_message(exmex: &str) -> String {
+    if exmex.contains(" ops and ") {
+        return "two operands without an operator between them (write `2*x`, not `2x` or \
+                `2 x`; an exponent needs digits, as in `1e-3`)"
+            .into();
+    }
+    if let Some(rest) = exmex.strip_prefix("don't know how to parse ") {
+        return format!("cannot read `{rest}`");
+    }
+    if exmex.contains("on the right of a closing parenthesis") {
+        return "a number or name next to a parenthesis needs an operator (write `2*(x)`, \
+                `(a)*b`)"
+            .into();
+    }
+    match exmex.split_once(", left:") {
+        Some((head, _)) => head.trim_start_matches("wlog ").to_string(),
+        None => exmex.to_string(),
     }
 }
