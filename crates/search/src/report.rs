@@ -211,13 +211,15 @@ pub(crate) fn grid_axes(
         None => default_points,
         Some([one]) => vec![*one; n_axes],
         Some(p) if p.len() == n_axes => p.to_vec(),
-        Some(p) => return Err(SearchError::Invalid {
-            place: key,
-            reason: format!(
+        Some(p) => {
+            return Err(SearchError::Invalid {
+                place: key,
+                reason: format!(
                 "{} point counts for {n_axes} axes (give one count for all axes, or one per axis)",
                 p.len()
             ),
-        }),
+            })
+        }
     };
     if let Some(p) = pts.iter().find(|&&p| p < 2) {
         return Err(SearchError::Invalid {

@@ -420,6 +420,28 @@ pub(crate) fn evaluate(
     Ok(ordered)
 }
 
+/// exmex's message, unless it describes exmex's internals (token and node
+/// counts, token dumps): then a plain description of the likely cause.
+fn parse_message(exmex: &str) -> String {
+    if exmex.contains(" ops and ") {
+        return "two operands without an operator between them (write `2*x`, not `2x` or \
+                `2 x`; an exponent needs digits, as in `1e-3`)"
+            .into();
+    }
+    if let Some(rest) = exmex.strip_prefix("don't know how to parse ") {
+        return format!("cannot read `{rest}`");
+    }
+    if exmex.contains("on the right of a closing parenthesis") {
+        return "a number or name next to a parenthesis needs an operator (write `2*(x)`, \
+                `(a)*b`)"
+            .into();
+    }
+    match exmex.split_once(", left:") {
+        Some((head, _)) => head.trim_start_matches("wlog ").to_string(),
+        None => exmex.to_string(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -528,27 +550,5 @@ mod tests {
         let dx = e.partial(0).unwrap();
         assert_eq!(e.var_names(), &["x".to_string(), "y".to_string()]);
         assert!((dx.eval_slice(&[2.0, 1.0]).unwrap() - 4.0).abs() < 1e-14);
-    }
-}
-
-/// exmex's message for `text`, unless it describes exmex's internals (token and node
-/// counts, token dumps): then a plain description of the likely cause.
-fn parse_message(exmex: &str) -> String {
-    if exmex.contains(" ops and ") {
-        return "two operands without an operator between them (write `2*x`, not `2x` or \
-                `2 x`; an exponent needs digits, as in `1e-3`)"
-            .into();
-    }
-    if let Some(rest) = exmex.strip_prefix("don't know how to parse ") {
-        return format!("cannot read `{rest}`");
-    }
-    if exmex.contains("on the right of a closing parenthesis") {
-        return "a number or name next to a parenthesis needs an operator (write `2*(x)`, \
-                `(a)*b`)"
-            .into();
-    }
-    match exmex.split_once(", left:") {
-        Some((head, _)) => head.trim_start_matches("wlog ").to_string(),
-        None => exmex.to_string(),
     }
 }
