@@ -203,10 +203,25 @@ fn key_line(src: &str, search: &str, key: &str) -> Option<usize> {
         } else if in_table && !first.is_empty() {
             if let Some(r) = t.strip_prefix(first) {
                 if r.trim_start().starts_with(['=', '.']) {
-                    return Some(i + 1);
+                    return Some(element_line(src, i, index).unwrap_or(i + 1));
                 }
             }
         }
     }
     header
+}
+
+/// For `key = [` on 0-based line `at` followed by one `{ … }` element per line: the
+/// 1-based line of element `index`.
+fn element_line(src: &str, at: usize, index: usize) -> Option<usize> {
+    let mut lines = src.lines().enumerate().skip(at);
+    let (_, first) = lines.next()?;
+    if !first.trim_end().ends_with('[') {
+        return None;
+    }
+    lines
+        .take_while(|(_, l)| !l.trim_start().starts_with(']'))
+        .filter(|(_, l)| l.trim_start().starts_with('{'))
+        .nth(index)
+        .map(|(i, _)| i + 1)
 }

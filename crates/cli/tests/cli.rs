@@ -445,7 +445,7 @@ fn check_validates_search_ranges_mirrors_and_grids_like_search() {
             "positive",
         ),
     ] {
-        assert_check_refuses("two_link.toml", w1, to, &["line 78", key, why]);
+        assert_check_refuses("two_link.toml", w1, to, &["line 79", key, why]);
     }
     let grid = "points = [181, 100]";
     assert_check_refuses(

@@ -8,7 +8,7 @@ use crate::model::params::ExprError;
 #[non_exhaustive]
 pub enum ModelError {
     /// The text is not valid TOML or a key has the wrong type.
-    #[error("line {line}: {message}")]
+    #[error("{}{message}", at(*line))]
     Toml {
         /// 1-based line (0 when unknown).
         line: usize,
@@ -16,7 +16,7 @@ pub enum ModelError {
         message: String,
     },
     /// A reference to a body that does not exist.
-    #[error("line {line}: `{toml_path}` names unknown body `{name}`")]
+    #[error("{}`{toml_path}` names unknown body `{name}`", at(*line))]
     UnknownBody {
         /// The unknown name.
         name: String,
@@ -26,7 +26,7 @@ pub enum ModelError {
         line: usize,
     },
     /// Two bodies with the same name.
-    #[error("line {line}: body `{name}` is defined twice")]
+    #[error("{}body `{name}` is defined twice", at(*line))]
     DuplicateBody {
         /// The name.
         name: String,
@@ -34,7 +34,7 @@ pub enum ModelError {
         line: usize,
     },
     /// A reference to a named point a body does not have.
-    #[error("line {line}: `{toml_path}`: body `{body}` has no point `{point}` (it has: {known})")]
+    #[error("{}`{toml_path}`: body `{body}` has no point `{point}` (it has: {known})", at(*line))]
     UnknownPoint {
         /// The body.
         body: String,
@@ -48,7 +48,7 @@ pub enum ModelError {
         line: usize,
     },
     /// A mass or moment of inertia below zero.
-    #[error("line {line}: `{toml_path}` = {value} is negative")]
+    #[error("{}`{toml_path}` = {value} is negative", at(*line))]
     Negative {
         /// The key.
         toml_path: String,
@@ -58,7 +58,7 @@ pub enum ModelError {
         line: usize,
     },
     /// A numeric field or parameter whose expression fails.
-    #[error("line {line}: `{toml_path}`: {source}")]
+    #[error("{}`{toml_path}`: {source}", at(*line))]
     Expression {
         /// The key.
         toml_path: String,
@@ -90,7 +90,7 @@ pub enum ModelError {
         root: String,
     },
     /// The root body has a parent, or a non-root body has none.
-    #[error("line {line}: body `{body}`: {reason}")]
+    #[error("{}body `{body}`: {reason}", at(*line))]
     BadParent {
         /// The body.
         body: String,
@@ -109,7 +109,7 @@ pub enum ModelError {
         negative_couplings: Vec<String>,
     },
     /// Two body/point pairs whose names join to the same quantity name (`y_<body>_<point>`).
-    #[error("line {line}: `{name}` names both {first} and {second}: rename one (quantities such as y_{name} would be ambiguous)")]
+    #[error("{}`{name}` names both {first} and {second}: rename one (quantities such as y_{name} would be ambiguous)", at(*line))]
     NameClash {
         /// The joined name `<body>_<point>`.
         name: String,
@@ -121,7 +121,7 @@ pub enum ModelError {
         line: usize,
     },
     /// A value that is not allowed for a reason other than its sign.
-    #[error("line {line}: `{toml_path}`: {reason}")]
+    #[error("{}`{toml_path}`: {reason}", at(*line))]
     Invalid {
         /// The key.
         toml_path: String,
@@ -130,6 +130,16 @@ pub enum ModelError {
         /// 1-based line.
         line: usize,
     },
+}
+
+/// `line N: ` for a known line, nothing for 0 (an error of a model built in code, such as
+/// a re-rooted phase, whose caller names the place).
+fn at(line: usize) -> String {
+    if line == 0 {
+        String::new()
+    } else {
+        format!("line {line}: ")
+    }
 }
 
 fn singular_message(bodies: &[String], negative: &[String]) -> String {

@@ -371,3 +371,13 @@ fn negative_spring_and_damper_coefficients_are_refused() {
         }
     }
 }
+
+#[test]
+fn errors_of_models_built_in_code_have_no_line_zero() {
+    let m = Model::from_toml_str(GOOD).expect("valid model");
+    let e = m
+        .rerooted("bobb", "origin", gaitfind_dynamics::Root::Floating, &[])
+        .expect_err("unknown body");
+    let msg = e.to_string();
+    assert_eq!(msg, "`phase.root.body` names unknown body `bobb`");
+}

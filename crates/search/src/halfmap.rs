@@ -524,7 +524,12 @@ impl ModelHalfMap {
             } else {
                 format!("{pplace}.until.event")
             };
-            crate::quantity::check_names(&pm, &unknown_names, &pplace)?;
+            let names_place = if spec.phases.is_empty() {
+                format!("search.{name}")
+            } else {
+                pplace.clone()
+            };
+            crate::quantity::check_names(&pm, &unknown_names, &names_place)?;
             let exit = Compiled::new(&pm, &unknown_names, &ev.event, Scope::State, &what)?;
             let direction: Direction = ev.direction.into();
             let mut transfer = Vec::new();
