@@ -350,29 +350,6 @@ fn a_parameter_named_like_a_parser_constant_is_refused() {
 }
 
 #[test]
-fn negative_spring_and_damper_coefficients_are_refused() {
-    for (elem, key) in [
-        (
-            "[[spring]]\nbodies = [\"rod\"]\nstiffness = \"-m\"",
-            "spring[0].stiffness",
-        ),
-        (
-            "[[damper]]\nbodies = [\"rod\", \"bob\"]\ncoefficient = -0.1",
-            "damper[0].coefficient",
-        ),
-    ] {
-        let src = format!("{GOOD}{elem}\n");
-        let want = src.lines().count();
-        match err(&src) {
-            ModelError::Negative {
-                toml_path, line, ..
-            } => assert_eq!((toml_path.as_str(), line), (key, want)),
-            e => panic!("wrong error {e}"),
-        }
-    }
-}
-
-#[test]
 fn errors_of_models_built_in_code_have_no_line_zero() {
     let m = Model::from_toml_str(GOOD).expect("valid model");
     let e = m

@@ -500,7 +500,7 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
     for (i, s) in spec.springs.iter().enumerate() {
         let path = format!("spring[{i}]");
         let (a, b) = pair(&s.bodies, &format!("{path}.bodies"), true)?;
-        let stiffness = ctx.nonneg(&s.stiffness, &format!("{path}.stiffness"))?;
+        let stiffness = ctx.num(&s.stiffness, &format!("{path}.stiffness"))?;
         let rest = match &s.rest {
             Some(r) => ctx.num(r, &format!("{path}.rest"))?,
             None => 0.0,
@@ -515,7 +515,7 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
     for (i, d) in spec.dampers.iter().enumerate() {
         let path = format!("damper[{i}]");
         let (a, b) = pair(&d.bodies, &format!("{path}.bodies"), true)?;
-        let coefficient = ctx.nonneg(&d.coefficient, &format!("{path}.coefficient"))?;
+        let coefficient = ctx.num(&d.coefficient, &format!("{path}.coefficient"))?;
         forces.push(Force::Damper { a, b, coefficient });
     }
     for (i, c) in spec.couplings.iter().enumerate() {
