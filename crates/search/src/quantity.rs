@@ -135,16 +135,16 @@ pub fn meanings(model: &Model, unknowns: &[String], name: &str) -> Vec<(Quantity
         (
             "ddth_",
             Quantity::Accel as fn(usize) -> Quantity,
-            "acceleration",
+            "angular acceleration",
         ),
-        ("dth_", Quantity::Rate, "rate"),
+        ("dth_", Quantity::Rate, "angular rate"),
         ("th_", Quantity::Coord, "angle"),
     ] {
         if let Some(b) = name.strip_prefix(prefix) {
             if let Some(i) = model.body_index(b) {
                 out.push((
                     make(model.angle_coord(i)),
-                    format!("the angular {what} of body `{b}`"),
+                    format!("the {what} of body `{b}`"),
                 ));
             }
         }
