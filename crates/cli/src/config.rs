@@ -143,14 +143,16 @@ fn sets_with(
         if let Some(s) = given {
             let same = split_set(s).is_ok_and(|(_, t)| t.parse::<f64>() == Ok(*v));
             if !same {
-                eprintln!("note: --set {s} replaces {name} = {v} of the parameters_set of {f}");
+                crate::io::note!(
+                    "note: --set {s} replaces {name} = {v} of the parameters_set of {f}"
+                );
             }
         } else if let Some((p, from)) = except.filter(|(p, _)| p == name) {
             if *v != from {
-                eprintln!("note: {f} has {p} = {v}; the branch starts at --from {from}");
+                crate::io::note!("note: {f} has {p} = {v}; the branch starts at --from {from}");
             }
         } else {
-            eprintln!("note: {name} = {v} from the parameters_set of {f}");
+            crate::io::note!("note: {name} = {v} from the parameters_set of {f}");
             out.push(format!("{name}={v}"));
         }
     }
