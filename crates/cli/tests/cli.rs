@@ -1062,3 +1062,24 @@ fn search_expressions_take_scientific_notation_and_refuse_huge_ones() {
     );
     assert!(t.elapsed().as_secs() < 10, "{:?}", t.elapsed());
 }
+
+#[test]
+fn check_notes_negative_force_coefficients() {
+    let m = models().join("one_to_two_link.toml");
+    let m = m.to_str().unwrap();
+    // damper coefficient damper_on*(1 - eps_d)/eps_d: -0.5 at eps_d = 2, 0 by default
+    let out = gaitfind(&["check", m, "--set", "damper_on=1", "--set", "eps_d=2"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("damper") && err.contains("-0.5") && err.contains("feeds energy in"),
+        "no note on the negative damper in: {err}"
+    );
+    let out = gaitfind(&["check", m, "--set", "damper_on=1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(
+        !err.contains("note: damper"),
+        "a note on a damper that is not negative: {err}"
+    );
+}

@@ -3,7 +3,8 @@
 use std::io::Write;
 
 use anyhow::Result;
-use gaitfind_dynamics::{Eom, Root};
+use gaitfind_dynamics::model::Force;
+use gaitfind_dynamics::{Eom, Model, Root};
 
 use crate::args::CheckOpts;
 use crate::config;
@@ -62,6 +63,7 @@ pub fn run(o: &CheckOpts) -> Result<u8> {
     for (k, v) in m.parameters().iter() {
         writeln!(out, "  {k} = {v}")?;
     }
+    negative_coefficients(m);
     if !l.searches.is_empty() {
         writeln!(out, "\nsearches:")?;
         for (name, _) in &l.searches {
@@ -84,5 +86,34 @@ pub fn family(dim: usize) -> String {
         0 => "isolated solutions".into(),
         1 => "a one-parameter family".into(),
         d => format!("a {d}-parameter family"),
+    }
+}
+
+/// Notes on stderr for force elements with a negative coefficient. They are allowed (a
+/// homotopy may pass through them, as `one_to_two_link.toml`'s `eps_d > 1` does), but a
+/// negative damper feeds energy in, a negative spring pushes away from its rest angle and
+/// a negative rotor inertia can make the mass matrix singular: worth saying.
+fn negative_coefficients(m: &Model) {
+    let name = |i: usize| format!("`{}`", m.bodies()[i].name);
+    let pair = |a: usize, b: Option<usize>| match b {
+        Some(b) => format!("{}-{}", name(a), name(b)),
+        None => format!("{}-world", name(a)),
+    };
+    for f in m.forces() {
+        match *f {
+            Force::Spring { a, b, stiffness, .. } if stiffness < 0.0 => crate::io::note!(
+                "note: spring {}: stiffness {stiffness} N m/rad is negative: it pushes away from its rest angle",
+                pair(a, b)
+            ),
+            Force::Damper { a, b, coefficient } if coefficient < 0.0 => crate::io::note!(
+                "note: damper {}: coefficient {coefficient} N m s/rad is negative: it feeds energy in",
+                pair(a, b)
+            ),
+            Force::InertialCoupling { a, b, inertia } if inertia < 0.0 => crate::io::note!(
+                "note: coupling {}: rotor inertia {inertia} kg m^2 is negative (the mass matrix may become singular)",
+                pair(a, Some(b))
+            ),
+            _ => {}
+        }
     }
 }
