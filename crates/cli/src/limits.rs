@@ -173,9 +173,7 @@ pub fn writable_file(flag: &str, path: &Path) -> Result<()> {
 mod tests {
     use super::*;
 
-    /// The default grid of every search of up to three unknowns of every shipped model is
-    /// within the default limit, so none needs `--max-grid-points`; five unknowns
-    /// (`five_link`, 101⁵ points, terabytes) are refused, as they should be.
+    /// The default grid of every search of every shipped model is within the default limit, so none needs `--max-grid-points`.
     #[test]
     fn every_shipped_default_grid_is_within_the_limit() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
@@ -193,13 +191,9 @@ mod tests {
                 let Ok(g) = gaitfind_search::default_grid(&map, None) else {
                     continue; // no ranges: the search runs from --start only
                 };
-                let r = grid(&map, &g, name, MAX_GRID_POINTS, Par::Seq);
-                if g.axes.len() <= 3 {
-                    r.unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
-                    checked += 1;
-                } else {
-                    assert!(r.is_err(), "{}: {name}", path.display());
-                }
+                grid(&map, &g, name, MAX_GRID_POINTS, Par::Seq)
+                    .unwrap_or_else(|e| panic!("{}: {name}: {e:#}", path.display()));
+                checked += 1;
             }
         }
         assert!(checked > 10, "only {checked} searches");
