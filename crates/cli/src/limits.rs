@@ -6,7 +6,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
-use gaitfind_search::{Axis, GridScan, HalfMap, ModelHalfMap, Par, MIN_TOLERANCE};
+use gaitfind_search::{tolerance_problem, Axis, GridScan, HalfMap, ModelHalfMap, Par};
 
 use crate::error::{coded, INVALID_INPUT, IO_ERROR};
 
@@ -46,23 +46,13 @@ pub fn threads(t: Option<usize>) -> Result<Par> {
     }
 }
 
-/// `--tol` (`flag` names it): in [[`MIN_TOLERANCE`], 1).
+/// `--tol` (`flag` names it): in [[`gaitfind_search::MIN_TOLERANCE`], 1), with the search
+/// crate's reason.
 pub fn tolerance(flag: &str, t: f64) -> Result<f64> {
-    if !(t > 0.0 && t < 1.0) {
-        return Err(coded(
-            INVALID_INPUT,
-            anyhow!("{flag} must be in (0, 1), is {t}"),
-        ));
+    match tolerance_problem(t) {
+        Some(reason) => Err(coded(INVALID_INPUT, anyhow!("{flag} {reason}"))),
+        None => Ok(t),
     }
-    if t < MIN_TOLERANCE {
-        return Err(coded(
-            INVALID_INPUT,
-            anyhow!(
-                "{flag} {t:e} is below {MIN_TOLERANCE:.1e} (100 x the double-precision epsilon), which double precision cannot meet"
-            ),
-        ));
-    }
-    Ok(t)
 }
 
 /// Refuses a grid of more than `max_points` points (or more than fit in 64 bits), with the

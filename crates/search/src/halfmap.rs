@@ -111,8 +111,9 @@ fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), Po
 /// tolerance, which at this floor is 10 ε, at that limit.
 pub const MIN_TOLERANCE: f64 = 100.0 * f64::EPSILON;
 
-/// Why `tol` is not a tolerance a search accepts, if it is not.
-fn tolerance_problem(tol: f64) -> Option<String> {
+/// Why `tol` is not an integrator tolerance a search accepts (in [[`MIN_TOLERANCE`], 1)),
+/// or `None` if it is one.
+pub fn tolerance_problem(tol: f64) -> Option<String> {
     if !(tol.is_finite() && tol > 0.0 && tol < 1.0) {
         Some(format!("must be in (0, 1), is {tol}"))
     } else if tol < MIN_TOLERANCE {

@@ -35,8 +35,8 @@ pub mod trajectory;
 pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping};
 pub use error::SearchError;
 pub use halfmap::{
-    Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PhaseObserver, PointFailure, SectionEvent,
-    MIN_TOLERANCE,
+    tolerance_problem, Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PhaseObserver,
+    PointFailure, SectionEvent, MIN_TOLERANCE,
 };
 pub use newton::{Newton, NewtonReport, NewtonStatus};
 pub use report::{
