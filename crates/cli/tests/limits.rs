@@ -58,10 +58,46 @@ fn full() -> Stdio {
 
 const GAIT_A: &str = "1.5505189108054311,11.73304389640534";
 
+/// The three-link ricochet from its published gait at 20°, a short continuation in θ_rel.
+const RICOCHET: [&str; 3] = [
+    "0.3490658503988659",
+    "0.35",
+    "9.99154407961616,3.5008409269869265,-6.91996998252932",
+];
+
+/// A start that is not a solution: a continuation that got as far as the work would stop
+/// there with exit 3, so a refusal (exit 2 or 4) shows that the check came first.
+const NOT_A_GAIT: [&str; 3] = ["0.35", "0.36", "10,3.5,-6.9"];
+
+/// `continue models/three_link.toml --search ricochet --param theta_rel --from FROM --to TO
+/// --start START` (`[from, to, start]`), then `extra`.
+fn ricochet_continue([from, to, start]: [&str; 3], extra: &[&str]) -> Vec<String> {
+    let three = model("three_link.toml");
+    let head = [
+        "continue",
+        &three,
+        "--search",
+        "ricochet",
+        "--param",
+        "theta_rel",
+        "--from",
+        from,
+        "--to",
+        to,
+        "--start",
+        start,
+    ];
+    head.iter().chain(extra).map(|s| s.to_string()).collect()
+}
+
+/// The strings of `args`.
+fn strs(args: &[String]) -> Vec<&str> {
+    args.iter().map(String::as_str).collect()
+}
+
 /// One short run of every command that writes to stdout.
 fn every_command() -> Vec<Vec<String>> {
     let two = model("two_link.toml");
-    let three = model("three_link.toml");
     let v = |a: &[&str]| a.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     vec![
         v(&["check", &two]),
@@ -71,21 +107,7 @@ fn every_command() -> Vec<Vec<String>> {
         ]),
         v(&["search", &two, "--start", GAIT_A, "-q"]),
         v(&["search", &two, "--start", GAIT_A, "-q", "--format", "json"]),
-        v(&[
-            "continue",
-            &three,
-            "--search",
-            "ricochet",
-            "--param",
-            "theta_rel",
-            "--from",
-            "0.3490658503988659",
-            "--to",
-            "0.35",
-            "--start",
-            "9.99154407961616,3.5008409269869265,-6.91996998252932",
-            "-q",
-        ]),
+        ricochet_continue(RICOCHET, &["-q"]),
     ]
 }
 
@@ -218,29 +240,13 @@ fn threads_beyond_the_cap_are_refused() {
 #[test]
 fn tolerances_below_double_precision_are_refused_everywhere() {
     let two = model("two_link.toml");
-    let three = model("three_link.toml");
+    let cont = ricochet_continue(NOT_A_GAIT, &["--tol", "1e-30", "-q"]);
     let runs: [&[&str]; 3] = [
         &["search", &two, "--start", GAIT_A, "--tol", "1e-30", "-q"],
         &[
             "simulate", &two, "--search", "k1", "--start", GAIT_A, "--tol", "1e-30",
         ],
-        &[
-            "continue",
-            &three,
-            "--search",
-            "ricochet",
-            "--param",
-            "theta_rel",
-            "--from",
-            "0.35",
-            "--to",
-            "0.36",
-            "--start",
-            "10,3.5,-6.9",
-            "--tol",
-            "1e-30",
-            "-q",
-        ],
+        &strs(&cont),
     ];
     for args in runs {
         let (code, stderr) = code_and_stderr(args);
@@ -335,27 +341,7 @@ fn unusable_outputs_are_refused_before_the_work() {
     let missing = d.join("no/such/dir/out.csv");
     let missing = missing.to_str().unwrap();
     let two = model("two_link.toml");
-    let three = model("three_link.toml");
-    let cont = |flag: &'static str| -> Vec<String> {
-        [
-            "continue",
-            &three,
-            "--search",
-            "ricochet",
-            "--param",
-            "theta_rel",
-            "--from",
-            "0.35",
-            "--to",
-            "0.36",
-            "--start",
-            "10,3.5,-6.9",
-            flag,
-            file,
-        ]
-        .map(String::from)
-        .to_vec()
-    };
+    let cont = |flag: &'static str| ricochet_continue(NOT_A_GAIT, &[flag, file]);
     let v = |a: &[&str]| a.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     let runs: Vec<(Vec<String>, String)> = vec![
         (
@@ -428,25 +414,8 @@ fn results_reach_stdout_when_a_file_fails_after_the_work() {
     assert!(stderr.contains("solutions.json"), "{stderr}");
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("the results on stdout");
     assert_eq!(v["solutions"][0]["converged"], true);
-    let out = gaitfind(&[
-        "continue",
-        &model("three_link.toml"),
-        "--search",
-        "ricochet",
-        "--param",
-        "theta_rel",
-        "--from",
-        "0.3490658503988659",
-        "--to",
-        "0.35",
-        "--start",
-        "9.99154407961616,3.5008409269869265,-6.91996998252932",
-        "--format",
-        "json",
-        "-q",
-        "-o",
-        dir,
-    ]);
+    let cont = ricochet_continue(RICOCHET, &["--format", "json", "-q", "-o", dir]);
+    let out = gaitfind(&strs(&cont));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(4), "{stderr}");
     assert!(stderr.contains("branch.csv"), "{stderr}");
