@@ -39,7 +39,6 @@ use wide::f64x2;
 use crate::model::{Force, Model, Root, Vec2};
 use crate::ode::{OdeSystem, OdeSystem2, RhsError};
 use crate::scalar::{Dual, Scalar};
-use crate::ModelError;
 
 /// The precomputed equations of motion of one model (immutable, shareable across
 /// threads).
@@ -874,66 +873,6 @@ fn ldlt_solve<S: Scalar>(n: usize, m: &mut [S], b: &mut [S]) -> Result<(), RhsEr
         b[i] = s;
     }
     Ok(())
-}
-
-/// Checks that the mass matrix at `q = 0` is positive definite, naming the bodies whose
-/// coordinates carry no inertia otherwise.
-pub(crate) fn check_mass_matrix_at_rest(model: &Model) -> Result<(), ModelError> {
-    let eom = Eom::new(model);
-    let n = eom.n;
-    let mut ws = eom.workspace::<f64>();
-    let z = vec![0.0; n];
-    eom.assemble(&z, &z, &mut ws);
-    let mut bad = Vec::new();
-    // Factor with pivot deflation so every deficient coordinate is reported, not only the
-    // first.
-    let mut m = ws.m.clone();
-    for j in 0..n {
-        let mut d = m[j * n + j];
-        for k in 0..j {
-            if m[k * n + k] != 0.0 {
-                d -= m[j * n + k] * m[j * n + k] * m[k * n + k];
-            }
-        }
-        let scale = m[j * n + j].abs().max(f64::MIN_POSITIVE);
-        if !(d > 1e-13 * scale) {
-            bad.push(j);
-            m[j * n + j] = 0.0;
-            for i in j + 1..n {
-                m[i * n + j] = 0.0;
-            }
-            continue;
-        }
-        m[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = m[i * n + j];
-            for k in 0..j {
-                if m[k * n + k] != 0.0 {
-                    s -= m[i * n + k] * m[j * n + k] * m[k * n + k];
-                }
-            }
-            m[i * n + j] = s / d;
-        }
-    }
-    if bad.is_empty() {
-        return Ok(());
-    }
-    let names = model.coord_names();
-    let body = |i: usize| model.bodies()[i].name.clone();
-    let negative_couplings = model
-        .forces()
-        .iter()
-        .filter_map(|f| match *f {
-            Force::InertialCoupling { a, b, inertia } if inertia < 0.0 => {
-                Some(format!("{}–{} (I_c = {inertia})", body(a), body(b)))
-            }
-            _ => None,
-        })
-        .collect();
-    Err(ModelError::SingularMassMatrix {
-        bodies: bad.into_iter().map(|j| names[j].clone()).collect(),
-        negative_couplings,
-    })
 }
 
 /// `[q̇, q̈]` at `y = [q, q̇]` for a model of a size known at compile time.

@@ -1,4 +1,5 @@
-//! TOML wire types of a model file and their validation into a [`Model`].
+//! TOML wire types of a model file and their validation into a [`Model`]
+//! ([`Model::from_toml_str`] and its variants with parameter overrides).
 
 use std::collections::BTreeMap;
 
@@ -6,14 +7,44 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use super::params::{self, Expr, NumOrExpr, ParamFailure, Parameters, RawParam};
-use super::{Body, Force, Model, Root, Vec2};
+use super::validate::check_mass_matrix_at_rest;
+use super::{Body, Force, Model, Root, Vec2, MAX_BODIES};
 use crate::ModelError;
 
-/// The most bodies a model file may have. Planar locomotion models have tens; the
-/// equations of motion and `check`'s mass matrix grow as the cube and the square of the
-/// count (a 10 000-body chain took minutes and gigabytes), and 256 bodies still load and
-/// check in a fraction of a second.
-pub const MAX_BODIES: usize = 256;
+impl Model {
+    /// Parses and validates a model from TOML text.
+    ///
+    /// # Errors
+    /// A [`ModelError`] that names the line and key: malformed TOML,
+    /// unknown bodies or points, negative masses, bad expressions, a parent structure that
+    /// is not a tree, or a mass matrix that is singular at rest.
+    pub fn from_toml_str(src: &str) -> Result<Self, ModelError> {
+        load(src, &[])
+    }
+
+    /// Like [`Model::from_toml_str`], with parameter values replaced before anything that
+    /// depends on them is evaluated (`--set name=value`).
+    ///
+    /// # Errors
+    /// As [`Model::from_toml_str`], and [`ModelError::UnknownParameter`] for an override of
+    /// a name the file does not define.
+    pub fn from_toml_str_with(src: &str, overrides: &[(String, f64)]) -> Result<Self, ModelError> {
+        load(src, overrides)
+    }
+
+    /// The same model with more parameter overrides (later ones win).
+    ///
+    /// # Errors
+    /// As [`Model::from_toml_str_with`].
+    pub fn with_parameters(&self, overrides: &[(String, f64)]) -> Result<Self, ModelError> {
+        let mut all = self.overrides.clone();
+        for (n, v) in overrides {
+            all.retain(|(m, _)| m != n);
+            all.push((n.clone(), *v));
+        }
+        load(&self.source, &all)
+    }
+}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -214,7 +245,7 @@ fn toml_error(src: &str, e: toml::de::Error) -> ModelError {
     ModelError::Toml { line, message }
 }
 
-pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, ModelError> {
+fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, ModelError> {
     let spec: FileSpec = toml::from_str(src).map_err(|e| toml_error(src, e))?;
     let lines = Lines(src);
 
@@ -558,6 +589,6 @@ pub(super) fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, Mode
         source: src.to_string(),
         overrides: overrides.to_vec(),
     };
-    crate::eom::check_mass_matrix_at_rest(&model)?;
+    check_mass_matrix_at_rest(&model)?;
     Ok(model)
 }

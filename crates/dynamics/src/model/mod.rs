@@ -10,13 +10,25 @@
 //!
 //! The file format is documented in the repository's README ("Model files"). Loading is a
 //! pure function of the text: [`Model::from_toml_str`].
+//!
+//! This file holds the model's types; `file` reads them from TOML, `reroot` holds a tree
+//! at another point, and `validate` checks what needs the equations of motion (a mass
+//! matrix positive definite at rest). The types depend on none of those, so
+//! [`crate::eom`] builds on them while loading builds on [`crate::eom`].
 
 pub mod params;
 
 mod file;
+mod reroot;
+mod validate;
 
-pub use file::MAX_BODIES;
 pub use params::{Expr, ExprError, NumOrExpr, Parameters};
+
+/// The most bodies a model file may have. Planar locomotion models have tens; the
+/// equations of motion and `check`'s mass matrix grow as the cube and the square of the
+/// count (a 10 000-body chain took minutes and gigabytes), and 256 bodies still load and
+/// check in a fraction of a second.
+pub const MAX_BODIES: usize = 256;
 
 /// A 2-vector `[s, p]` in a body frame or `[x, y]` in the world, metres.
 pub type Vec2 = [f64; 2];
@@ -97,7 +109,8 @@ pub enum Force {
     },
 }
 
-/// A validated planar multibody model.
+/// A validated planar multibody model: read one with [`Model::from_toml_str`], hold it
+/// elsewhere with [`Model::with_root`] or [`Model::rerooted`].
 #[derive(Debug, Clone)]
 pub struct Model {
     pub(crate) name: String,
@@ -113,43 +126,6 @@ pub struct Model {
 }
 
 impl Model {
-    /// Parses and validates a model from TOML text.
-    ///
-    /// # Errors
-    /// A [`ModelError`](crate::ModelError) that names the line and key: malformed TOML,
-    /// unknown bodies or points, negative masses, bad expressions, a parent structure that
-    /// is not a tree, or a mass matrix that is singular at rest.
-    pub fn from_toml_str(src: &str) -> Result<Self, crate::ModelError> {
-        file::load(src, &[])
-    }
-
-    /// Like [`Model::from_toml_str`], with parameter values replaced before anything that
-    /// depends on them is evaluated (`--set name=value`).
-    ///
-    /// # Errors
-    /// As [`Model::from_toml_str`], and
-    /// [`ModelError::UnknownParameter`](crate::ModelError::UnknownParameter) for an
-    /// override of a name the file does not define.
-    pub fn from_toml_str_with(
-        src: &str,
-        overrides: &[(String, f64)],
-    ) -> Result<Self, crate::ModelError> {
-        file::load(src, overrides)
-    }
-
-    /// The same model with more parameter overrides (later ones win).
-    ///
-    /// # Errors
-    /// As [`Model::from_toml_str_with`].
-    pub fn with_parameters(&self, overrides: &[(String, f64)]) -> Result<Self, crate::ModelError> {
-        let mut all = self.overrides.clone();
-        for (n, v) in overrides {
-            all.retain(|(m, _)| m != n);
-            all.push((n.clone(), *v));
-        }
-        file::load(&self.source, &all)
-    }
-
     /// The model's name.
     pub fn name(&self) -> &str {
         &self.name
@@ -225,183 +201,6 @@ impl Model {
         m.root = root;
         m
     }
-    /// The same bodies held at another point: body `body`'s point `point` becomes the root
-    /// point (pinned at `root`'s position or floating), and the bodies in `drop` are
-    /// removed (for example a massless arm that lets go). Absolute angles are unchanged by
-    /// re-rooting, so a state maps across by body name; only the body frames' origins move
-    /// to the new proximal joints.
-    ///
-    /// # Errors
-    /// [`ModelError::UnknownBody`](crate::ModelError::UnknownBody) /
-    /// [`ModelError::UnknownPoint`](crate::ModelError::UnknownPoint) for bad names,
-    /// [`ModelError::NotATree`](crate::ModelError::NotATree) when dropping disconnects
-    /// bodies from the new root, [`ModelError::Invalid`](crate::ModelError::Invalid) for a
-    /// force element on a dropped body, and a singular mass matrix as in loading.
-    pub fn rerooted(
-        &self,
-        body: &str,
-        point: &str,
-        root: Root,
-        drop: &[String],
-    ) -> Result<Model, crate::ModelError> {
-        use crate::ModelError;
-        let unknown = |name: &str, path: &str| ModelError::UnknownBody {
-            name: name.to_string(),
-            toml_path: path.to_string(),
-            line: 0,
-        };
-        let r = self
-            .body_index(body)
-            .ok_or_else(|| unknown(body, "phase.root.body"))?;
-        let rp = self.bodies[r]
-            .point(point)
-            .ok_or_else(|| ModelError::UnknownPoint {
-                body: body.to_string(),
-                point: point.to_string(),
-                known: self.bodies[r]
-                    .points
-                    .iter()
-                    .map(|(n, _)| n.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                toml_path: "phase.root.point".into(),
-                line: 0,
-            })?;
-        let mut keep = vec![true; self.bodies.len()];
-        for d in drop {
-            let i = self.body_index(d).ok_or_else(|| unknown(d, "phase.drop"))?;
-            keep[i] = false;
-        }
-        if !keep[r] {
-            return Err(ModelError::Invalid {
-                toml_path: "phase.drop".into(),
-                reason: format!("the new root body `{body}` cannot be dropped"),
-                line: 0,
-            });
-        }
-        // Undirected edges: (a, point on a, b, point on b) in the current body frames.
-        let edges: Vec<(usize, Vec2, usize, Vec2)> = self
-            .bodies
-            .iter()
-            .enumerate()
-            .filter_map(|(c, b)| b.parent.map(|p| (p, b.joint, c, [0.0, 0.0])))
-            .filter(|(p, _, c, _)| keep[*p] && keep[*c])
-            .collect();
-        let nb = self.bodies.len();
-        let mut parent: Vec<Option<(usize, Vec2)>> = vec![None; nb];
-        let mut origin: Vec<Vec2> = vec![[0.0, 0.0]; nb];
-        let mut seen = vec![false; nb];
-        origin[r] = rp;
-        seen[r] = true;
-        let mut queue = std::collections::VecDeque::from([r]);
-        while let Some(a) = queue.pop_front() {
-            for &(u, pu, v, pv) in &edges {
-                let (other, on_a, on_other) = if u == a {
-                    (v, pu, pv)
-                } else if v == a {
-                    (u, pv, pu)
-                } else {
-                    continue;
-                };
-                if seen[other] {
-                    continue;
-                }
-                seen[other] = true;
-                parent[other] = Some((a, on_a));
-                origin[other] = on_other;
-                queue.push_back(other);
-            }
-        }
-        let orphans: Vec<String> = (0..nb)
-            .filter(|&i| keep[i] && !seen[i])
-            .map(|i| self.bodies[i].name.clone())
-            .collect();
-        if !orphans.is_empty() {
-            return Err(ModelError::NotATree {
-                bodies: orphans,
-                root: body.to_string(),
-            });
-        }
-        let mut index = vec![usize::MAX; nb];
-        let mut bodies = Vec::new();
-        for i in 0..nb {
-            if keep[i] {
-                index[i] = bodies.len();
-                let b = &self.bodies[i];
-                let o = origin[i];
-                let sh = |v: Vec2| [v[0] - o[0], v[1] - o[1]];
-                bodies.push(Body {
-                    name: b.name.clone(),
-                    parent: None,
-                    joint: [0.0, 0.0],
-                    mass: b.mass,
-                    inertia: b.inertia,
-                    com: sh(b.com),
-                    points: b.points.iter().map(|(n, p)| (n.clone(), sh(*p))).collect(),
-                });
-            }
-        }
-        for i in 0..nb {
-            if let (true, Some((p, j))) = (keep[i], parent[i]) {
-                let op = origin[p];
-                bodies[index[i]].parent = Some(index[p]);
-                bodies[index[i]].joint = [j[0] - op[0], j[1] - op[1]];
-            }
-        }
-        let map = |i: usize| -> Result<usize, ModelError> {
-            if keep[i] {
-                Ok(index[i])
-            } else {
-                Err(ModelError::Invalid {
-                    toml_path: "phase.drop".into(),
-                    reason: format!(
-                        "a force element acts on dropped body `{}`",
-                        self.bodies[i].name
-                    ),
-                    line: 0,
-                })
-            }
-        };
-        let forces = self
-            .forces
-            .iter()
-            .map(|f| {
-                Ok(match *f {
-                    Force::Spring {
-                        a,
-                        b,
-                        stiffness,
-                        rest,
-                    } => Force::Spring {
-                        a: map(a)?,
-                        b: b.map(map).transpose()?,
-                        stiffness,
-                        rest,
-                    },
-                    Force::Damper { a, b, coefficient } => Force::Damper {
-                        a: map(a)?,
-                        b: b.map(map).transpose()?,
-                        coefficient,
-                    },
-                    Force::InertialCoupling { a, b, inertia } => Force::InertialCoupling {
-                        a: map(a)?,
-                        b: map(b)?,
-                        inertia,
-                    },
-                })
-            })
-            .collect::<Result<Vec<_>, ModelError>>()?;
-        let m = Model {
-            bodies,
-            root_body: index[r],
-            root,
-            forces,
-            ..self.clone()
-        };
-        crate::eom::check_mass_matrix_at_rest(&m)?;
-        Ok(m)
-    }
-
     /// Looks up `body.point`, returning the body index and the body-frame position.
     pub fn find_point(&self, body: &str, point: &str) -> Option<(usize, Vec2)> {
         let i = self.body_index(body)?;
