@@ -1,0 +1,267 @@
+//! The equations of motion as ODEs: [`MultibodySystem`] (state `[q, q̇]`, with a kernel
+//! per size for small models, one or two states at a time) and [`VariationalSystem`] (the
+//! state with its sensitivity columns).
+
+use std::sync::Arc;
+
+use wide::f64x2;
+
+use super::tables::{Eom, Workspace};
+use crate::ode::{OdeSystem, OdeSystem2, RhsError};
+use crate::scalar::{Dual, Scalar};
+
+impl Eom {
+    /// The state derivative of a small model as a plain function, chosen once in
+    /// [`MultibodySystem::new`] so that a right-hand-side call goes straight to the kernel
+    /// for its size instead of through the dispatch of [`Eom::derivative_to`].
+    fn small_rhs<S: Scalar>(&self) -> Option<SmallRhs<S>> {
+        Some(match (self.n, self.base) {
+            (1, 0) => small_rhs::<S, 1, 0>,
+            (2, 0) => small_rhs::<S, 2, 0>,
+            (3, 0) => small_rhs::<S, 3, 0>,
+            (4, 0) => small_rhs::<S, 4, 0>,
+            (3, 2) => small_rhs::<S, 3, 2>,
+            (4, 2) => small_rhs::<S, 4, 2>,
+            _ => return None,
+        })
+    }
+}
+
+/// `[q̇, q̈]` at `y = [q, q̇]` for a model of a size known at compile time.
+type SmallRhs<S> = fn(&Eom, &[S], &mut [S]) -> Result<(), RhsError>;
+
+/// [`SmallRhs`] for `N` coordinates of which `B` are a floating root's: the whole
+/// evaluation in one function.
+fn small_rhs<S: Scalar, const N: usize, const B: usize>(
+    eom: &Eom,
+    y: &[S],
+    dydt: &mut [S],
+) -> Result<(), RhsError> {
+    let (q, qd) = y.split_at(N);
+    let (dq, dqd) = dydt.split_at_mut(N);
+    eom.qdd_small::<S, N, B>(q, qd, Some(dq), dqd)
+}
+
+/// The model as a first-order ODE, state `y = [q, q̇]`.
+#[derive(Debug, Clone)]
+pub struct MultibodySystem {
+    eom: Arc<Eom>,
+    ws: Workspace<f64>,
+    /// Dual-number workspace and `[q, q̇, q̈]` buffer of the Jacobian.
+    wsd: Workspace<Dual>,
+    dbuf: Vec<Dual>,
+    /// The kernel of a small model, if it is one.
+    small: Option<SmallRhs<f64>>,
+    /// The same for two states at once, and the workspace of larger models.
+    small2: Option<SmallRhs<f64x2>>,
+    ws2: Workspace<f64x2>,
+}
+
+impl MultibodySystem {
+    /// Wraps shared equations of motion with a fresh workspace.
+    pub fn new(eom: Arc<Eom>) -> Self {
+        let ws = eom.workspace();
+        let wsd = eom.workspace();
+        let dbuf = vec![Dual::default(); 3 * eom.n];
+        let small = eom.small_rhs();
+        let small2 = eom.small_rhs();
+        let ws2 = eom.workspace();
+        Self {
+            eom,
+            ws,
+            wsd,
+            dbuf,
+            small,
+            small2,
+            ws2,
+        }
+    }
+    /// The equations of motion.
+    pub fn eom(&self) -> &Eom {
+        &self.eom
+    }
+
+    /// [`OdeSystem::rhs`] for models without a small kernel.
+    #[inline(never)]
+    fn rhs_general(&mut self, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        let n = self.eom.n;
+        let (q, qd) = y.split_at(n);
+        let (dq, dqd) = dydt.split_at_mut(n);
+        self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.ws)
+    }
+}
+
+/// Two states at once, evaluated on [`f64x2`]: each lane bit for bit [`OdeSystem::rhs`] of
+/// its state (see [`crate::scalar`]).
+impl OdeSystem2 for MultibodySystem {
+    #[inline(always)]
+    fn rhs2(&mut self, _t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+        if let Some(f) = self.small2 {
+            return f(&self.eom, y, dydt);
+        }
+        self.rhs2_general(y, dydt)
+    }
+}
+
+impl MultibodySystem {
+    /// [`OdeSystem2::rhs2`] for models without a small kernel.
+    #[inline(never)]
+    fn rhs2_general(&mut self, y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+        let n = self.eom.n;
+        let (q, qd) = y.split_at(n);
+        let (dq, dqd) = dydt.split_at_mut(n);
+        self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.ws2)
+    }
+}
+
+impl OdeSystem for MultibodySystem {
+    fn dim(&self) -> usize {
+        2 * self.eom.n
+    }
+    /// Inlined into the integrator's stages down to the call of the small-model kernel;
+    /// the general path is a function of its own.
+    #[inline(always)]
+    fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        if let Some(f) = self.small {
+            return f(&self.eom, y, dydt);
+        }
+        self.rhs_general(y, dydt)
+    }
+
+    /// Exact `∂f/∂y` by dual numbers, one column (one seeded evaluation of `q̈`) per state
+    /// component, without allocating.
+    fn jacobian_to(&mut self, _t: f64, y: &[f64], jac: &mut [f64]) -> Result<bool, RhsError> {
+        state_jacobian_to(
+            &self.eom,
+            y,
+            jac,
+            2 * self.eom.n,
+            &mut self.wsd,
+            &mut self.dbuf,
+        )?;
+        Ok(true)
+    }
+}
+
+/// `∂f/∂y` of `y' = [q̇, q̈(q, q̇)]` at the state `y[..2n]`, written into the top-left
+/// `2n × 2n` block of the row-major matrix `jac` of row length `ld`: one dual-number
+/// evaluation of `q̈` per column. `buf` holds `3n` duals.
+fn state_jacobian_to(
+    eom: &Eom,
+    y: &[f64],
+    jac: &mut [f64],
+    ld: usize,
+    wsd: &mut Workspace<Dual>,
+    buf: &mut [Dual],
+) -> Result<(), RhsError> {
+    let n = eom.n;
+    let (q, rest) = buf.split_at_mut(n);
+    let (qd, out) = rest.split_at_mut(n);
+    for c in 0..2 * n {
+        for i in 0..n {
+            q[i] = Dual::new(y[i], if c == i { 1.0 } else { 0.0 });
+            qd[i] = Dual::new(y[n + i], if c == n + i { 1.0 } else { 0.0 });
+        }
+        eom.qdd_to(q, qd, out, wsd)?;
+        for i in 0..n {
+            jac[i * ld + c] = if c == n + i { 1.0 } else { 0.0 };
+            jac[(n + i) * ld + c] = out[i].eps;
+        }
+    }
+    Ok(())
+}
+
+impl crate::ode::OdeJacobian for MultibodySystem {
+    /// Exact `∂f/∂y` by dual numbers (see [`OdeSystem::jacobian_to`]).
+    fn jacobian(&mut self, t: f64, y: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {
+        self.jacobian_to(t, y, jac).map(|_| ())
+    }
+}
+
+/// The model with its variational equations: state `y = [q, q̇, Φ₁, …, Φ_m]` where
+/// each column `Φ_i` (length 2n) evolves by `Φ̇_i = (∂f/∂y) Φ_i`. The Jacobian-vector
+/// products are exact (dual numbers), so `Φ` is the sensitivity of the flow to the
+/// initial state up to the integration error.
+#[derive(Debug, Clone)]
+pub struct VariationalSystem {
+    eom: Arc<Eom>,
+    ws: Workspace<f64>,
+    wsd: Workspace<Dual>,
+    cols: usize,
+    buf: Vec<Dual>,
+}
+
+impl VariationalSystem {
+    /// `cols` sensitivity columns.
+    pub fn new(eom: Arc<Eom>, cols: usize) -> Self {
+        let ws = eom.workspace();
+        let wsd = eom.workspace();
+        let n = eom.n;
+        Self {
+            eom,
+            ws,
+            wsd,
+            cols,
+            buf: vec![Dual::default(); 3 * n],
+        }
+    }
+    /// Number of sensitivity columns.
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+    /// The equations of motion.
+    pub fn eom(&self) -> &Eom {
+        &self.eom
+    }
+}
+
+impl OdeSystem for VariationalSystem {
+    fn dim(&self) -> usize {
+        2 * self.eom.n * (1 + self.cols)
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        let n = self.eom.n;
+        let d = 2 * n;
+        {
+            let (q, qd) = y[..d].split_at(n);
+            let (dq, dqd) = dydt[..d].split_at_mut(n);
+            dq.copy_from_slice(qd);
+            self.eom.qdd_to(q, qd, dqd, &mut self.ws)?;
+        }
+        for c in 0..self.cols {
+            let phi = &y[d * (c + 1)..d * (c + 2)];
+            let (qq, rest) = self.buf.split_at_mut(n);
+            let (qv, out) = rest.split_at_mut(n);
+            for i in 0..n {
+                qq[i] = Dual::new(y[i], phi[i]);
+                qv[i] = Dual::new(y[n + i], phi[n + i]);
+            }
+            self.eom.qdd_to(qq, qv, out, &mut self.wsd)?;
+            let dphi = &mut dydt[d * (c + 1)..d * (c + 2)];
+            dphi[..n].copy_from_slice(&phi[n..]);
+            for i in 0..n {
+                dphi[n + i] = out[i].eps;
+            }
+        }
+        Ok(())
+    }
+
+    /// The block-diagonal approximation `diag(J, J, …, J)` of `∂f/∂y`, `J = ∂f/∂x` of the
+    /// model state, without allocating. It drops the blocks `∂(J Φ_i)/∂x` below the diagonal
+    /// (second derivatives of the model): implicit methods use the Jacobian only in their
+    /// Newton iteration matrix, where the exact state block makes the iteration converge for
+    /// the state first and then, the rest being linear in `Φ`, for the sensitivities.
+    fn jacobian_to(&mut self, _t: f64, y: &[f64], jac: &mut [f64]) -> Result<bool, RhsError> {
+        let d = 2 * self.eom.n;
+        let dim = d * (1 + self.cols);
+        jac.fill(0.0);
+        state_jacobian_to(&self.eom, y, jac, dim, &mut self.wsd, &mut self.buf)?;
+        for k in 1..=self.cols {
+            for r in 0..d {
+                let (head, tail) = jac.split_at_mut((k * d + r) * dim);
+                tail[k * d..(k + 1) * d].copy_from_slice(&head[r * dim..r * dim + d]);
+            }
+        }
+        Ok(true)
+    }
+}
