@@ -339,46 +339,79 @@ pub(crate) fn evaluate(
             _ => None,
         });
     }
-    // state: 0 = todo, 1 = in progress, 2 = done
-    let mut state = vec![0u8; raw.len()];
-    fn visit(
-        i: usize,
-        raw: &[RawParam],
-        parsed: &[Option<Expr>],
-        defined: &HashMap<&str, usize>,
-        overrides: &[(String, f64)],
-        state: &mut [u8],
-        stack: &mut Vec<usize>,
-        out: &mut Parameters,
-    ) -> Result<(), ParamFailure> {
-        if state[i] == 2 {
+    let mut order = Order {
+        raw,
+        parsed: &parsed,
+        defined: &defined,
+        overrides,
+        state: vec![0u8; raw.len()],
+        stack: Vec::new(),
+        out,
+    };
+    for i in 0..raw.len() {
+        order.visit(i)?;
+    }
+    let out = order.out;
+    // Keep definition order for reporting: rebuild in file order after builtins.
+    let mut ordered = Parameters::default();
+    for (n, v) in builtins {
+        if !defined.contains_key(n) {
+            ordered.push(n, *v);
+        }
+    }
+    for r in raw {
+        ordered.push(&r.name, out.get(&r.name).expect("invariant: evaluated"));
+    }
+    Ok(ordered)
+}
+
+/// The depth-first walk of [`evaluate`]: each definition is evaluated after the ones its
+/// expression names, and a definition met again while it is in progress is a cycle.
+struct Order<'a> {
+    raw: &'a [RawParam],
+    parsed: &'a [Option<Expr>],
+    defined: &'a HashMap<&'a str, usize>,
+    overrides: &'a [(String, f64)],
+    /// Per definition: 0 = todo, 1 = in progress, 2 = done.
+    state: Vec<u8>,
+    /// The definitions in progress, outermost first.
+    stack: Vec<usize>,
+    /// The values so far, in evaluation order.
+    out: Parameters,
+}
+
+impl Order<'_> {
+    /// Evaluates definition `i` and, first, everything it depends on.
+    fn visit(&mut self, i: usize) -> Result<(), ParamFailure> {
+        let raw = self.raw;
+        if self.state[i] == 2 {
             return Ok(());
         }
-        if state[i] == 1 {
-            let start = stack.iter().position(|&s| s == i).unwrap_or(0);
+        if self.state[i] == 1 {
+            let start = self.stack.iter().position(|&s| s == i).unwrap_or(0);
             return Err(ParamFailure::Cycle {
-                names: stack[start..]
+                names: self.stack[start..]
                     .iter()
                     .map(|&s| raw[s].name.clone())
                     .collect(),
             });
         }
-        state[i] = 1;
-        stack.push(i);
+        self.state[i] = 1;
+        self.stack.push(i);
         let r = &raw[i];
-        let value = if let Some((_, v)) = overrides.iter().find(|(n, _)| *n == r.name) {
+        let value = if let Some((_, v)) = self.overrides.iter().find(|(n, _)| *n == r.name) {
             *v
         } else {
-            match (&r.value, &parsed[i]) {
+            match (&r.value, &self.parsed[i]) {
                 (NumOrExpr::Num(v), _) => *v,
                 (NumOrExpr::Int(v), _) => *v as f64,
                 (NumOrExpr::Expr(_), Some(e)) => {
                     for dep in e.var_names() {
-                        if let Some(&j) = defined.get(dep.as_str()) {
-                            visit(j, raw, parsed, defined, overrides, state, stack, out)?;
+                        if let Some(&j) = self.defined.get(dep.as_str()) {
+                            self.visit(j)?;
                         }
                     }
-                    out.eval(e).map_err(|source| ParamFailure::Expr {
+                    self.out.eval(e).map_err(|source| ParamFailure::Expr {
                         name: r.name.clone(),
                         line: r.line,
                         source,
@@ -396,28 +429,11 @@ pub(crate) fn evaluate(
                 },
             });
         }
-        out.push(&r.name, value);
-        stack.pop();
-        state[i] = 2;
+        self.out.push(&r.name, value);
+        self.stack.pop();
+        self.state[i] = 2;
         Ok(())
     }
-    let mut stack = Vec::new();
-    for i in 0..raw.len() {
-        visit(
-            i, raw, &parsed, &defined, overrides, &mut state, &mut stack, &mut out,
-        )?;
-    }
-    // Keep definition order for reporting: rebuild in file order after builtins.
-    let mut ordered = Parameters::default();
-    for (n, v) in builtins {
-        if !defined.contains_key(n) {
-            ordered.push(n, *v);
-        }
-    }
-    for r in raw {
-        ordered.push(&r.name, out.get(&r.name).expect("invariant: evaluated"));
-    }
-    Ok(ordered)
 }
 
 /// exmex's message, unless it describes exmex's internals (token and node
