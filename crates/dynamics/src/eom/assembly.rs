@@ -93,6 +93,20 @@ impl Eom {
                 couple(n, ws, qd, bj, bk, a);
             }
         }
+        self.add_forces(n, base, q, qd, ws);
+    }
+
+    /// The terms of the force elements: spring and damper torques into `f`, inertial
+    /// couplings into `M`.
+    #[inline(always)]
+    fn add_forces<S: Scalar>(
+        &self,
+        n: usize,
+        base: usize,
+        q: &[S],
+        qd: &[S],
+        ws: &mut Scratch<'_, S>,
+    ) {
         for f in &self.forces {
             match *f {
                 Force::Spring {
