@@ -15,11 +15,52 @@
 //! y(s) = c0 + s(c1 + (s − c2 + 1)(c2' + (s − c1 + 1) c3)),   c1, c2 = (4 ∓ √6)/10
 //! ```
 //!
-//! The number of coefficients tells the forms apart. The coefficients are laid out component-major (`coeffs[i*M + j]`) so that one
-//! component's polynomial is contiguous, which serves both the all-components evaluation and
-//! the single-component one used inside event location.
+//! [`Interpolant`] names the form, and this module owns the evaluation of each: the solvers
+//! fill the coefficients and depend on this module, never the other way round. The
+//! coefficients are laid out component-major (`coeffs[i*M + j]`) so that one component's
+//! polynomial is contiguous, which serves both the all-components evaluation and the
+//! single-component one used inside event location.
 
-use super::radau::{radau_poly, RADAU_COEFS};
+/// Node `c1 = (4 − √6)/10` of Radau IIA (the nodes are `c1 < c2 < c3 = 1`).
+pub(crate) const RADAU_C1: f64 = 0.155_051_025_721_682_2;
+/// Node `c2 = (4 + √6)/10` of Radau IIA.
+pub(crate) const RADAU_C2: f64 = 0.644_948_974_278_317_8;
+
+/// The form of the continuous extension of a step, one per method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Interpolant {
+    /// Shampine's continuous extension of `DOPRI5` (`CONTD5`): Hairer's nested form with 5
+    /// coefficients, order 4.
+    Dopri5,
+    /// The continuous extension of `DOP853` (`CONTD8`): nested form with 8 coefficients,
+    /// order 7.
+    Dop853,
+    /// The collocation polynomial of Radau IIA (`CONTR5`): 4 coefficients in Newton form
+    /// about the step end, degree 3.
+    Radau5,
+}
+
+impl Interpolant {
+    /// Coefficients per state component.
+    #[inline]
+    pub(crate) const fn n_coef(self) -> usize {
+        match self {
+            Interpolant::Dopri5 => 5,
+            Interpolant::Dop853 => 8,
+            Interpolant::Radau5 => 4,
+        }
+    }
+
+    /// Order of the interpolant inside the step.
+    #[inline]
+    const fn order(self) -> usize {
+        match self {
+            Interpolant::Dopri5 => 4,
+            Interpolant::Dop853 => 7,
+            Interpolant::Radau5 => 3,
+        }
+    }
+}
 
 /// Why a dense-output evaluation was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -58,30 +99,29 @@ pub struct DenseStep<'a> {
     t_start: f64,
     t_end: f64,
     dim: usize,
-    /// Coefficients per component: 5 (DOPRI5), 8 (DOP853) or 4 (Radau IIA).
-    n_coef: usize,
+    /// The form of the polynomial of each component.
+    form: Interpolant,
     coeffs: &'a [f64],
 }
 
 impl<'a> DenseStep<'a> {
-    /// Builds a view; `coeffs` must hold `dim * n_coef` values, component-major.
+    /// Builds a view; `coeffs` must hold `dim * form.n_coef()` values, component-major.
     pub(crate) fn new(
         t_old: f64,
         h: f64,
         t_end: f64,
         dim: usize,
-        n_coef: usize,
+        form: Interpolant,
         coeffs: &'a [f64],
     ) -> Self {
-        debug_assert!(n_coef == 5 || n_coef == 8 || n_coef == RADAU_COEFS);
-        debug_assert_eq!(coeffs.len(), dim * n_coef);
+        debug_assert_eq!(coeffs.len(), dim * form.n_coef());
         Self {
             t_old,
             h,
             t_start: t_old,
             t_end,
             dim,
-            n_coef,
+            form,
             coeffs,
         }
     }
@@ -119,11 +159,7 @@ impl<'a> DenseStep<'a> {
     #[inline]
     #[must_use]
     pub fn order(&self) -> usize {
-        match self.n_coef {
-            8 => 7,
-            5 => 4,
-            _ => 3,
-        }
+        self.form.order()
     }
 
     /// Returns true if and only if `t` (s) lies in `[t_start, t_end]` up to a rounding slack
@@ -186,14 +222,10 @@ impl<'a> DenseStep<'a> {
     #[inline]
     pub(crate) fn eval_unchecked(&self, t: f64, y: &mut [f64]) {
         let s = self.theta(t);
-        if self.n_coef == 8 {
-            eval_all::<8>(self.coeffs, s, y);
-        } else if self.n_coef == 5 {
-            eval_all::<5>(self.coeffs, s, y);
-        } else {
-            for (c, yi) in self.coeffs.chunks_exact(RADAU_COEFS).zip(y.iter_mut()) {
-                *yi = radau_poly(c.try_into().expect("invariant: 4 coefficients"), s);
-            }
+        match self.form {
+            Interpolant::Dop853 => eval_all::<8>(self.coeffs, s, y, poly::<8>),
+            Interpolant::Dopri5 => eval_all::<5>(self.coeffs, s, y, poly::<5>),
+            Interpolant::Radau5 => eval_all::<4>(self.coeffs, s, y, collocation_poly),
         }
     }
 
@@ -207,27 +239,23 @@ impl<'a> DenseStep<'a> {
     #[must_use]
     pub fn eval_component(&self, t: f64, i: usize) -> f64 {
         let s = self.theta(t);
-        let m = self.n_coef;
-        let c = &self.coeffs[i * m..(i + 1) * m];
-        if m == 8 {
-            poly::<8>(c.try_into().expect("invariant: 8 coefficients"), s)
-        } else if m == 5 {
-            poly::<5>(c.try_into().expect("invariant: 5 coefficients"), s)
-        } else {
-            radau_poly(c.try_into().expect("invariant: 4 coefficients"), s)
+        match self.form {
+            Interpolant::Dop853 => poly::<8>(self.component_coeffs::<8>(i), s),
+            Interpolant::Dopri5 => poly::<5>(self.component_coeffs::<5>(i), s),
+            Interpolant::Radau5 => collocation_poly(self.component_coeffs::<4>(i), s),
         }
     }
 }
 
 impl DenseStep<'_> {
-    /// Coefficients per component: 5 (DOPRI5) or 8 (DOP853).
+    /// The form of the interpolant.
     #[inline]
-    pub(crate) fn n_coef(&self) -> usize {
-        self.n_coef
+    pub(crate) fn form(&self) -> Interpolant {
+        self.form
     }
 
-    /// The nested-form coefficients of component `i`; `M` must equal
-    /// [`n_coef`](Self::n_coef).
+    /// The coefficients of component `i`; `M` must equal the form's
+    /// [`n_coef`](Interpolant::n_coef).
     ///
     /// # Panics
     ///
@@ -339,10 +367,25 @@ const fn bernstein_recurrence<const M: usize>(c: &[f64; M]) -> [f64; M] {
 }
 
 #[inline(always)]
-fn eval_all<const M: usize>(coeffs: &[f64], s: f64, y: &mut [f64]) {
+fn eval_all<const M: usize>(
+    coeffs: &[f64],
+    s: f64,
+    y: &mut [f64],
+    p: impl Fn(&[f64; M], f64) -> f64,
+) {
     for (c, yi) in coeffs.chunks_exact(M).zip(y.iter_mut()) {
-        *yi = poly::<M>(c.try_into().expect("invariant: chunk of M"), s);
+        *yi = p(c.try_into().expect("invariant: chunk of M"), s);
     }
+}
+
+/// The collocation polynomial of Radau IIA at `θ = (t − t_old)/h` from its coefficients
+/// (`CONTR5`).
+#[inline(always)]
+pub(crate) fn collocation_poly(c: &[f64; 4], theta: f64) -> f64 {
+    const C1M1: f64 = RADAU_C1 - 1.0;
+    const C2M1: f64 = RADAU_C2 - 1.0;
+    let s = theta - 1.0;
+    c[0] + s * (c[1] + (s - C2M1) * (c[2] + (s - C1M1) * c[3]))
 }
 
 /// Hairer's nested form: the multiplier of `c_j` alternates θ, 1−θ, θ, … from `j = 1`.
@@ -437,7 +480,7 @@ mod tests {
     #[test]
     fn test_eval_to_checks_span_and_length() {
         let coeffs = [1.0, 1.0, 0.0, 0.0, 0.0];
-        let d = DenseStep::new(1.0, 2.0, 3.0, 1, 5, &coeffs);
+        let d = DenseStep::new(1.0, 2.0, 3.0, 1, Interpolant::Dopri5, &coeffs);
         let mut y = [0.0];
         d.eval_to(2.0, &mut y).expect("inside");
         assert_eq!(y[0], 1.5);

@@ -9,6 +9,7 @@
 #![allow(clippy::excessive_precision)]
 
 use super::control::{all_finite, call_rhs, explicit_step, solver_api, stepper_impl, Core, Scheme};
+use super::dense::Interpolant;
 use super::{DopriOptions, IntegrateError, OdeSystem, RhsError};
 
 // Coefficients of dop853.f (Hairer's decimal expansions of the Dormand–Prince tableau).
@@ -222,7 +223,7 @@ impl Dop853 {
     /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
     /// [`DopriOptions`]).
     pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
-        let core = Core::new(dim, opts, 8)?;
+        let core = Core::new(dim, opts, Interpolant::Dop853)?;
         let v = || vec![0.0; dim];
         Ok(Self {
             core,

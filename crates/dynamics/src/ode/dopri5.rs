@@ -5,6 +5,7 @@
 //! follow `dopri5.f`; see [`DormandPrince45`].
 
 use super::control::{all_finite, call_rhs, explicit_step, solver_api, stepper_impl, Core, Scheme};
+use super::dense::Interpolant;
 use super::lanes::{lanes, Lane};
 use super::{DopriOptions, IntegrateError, OdeSystem};
 
@@ -104,7 +105,7 @@ impl DormandPrince45 {
     /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
     /// [`DopriOptions`]).
     pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
-        let core = Core::new(dim, opts, 5)?;
+        let core = Core::new(dim, opts, Interpolant::Dopri5)?;
         let v = || vec![0.0; dim];
         Ok(Self {
             core,

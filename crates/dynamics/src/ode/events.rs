@@ -25,7 +25,7 @@
 //!   are (down to that resolution), where sampling misses any pair between two samples.
 //!   Refinement then evaluates that one component only.
 
-use super::dense::{bernstein, DenseStep};
+use super::dense::{bernstein, DenseStep, Interpolant};
 use super::root::find_root;
 
 /// Number of equal parts of each step at whose ends the event functions are sampled.
@@ -234,9 +234,9 @@ impl EventTracker {
     ) -> Option<(usize, f64)> {
         // Level events on the Dormand–Prince interpolants (nested form, 5 or 8 coefficients)
         // are isolated exactly; Radau's collocation polynomial is sampled like any event.
-        match (self.all_levels, dense.n_coef()) {
-            (true, 5) => return self.scan_levels::<5>(dense, y_end),
-            (true, 8) => return self.scan_levels::<8>(dense, y_end),
+        match (self.all_levels, dense.form()) {
+            (true, Interpolant::Dopri5) => return self.scan_levels::<5>(dense, y_end),
+            (true, Interpolant::Dop853) => return self.scan_levels::<8>(dense, y_end),
             _ => {}
         }
         let m = self.m;

@@ -6,6 +6,7 @@ use super::control::{
     finish_accept, judge_with, locate_event, plan_attempt, prepare_core, Control, Core, Judged,
     Scheme,
 };
+use super::dense::Interpolant;
 use super::dopri5::{
     dense_coefficients, with_small_dim, A21, A31, A32, A41, A42, A43, A51, A52, A53, A54, A61, A62,
     A63, A64, A65, A71, A73, A74, A75, A76, C2, C3, C4, C5, E1, E3, E4, E5, E6, E7,
@@ -133,7 +134,7 @@ impl DormandPrince45x2 {
     /// [`DopriOptions`]).
     pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
         let lane = LaneState {
-            core: Core::new(dim, opts, 5)?,
+            core: Core::new(dim, opts, Interpolant::Dopri5)?,
             y1: vec![0.0; dim],
             f1: vec![0.0; dim],
         };

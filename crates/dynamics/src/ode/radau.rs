@@ -33,14 +33,11 @@ use faer::perm::PermRef;
 use faer::{c64, Mat, MatMut, Par};
 
 use super::control::{all_finite, call_rhs, solver_api, stepper_impl, Core, H_FLOOR, UROUND};
+use super::dense::{Interpolant, RADAU_C1 as C1, RADAU_C2 as C2};
 use super::{DopriOptions, IntegrateError, OdeSystem, RhsError};
 
 /// Dense-output coefficients per component: the collocation polynomial of degree 3.
-pub(crate) const RADAU_COEFS: usize = 4;
-
-// Nodes c1, c2 (c3 = 1) of Radau IIA, (4 ∓ √6)/10.
-const C1: f64 = 0.155_051_025_721_682_2;
-const C2: f64 = 0.644_948_974_278_317_8;
+const RADAU_COEFS: usize = Interpolant::Radau5.n_coef();
 const C1M1: f64 = C1 - 1.0;
 const C2M1: f64 = C2 - 1.0;
 const C1MC2: f64 = C1 - C2;
@@ -84,13 +81,6 @@ const QUOT1: f64 = 1.0;
 const QUOT2: f64 = 1.2;
 /// Singular iteration matrices tolerated in a row before giving up (`radau5.f`: 5).
 const MAX_SINGULAR: usize = 5;
-
-/// The collocation polynomial at `θ = (t − t_old)/h` from its coefficients (`CONTR5`).
-#[inline(always)]
-pub(crate) fn radau_poly(c: &[f64; RADAU_COEFS], theta: f64) -> f64 {
-    let s = theta - 1.0;
-    c[0] + s * (c[1] + (s - C2M1) * (c[2] + (s - C1M1) * c[3]))
-}
 
 /// One LU factorisation with its permutation, factorised in place.
 #[derive(Debug, Clone)]
@@ -274,7 +264,7 @@ impl Radau5 {
     /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
     /// [`DopriOptions`]).
     pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
-        let core = Core::new(dim, opts, RADAU_COEFS)?;
+        let core = Core::new(dim, opts, Interpolant::Radau5)?;
         let v = || vec![0.0; dim];
         let req = factor::lu_in_place_scratch::<usize, c64>(dim, dim, Par::Seq, Default::default())
             .or(factor::lu_in_place_scratch::<usize, f64>(
@@ -715,6 +705,7 @@ impl Radau5 {
 
 #[cfg(test)]
 mod tests {
+    use super::super::dense::collocation_poly;
     use super::*;
 
     #[test]
@@ -778,7 +769,7 @@ mod tests {
         let c2 = (ak - c1) / C1M1;
         let c = [z3, c1, c2, c2 - acont3];
         for th in [0.0, 0.3, C1, C2, 0.8, 1.0] {
-            let p = radau_poly(&c, th);
+            let p = collocation_poly(&c, th);
             assert!((p - th.powi(3)).abs() < 1e-14, "θ = {th}: {p}");
         }
     }
