@@ -188,7 +188,7 @@ fn multibody_integration_does_not_allocate() {
 fn paired_integration_does_not_allocate() {
     // Two trajectories of the two-link model side by side (`DormandPrince45x2`), each
     // stopping at its third falling zero of the first rate.
-    use gaitfind_dynamics::ode::{DopriOptions, DormandPrince45x2};
+    use gaitfind_dynamics::ode::{DormandPrince45x2, StepOptions};
     use std::sync::Arc;
     let src = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -198,7 +198,7 @@ fn paired_integration_does_not_allocate() {
     let m = gaitfind_dynamics::Model::from_toml_str(&src).expect("valid model");
     let mut sys =
         gaitfind_dynamics::MultibodySystem::new(Arc::new(gaitfind_dynamics::Eom::new(&m)));
-    let mut pair = DormandPrince45x2::new(4, DopriOptions::dopri5(1e-10, 1e-10)).expect("valid");
+    let mut pair = DormandPrince45x2::new(4, StepOptions::new(1e-10, 1e-10)).expect("valid");
     let (mut e0, mut e1) = (Events, Events);
     let mut go = |pair: &mut DormandPrince45x2| {
         pair.reset(0, 0.0, &[0.0, 0.0, 4.0, 9.0]).expect("valid");

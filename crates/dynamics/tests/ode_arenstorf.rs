@@ -7,7 +7,7 @@
 //! control, error norm, initial step and counting are those of `dopri5.f`.
 
 use gaitfind_dynamics::ode::{
-    Dop853, DopriOptions, DormandPrince45, OdeSystem, RhsError, Stats, Stop,
+    Dop853, DormandPrince45, OdeSystem, RhsError, Stats, StepOptions, Stop,
 };
 
 const MU: f64 = 0.012277471;
@@ -39,7 +39,7 @@ impl OdeSystem for Arenstorf {
 }
 
 fn run_dopri5(tol: f64) -> (Stats, [f64; 4]) {
-    let mut s = DormandPrince45::new(4, DopriOptions::dopri5(tol, tol)).expect("valid options");
+    let mut s = DormandPrince45::new(4, StepOptions::new(tol, tol)).expect("valid options");
     s.reset(0.0, &Y0).expect("valid initial state");
     let stop = s
         .integrate(&mut Arenstorf, &mut (), PERIOD, &mut ())
@@ -51,7 +51,7 @@ fn run_dopri5(tol: f64) -> (Stats, [f64; 4]) {
 }
 
 fn run_dop853(tol: f64) -> (Stats, [f64; 4]) {
-    let mut s = Dop853::new(4, DopriOptions::dop853(tol, tol)).expect("valid options");
+    let mut s = Dop853::new(4, StepOptions::new(tol, tol)).expect("valid options");
     s.reset(0.0, &Y0).expect("valid initial state");
     let stop = s
         .integrate(&mut Arenstorf, &mut (), PERIOD, &mut ())
@@ -160,7 +160,7 @@ fn dop853_arenstorf_1e12_closes_orbit() {
 #[test]
 fn stepping_by_hand_matches_integrate_bitwise() {
     let (st, y) = run_dopri5(1e-7);
-    let mut s = DormandPrince45::new(4, DopriOptions::dopri5(1e-7, 1e-7)).expect("valid options");
+    let mut s = DormandPrince45::new(4, StepOptions::new(1e-7, 1e-7)).expect("valid options");
     s.reset(0.0, &Y0).expect("valid initial state");
     while s.state().0 < PERIOD {
         s.step(&mut Arenstorf, PERIOD).expect("step succeeds");

@@ -7,8 +7,8 @@
 use std::ops::ControlFlow;
 
 use gaitfind_dynamics::ode::{
-    DenseStep, Dop853, DopriOptions, DormandPrince45, Method, OdeSystem, RhsError, Solver,
-    StepObserver, Tolerances,
+    DenseStep, Dop853, DormandPrince45, Method, OdeSystem, RhsError, Solver, StepObserver,
+    StepOptions, Tolerances,
 };
 
 /// y'' = -y with y(0) = (1, 0): y = (cos t, -sin t).
@@ -105,9 +105,9 @@ where
 }
 
 fn dopri5_once(h: f64) -> (f64, f64, f64) {
-    let opts = DopriOptions {
+    let opts = StepOptions {
         initial_step: Some(h),
-        ..DopriOptions::dopri5(1.0, 1.0)
+        ..StepOptions::new(1.0, 1.0)
     };
     let mut s = DormandPrince45::new(1, opts).expect("valid");
     s.reset(0.0, &[1.0]).expect("valid");
@@ -127,9 +127,9 @@ fn dopri5_once(h: f64) -> (f64, f64, f64) {
 }
 
 fn dop853_once(h: f64) -> (f64, f64, f64) {
-    let opts = DopriOptions {
+    let opts = StepOptions {
         initial_step: Some(h),
-        ..DopriOptions::dop853(1.0, 1.0)
+        ..StepOptions::new(1.0, 1.0)
     };
     let mut s = Dop853::new(1, opts).expect("valid");
     s.reset(0.0, &[1.0]).expect("valid");
@@ -178,7 +178,7 @@ fn dop853_dense_output_has_order_7() {
 
 #[test]
 fn dense_view_before_any_step_is_the_initial_state() {
-    let mut s = Dop853::new(2, DopriOptions::dop853(1e-8, 1e-8)).expect("valid");
+    let mut s = Dop853::new(2, StepOptions::new(1e-8, 1e-8)).expect("valid");
     s.reset(3.0, &[1.5, -2.0]).expect("valid");
     let d = s.dense();
     assert_eq!((d.t_start(), d.t_end()), (3.0, 3.0));

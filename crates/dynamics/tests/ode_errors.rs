@@ -1,8 +1,9 @@
 //! Failure modes: every bad input or breakdown is an `Err`, never a panic.
 
 use gaitfind_dynamics::ode::{
-    AbsTol, Dop853, DopriOptions, DormandPrince45, IntegrateError, InterpolationError, Method,
-    OdeSystem, RhsError, Solver, Stop, Tolerances,
+    AbsTol, Dop853, DopriConfig, DormandPrince45, DormandPrince45x2, IntegrateError,
+    InterpolationError, Method, OdeSystem, Radau5, Radau5Config, RhsError, Solver, StepOptions,
+    Stop, Tolerances,
 };
 
 /// y' = y², y(0) = 1: y = 1/(1 − t) blows up at t = 1.
@@ -81,10 +82,10 @@ fn blow_up_ends_in_underflow_or_non_finite_state() {
 
 #[test]
 fn max_steps_is_enforced() {
-    let opts = DopriOptions {
+    let opts = StepOptions {
         max_steps: 10,
         max_step: Some(1e-3),
-        ..DopriOptions::dopri5(1e-8, 1e-8)
+        ..StepOptions::new(1e-8, 1e-8)
     };
     let mut s = DormandPrince45::new(2, opts).expect("valid");
     s.reset(0.0, &[1.0, 0.0]).expect("valid");
@@ -125,7 +126,7 @@ fn rhs_error_is_wrapped_with_its_time() {
 
 #[test]
 fn non_finite_rhs_at_start_is_reported() {
-    let mut s = Dop853::new(2, DopriOptions::dop853(1e-8, 1e-8)).expect("valid");
+    let mut s = Dop853::new(2, StepOptions::new(1e-8, 1e-8)).expect("valid");
     s.reset(0.0, &[1.0, 0.0]).expect("valid");
     let mut sys = Failing {
         t_fail: 0.0,
@@ -142,7 +143,7 @@ fn non_finite_rhs_at_start_is_reported() {
 
 #[test]
 fn nan_from_rhs_mid_run_shrinks_the_step_until_underflow() {
-    let mut s = DormandPrince45::new(2, DopriOptions::dopri5(1e-8, 1e-8)).expect("valid");
+    let mut s = DormandPrince45::new(2, StepOptions::new(1e-8, 1e-8)).expect("valid");
     s.reset(0.0, &[1.0, 0.0]).expect("valid");
     let mut sys = Failing {
         t_fail: 0.5,
@@ -158,7 +159,7 @@ fn nan_from_rhs_mid_run_shrinks_the_step_until_underflow() {
 
 #[test]
 fn bad_initial_state_and_times_are_rejected() {
-    let mut s = DormandPrince45::new(2, DopriOptions::dopri5(1e-8, 1e-8)).expect("valid");
+    let mut s = DormandPrince45::new(2, StepOptions::new(1e-8, 1e-8)).expect("valid");
     assert_eq!(
         s.reset(0.0, &[1.0, f64::NAN]),
         Err(IntegrateError::NonFiniteState { t: 0.0 })
@@ -220,7 +221,7 @@ fn bad_tolerances_are_rejected() {
             ),
             "{tol:?}"
         );
-        let mut s = Dop853::new(2, DopriOptions::dop853(1e-8, 1e-9)).expect("valid");
+        let mut s = Dop853::new(2, StepOptions::new(1e-8, 1e-9)).expect("valid");
         assert!(s.set_tolerances(tol).is_err());
         assert_eq!(
             s.options().tol.abs_tol,
@@ -228,16 +229,16 @@ fn bad_tolerances_are_rejected() {
             "old tolerances kept"
         );
     }
-    let mut s = Dop853::new(2, DopriOptions::dop853(1e-8, 1e-9)).expect("valid");
+    let mut s = Dop853::new(2, StepOptions::new(1e-8, 1e-9)).expect("valid");
     s.set_tolerances(Tolerances::per_component(1e-6, vec![1e-6, 1e-3]))
         .expect("valid per-component tolerances");
     assert_eq!(s.options().tol.rel_tol, 1e-6);
     assert!(matches!(
         DormandPrince45::new(
             2,
-            DopriOptions {
+            StepOptions {
                 initial_step: Some(f64::NAN),
-                ..DopriOptions::dopri5(1e-8, 1e-8)
+                ..StepOptions::new(1e-8, 1e-8)
             }
         ),
         Err(IntegrateError::InvalidTolerance { .. })
@@ -246,7 +247,7 @@ fn bad_tolerances_are_rejected() {
 
 #[test]
 fn dense_output_outside_the_step_is_an_error() {
-    let mut s = DormandPrince45::new(2, DopriOptions::dopri5(1e-8, 1e-8)).expect("valid");
+    let mut s = DormandPrince45::new(2, StepOptions::new(1e-8, 1e-8)).expect("valid");
     s.reset(0.0, &[1.0, 0.0]).expect("valid");
     s.step(&mut ok_failing(), 1.0).expect("one step");
     let d = s.dense();
@@ -272,9 +273,9 @@ fn dense_output_outside_the_step_is_an_error() {
 fn per_component_tolerances_are_used() {
     // a loose absolute tolerance on one component lets the steps grow
     let run = |abs: Vec<f64>| {
-        let opts = DopriOptions {
+        let opts = StepOptions {
             tol: Tolerances::per_component(1e-12, abs),
-            ..DopriOptions::dopri5(1.0, 1.0)
+            ..StepOptions::new(1.0, 1.0)
         };
         let mut s = DormandPrince45::new(2, opts).expect("valid");
         s.reset(0.0, &[1.0, 0.0]).expect("valid");
@@ -283,4 +284,58 @@ fn per_component_tolerances_are_used() {
         s.stats().n_steps
     };
     assert!(run(vec![1e-12, 1e-3]) < run(vec![1e-12, 1e-12]));
+}
+
+#[test]
+fn invalid_method_configurations_are_rejected() {
+    let opts = StepOptions::new(1e-8, 1e-8);
+    let bad_beta = DopriConfig {
+        beta: 0.3,
+        ..DopriConfig::dopri5()
+    };
+    assert_eq!(
+        DormandPrince45::with_config(2, opts.clone(), bad_beta).err(),
+        Some(IntegrateError::InvalidTolerance {
+            what: "beta must lie in [0, 0.2]"
+        })
+    );
+    assert!(Dop853::with_config(2, opts.clone(), bad_beta).is_err());
+    assert!(DormandPrince45x2::with_config(2, opts.clone(), bad_beta).is_err());
+    let bad_newton = Radau5Config {
+        max_newton_iterations: 0,
+        ..Radau5Config::default()
+    };
+    assert_eq!(
+        Radau5::with_config(2, opts, bad_newton).err(),
+        Some(IntegrateError::InvalidTolerance {
+            what: "max_newton_iterations must be >= 1"
+        })
+    );
+}
+
+#[test]
+fn method_configuration_takes_effect() {
+    // the default configuration is what new() uses, step for step
+    let run = |mut s: DormandPrince45| {
+        s.reset(0.0, &[1.0, 0.0]).expect("valid");
+        s.integrate(&mut ok_failing(), &mut (), 10.0, &mut ())
+            .expect("ok");
+        (s.state().1.to_vec(), s.stats())
+    };
+    let opts = StepOptions::new(1e-8, 1e-8);
+    let default = run(DormandPrince45::new(2, opts.clone()).expect("valid"));
+    let same = DormandPrince45::with_config(2, opts.clone(), DopriConfig::dopri5());
+    assert_eq!(run(same.expect("valid")), default);
+    // a tighter bound on the step growth takes more steps
+    let slow = DopriConfig {
+        fac_max: 1.05,
+        ..DopriConfig::dopri5()
+    };
+    let slow = run(DormandPrince45::with_config(2, opts, slow).expect("valid"));
+    assert!(
+        slow.1.n_accepted > default.1.n_accepted,
+        "{} vs {}",
+        slow.1.n_accepted,
+        default.1.n_accepted
+    );
 }

@@ -5,8 +5,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use std::ops::ControlFlow;
 
 use gaitfind_dynamics::ode::{
-    DenseStep, Direction, Dop853, DopriOptions, DormandPrince45, EventSet, EventSpec, Method,
-    OdeSystem, RhsError, Solver, StepObserver, Stop, Tolerances,
+    DenseStep, Direction, Dop853, DormandPrince45, EventSet, EventSpec, Method, OdeSystem,
+    RhsError, Solver, StepObserver, StepOptions, Stop, Tolerances,
 };
 
 /// y'' = -y with y(0) = (1, 0): y = (cos t, -sin t).
@@ -235,7 +235,7 @@ fn restart_after_event_continues_without_retriggering() {
 }
 
 fn restart_continues(sampled: bool) {
-    let mut s = DormandPrince45::new(2, DopriOptions::dopri5(1e-12, 1e-12)).expect("valid");
+    let mut s = DormandPrince45::new(2, StepOptions::new(1e-12, 1e-12)).expect("valid");
     s.reset(0.0, &[1.0, 0.0]).expect("valid");
     let mut ev = Levels::one(0, 0.0, Direction::Either, 1).sampled(sampled);
     for k in 0..6 {
@@ -277,7 +277,7 @@ fn parabola_one_step(
     occurrence: usize,
     sampled: bool,
 ) -> (Stop, usize) {
-    let opts = DopriOptions {
+    let opts = StepOptions {
         initial_step: Some(2.0),
         ..method.default_options(1e-6, 1e-6)
     };
@@ -337,7 +337,7 @@ fn two_crossings_between_two_samples_of_one_step_are_found() {
                 (Direction::Either, 2, Some(0.6 + delta)),
                 (Direction::Either, 3, None),
             ] {
-                let opts = DopriOptions {
+                let opts = StepOptions {
                     initial_step: Some(2.0),
                     ..method.default_options(1e-6, 1e-6)
                 };
@@ -372,7 +372,7 @@ fn tangency_inside_one_step_is_not_a_crossing() {
     // g = (t − 0.6)² touches zero at 0.6 without changing sign: bisection runs to its
     // depth limit around the touching point and reports nothing.
     for method in [Method::Dopri5, Method::Dop853] {
-        let opts = DopriOptions {
+        let opts = StepOptions {
             initial_step: Some(2.0),
             ..method.default_options(1e-6, 1e-6)
         };
@@ -389,9 +389,9 @@ fn tangency_inside_one_step_is_not_a_crossing() {
 #[test]
 fn zero_at_a_sample_point_is_located_there_and_not_repeated() {
     // one step [0, 2] sampled at 0.5, 1, 1.5, 2: g = t - 0.5 is exactly zero at a sample
-    let opts = DopriOptions {
+    let opts = StepOptions {
         initial_step: Some(2.0),
-        ..DopriOptions::dopri5(1e-6, 1e-6)
+        ..StepOptions::new(1e-6, 1e-6)
     };
     let mut s = DormandPrince45::new(1, opts).expect("valid");
     s.reset(0.0, &[0.0]).expect("valid");
@@ -447,7 +447,7 @@ impl StepObserver for Recorder {
 
 #[test]
 fn observer_sees_contiguous_steps_truncated_at_the_event() {
-    let mut s = Dop853::new(2, DopriOptions::dop853(1e-10, 1e-10)).expect("valid");
+    let mut s = Dop853::new(2, StepOptions::new(1e-10, 1e-10)).expect("valid");
     s.reset(0.0, &[1.0, 0.0]).expect("valid");
     let mut obs = Recorder {
         spans: Vec::new(),

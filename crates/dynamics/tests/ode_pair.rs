@@ -5,8 +5,8 @@
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    f64x2, Direction, DopriOptions, DormandPrince45, DormandPrince45x2, EventSet, EventSpec,
-    IntegrateError, OdeSystem, OdeSystem2, RhsError, Stop,
+    f64x2, Direction, DormandPrince45, DormandPrince45x2, EventSet, EventSpec, IntegrateError,
+    OdeSystem, OdeSystem2, RhsError, StepOptions, Stop,
 };
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
 
@@ -76,7 +76,7 @@ impl EventSet for Events {
 }
 
 struct Case {
-    opts: DopriOptions,
+    opts: StepOptions,
     starts: [(f64, [f64; 4]); 2],
     events: [Events; 2],
     t_end: f64,
@@ -86,7 +86,7 @@ struct Case {
 impl Case {
     fn new(starts: [(f64, [f64; 4]); 2], t_end: f64) -> Self {
         Self {
-            opts: DopriOptions::dopri5(1e-9, 1e-9),
+            opts: StepOptions::new(1e-9, 1e-9),
             starts,
             events: [Events { k: 3 }, Events { k: 3 }],
             t_end,
@@ -240,13 +240,13 @@ fn a_failing_paired_evaluation_gives_none() {
     // Lane 1 starts inside the limit but swings out of it during the run: the paired
     // right-hand side fails, and the pair says so instead of guessing which lane it was.
     let mut sys = Pendulum { limit: 1.0 };
-    let mut pair = DormandPrince45x2::new(4, DopriOptions::dopri5(1e-9, 1e-9)).expect("valid");
+    let mut pair = DormandPrince45x2::new(4, StepOptions::new(1e-9, 1e-9)).expect("valid");
     pair.reset(0, 0.0, &[0.3, 0.0, 0.0, 0.0]).expect("valid");
     pair.reset(1, 0.0, &[0.9, 0.0, 2.0, 0.0]).expect("valid");
     let (mut e0, mut e1) = (Events { k: 3 }, Events { k: 3 });
     assert!(pair.integrate(&mut sys, [&mut e0, &mut e1], 50.0).is_none());
     // Alone, the lane fails with the right-hand side's error.
-    let mut alone = DormandPrince45::new(4, DopriOptions::dopri5(1e-9, 1e-9)).expect("valid");
+    let mut alone = DormandPrince45::new(4, StepOptions::new(1e-9, 1e-9)).expect("valid");
     alone.reset(0.0, &[0.9, 0.0, 2.0, 0.0]).expect("valid");
     let r = alone.integrate(&mut sys, &mut Events { k: 3 }, 50.0, &mut ());
     assert!(matches!(r, Err(IntegrateError::Rhs { .. })), "{r:?}");

@@ -5,8 +5,8 @@
 use std::ops::ControlFlow;
 
 use gaitfind_dynamics::ode::{
-    DenseStep, Direction, DopriOptions, EventSet, EventSpec, IntegrateError, Method, OdeSystem,
-    Radau5, RhsError, Solver, StepObserver, Stop, Tolerances,
+    DenseStep, Direction, EventSet, EventSpec, IntegrateError, Method, OdeSystem, Radau5,
+    Radau5Config, RhsError, Solver, StepObserver, StepOptions, Stop, Tolerances,
 };
 
 /// y' = A y with A symmetric, eigenvalues −1 (vector (1, 1)) and −1e5 (vector (1, −1)); from
@@ -156,9 +156,9 @@ fn van_der_pol_mu_1000_matches_tight_dop853() {
     let mut reference = Solver::with_options(
         Method::Dop853,
         2,
-        DopriOptions {
+        StepOptions {
             max_steps: 5_000_000,
-            ..DopriOptions::dop853(1e-13, 1e-13)
+            ..StepOptions::new(1e-13, 1e-13)
         },
     )
     .expect("valid");
@@ -276,7 +276,7 @@ impl OdeSystem for NanJacobian {
 
 #[test]
 fn singular_iteration_matrix_is_an_error_with_the_time() {
-    let mut s = Radau5::new(1, DopriOptions::radau5(1e-6, 1e-6)).expect("valid");
+    let mut s = Radau5::new(1, StepOptions::new(1e-6, 1e-6)).expect("valid");
     s.reset(0.5, &[1.0]).expect("valid");
     let e = s
         .integrate(&mut NanJacobian, &mut (), 1.0, &mut ())
@@ -305,7 +305,7 @@ impl OdeSystem for EndsAtOne {
 
 #[test]
 fn newton_failing_before_a_singularity_is_an_error_not_a_panic() {
-    let mut s = Radau5::new(1, DopriOptions::radau5(1e-6, 1e-6)).expect("valid");
+    let mut s = Radau5::new(1, StepOptions::new(1e-6, 1e-6)).expect("valid");
     s.reset(0.0, &[0.0]).expect("valid");
     let e = s
         .integrate(&mut EndsAtOne, &mut (), 2.0, &mut ())
@@ -330,4 +330,42 @@ fn reset_makes_runs_identical() {
     let a = go(&mut s);
     let b = go(&mut s);
     assert_eq!(a, b);
+}
+
+#[test]
+fn configuration_sets_the_jacobian_reuse() {
+    // van der Pol at μ = 1000 over its first slow branch: with the default configuration
+    // (new() and with_config of the default agree step for step), a Jacobian serves several
+    // steps; with `jacobian_rate` 0 every step whose Newton iteration contracted at all
+    // takes a fresh one, and the solution stays the same to the tolerance.
+    let run = |config: Radau5Config| {
+        let mut s =
+            Radau5::with_config(2, StepOptions::new(1e-6, 1e-6), config).expect("valid config");
+        s.reset(0.0, &[2.0, -0.66]).expect("valid");
+        let stop = s
+            .integrate(&mut VanDerPol { eps: 1e-3 }, &mut (), 0.5, &mut ())
+            .expect("succeeds");
+        assert_eq!(stop, Stop::Reached { t: 0.5 });
+        (s.state().1.to_vec(), s.stats())
+    };
+    let default = run(Radau5Config::default());
+    let mut s = Radau5::new(2, StepOptions::new(1e-6, 1e-6)).expect("valid");
+    s.reset(0.0, &[2.0, -0.66]).expect("valid");
+    s.integrate(&mut VanDerPol { eps: 1e-3 }, &mut (), 0.5, &mut ())
+        .expect("succeeds");
+    assert_eq!((s.state().1.to_vec(), s.stats()), default);
+    let eager = run(Radau5Config {
+        jacobian_rate: 0.0,
+        ..Radau5Config::default()
+    });
+    assert!(
+        eager.1.n_jacobian > default.1.n_jacobian,
+        "{} vs {} Jacobians",
+        eager.1.n_jacobian,
+        default.1.n_jacobian
+    );
+    assert!(
+        (eager.0[0] - default.0[0]).abs() < 1e-4,
+        "{eager:?} vs {default:?}"
+    );
 }

@@ -9,11 +9,11 @@
 //! that they cannot drift apart.
 
 use super::dense::{DenseStep, Interpolant};
+use super::error::{IntegrateError, RhsError};
 use super::events::{EventSet, EventTracker};
 use super::expln;
-use super::{
-    AbsTol, DopriOptions, IntegrateError, OdeSystem, Stats, StepObserver, Stop, Tolerances,
-};
+use super::options::{expand_atol, validate_tolerances, DopriConfig, StepOptions, Tolerances};
+use super::system::{OdeSystem, Stats, StepObserver, Stop};
 
 /// Unit round-off used in the step-size underflow test (the `dopri5.f` default `UROUND`).
 pub(crate) const UROUND: f64 = 2.3e-16;
@@ -52,6 +52,9 @@ pub(crate) trait Scheme: Stepper {
     /// Exponent `EXPO1` of the step-size controller for Lund parameter `beta`.
     fn expo1(beta: f64) -> f64;
 
+    /// The step-size controller's configuration.
+    fn config(&self) -> &DopriConfig;
+
     /// Computes the stages of a step of size `h` from `(t, y, k1)` and the candidate new
     /// state, and returns the square of the scaled error norm (`≤ 1` means acceptable). The
     /// square, because the step control needs only its logarithm, and a square root would
@@ -72,7 +75,7 @@ pub(crate) trait Scheme: Stepper {
 #[derive(Debug, Clone)]
 pub(crate) struct Core {
     pub(crate) n: usize,
-    pub(crate) opts: DopriOptions,
+    pub(crate) opts: StepOptions,
     /// Absolute tolerance expanded to one value per component.
     pub(crate) atol: Vec<f64>,
     pub(crate) t: f64,
@@ -97,80 +100,14 @@ pub(crate) struct Core {
     pub(crate) tracker: EventTracker,
 }
 
-fn bad(what: &'static str) -> IntegrateError {
-    IntegrateError::InvalidTolerance { what }
-}
-
-/// Checks `tol` for a system of dimension `dim`.
-pub(crate) fn validate_tolerances(tol: &Tolerances, dim: usize) -> Result<(), IntegrateError> {
-    if !(tol.rel_tol.is_finite() && tol.rel_tol > 0.0) {
-        return Err(bad("rel_tol must be finite and > 0"));
-    }
-    let ok = |a: f64| a.is_finite() && a >= 0.0;
-    match &tol.abs_tol {
-        AbsTol::Scalar(a) => {
-            if !ok(*a) {
-                return Err(bad("abs_tol must be finite and >= 0"));
-            }
-        }
-        AbsTol::PerComponent(v) => {
-            if v.len() != dim {
-                return Err(bad("abs_tol length must equal the system dimension"));
-            }
-            if !v.iter().all(|&a| ok(a)) {
-                return Err(bad("abs_tol must be finite and >= 0"));
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Checks all options for a system of dimension `dim`.
-pub(crate) fn validate_options(opts: &DopriOptions, dim: usize) -> Result<(), IntegrateError> {
-    validate_tolerances(&opts.tol, dim)?;
-    let pos = |h: Option<f64>| match h {
-        None => true,
-        Some(h) => h.is_finite() && h > 0.0,
-    };
-    if !pos(opts.initial_step) {
-        return Err(bad("initial_step must be finite and > 0"));
-    }
-    if !pos(opts.max_step) {
-        return Err(bad("max_step must be finite and > 0"));
-    }
-    if opts.max_steps == 0 {
-        return Err(bad("max_steps must be >= 1"));
-    }
-    if !(opts.safety > 0.0 && opts.safety < 1.0) {
-        return Err(bad("safety must lie in (0, 1)"));
-    }
-    if !(opts.fac_min > 0.0 && opts.fac_min <= 1.0) {
-        return Err(bad("fac_min must lie in (0, 1]"));
-    }
-    if !(opts.fac_max >= 1.0 && opts.fac_max.is_finite()) {
-        return Err(bad("fac_max must be finite and >= 1"));
-    }
-    if !(opts.beta >= 0.0 && opts.beta <= 0.2) {
-        return Err(bad("beta must lie in [0, 0.2]"));
-    }
-    Ok(())
-}
-
-fn expand_atol(abs_tol: &AbsTol, atol: &mut [f64]) {
-    match abs_tol {
-        AbsTol::Scalar(a) => atol.fill(*a),
-        AbsTol::PerComponent(v) => atol.copy_from_slice(v),
-    }
-}
-
 impl Core {
     /// Validated state for dimension `dim`, with dense output of the form `form`.
     pub(crate) fn new(
         dim: usize,
-        opts: DopriOptions,
+        opts: StepOptions,
         form: Interpolant,
     ) -> Result<Self, IntegrateError> {
-        validate_options(&opts, dim)?;
+        opts.validate(dim)?;
         let mut atol = vec![0.0; dim];
         expand_atol(&opts.tol.abs_tol, &mut atol);
         Ok(Self {
@@ -388,7 +325,7 @@ pub(crate) fn prepare_core<S: OdeSystem>(
         if !all_finite(&c.k1) {
             return Err(IntegrateError::Rhs {
                 t: c.t,
-                source: super::RhsError::NonFinite,
+                source: RhsError::NonFinite,
             });
         }
         c.k1_valid = true;
@@ -430,24 +367,23 @@ pub(crate) struct Control {
 }
 
 impl Control {
-    /// The controller for a call from `c`'s state to `t_end`, with `EXPO1` from `expo1`.
+    /// The controller `cfg` for a call from `c`'s state to `t_end`, with `EXPO1` from
+    /// `expo1`.
     #[inline(always)]
-    pub(crate) fn new(c: &Core, t_end: f64, expo1: fn(f64) -> f64) -> Self {
-        let DopriOptions {
+    pub(crate) fn new(c: &Core, cfg: &DopriConfig, t_end: f64, expo1: fn(f64) -> f64) -> Self {
+        let DopriConfig {
             safety,
             fac_min,
             fac_max,
             beta,
-            max_steps,
-            ..
-        } = c.opts;
+        } = *cfg;
         Self {
             hmax: c.hmax(t_end),
             safety,
             fac_min,
             fac_max,
             beta,
-            max_steps,
+            max_steps: c.opts.max_steps,
             expo1: expo1(beta),
             facc1: 1.0 / fac_min,
         }
@@ -594,7 +530,7 @@ pub(crate) fn explicit_step<M: Scheme, S: OdeSystem>(
     sys: &mut S,
     t_end: f64,
 ) -> Result<(), IntegrateError> {
-    let ctl = Control::new(m.core(), t_end, M::expo1);
+    let ctl = Control::new(m.core(), m.config(), t_end, M::expo1);
     let mut h = m.core().h.min(ctl.hmax);
     loop {
         let p = plan_attempt(m.core_mut(), &ctl, h, t_end)?;
@@ -736,7 +672,7 @@ macro_rules! solver_api {
         impl $ty {
             /// The options in force (tolerances as last set).
             #[must_use]
-            pub fn options(&self) -> &$crate::ode::DopriOptions {
+            pub fn options(&self) -> &$crate::ode::StepOptions {
                 &self.core.opts
             }
 
@@ -863,93 +799,6 @@ pub(crate) use solver_api;
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn test_validate_options_rejects_bad_values() {
-        let base = DopriOptions::dopri5(1e-6, 1e-6);
-        assert!(validate_options(&base, 3).is_ok());
-        let cases: Vec<(DopriOptions, &str)> = vec![
-            (
-                DopriOptions::dopri5(0.0, 1e-6),
-                "rel_tol must be finite and > 0",
-            ),
-            (
-                DopriOptions::dopri5(f64::NAN, 1e-6),
-                "rel_tol must be finite and > 0",
-            ),
-            (
-                DopriOptions::dopri5(1e-6, -1.0),
-                "abs_tol must be finite and >= 0",
-            ),
-            (
-                DopriOptions::dopri5(1e-6, f64::NAN),
-                "abs_tol must be finite and >= 0",
-            ),
-            (
-                DopriOptions {
-                    tol: Tolerances::per_component(1e-6, vec![1e-6; 2]),
-                    ..base.clone()
-                },
-                "abs_tol length must equal the system dimension",
-            ),
-            (
-                DopriOptions {
-                    initial_step: Some(0.0),
-                    ..base.clone()
-                },
-                "initial_step must be finite and > 0",
-            ),
-            (
-                DopriOptions {
-                    max_step: Some(f64::INFINITY),
-                    ..base.clone()
-                },
-                "max_step must be finite and > 0",
-            ),
-            (
-                DopriOptions {
-                    max_steps: 0,
-                    ..base.clone()
-                },
-                "max_steps must be >= 1",
-            ),
-            (
-                DopriOptions {
-                    safety: 1.0,
-                    ..base.clone()
-                },
-                "safety must lie in (0, 1)",
-            ),
-            (
-                DopriOptions {
-                    fac_min: 0.0,
-                    ..base.clone()
-                },
-                "fac_min must lie in (0, 1]",
-            ),
-            (
-                DopriOptions {
-                    fac_max: 0.5,
-                    ..base.clone()
-                },
-                "fac_max must be finite and >= 1",
-            ),
-            (
-                DopriOptions {
-                    beta: 0.3,
-                    ..base.clone()
-                },
-                "beta must lie in [0, 0.2]",
-            ),
-        ];
-        for (opts, what) in cases {
-            assert_eq!(
-                validate_options(&opts, 3),
-                Err(IntegrateError::InvalidTolerance { what }),
-                "{opts:?}"
-            );
-        }
-    }
 
     #[test]
     fn test_ln_facold_floor_is_ln_of_1e_4() {

@@ -10,7 +10,9 @@
 
 use super::control::{all_finite, call_rhs, explicit_step, solver_api, stepper_impl, Core, Scheme};
 use super::dense::Interpolant;
-use super::{DopriOptions, IntegrateError, OdeSystem, RhsError};
+use super::error::{IntegrateError, RhsError};
+use super::options::{DopriConfig, StepOptions};
+use super::system::OdeSystem;
 
 // Coefficients of dop853.f (Hairer's decimal expansions of the Dormand–Prince tableau).
 const C2: f64 = 0.526001519587677318785587544488e-01;
@@ -210,23 +212,41 @@ struct Work {
 #[derive(Debug, Clone)]
 pub struct Dop853 {
     core: Core,
+    config: DopriConfig,
     work: Work,
 }
 
 impl Dop853 {
-    /// A solver for systems of dimension `dim`, with all storage allocated here. Call
+    /// A solver for systems of dimension `dim` with the shared options `opts` and `dop853.f`'s
+    /// defaults for the rest ([`DopriConfig::dop853`]), with all storage allocated here. Call
     /// [`reset`](Self::reset) before the first step (until then the state is `t = 0`,
     /// `y = 0`).
     ///
     /// # Errors
     ///
     /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
-    /// [`DopriOptions`]).
-    pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
+    /// [`StepOptions`]).
+    pub fn new(dim: usize, opts: StepOptions) -> Result<Self, IntegrateError> {
+        Self::with_config(dim, opts, DopriConfig::dop853())
+    }
+
+    /// [`new`](Self::new) with the step-size controller `config` instead of `dop853.f`'s.
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
+    /// [`StepOptions`] and [`DopriConfig`]).
+    pub fn with_config(
+        dim: usize,
+        opts: StepOptions,
+        config: DopriConfig,
+    ) -> Result<Self, IntegrateError> {
+        config.validate()?;
         let core = Core::new(dim, opts, Interpolant::Dop853)?;
         let v = || vec![0.0; dim];
         Ok(Self {
             core,
+            config,
             work: Work {
                 k: std::array::from_fn(|_| v()),
                 y_stage: v(),
@@ -234,6 +254,12 @@ impl Dop853 {
                 incr: v(),
             },
         })
+    }
+
+    /// The step-size controller's configuration.
+    #[must_use]
+    pub fn config(&self) -> &DopriConfig {
+        &self.config
     }
 }
 
@@ -248,6 +274,11 @@ impl Scheme for Dop853 {
     #[inline]
     fn expo1(beta: f64) -> f64 {
         1.0 / 8.0 - beta * 0.2
+    }
+
+    #[inline]
+    fn config(&self) -> &DopriConfig {
+        &self.config
     }
 
     #[inline]

@@ -6,8 +6,10 @@
 
 use super::control::{all_finite, call_rhs, explicit_step, solver_api, stepper_impl, Core, Scheme};
 use super::dense::Interpolant;
+use super::error::IntegrateError;
 use super::lanes::{lanes, Lane};
-use super::{DopriOptions, IntegrateError, OdeSystem};
+use super::options::{DopriConfig, StepOptions};
+use super::system::OdeSystem;
 
 // Butcher tableau of Dormand & Prince (1980), as written in dopri5.f (CDOPRI).
 pub(super) const C2: f64 = 0.2;
@@ -92,23 +94,41 @@ struct Work {
 #[derive(Debug, Clone)]
 pub struct DormandPrince45 {
     core: Core,
+    config: DopriConfig,
     work: Work,
 }
 
 impl DormandPrince45 {
-    /// A solver for systems of dimension `dim`, with all storage allocated here. Call
+    /// A solver for systems of dimension `dim` with the shared options `opts` and `dopri5.f`'s
+    /// defaults for the rest ([`DopriConfig::dopri5`]), with all storage allocated here. Call
     /// [`reset`](Self::reset) before the first step (until then the state is `t = 0`,
     /// `y = 0`).
     ///
     /// # Errors
     ///
     /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
-    /// [`DopriOptions`]).
-    pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
+    /// [`StepOptions`]).
+    pub fn new(dim: usize, opts: StepOptions) -> Result<Self, IntegrateError> {
+        Self::with_config(dim, opts, DopriConfig::dopri5())
+    }
+
+    /// [`new`](Self::new) with the step-size controller `config` instead of `dopri5.f`'s.
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
+    /// [`StepOptions`] and [`DopriConfig`]).
+    pub fn with_config(
+        dim: usize,
+        opts: StepOptions,
+        config: DopriConfig,
+    ) -> Result<Self, IntegrateError> {
+        config.validate()?;
         let core = Core::new(dim, opts, Interpolant::Dopri5)?;
         let v = || vec![0.0; dim];
         Ok(Self {
             core,
+            config,
             work: Work {
                 k2: v(),
                 k3: v(),
@@ -120,6 +140,12 @@ impl DormandPrince45 {
                 y_new: v(),
             },
         })
+    }
+
+    /// The step-size controller's configuration.
+    #[must_use]
+    pub fn config(&self) -> &DopriConfig {
+        &self.config
     }
 }
 
@@ -153,6 +179,11 @@ impl Scheme for DormandPrince45 {
     #[inline]
     fn expo1(beta: f64) -> f64 {
         0.2 - beta * 0.75
+    }
+
+    #[inline]
+    fn config(&self) -> &DopriConfig {
+        &self.config
     }
 
     #[inline]

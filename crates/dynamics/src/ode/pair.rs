@@ -6,17 +6,19 @@ use super::control::{
     finish_accept, judge_with, locate_event, plan_attempt, prepare_core, Control, Core, Judged,
     Scheme,
 };
+use super::dense::DenseStep;
 use super::dense::Interpolant;
+use super::dopri5::DormandPrince45;
 use super::dopri5::{
     dense_coefficients, with_small_dim, A21, A31, A32, A41, A42, A43, A51, A52, A53, A54, A61, A62,
     A63, A64, A65, A71, A73, A74, A75, A76, C2, C3, C4, C5, E1, E3, E4, E5, E6, E7,
 };
+use super::error::{IntegrateError, RhsError};
+use super::events::EventSet;
 use super::expln::{exp_x2, ln_x2};
 use super::lanes::Lane;
-use super::{
-    DenseStep, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem, RhsError, Stats,
-    Stop,
-};
+use super::options::{DopriConfig, StepOptions};
+use super::system::{OdeSystem, Stats, Stop};
 
 /// A system whose right-hand side can be evaluated for two states at once.
 pub trait OdeSystem2: OdeSystem {
@@ -82,7 +84,7 @@ struct Work2 {
 ///
 /// ```
 /// use gaitfind_dynamics::ode::{
-///     f64x2, DopriOptions, DormandPrince45, DormandPrince45x2, OdeSystem, OdeSystem2, RhsError,
+///     f64x2, DormandPrince45, DormandPrince45x2, OdeSystem, OdeSystem2, RhsError, StepOptions,
 /// };
 ///
 /// /// The pendulum θ'' = −sin θ.
@@ -104,7 +106,7 @@ struct Work2 {
 ///     }
 /// }
 ///
-/// let opts = DopriOptions::dopri5(1e-10, 1e-10);
+/// let opts = StepOptions::new(1e-10, 1e-10);
 /// let mut pair = DormandPrince45x2::new(2, opts.clone())?;
 /// pair.reset(0, 0.0, &[0.5, 0.0])?;
 /// pair.reset(1, 0.0, &[2.5, 0.0])?;
@@ -121,18 +123,37 @@ struct Work2 {
 #[derive(Debug, Clone)]
 pub struct DormandPrince45x2 {
     lanes: [LaneState; 2],
+    config: DopriConfig,
     work: Work2,
 }
 
 impl DormandPrince45x2 {
-    /// A pair of solvers for systems of dimension `dim`, with all storage allocated here.
-    /// Reset both lanes before the first call (until then each state is `t = 0`, `y = 0`).
+    /// A pair of solvers for systems of dimension `dim` with the shared options `opts` (the
+    /// same for both lanes) and `dopri5.f`'s defaults for the rest
+    /// ([`DopriConfig::dopri5`]), with all storage allocated here. Reset both lanes before
+    /// the first call (until then each state is `t = 0`, `y = 0`).
     ///
     /// # Errors
     ///
     /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
-    /// [`DopriOptions`]).
-    pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
+    /// [`StepOptions`]).
+    pub fn new(dim: usize, opts: StepOptions) -> Result<Self, IntegrateError> {
+        Self::with_config(dim, opts, DopriConfig::dopri5())
+    }
+
+    /// [`new`](Self::new) with the step-size controller `config` (of both lanes) instead of
+    /// `dopri5.f`'s, as [`DormandPrince45::with_config`].
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
+    /// [`StepOptions`] and [`DopriConfig`]).
+    pub fn with_config(
+        dim: usize,
+        opts: StepOptions,
+        config: DopriConfig,
+    ) -> Result<Self, IntegrateError> {
+        config.validate()?;
         let lane = LaneState {
             core: Core::new(dim, opts, Interpolant::Dopri5)?,
             y1: vec![0.0; dim],
@@ -141,6 +162,7 @@ impl DormandPrince45x2 {
         let v = || vec![f64x2::splat(0.0); dim];
         Ok(Self {
             lanes: [lane.clone(), lane],
+            config,
             work: Work2 {
                 y: v(),
                 k1: v(),
@@ -246,7 +268,14 @@ impl DormandPrince45x2 {
                 t_idle[j] = self.lanes[1 - j].core.t;
             }
         }
-        let ctl = [0, 1].map(|j| Control::new(&self.lanes[j].core, t_end, DormandPrince45::expo1));
+        let ctl = [0, 1].map(|j| {
+            Control::new(
+                &self.lanes[j].core,
+                &self.config,
+                t_end,
+                DormandPrince45::expo1,
+            )
+        });
         let mut h = [0, 1].map(|j| self.lanes[j].core.h.min(ctl[j].hmax));
         loop {
             let mut planned = [None; 2];

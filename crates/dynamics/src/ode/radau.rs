@@ -34,7 +34,9 @@ use faer::{c64, Mat, MatMut, Par};
 
 use super::control::{all_finite, call_rhs, solver_api, stepper_impl, Core, H_FLOOR, UROUND};
 use super::dense::{Interpolant, RADAU_C1 as C1, RADAU_C2 as C2};
-use super::{DopriOptions, IntegrateError, OdeSystem, RhsError};
+use super::error::{IntegrateError, RhsError};
+use super::options::{Radau5Config, StepOptions};
+use super::system::OdeSystem;
 
 /// Dense-output coefficients per component: the collocation polynomial of degree 3.
 const RADAU_COEFS: usize = Interpolant::Radau5.n_coef();
@@ -70,17 +72,6 @@ const TI: [[f64; 3]; 3] = [
     ],
     [-0.5028726349457868, 2.571926949855605, -0.5960392048282249],
 ];
-
-/// Newton iterations allowed per step (`radau5.f`'s `NIT`).
-const NIT: usize = 7;
-/// The Jacobian is re-evaluated after a step whose Newton contraction rate exceeded this
-/// (`THET`).
-const THET: f64 = 1e-3;
-/// The step size (and so the LU) is kept when `h_new/h` lies in `[QUOT1, QUOT2]`.
-const QUOT1: f64 = 1.0;
-const QUOT2: f64 = 1.2;
-/// Singular iteration matrices tolerated in a row before giving up (`radau5.f`: 5).
-const MAX_SINGULAR: usize = 5;
 
 /// One LU factorisation with its permutation, factorised in place.
 #[derive(Debug, Clone)]
@@ -186,12 +177,14 @@ struct Control {
 }
 
 impl Control {
-    fn fresh() -> Self {
+    /// The state before the first step, `thet` the configured
+    /// [`jacobian_rate`](Radau5Config::jacobian_rate).
+    fn fresh(thet: f64) -> Self {
         Self {
             jac_fresh: false,
             jac_stale: true,
             lu_h: f64::NAN,
-            theta: THET,
+            theta: thet,
             faccon: 1.0,
             h_acc: 0.0,
             err_acc: 1.0,
@@ -235,8 +228,8 @@ enum Newton {
 ///              a rejection made with an old Jacobian
 /// ```
 ///
-/// [`DopriOptions::radau5`] gives the defaults (safety 0.9, step ratio in `[0.2, 8]`);
-/// `beta` is ignored. The first step is chosen by the `HINIT` heuristic unless
+/// [`Radau5Config`] holds these settings ([`Radau5Config::default`]: `radau5.f`'s, safety
+/// 0.9, step ratio in `[0.2, 8]`, 7 Newton iterations). The first step is chosen by the `HINIT` heuristic unless
 /// `initial_step` is set. All storage, including the LU factors, is allocated in
 /// [`new`](Self::new); stepping does not allocate as long as the system's
 /// [`rhs`](OdeSystem::rhs) and [`jacobian_to`](OdeSystem::jacobian_to) don't.
@@ -251,19 +244,36 @@ enum Newton {
 #[derive(Debug, Clone)]
 pub struct Radau5 {
     core: Core,
+    config: Radau5Config,
     work: Work,
     ctl: Control,
 }
 
 impl Radau5 {
-    /// A solver for systems of dimension `dim`, with all storage allocated here. Call
-    /// [`reset`](Self::reset) before the first step.
+    /// A solver for systems of dimension `dim` with the shared options `opts` and
+    /// `radau5.f`'s defaults for the rest ([`Radau5Config::default`]), with all storage
+    /// allocated here. Call [`reset`](Self::reset) before the first step.
     ///
     /// # Errors
     ///
     /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
-    /// [`DopriOptions`]).
-    pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
+    /// [`StepOptions`]).
+    pub fn new(dim: usize, opts: StepOptions) -> Result<Self, IntegrateError> {
+        Self::with_config(dim, opts, Radau5Config::default())
+    }
+
+    /// [`new`](Self::new) with the configuration `config` instead of `radau5.f`'s.
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
+    /// [`StepOptions`] and [`Radau5Config`]).
+    pub fn with_config(
+        dim: usize,
+        opts: StepOptions,
+        config: Radau5Config,
+    ) -> Result<Self, IntegrateError> {
+        config.validate()?;
         let core = Core::new(dim, opts, Interpolant::Radau5)?;
         let v = || vec![0.0; dim];
         let req = factor::lu_in_place_scratch::<usize, c64>(dim, dim, Par::Seq, Default::default())
@@ -298,8 +308,15 @@ impl Radau5 {
                 cz: vec![c64::new(0.0, 0.0); dim],
                 stack: vec![MaybeUninit::uninit(); words],
             },
-            ctl: Control::fresh(),
+            ctl: Control::fresh(config.jacobian_rate),
+            config,
         })
+    }
+
+    /// The method's configuration.
+    #[must_use]
+    pub fn config(&self) -> &Radau5Config {
+        &self.config
     }
 
     /// `∂f/∂y` at the current state into `work.jac`, from the system or by differences.
@@ -397,12 +414,13 @@ impl Radau5 {
         let fac1 = GAMMA / h;
         let (alphn, betan) = (ALPHA / h, BETA / h);
         ctl.faccon = ctl.faccon.max(UROUND).powf(0.8);
-        ctl.theta = THET;
+        ctl.theta = self.config.jacobian_rate;
+        let nit = self.config.max_newton_iterations;
         let mut dynold = 0.0;
         let mut thqold = 0.0;
         let mut newt = 0;
         loop {
-            if newt >= NIT {
+            if newt >= nit {
                 return Ok(Newton::Failed);
             }
             for (zk, ck) in [(&mut *z1, C1), (&mut *z2, C2), (&mut *z3, 1.0)] {
@@ -438,7 +456,7 @@ impl Radau5 {
             if !dyno.is_finite() {
                 return Ok(Newton::Failed);
             }
-            if newt > 1 && newt < NIT {
+            if newt > 1 && newt < nit {
                 let thq = dyno / dynold;
                 ctl.theta = if newt == 2 {
                     thq
@@ -450,7 +468,7 @@ impl Radau5 {
                     return Ok(Newton::Failed);
                 }
                 ctl.faccon = ctl.theta / (1.0 - ctl.theta);
-                let left = (NIT - 1 - newt) as i32;
+                let left = (nit - 1 - newt) as i32;
                 let dyth = ctl.faccon * dyno * ctl.theta.powi(left) / fnewt;
                 if dyth >= 1.0 {
                     // the correction predicted after the last allowed iteration is too big
@@ -559,7 +577,7 @@ impl Radau5 {
     fn step_once<S: OdeSystem>(&mut self, sys: &mut S, t_end: f64) -> Result<(), IntegrateError> {
         if self.core.stats.n_steps == 0 {
             // a new trajectory (reset): nothing of the old one may be reused
-            self.ctl = Control::fresh();
+            self.ctl = Control::fresh(self.config.jacobian_rate);
         }
         let n = self.core.n;
         {
@@ -576,13 +594,16 @@ impl Radau5 {
             }
         }
         let c = &self.core;
-        let DopriOptions {
+        let max_steps = c.opts.max_steps;
+        let Radau5Config {
             safety,
             fac_min,
             fac_max,
-            max_steps,
-            ..
-        } = c.opts;
+            max_newton_iterations: nit,
+            jacobian_rate: thet,
+            keep_step: (quot1, quot2),
+            max_singular,
+        } = self.config;
         let rtol_user = c.opts.tol.rel_tol;
         // radau5.f's transformation: the order-3 error estimate is measured against a
         // tolerance that makes the order-5 solution's error about the requested one
@@ -594,7 +615,7 @@ impl Radau5 {
         let fnewt = (10.0 * UROUND / rtol).max(0.03_f64.min(rtol.sqrt()));
         let hmax = c.hmax(t_end);
         let (facl, facr) = (1.0 / fac_min, 1.0 / fac_max);
-        let cfac = safety * (1 + 2 * NIT) as f64;
+        let cfac = safety * (1 + 2 * nit) as f64;
         let extrapolate = c.stats.n_accepted > 0 && c.t == c.t_dense_end && c.h_acc > 0.0;
         let mut h = c.h.min(hmax);
         let mut reject = false;
@@ -625,7 +646,7 @@ impl Radau5 {
                 if !self.decompose(h) {
                     self.ctl.lu_h = f64::NAN;
                     self.ctl.n_singular += 1;
-                    if self.ctl.n_singular >= MAX_SINGULAR {
+                    if self.ctl.n_singular >= max_singular {
                         return Err(IntegrateError::SingularIterationMatrix { t: self.core.t, h });
                     }
                     h *= 0.5;
@@ -653,7 +674,7 @@ impl Radau5 {
             };
             newton_failed = false;
             let err = self.error_estimate(sys, h, first || reject)?;
-            let fac = safety.min(cfac / (newt + 2 * NIT) as f64);
+            let fac = safety.min(cfac / (newt + 2 * nit) as f64);
             let mut quot = facr.max(facl.min(err.powf(0.25) / fac));
             let mut hnew = h / quot;
             let c = &mut self.core;
@@ -673,7 +694,7 @@ impl Radau5 {
                 let ctl = &mut self.ctl;
                 ctl.jac_fresh = false;
                 ctl.n_singular = 0;
-                ctl.jac_stale = ctl.theta > THET;
+                ctl.jac_stale = ctl.theta > thet;
                 hnew = hnew.min(hmax);
                 if reject {
                     hnew = hnew.min(h);
@@ -683,7 +704,7 @@ impl Radau5 {
                     // the proposal survives into the next call: a step shortened to hit
                     // t_end must not shrink it
                     hnew.max(h_planned)
-                } else if !ctl.jac_stale && (QUOT1..=QUOT2).contains(&qt) {
+                } else if !ctl.jac_stale && (quot1..=quot2).contains(&qt) {
                     // keep h, and with it the factorisations
                     h
                 } else {

@@ -19,7 +19,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{IntegrateError, OdeSystem, RhsError, Stats};
+use super::error::{IntegrateError, RhsError};
+use super::system::{OdeSystem, Stats};
 
 /// A system that can also give its Jacobian `∂f/∂y` (row-major, dim × dim).
 pub trait OdeJacobian: OdeSystem {

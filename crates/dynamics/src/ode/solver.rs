@@ -4,10 +4,14 @@
 //! configuration file while every call still dispatches statically inside the step (one
 //! `match` per call, no trait objects).
 
-use super::{
-    DenseStep, Dop853, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem, Radau5,
-    Stats, StepObserver, Stop, Tolerances,
-};
+use super::dense::DenseStep;
+use super::dop853::Dop853;
+use super::dopri5::DormandPrince45;
+use super::error::IntegrateError;
+use super::events::EventSet;
+use super::options::{StepOptions, Tolerances};
+use super::radau::Radau5;
+use super::system::{OdeSystem, Stats, StepObserver, Stop};
 
 /// Which integration method to use. In configuration files it is written in lower case
 /// (`"dopri5"`, `"dop853"`, `"radau5"`).
@@ -27,14 +31,13 @@ pub enum Method {
 }
 
 impl Method {
-    /// Hairer's default options of this method with scalar tolerances.
+    /// The default shared options with scalar tolerances: [`StepOptions::new`], the same for
+    /// every method (Hairer's codes share them; what differs between the methods is in their
+    /// configurations, [`DopriConfig`](super::DopriConfig) and
+    /// [`Radau5Config`](super::Radau5Config), which [`Solver`] leaves at their defaults).
     #[must_use]
-    pub fn default_options(self, rtol: f64, atol: f64) -> DopriOptions {
-        match self {
-            Method::Dopri5 => DopriOptions::dopri5(rtol, atol),
-            Method::Dop853 => DopriOptions::dop853(rtol, atol),
-            Method::Radau5 => DopriOptions::radau5(rtol, atol),
-        }
+    pub fn default_options(self, rtol: f64, atol: f64) -> StepOptions {
+        StepOptions::new(rtol, atol)
     }
 }
 
@@ -70,14 +73,15 @@ impl Solver {
     ///
     /// [`IntegrateError::InvalidTolerance`] for invalid tolerances.
     pub fn new(method: Method, dim: usize, tol: Tolerances) -> Result<Self, IntegrateError> {
-        let opts = DopriOptions {
+        let opts = StepOptions {
             tol,
-            ..method.default_options(1.0, 1.0)
+            ..StepOptions::new(1.0, 1.0)
         };
         Self::with_options(method, dim, opts)
     }
 
-    /// A solver of `method` for dimension `dim` with explicit options.
+    /// A solver of `method` for dimension `dim` with explicit shared options and the
+    /// method's default configuration.
     ///
     /// # Errors
     ///
@@ -85,7 +89,7 @@ impl Solver {
     pub fn with_options(
         method: Method,
         dim: usize,
-        opts: DopriOptions,
+        opts: StepOptions,
     ) -> Result<Self, IntegrateError> {
         Ok(match method {
             Method::Dopri5 => Solver::Dopri5(DormandPrince45::new(dim, opts)?),
@@ -106,7 +110,7 @@ impl Solver {
 
     /// See [`DormandPrince45::options`].
     #[must_use]
-    pub fn options(&self) -> &DopriOptions {
+    pub fn options(&self) -> &StepOptions {
         dispatch!(self, s => s.options())
     }
 
@@ -185,14 +189,23 @@ mod tests {
     fn test_solver_new_uses_method_defaults() {
         let s = Solver::new(Method::Dop853, 3, Tolerances::scalar(1e-9, 1e-10)).expect("valid");
         assert_eq!(s.method(), Method::Dop853);
-        assert_eq!(s.options().fac_max, 6.0);
+        let Solver::Dop853(d) = &s else {
+            panic!("a Dop853")
+        };
+        assert_eq!(d.config().fac_max, 6.0);
         assert_eq!(s.options().tol, Tolerances::scalar(1e-9, 1e-10));
         let s = Solver::new(Method::Dopri5, 3, Tolerances::scalar(1e-9, 1e-10)).expect("valid");
-        assert_eq!(s.options().beta, 0.04);
+        let Solver::Dopri5(d) = &s else {
+            panic!("a DormandPrince45")
+        };
+        assert_eq!(d.config().beta, 0.04);
         assert_eq!(s.dim(), 3);
         assert!(Solver::new(Method::Dopri5, 3, Tolerances::scalar(-1.0, 0.0)).is_err());
         let s = Solver::new(Method::Radau5, 3, Tolerances::scalar(1e-6, 1e-8)).expect("valid");
         assert_eq!(s.method(), Method::Radau5);
-        assert_eq!((s.options().fac_min, s.options().fac_max), (0.2, 8.0));
+        let Solver::Radau5(r) = &s else {
+            panic!("a Radau5")
+        };
+        assert_eq!((r.config().fac_min, r.config().fac_max), (0.2, 8.0));
     }
 }
