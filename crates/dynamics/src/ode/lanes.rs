@@ -1,4 +1,4 @@
-//! Component loops two at a time.
+//! Component loops two at a time, written once for one trajectory and for two side by side.
 //!
 //! The integrator and a small model's right-hand side hand each other the state through
 //! memory, once per stage, on the critical path of the step. A 16-byte load of two values
@@ -6,42 +6,71 @@
 //! waits until they reach the cache (about a dozen cycles on current x86 cores); the same
 //! load after one 16-byte store is forwarded at once. So both sides move pairs of
 //! components as `wide::f64x2` (one SSE2 register on x86-64), with the same expressions as
-//! the scalar code and therefore the same bits, and [`lanes!`] runs a loop body on pairs
-//! and then on the odd component left over.
+//! the scalar code and therefore the same bits.
+//!
+//! A state-sized vector is stored as [`Elem`]s: `f64` for one trajectory, or `f64x2` with
+//! lane `j` belonging to trajectory `j` (`DormandPrince45x2`). A loop body is a [`Kernel`],
+//! generic over the [`Lane`] type it computes with, and [`Elem::for_each`] runs it: on pairs
+//! of components and then the odd one left over for `f64` storage, on every component for
+//! `f64x2` storage. The same kernel therefore gives each trajectory the same operations in
+//! both layouts.
 
-use std::ops::{Add, Div, Mul, Sub};
+use std::ops::{Add, AddAssign, Div, Mul, Sub};
 
 use wide::f64x2;
 
-/// One or two components of a state-sized vector.
-pub(crate) trait Lane:
+/// Per-lane arithmetic of one or two values.
+pub(crate) trait LaneOps:
     Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
 {
-    /// Components per value.
-    const WIDTH: usize;
     /// `x` in every lane.
     fn c(x: f64) -> Self;
-    /// `v[i..i + WIDTH]`.
-    fn at(v: &[f64], i: usize) -> Self;
-    /// Stores into `v[i..i + WIDTH]`.
-    fn put(self, v: &mut [f64], i: usize);
+    /// `|self|` per lane.
+    fn abs(self) -> Self;
     /// `if self > o { self } else { o }` per lane (`o` where either is NaN).
     fn max_or_second(self, o: Self) -> Self;
 }
 
-impl Lane for f64 {
-    const WIDTH: usize = 1;
+/// The element of a state-sized vector: one component of one trajectory (`f64`) or of two
+/// (`f64x2`).
+pub(crate) trait Elem: Copy {
+    /// A value per trajectory (a step size, an error sum): `f64` or `f64x2`.
+    type PerTrajectory: Copy + AddAssign + Div<Output = Self::PerTrajectory>;
+    /// `x` for every trajectory.
+    fn per_trajectory(x: f64) -> Self::PerTrajectory;
+    /// Runs `k` on components `0..n`, each exactly once, in increasing order.
+    fn for_each<K: Kernel<Self>>(n: usize, k: &mut K);
+}
+
+/// A value computed from components `i..i + w` of vectors of `E`, `w` components per value
+/// (1 or 2).
+pub(crate) trait Lane<E: Elem>: LaneOps {
+    /// A per-trajectory value in every lane of its trajectory.
+    fn of(p: E::PerTrajectory) -> Self;
+    /// `v[i..i + w]`.
+    fn at(v: &[E], i: usize) -> Self;
+    /// Stores into `v[i..i + w]`.
+    fn put(self, v: &mut [E], i: usize);
+    /// Components `i..i + w` of a vector shared by all trajectories (tolerances).
+    fn shared(v: &[f64], i: usize) -> Self;
+    /// Adds the lanes to the per-trajectory sum `acc`, component by component in order.
+    fn add_to(self, acc: &mut E::PerTrajectory);
+}
+
+/// A loop body over the components of vectors of `E`.
+pub(crate) trait Kernel<E: Elem> {
+    /// The body at the components `i..` that one `L` holds.
+    fn run<L: Lane<E>>(&mut self, i: usize);
+}
+
+impl LaneOps for f64 {
     #[inline(always)]
     fn c(x: f64) -> Self {
         x
     }
     #[inline(always)]
-    fn at(v: &[f64], i: usize) -> Self {
-        v[i]
-    }
-    #[inline(always)]
-    fn put(self, v: &mut [f64], i: usize) {
-        v[i] = self;
+    fn abs(self) -> Self {
+        f64::abs(self)
     }
     #[inline(always)]
     fn max_or_second(self, o: Self) -> Self {
@@ -53,11 +82,83 @@ impl Lane for f64 {
     }
 }
 
-impl Lane for f64x2 {
-    const WIDTH: usize = 2;
+impl LaneOps for f64x2 {
     #[inline(always)]
     fn c(x: f64) -> Self {
         f64x2::splat(x)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f64x2::abs(self)
+    }
+    #[inline(always)]
+    fn max_or_second(self, o: Self) -> Self {
+        self.simd_gt(o).bitselect(self, o)
+    }
+}
+
+impl Elem for f64 {
+    type PerTrajectory = f64;
+    #[inline(always)]
+    fn per_trajectory(x: f64) -> f64 {
+        x
+    }
+    #[inline(always)]
+    fn for_each<K: Kernel<f64>>(n: usize, k: &mut K) {
+        let mut i = 0;
+        while i + 2 <= n {
+            k.run::<f64x2>(i);
+            i += 2;
+        }
+        while i < n {
+            k.run::<f64>(i);
+            i += 1;
+        }
+    }
+}
+
+impl Elem for f64x2 {
+    type PerTrajectory = f64x2;
+    #[inline(always)]
+    fn per_trajectory(x: f64) -> f64x2 {
+        f64x2::splat(x)
+    }
+    #[inline(always)]
+    fn for_each<K: Kernel<f64x2>>(n: usize, k: &mut K) {
+        for i in 0..n {
+            k.run::<f64x2>(i);
+        }
+    }
+}
+
+impl Lane<f64> for f64 {
+    #[inline(always)]
+    fn of(p: f64) -> Self {
+        p
+    }
+    #[inline(always)]
+    fn at(v: &[f64], i: usize) -> Self {
+        v[i]
+    }
+    #[inline(always)]
+    fn put(self, v: &mut [f64], i: usize) {
+        v[i] = self;
+    }
+    #[inline(always)]
+    fn shared(v: &[f64], i: usize) -> Self {
+        v[i]
+    }
+    #[inline(always)]
+    fn add_to(self, acc: &mut f64) {
+        *acc += self;
+    }
+}
+
+/// Two components of one trajectory.
+impl Lane<f64> for f64x2 {
+    #[inline(always)]
+    fn of(p: f64) -> Self {
+        f64x2::splat(p)
     }
     #[inline(always)]
     fn at(v: &[f64], i: usize) -> Self {
@@ -69,36 +170,37 @@ impl Lane for f64x2 {
         v[i..i + 2].copy_from_slice(&self.to_array());
     }
     #[inline(always)]
-    fn max_or_second(self, o: Self) -> Self {
-        self.simd_gt(o).bitselect(self, o)
+    fn shared(v: &[f64], i: usize) -> Self {
+        <f64x2 as Lane<f64>>::at(v, i)
+    }
+    #[inline(always)]
+    fn add_to(self, acc: &mut f64) {
+        let [a, b] = self.to_array();
+        *acc += a;
+        *acc += b;
     }
 }
 
-/// `lanes!(n, |i, L| expr, out)` stores `expr` (of type `L`) at `out[i..]` for every
-/// component `i < n`; `lanes!(n, |i, L| { … })` runs the block. `L` is `f64x2` for the pairs
-/// and `f64` for an odd last component.
-macro_rules! lanes {
-    ($n:expr, |$i:ident, $L:ident| $e:expr, $out:expr) => {
-        $crate::ode::lanes::lanes!($n, |$i, $L| {
-            let v: $L = $e;
-            $crate::ode::lanes::Lane::put(v, $out, $i);
-        })
-    };
-    ($n:expr, |$i:ident, $L:ident| $body:block) => {{
-        let n: usize = $n;
-        let mut $i = 0;
-        while $i + 2 <= n {
-            #[allow(dead_code)]
-            type $L = wide::f64x2;
-            $body
-            $i += 2;
-        }
-        while $i < n {
-            #[allow(dead_code)]
-            type $L = f64;
-            $body
-            $i += 1;
-        }
-    }};
+/// One component of two trajectories.
+impl Lane<f64x2> for f64x2 {
+    #[inline(always)]
+    fn of(p: f64x2) -> Self {
+        p
+    }
+    #[inline(always)]
+    fn at(v: &[f64x2], i: usize) -> Self {
+        v[i]
+    }
+    #[inline(always)]
+    fn put(self, v: &mut [f64x2], i: usize) {
+        v[i] = self;
+    }
+    #[inline(always)]
+    fn shared(v: &[f64], i: usize) -> Self {
+        f64x2::splat(v[i])
+    }
+    #[inline(always)]
+    fn add_to(self, acc: &mut f64x2) {
+        *acc += self;
+    }
 }
-pub(crate) use lanes;

@@ -9,14 +9,10 @@ use super::control::{
 use super::dense::DenseStep;
 use super::dense::Interpolant;
 use super::dopri5::DormandPrince45;
-use super::dopri5::{
-    dense_coefficients, with_small_dim, A21, A31, A32, A41, A42, A43, A51, A52, A53, A54, A61, A62,
-    A63, A64, A65, A71, A73, A74, A75, A76, C2, C3, C4, C5, E1, E3, E4, E5, E6, E7,
-};
+use super::dopri5::{attempt_stages, dense_coefficients, with_small_dim, StageVectors};
 use super::error::{IntegrateError, RhsError};
 use super::events::EventSet;
 use super::expln::{exp_x2, ln_x2};
-use super::lanes::Lane;
 use super::options::{DopriConfig, StepOptions};
 use super::system::{OdeSystem, Stats, Stop};
 
@@ -362,10 +358,9 @@ fn set_lane(v: &mut f64x2, j: usize, x: f64) {
 
 impl Work2 {
     /// The stages of an attempt of size `h[j]` in each lane `j` from times `t`, for
-    /// `n == dim`: [`DormandPrince45`]'s stage sums and error norm, lane by lane, with the
-    /// same expressions (`atol` and `rtol` are both lanes' tolerances). Returns the squared
+    /// `n == dim`: [`DormandPrince45`]'s stage sums and error norm (the same function),
+    /// lane by lane (`atol` and `rtol` are both lanes' tolerances). Returns the squared
     /// error norm of each lane.
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn attempt<S: OdeSystem2>(
         &mut self,
@@ -388,65 +383,17 @@ impl Work2 {
             y_stage,
             y_new,
         } = self;
-        let (y, k1) = (&y[..n], &k1[..n]);
-        let (k2, k3, k4, k5, k6, k7) = (
-            &mut k2[..n],
-            &mut k3[..n],
-            &mut k4[..n],
-            &mut k5[..n],
-            &mut k6[..n],
-            &mut k7[..n],
-        );
-        let (ys, yn) = (&mut y_stage[..n], &mut y_new[..n]);
-        let c = f64x2::splat;
-        let hv = f64x2::new(h);
-        let at = |ci: f64| [t[0] + ci * h[0], t[1] + ci * h[1]];
-        for i in 0..n {
-            ys[i] = y[i] + k1[i] * (hv * c(A21));
-        }
-        sys.rhs2(at(C2), ys, k2)?;
-        for i in 0..n {
-            ys[i] = y[i] + hv * (c(A31) * k1[i]) + k2[i] * (hv * c(A32));
-        }
-        sys.rhs2(at(C3), ys, k3)?;
-        for i in 0..n {
-            ys[i] = y[i] + hv * (c(A41) * k1[i] + c(A42) * k2[i]) + k3[i] * (hv * c(A43));
-        }
-        sys.rhs2(at(C4), ys, k4)?;
-        for i in 0..n {
-            ys[i] = y[i]
-                + hv * (c(A51) * k1[i] + c(A52) * k2[i] + c(A53) * k3[i])
-                + k4[i] * (hv * c(A54));
-        }
-        sys.rhs2(at(C5), ys, k5)?;
-        for i in 0..n {
-            ys[i] = y[i]
-                + hv * (c(A61) * k1[i] + c(A62) * k2[i] + c(A63) * k3[i] + c(A64) * k4[i])
-                + k5[i] * (hv * c(A65));
-        }
-        let tph = [t[0] + h[0], t[1] + h[1]];
-        sys.rhs2(tph, ys, k6)?;
-        for i in 0..n {
-            yn[i] = y[i]
-                + hv * (c(A71) * k1[i] + c(A73) * k3[i] + c(A74) * k4[i] + c(A75) * k5[i])
-                + k6[i] * (hv * c(A76));
-        }
-        sys.rhs2(tph, yn, k7)?;
-        let atol = &atol[..n];
-        let mut err = c(0.0);
-        for i in 0..n {
-            let e = (c(E1) * k1[i] + c(E3) * k3[i] + c(E4) * k4[i] + c(E5) * k5[i] + c(E6) * k6[i])
-                * hv
-                + k7[i] * (hv * c(E7));
-            let sk = c(atol[i]) + c(rtol) * y[i].abs().max_or_second(yn[i].abs());
-            let r = e * (c(1.0) / sk);
-            err += r * r;
-        }
-        Ok(if n == 0 {
-            [0.0; 2]
-        } else {
-            (err / c(n as f64)).to_array()
-        })
+        let v = StageVectors {
+            y,
+            k1,
+            k: [k2, k3, k4, k5, k6, k7],
+            y_stage,
+            y_new,
+        };
+        let err = attempt_stages(v, n, f64x2::new(h), atol, rtol, |c, ys, k| {
+            sys.rhs2([t[0] + c * h[0], t[1] + c * h[1]], ys, k)
+        })?;
+        Ok(err.to_array())
     }
 
     /// Completes lane `j`'s accepted step of size `h` to `t_new` in its state `c`, as
