@@ -239,45 +239,9 @@ fn stiff_split_pendulum() -> (MultibodySystem, [f64; 4]) {
 }
 
 #[test]
-fn stiff_spring_coupling_needs_fewer_evaluations_with_ros2() {
-    // SPEC §5's spring-coupled split pendulum at eps = 1e-4 (k = 1e4 m g l): over 5 s from
-    // a tilted straight link, the L-stable ROS2 needs fewer RHS + Jacobian evaluations than
-    // DOPRI5 at the same tolerance (1e-4: DOPRI5's steps are bounded by stability there,
-    // ROS2's by accuracy; at 1e-6 the second-order ROS2 loses), and both agree on the slow
-    // motion.
-    use gaitfind_dynamics::ode::Ros2;
-    const TOL: f64 = 1e-4;
-    let (mut sys, y0) = stiff_split_pendulum();
-    let mut dp = Solver::new(Method::Dopri5, 4, Tolerances::scalar(TOL, TOL)).unwrap();
-    dp.reset(0.0, &y0).unwrap();
-    dp.integrate(&mut sys, &mut (), 5.0, &mut ()).unwrap();
-    let y_dp = dp.state().1.to_vec();
-    let mut y = y0;
-    let st = Ros2::new(TOL, TOL)
-        .integrate(&mut sys, 0.0, &mut y, 5.0)
-        .unwrap();
-    let stiff = st.steps.n_rhs + st.n_jacobian;
-    eprintln!(
-        "eps = 1e-4, 5 s at tol {TOL:e}: DOPRI5 {} RHS; ROS2 {} RHS + {} Jacobians = {stiff}",
-        dp.stats().n_rhs,
-        st.steps.n_rhs,
-        st.n_jacobian
-    );
-    assert!(
-        stiff < dp.stats().n_rhs,
-        "ROS2 {stiff} vs DOPRI5 {}",
-        dp.stats().n_rhs
-    );
-    assert!(
-        (y[0] - y_dp[0]).abs() < 1e-3 && (y[1] - y_dp[1]).abs() < 1e-3,
-        "{y:?} vs {y_dp:?}"
-    );
-}
-
-#[test]
 fn stiff_spring_coupling_needs_fewer_evaluations_with_radau5() {
-    // The same stiff homotopy point as the ROS2 test (eps = 1e-4, k = 1e4 m g l, 5 s from a
-    // tilted straight link), at the tighter 1e-6 where the second-order ROS2 loses: Radau5
+    // A stiff homotopy point of the spring-coupled split pendulum (eps = 1e-4,
+    // k = 1e4 m g l, 5 s from a tilted straight link) at tolerance 1e-6: Radau5
     // with the exact dual-number Jacobian needs far fewer RHS + Jacobian evaluations than
     // DOPRI5, whose steps are bounded by stability, and both agree on the slow motion.
     const TOL: f64 = 1e-6;

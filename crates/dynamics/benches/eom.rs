@@ -1,11 +1,11 @@
 //! RHS evaluation cost of the two-, three- and five-link models (models/*.toml): one state
-//! (`rhs/…`), and two states side by side in the lanes of `f64x2` (`rhs2/…`, per call).
+//! (`rhs/…`), and two states side by side in the lanes of `F64x2` (`rhs2/…`, per call).
 
 use std::hint::black_box;
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gaitfind_dynamics::ode::{f64x2, OdeSystem, OdeSystem2};
+use gaitfind_dynamics::ode::{F64x2, OdeSystem, OdeSystem2};
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
 
 fn load(name: &str) -> Model {
@@ -26,8 +26,8 @@ fn rhs(c: &mut Criterion) {
                 black_box(&dy);
             })
         });
-        let y2: Vec<f64x2> = y.iter().map(|v| f64x2::new([*v, -0.5 * v])).collect();
-        let mut dy2 = vec![f64x2::splat(0.0); d];
+        let y2: Vec<F64x2> = y.iter().map(|v| F64x2::new([*v, -0.5 * v])).collect();
+        let mut dy2 = vec![F64x2::splat(0.0); d];
         c.bench_function(&format!("rhs2/{name}"), |b| {
             b.iter(|| {
                 sys.rhs2([0.0; 2], black_box(&y2), &mut dy2).expect("rhs2");

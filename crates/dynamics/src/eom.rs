@@ -34,10 +34,8 @@
 
 use std::sync::Arc;
 
-use wide::f64x2;
-
 use crate::model::{Force, Model, Root, Vec2};
-use crate::ode::{OdeSystem, OdeSystem2, RhsError};
+use crate::ode::{F64x2, OdeSystem, OdeSystem2, RhsError};
 use crate::scalar::{Dual, Scalar};
 use crate::ModelError;
 
@@ -962,8 +960,8 @@ pub struct MultibodySystem {
     /// The kernel of a small model, if it is one.
     small: Option<SmallRhs<f64>>,
     /// The same for two states at once, and the workspace of larger models.
-    small2: Option<SmallRhs<f64x2>>,
-    ws2: Workspace<f64x2>,
+    small2: Option<SmallRhs<F64x2>>,
+    ws2: Workspace<F64x2>,
 }
 
 impl MultibodySystem {
@@ -1000,11 +998,11 @@ impl MultibodySystem {
     }
 }
 
-/// Two states at once, evaluated on [`f64x2`]: each lane bit for bit [`OdeSystem::rhs`] of
+/// Two states at once, evaluated on [`F64x2`]: each lane bit for bit [`OdeSystem::rhs`] of
 /// its state (see [`crate::scalar`]).
 impl OdeSystem2 for MultibodySystem {
     #[inline(always)]
-    fn rhs2(&mut self, _t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+    fn rhs2(&mut self, _t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
         if let Some(f) = self.small2 {
             return f(&self.eom, y, dydt);
         }
@@ -1015,7 +1013,7 @@ impl OdeSystem2 for MultibodySystem {
 impl MultibodySystem {
     /// [`OdeSystem2::rhs2`] for models without a small kernel.
     #[inline(never)]
-    fn rhs2_general(&mut self, y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+    fn rhs2_general(&mut self, y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
         let n = self.eom.n;
         let (q, qd) = y.split_at(n);
         let (dq, dqd) = dydt.split_at_mut(n);
@@ -1078,13 +1076,6 @@ fn state_jacobian_to(
         }
     }
     Ok(())
-}
-
-impl crate::ode::OdeJacobian for MultibodySystem {
-    /// Exact `∂f/∂y` by dual numbers (see [`OdeSystem::jacobian_to`]).
-    fn jacobian(&mut self, t: f64, y: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {
-        self.jacobian_to(t, y, jac).map(|_| ())
-    }
 }
 
 /// The model with its variational equations: state `y = [q, q̇, Φ₁, …, Φ_m]` where

@@ -7,7 +7,7 @@
 //! the variational (sensitivity) equations and a point's jerk need. This avoids both
 //! hand-derived Jacobians (which would be per-model) and finite differences.
 //!
-//! Evaluated on [`f64x2`], each lane holds the state of a different trajectory: one
+//! Evaluated on [`F64x2`], each lane holds the state of a different trajectory: one
 //! evaluation computes two right-hand sides in the two lanes of SSE2 registers, each bit
 //! for bit what the `f64` evaluation of its lane gives (IEEE operations are exact per lane,
 //! and the trigonometry is `trig::sin_cos2`, which equals `libm`). That is what
@@ -18,7 +18,7 @@
 
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
-use wide::f64x2;
+use crate::ode::F64x2;
 
 /// Arithmetic the equations of motion need.
 pub trait Scalar:
@@ -34,7 +34,7 @@ pub trait Scalar:
     + MulAssign
     + Mul<f64, Output = Self>
 {
-    /// Independent values held side by side (1, or 2 for [`f64x2`]).
+    /// Independent values held side by side (1, or 2 for [`F64x2`]).
     const LANES: usize = 1;
     /// A constant (in every lane).
     fn cst(x: f64) -> Self;
@@ -212,11 +212,11 @@ impl Scalar for Dual {
 
 /// Two independent values per variable: lane `j` of every result is what the `f64`
 /// operations on lane `j` give, bit for bit (`Neg` flips the sign bit, as `f64`'s does).
-impl Scalar for f64x2 {
+impl Scalar for F64x2 {
     const LANES: usize = 2;
     #[inline(always)]
     fn cst(x: f64) -> Self {
-        f64x2::splat(x)
+        F64x2::splat(x)
     }
     #[inline(always)]
     fn lane(self, j: usize) -> f64 {
@@ -224,11 +224,12 @@ impl Scalar for f64x2 {
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
-        crate::trig::sin_cos_x2(self)
+        let (s, c) = crate::trig::sin_cos_x2(self.0);
+        (F64x2(s), F64x2(c))
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
-        f64x2::sqrt(self)
+        F64x2::sqrt(self)
     }
 }
 

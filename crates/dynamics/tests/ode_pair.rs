@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    f64x2, Direction, DormandPrince45, DormandPrince45x2, EventSet, EventSpec, IntegrateError,
+    Direction, DormandPrince45, DormandPrince45x2, EventSet, EventSpec, F64x2, IntegrateError,
     OdeSystem, OdeSystem2, RhsError, StepOptions, Stop,
 };
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
@@ -34,14 +34,14 @@ impl OdeSystem for Pendulum {
 
 /// Lane by lane through the scalar right-hand side, which is what `rhs2` must equal.
 impl OdeSystem2 for Pendulum {
-    fn rhs2(&mut self, t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+    fn rhs2(&mut self, t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
         let mut out = [[0.0; 4]; 2];
         for (j, o) in out.iter_mut().enumerate() {
             let yj: Vec<f64> = y.iter().map(|v| v.to_array()[j]).collect();
             self.rhs(t[j], &yj, o)?;
         }
         for (i, d) in dydt.iter_mut().enumerate() {
-            *d = f64x2::new([out[0][i], out[1][i]]);
+            *d = F64x2::new([out[0][i], out[1][i]]);
         }
         Ok(())
     }
@@ -282,10 +282,10 @@ fn multibody_rhs2_equals_rhs_lane_by_lane_for_every_model() {
                     .map(|i| rnd(if i < n { 8.0 } else { 12.0 }))
                     .collect()
             });
-            let y2: Vec<f64x2> = (0..d)
-                .map(|i| f64x2::new([lanes[0][i], lanes[1][i]]))
+            let y2: Vec<F64x2> = (0..d)
+                .map(|i| F64x2::new([lanes[0][i], lanes[1][i]]))
                 .collect();
-            let mut d2 = vec![f64x2::splat(0.0); d];
+            let mut d2 = vec![F64x2::splat(0.0); d];
             let paired = sys.rhs2([0.0, 0.0], &y2, &mut d2);
             let mut ok = true;
             for (j, y) in lanes.iter().enumerate() {

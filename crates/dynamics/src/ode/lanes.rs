@@ -8,16 +8,112 @@
 //! components as `wide::f64x2` (one SSE2 register on x86-64), with the same expressions as
 //! the scalar code and therefore the same bits.
 //!
-//! A state-sized vector is stored as [`Elem`]s: `f64` for one trajectory, or `f64x2` with
-//! lane `j` belonging to trajectory `j` (`DormandPrince45x2`). A loop body is a [`Kernel`],
+//! A state-sized vector is stored as [`Elem`]s: `f64` for one trajectory, or [`F64x2`]
+//! with lane `j` belonging to trajectory `j` (`DormandPrince45x2`). A loop body is a [`Kernel`],
 //! generic over the [`Lane`] type it computes with, and [`Elem::for_each`] runs it: on pairs
 //! of components and then the odd one left over for `f64` storage, on every component for
-//! `f64x2` storage. The same kernel therefore gives each trajectory the same operations in
+//! [`F64x2`] storage. The same kernel therefore gives each trajectory the same operations in
 //! both layouts.
 
-use std::ops::{Add, AddAssign, Div, Mul, Sub};
+use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
 use wide::f64x2;
+
+/// Two `f64` side by side, one per trajectory, in the two lanes of one SIMD register (SSE2
+/// on x86-64): the element of the state vectors of [`OdeSystem2`](crate::ode::OdeSystem2).
+///
+/// Every operation acts on each lane alone with IEEE arithmetic, so lane `j` of a result is
+/// bit for bit the `f64` operation on the lanes `j` of the operands. The crate's own type, so
+/// that the SIMD library it is built on stays out of the public API.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(transparent)]
+pub struct F64x2(pub(crate) f64x2);
+
+impl F64x2 {
+    /// The lanes `[a, b]`.
+    #[inline(always)]
+    #[must_use]
+    pub fn new(lanes: [f64; 2]) -> Self {
+        Self(f64x2::new(lanes))
+    }
+
+    /// `x` in both lanes.
+    #[inline(always)]
+    #[must_use]
+    pub fn splat(x: f64) -> Self {
+        Self(f64x2::splat(x))
+    }
+
+    /// The lanes as an array.
+    #[inline(always)]
+    #[must_use]
+    pub fn to_array(self) -> [f64; 2] {
+        self.0.to_array()
+    }
+
+    /// Square root of each lane.
+    #[inline(always)]
+    #[must_use]
+    pub fn sqrt(self) -> Self {
+        Self(self.0.sqrt())
+    }
+
+    /// Absolute value of each lane.
+    #[inline(always)]
+    #[must_use]
+    pub fn abs(self) -> Self {
+        Self(self.0.abs())
+    }
+}
+
+impl From<[f64; 2]> for F64x2 {
+    #[inline(always)]
+    fn from(lanes: [f64; 2]) -> Self {
+        Self::new(lanes)
+    }
+}
+
+/// The binary operators of [`F64x2`] (with another `F64x2`, and with an `f64` in both lanes
+/// for `Mul`) and their assigning forms, lane by lane.
+macro_rules! f64x2_ops {
+    ($($op:ident $f:ident $opa:ident $fa:ident),*) => {$(
+        impl $op for F64x2 {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                Self(self.0.$f(o.0))
+            }
+        }
+        impl $opa for F64x2 {
+            #[inline(always)]
+            fn $fa(&mut self, o: Self) {
+                self.0.$fa(o.0);
+            }
+        }
+    )*};
+}
+f64x2_ops!(
+    Add add AddAssign add_assign,
+    Sub sub SubAssign sub_assign,
+    Mul mul MulAssign mul_assign,
+    Div div DivAssign div_assign
+);
+
+impl Mul<f64> for F64x2 {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: f64) -> Self {
+        Self(self.0 * o)
+    }
+}
+
+impl Neg for F64x2 {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Self(-self.0)
+    }
+}
 
 /// Per-lane arithmetic of one or two values.
 pub(crate) trait LaneOps:
@@ -117,16 +213,31 @@ impl Elem for f64 {
     }
 }
 
-impl Elem for f64x2 {
-    type PerTrajectory = f64x2;
+impl LaneOps for F64x2 {
     #[inline(always)]
-    fn per_trajectory(x: f64) -> f64x2 {
-        f64x2::splat(x)
+    fn c(x: f64) -> Self {
+        F64x2::splat(x)
     }
     #[inline(always)]
-    fn for_each<K: Kernel<f64x2>>(n: usize, k: &mut K) {
+    fn abs(self) -> Self {
+        F64x2::abs(self)
+    }
+    #[inline(always)]
+    fn max_or_second(self, o: Self) -> Self {
+        Self(self.0.max_or_second(o.0))
+    }
+}
+
+impl Elem for F64x2 {
+    type PerTrajectory = F64x2;
+    #[inline(always)]
+    fn per_trajectory(x: f64) -> F64x2 {
+        F64x2::splat(x)
+    }
+    #[inline(always)]
+    fn for_each<K: Kernel<F64x2>>(n: usize, k: &mut K) {
         for i in 0..n {
-            k.run::<f64x2>(i);
+            k.run::<F64x2>(i);
         }
     }
 }
@@ -182,25 +293,25 @@ impl Lane<f64> for f64x2 {
 }
 
 /// One component of two trajectories.
-impl Lane<f64x2> for f64x2 {
+impl Lane<F64x2> for F64x2 {
     #[inline(always)]
-    fn of(p: f64x2) -> Self {
+    fn of(p: F64x2) -> Self {
         p
     }
     #[inline(always)]
-    fn at(v: &[f64x2], i: usize) -> Self {
+    fn at(v: &[F64x2], i: usize) -> Self {
         v[i]
     }
     #[inline(always)]
-    fn put(self, v: &mut [f64x2], i: usize) {
+    fn put(self, v: &mut [F64x2], i: usize) {
         v[i] = self;
     }
     #[inline(always)]
     fn shared(v: &[f64], i: usize) -> Self {
-        f64x2::splat(v[i])
+        F64x2::splat(v[i])
     }
     #[inline(always)]
-    fn add_to(self, acc: &mut f64x2) {
+    fn add_to(self, acc: &mut F64x2) {
         *acc += self;
     }
 }

@@ -75,7 +75,6 @@ mod options;
 mod pair;
 mod radau;
 mod root;
-mod rosenbrock;
 mod solver;
 mod system;
 
@@ -84,12 +83,10 @@ pub use dop853::Dop853;
 pub use dopri5::DormandPrince45;
 pub use error::{IntegrateError, RhsError};
 pub use events::{Direction, EventSet, EventSpec};
+pub use lanes::F64x2;
 pub use options::{AbsTol, DopriConfig, Radau5Config, StepOptions, Tolerances};
 pub use pair::{DormandPrince45x2, OdeSystem2};
 pub use radau::Radau5;
 pub use root::find_root;
-pub use rosenbrock::{OdeJacobian, Ros2, StiffStats};
 pub use solver::{Method, Solver};
 pub use system::{OdeSystem, Stats, StepObserver, Stop};
-/// The two-lane SIMD type of [`OdeSystem2`] (from the `wide` crate).
-pub use wide::f64x2;

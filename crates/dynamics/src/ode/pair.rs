@@ -13,6 +13,7 @@ use super::dopri5::{attempt_stages, dense_coefficients, with_small_dim, StageVec
 use super::error::{IntegrateError, RhsError};
 use super::events::EventSet;
 use super::expln::{exp_x2, ln_x2};
+use super::lanes::F64x2;
 use super::options::{DopriConfig, StepOptions};
 use super::system::{OdeSystem, Stats, Stop};
 
@@ -25,7 +26,7 @@ pub trait OdeSystem2: OdeSystem {
     /// # Errors
     ///
     /// A [`RhsError`] when the derivative of either lane cannot be formed.
-    fn rhs2(&mut self, t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError>;
+    fn rhs2(&mut self, t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError>;
 }
 
 /// One lane's state: everything a [`DormandPrince45`] holds but its stages.
@@ -41,16 +42,16 @@ struct LaneState {
 /// mirror the lanes' `Core::y` and `Core::k1`.
 #[derive(Debug, Clone)]
 struct Work2 {
-    y: Vec<f64x2>,
-    k1: Vec<f64x2>,
-    k2: Vec<f64x2>,
-    k3: Vec<f64x2>,
-    k4: Vec<f64x2>,
-    k5: Vec<f64x2>,
-    k6: Vec<f64x2>,
-    k7: Vec<f64x2>,
-    y_stage: Vec<f64x2>,
-    y_new: Vec<f64x2>,
+    y: Vec<F64x2>,
+    k1: Vec<F64x2>,
+    k2: Vec<F64x2>,
+    k3: Vec<F64x2>,
+    k4: Vec<F64x2>,
+    k5: Vec<F64x2>,
+    k6: Vec<F64x2>,
+    k7: Vec<F64x2>,
+    y_stage: Vec<F64x2>,
+    y_new: Vec<F64x2>,
 }
 
 /// Two [`DormandPrince45`] integrations of the same system advanced together in the two
@@ -80,7 +81,7 @@ struct Work2 {
 ///
 /// ```
 /// use gaitfind_dynamics::ode::{
-///     f64x2, DormandPrince45, DormandPrince45x2, OdeSystem, OdeSystem2, RhsError, StepOptions,
+///     F64x2, DormandPrince45, DormandPrince45x2, OdeSystem, OdeSystem2, RhsError, StepOptions,
 /// };
 ///
 /// /// The pendulum θ'' = −sin θ.
@@ -94,10 +95,10 @@ struct Work2 {
 ///     }
 /// }
 /// impl OdeSystem2 for Pendulum {
-///     fn rhs2(&mut self, _t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+///     fn rhs2(&mut self, _t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
 ///         let [a, b] = y[0].to_array();
 ///         dydt[0] = y[1];
-///         dydt[1] = f64x2::new([-a.sin(), -b.sin()]);
+///         dydt[1] = F64x2::new([-a.sin(), -b.sin()]);
 ///         Ok(())
 ///     }
 /// }
@@ -155,7 +156,7 @@ impl DormandPrince45x2 {
             y1: vec![0.0; dim],
             f1: vec![0.0; dim],
         };
-        let v = || vec![f64x2::splat(0.0); dim];
+        let v = || vec![F64x2::splat(0.0); dim];
         Ok(Self {
             lanes: [lane.clone(), lane],
             config,
@@ -350,10 +351,10 @@ impl DormandPrince45x2 {
 
 /// Sets lane `j` of `v` to `x`.
 #[inline(always)]
-fn set_lane(v: &mut f64x2, j: usize, x: f64) {
+fn set_lane(v: &mut F64x2, j: usize, x: f64) {
     let mut a = v.to_array();
     a[j] = x;
-    *v = f64x2::new(a);
+    *v = F64x2::new(a);
 }
 
 impl Work2 {
@@ -390,7 +391,7 @@ impl Work2 {
             y_stage,
             y_new,
         };
-        let err = attempt_stages(v, n, f64x2::new(h), atol, rtol, |c, ys, k| {
+        let err = attempt_stages(v, n, F64x2::new(h), atol, rtol, |c, ys, k| {
             sys.rhs2([t[0] + c * h[0], t[1] + c * h[1]], ys, k)
         })?;
         Ok(err.to_array())
@@ -417,7 +418,7 @@ impl Work2 {
         t_new: f64,
         n: usize,
     ) -> Result<(), IntegrateError> {
-        let lane = |v: f64x2| v.to_array()[J];
+        let lane = |v: F64x2| v.to_array()[J];
         let (y, yn) = (&mut self.y[..n], &self.y_new[..n]);
         let k1 = &mut self.k1[..n];
         let (k3, k4, k5, k6, k7) = (
@@ -430,7 +431,7 @@ impl Work2 {
         if !yn.iter().all(|v| lane(*v).is_finite()) {
             return Err(IntegrateError::NonFiniteState { t: c.t + h });
         }
-        let hv = f64x2::splat(h);
+        let hv = F64x2::splat(h);
         let (cy, ck1) = (&mut c.y[..n], &mut c.k1[..n]);
         for (i, cc) in c.cont[..5 * n].chunks_exact_mut(5).enumerate() {
             let k = [k1[i], k3[i], k4[i], k5[i], k6[i], k7[i]];
@@ -450,7 +451,7 @@ impl Work2 {
 
 /// `old` with lane `J` replaced by that of `new`.
 #[inline(always)]
-fn keep_lane<const J: usize>(old: f64x2, new: f64x2) -> f64x2 {
+fn keep_lane<const J: usize>(old: F64x2, new: F64x2) -> F64x2 {
     let (o, n) = (old.to_array(), new.to_array());
-    f64x2::new(if J == 0 { [n[0], o[1]] } else { [o[0], n[1]] })
+    F64x2::new(if J == 0 { [n[0], o[1]] } else { [o[0], n[1]] })
 }
