@@ -379,29 +379,26 @@ mod tests {
             (
                 DopriConfig {
                     safety: 1.0,
-                    ..base.clone()
+                    ..base
                 },
                 "safety must lie in (0, 1)",
             ),
             (
                 DopriConfig {
                     fac_min: 0.0,
-                    ..base.clone()
+                    ..base
                 },
                 "fac_min must lie in (0, 1]",
             ),
             (
                 DopriConfig {
                     fac_max: 0.5,
-                    ..base.clone()
+                    ..base
                 },
                 "fac_max must be finite and >= 1",
             ),
             (
-                DopriConfig {
-                    beta: 0.3,
-                    ..base.clone()
-                },
+                DopriConfig { beta: 0.3, ..base },
                 "beta must lie in [0, 0.2]",
             ),
         ];
@@ -414,35 +411,35 @@ mod tests {
             (
                 Radau5Config {
                     fac_max: f64::INFINITY,
-                    ..base.clone()
+                    ..base
                 },
                 "fac_max must be finite and >= 1",
             ),
             (
                 Radau5Config {
                     max_newton_iterations: 0,
-                    ..base.clone()
+                    ..base
                 },
                 "max_newton_iterations must be >= 1",
             ),
             (
                 Radau5Config {
                     jacobian_rate: f64::NAN,
-                    ..base.clone()
+                    ..base
                 },
                 "jacobian_rate must be finite and >= 0",
             ),
             (
                 Radau5Config {
                     keep_step: (1.1, 1.2),
-                    ..base.clone()
+                    ..base
                 },
                 "keep_step must satisfy 0 < keep_step.0 <= 1 <= keep_step.1",
             ),
             (
                 Radau5Config {
                     max_singular: 0,
-                    ..base.clone()
+                    ..base
                 },
                 "max_singular must be >= 1",
             ),
