@@ -5,8 +5,8 @@
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    f64x2, Direction, DopriOptions, DormandPrince45, DormandPrince45x2, EventSet, EventSpec,
-    IntegrateError, OdeSystem, OdeSystem2, RhsError, Stop,
+    Direction, DormandPrince45, DormandPrince45x2, EventSet, EventSpec, F64x2, IntegrateError,
+    OdeSystem, OdeSystem2, RhsError, StepOptions, Stop,
 };
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
 
@@ -34,14 +34,14 @@ impl OdeSystem for Pendulum {
 
 /// Lane by lane through the scalar right-hand side, which is what `rhs2` must equal.
 impl OdeSystem2 for Pendulum {
-    fn rhs2(&mut self, t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+    fn rhs2(&mut self, t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
         let mut out = [[0.0; 4]; 2];
         for (j, o) in out.iter_mut().enumerate() {
             let yj: Vec<f64> = y.iter().map(|v| v.to_array()[j]).collect();
             self.rhs(t[j], &yj, o)?;
         }
         for (i, d) in dydt.iter_mut().enumerate() {
-            *d = f64x2::new([out[0][i], out[1][i]]);
+            *d = F64x2::new([out[0][i], out[1][i]]);
         }
         Ok(())
     }
@@ -76,7 +76,7 @@ impl EventSet for Events {
 }
 
 struct Case {
-    opts: DopriOptions,
+    opts: StepOptions,
     starts: [(f64, [f64; 4]); 2],
     events: [Events; 2],
     t_end: f64,
@@ -86,7 +86,7 @@ struct Case {
 impl Case {
     fn new(starts: [(f64, [f64; 4]); 2], t_end: f64) -> Self {
         Self {
-            opts: DopriOptions::dopri5(1e-9, 1e-9),
+            opts: StepOptions::new(1e-9, 1e-9),
             starts,
             events: [Events { k: 3 }, Events { k: 3 }],
             t_end,
@@ -240,13 +240,13 @@ fn a_failing_paired_evaluation_gives_none() {
     // Lane 1 starts inside the limit but swings out of it during the run: the paired
     // right-hand side fails, and the pair says so instead of guessing which lane it was.
     let mut sys = Pendulum { limit: 1.0 };
-    let mut pair = DormandPrince45x2::new(4, DopriOptions::dopri5(1e-9, 1e-9)).expect("valid");
+    let mut pair = DormandPrince45x2::new(4, StepOptions::new(1e-9, 1e-9)).expect("valid");
     pair.reset(0, 0.0, &[0.3, 0.0, 0.0, 0.0]).expect("valid");
     pair.reset(1, 0.0, &[0.9, 0.0, 2.0, 0.0]).expect("valid");
     let (mut e0, mut e1) = (Events { k: 3 }, Events { k: 3 });
     assert!(pair.integrate(&mut sys, [&mut e0, &mut e1], 50.0).is_none());
     // Alone, the lane fails with the right-hand side's error.
-    let mut alone = DormandPrince45::new(4, DopriOptions::dopri5(1e-9, 1e-9)).expect("valid");
+    let mut alone = DormandPrince45::new(4, StepOptions::new(1e-9, 1e-9)).expect("valid");
     alone.reset(0.0, &[0.9, 0.0, 2.0, 0.0]).expect("valid");
     let r = alone.integrate(&mut sys, &mut Events { k: 3 }, 50.0, &mut ());
     assert!(matches!(r, Err(IntegrateError::Rhs { .. })), "{r:?}");
@@ -282,10 +282,10 @@ fn multibody_rhs2_equals_rhs_lane_by_lane_for_every_model() {
                     .map(|i| rnd(if i < n { 8.0 } else { 12.0 }))
                     .collect()
             });
-            let y2: Vec<f64x2> = (0..d)
-                .map(|i| f64x2::new([lanes[0][i], lanes[1][i]]))
+            let y2: Vec<F64x2> = (0..d)
+                .map(|i| F64x2::new([lanes[0][i], lanes[1][i]]))
                 .collect();
-            let mut d2 = vec![f64x2::splat(0.0); d];
+            let mut d2 = vec![F64x2::splat(0.0); d];
             let paired = sys.rhs2([0.0, 0.0], &y2, &mut d2);
             let mut ok = true;
             for (j, y) in lanes.iter().enumerate() {

@@ -6,16 +6,16 @@ use super::control::{
     finish_accept, judge_with, locate_event, plan_attempt, prepare_core, Control, Core, Judged,
     Scheme,
 };
-use super::dopri5::{
-    dense_coefficients, with_small_dim, A21, A31, A32, A41, A42, A43, A51, A52, A53, A54, A61, A62,
-    A63, A64, A65, A71, A73, A74, A75, A76, C2, C3, C4, C5, E1, E3, E4, E5, E6, E7,
-};
+use super::dense::DenseStep;
+use super::dense::Interpolant;
+use super::dopri5::DormandPrince45;
+use super::dopri5::{attempt_stages, dense_coefficients, with_small_dim, StageVectors};
+use super::error::{IntegrateError, RhsError};
+use super::events::EventSet;
 use super::expln::{exp_x2, ln_x2};
-use super::lanes::Lane;
-use super::{
-    DenseStep, DopriOptions, DormandPrince45, EventSet, IntegrateError, OdeSystem, RhsError, Stats,
-    Stop,
-};
+use super::lanes::F64x2;
+use super::options::{DopriConfig, StepOptions};
+use super::system::{OdeSystem, Stats, Stop};
 
 /// A system whose right-hand side can be evaluated for two states at once.
 pub trait OdeSystem2: OdeSystem {
@@ -26,7 +26,7 @@ pub trait OdeSystem2: OdeSystem {
     /// # Errors
     ///
     /// A [`RhsError`] when the derivative of either lane cannot be formed.
-    fn rhs2(&mut self, t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError>;
+    fn rhs2(&mut self, t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError>;
 }
 
 /// One lane's state: everything a [`DormandPrince45`] holds but its stages.
@@ -42,16 +42,16 @@ struct LaneState {
 /// mirror the lanes' `Core::y` and `Core::k1`.
 #[derive(Debug, Clone)]
 struct Work2 {
-    y: Vec<f64x2>,
-    k1: Vec<f64x2>,
-    k2: Vec<f64x2>,
-    k3: Vec<f64x2>,
-    k4: Vec<f64x2>,
-    k5: Vec<f64x2>,
-    k6: Vec<f64x2>,
-    k7: Vec<f64x2>,
-    y_stage: Vec<f64x2>,
-    y_new: Vec<f64x2>,
+    y: Vec<F64x2>,
+    k1: Vec<F64x2>,
+    k2: Vec<F64x2>,
+    k3: Vec<F64x2>,
+    k4: Vec<F64x2>,
+    k5: Vec<F64x2>,
+    k6: Vec<F64x2>,
+    k7: Vec<F64x2>,
+    y_stage: Vec<F64x2>,
+    y_new: Vec<F64x2>,
 }
 
 /// Two [`DormandPrince45`] integrations of the same system advanced together in the two
@@ -81,7 +81,7 @@ struct Work2 {
 ///
 /// ```
 /// use gaitfind_dynamics::ode::{
-///     f64x2, DopriOptions, DormandPrince45, DormandPrince45x2, OdeSystem, OdeSystem2, RhsError,
+///     F64x2, DormandPrince45, DormandPrince45x2, OdeSystem, OdeSystem2, RhsError, StepOptions,
 /// };
 ///
 /// /// The pendulum θ'' = −sin θ.
@@ -95,15 +95,15 @@ struct Work2 {
 ///     }
 /// }
 /// impl OdeSystem2 for Pendulum {
-///     fn rhs2(&mut self, _t: [f64; 2], y: &[f64x2], dydt: &mut [f64x2]) -> Result<(), RhsError> {
+///     fn rhs2(&mut self, _t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
 ///         let [a, b] = y[0].to_array();
 ///         dydt[0] = y[1];
-///         dydt[1] = f64x2::new([-a.sin(), -b.sin()]);
+///         dydt[1] = F64x2::new([-a.sin(), -b.sin()]);
 ///         Ok(())
 ///     }
 /// }
 ///
-/// let opts = DopriOptions::dopri5(1e-10, 1e-10);
+/// let opts = StepOptions::new(1e-10, 1e-10);
 /// let mut pair = DormandPrince45x2::new(2, opts.clone())?;
 /// pair.reset(0, 0.0, &[0.5, 0.0])?;
 /// pair.reset(1, 0.0, &[2.5, 0.0])?;
@@ -120,26 +120,46 @@ struct Work2 {
 #[derive(Debug, Clone)]
 pub struct DormandPrince45x2 {
     lanes: [LaneState; 2],
+    config: DopriConfig,
     work: Work2,
 }
 
 impl DormandPrince45x2 {
-    /// A pair of solvers for systems of dimension `dim`, with all storage allocated here.
-    /// Reset both lanes before the first call (until then each state is `t = 0`, `y = 0`).
+    /// A pair of solvers for systems of dimension `dim` with the shared options `opts` (the
+    /// same for both lanes) and `dopri5.f`'s defaults for the rest
+    /// ([`DopriConfig::dopri5`]), with all storage allocated here. Reset both lanes before
+    /// the first call (until then each state is `t = 0`, `y = 0`).
     ///
     /// # Errors
     ///
     /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
-    /// [`DopriOptions`]).
-    pub fn new(dim: usize, opts: DopriOptions) -> Result<Self, IntegrateError> {
+    /// [`StepOptions`]).
+    pub fn new(dim: usize, opts: StepOptions) -> Result<Self, IntegrateError> {
+        Self::with_config(dim, opts, DopriConfig::dopri5())
+    }
+
+    /// [`new`](Self::new) with the step-size controller `config` (of both lanes) instead of
+    /// `dopri5.f`'s, as [`DormandPrince45::with_config`].
+    ///
+    /// # Errors
+    ///
+    /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
+    /// [`StepOptions`] and [`DopriConfig`]).
+    pub fn with_config(
+        dim: usize,
+        opts: StepOptions,
+        config: DopriConfig,
+    ) -> Result<Self, IntegrateError> {
+        config.validate()?;
         let lane = LaneState {
-            core: Core::new(dim, opts, 5)?,
+            core: Core::new(dim, opts, Interpolant::Dopri5)?,
             y1: vec![0.0; dim],
             f1: vec![0.0; dim],
         };
-        let v = || vec![f64x2::splat(0.0); dim];
+        let v = || vec![F64x2::splat(0.0); dim];
         Ok(Self {
             lanes: [lane.clone(), lane],
+            config,
             work: Work2 {
                 y: v(),
                 k1: v(),
@@ -245,7 +265,14 @@ impl DormandPrince45x2 {
                 t_idle[j] = self.lanes[1 - j].core.t;
             }
         }
-        let ctl = [0, 1].map(|j| Control::new(&self.lanes[j].core, t_end, DormandPrince45::expo1));
+        let ctl = [0, 1].map(|j| {
+            Control::new(
+                &self.lanes[j].core,
+                &self.config,
+                t_end,
+                DormandPrince45::expo1,
+            )
+        });
         let mut h = [0, 1].map(|j| self.lanes[j].core.h.min(ctl[j].hmax));
         loop {
             let mut planned = [None; 2];
@@ -324,18 +351,17 @@ impl DormandPrince45x2 {
 
 /// Sets lane `j` of `v` to `x`.
 #[inline(always)]
-fn set_lane(v: &mut f64x2, j: usize, x: f64) {
+fn set_lane(v: &mut F64x2, j: usize, x: f64) {
     let mut a = v.to_array();
     a[j] = x;
-    *v = f64x2::new(a);
+    *v = F64x2::new(a);
 }
 
 impl Work2 {
     /// The stages of an attempt of size `h[j]` in each lane `j` from times `t`, for
-    /// `n == dim`: [`DormandPrince45`]'s stage sums and error norm, lane by lane, with the
-    /// same expressions (`atol` and `rtol` are both lanes' tolerances). Returns the squared
+    /// `n == dim`: [`DormandPrince45`]'s stage sums and error norm (the same function),
+    /// lane by lane (`atol` and `rtol` are both lanes' tolerances). Returns the squared
     /// error norm of each lane.
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn attempt<S: OdeSystem2>(
         &mut self,
@@ -358,65 +384,17 @@ impl Work2 {
             y_stage,
             y_new,
         } = self;
-        let (y, k1) = (&y[..n], &k1[..n]);
-        let (k2, k3, k4, k5, k6, k7) = (
-            &mut k2[..n],
-            &mut k3[..n],
-            &mut k4[..n],
-            &mut k5[..n],
-            &mut k6[..n],
-            &mut k7[..n],
-        );
-        let (ys, yn) = (&mut y_stage[..n], &mut y_new[..n]);
-        let c = f64x2::splat;
-        let hv = f64x2::new(h);
-        let at = |ci: f64| [t[0] + ci * h[0], t[1] + ci * h[1]];
-        for i in 0..n {
-            ys[i] = y[i] + k1[i] * (hv * c(A21));
-        }
-        sys.rhs2(at(C2), ys, k2)?;
-        for i in 0..n {
-            ys[i] = y[i] + hv * (c(A31) * k1[i]) + k2[i] * (hv * c(A32));
-        }
-        sys.rhs2(at(C3), ys, k3)?;
-        for i in 0..n {
-            ys[i] = y[i] + hv * (c(A41) * k1[i] + c(A42) * k2[i]) + k3[i] * (hv * c(A43));
-        }
-        sys.rhs2(at(C4), ys, k4)?;
-        for i in 0..n {
-            ys[i] = y[i]
-                + hv * (c(A51) * k1[i] + c(A52) * k2[i] + c(A53) * k3[i])
-                + k4[i] * (hv * c(A54));
-        }
-        sys.rhs2(at(C5), ys, k5)?;
-        for i in 0..n {
-            ys[i] = y[i]
-                + hv * (c(A61) * k1[i] + c(A62) * k2[i] + c(A63) * k3[i] + c(A64) * k4[i])
-                + k5[i] * (hv * c(A65));
-        }
-        let tph = [t[0] + h[0], t[1] + h[1]];
-        sys.rhs2(tph, ys, k6)?;
-        for i in 0..n {
-            yn[i] = y[i]
-                + hv * (c(A71) * k1[i] + c(A73) * k3[i] + c(A74) * k4[i] + c(A75) * k5[i])
-                + k6[i] * (hv * c(A76));
-        }
-        sys.rhs2(tph, yn, k7)?;
-        let atol = &atol[..n];
-        let mut err = c(0.0);
-        for i in 0..n {
-            let e = (c(E1) * k1[i] + c(E3) * k3[i] + c(E4) * k4[i] + c(E5) * k5[i] + c(E6) * k6[i])
-                * hv
-                + k7[i] * (hv * c(E7));
-            let sk = c(atol[i]) + c(rtol) * y[i].abs().max_or_second(yn[i].abs());
-            let r = e * (c(1.0) / sk);
-            err += r * r;
-        }
-        Ok(if n == 0 {
-            [0.0; 2]
-        } else {
-            (err / c(n as f64)).to_array()
-        })
+        let v = StageVectors {
+            y,
+            k1,
+            k: [k2, k3, k4, k5, k6, k7],
+            y_stage,
+            y_new,
+        };
+        let err = attempt_stages(v, n, F64x2::new(h), atol, rtol, |c, ys, k| {
+            sys.rhs2([t[0] + c * h[0], t[1] + c * h[1]], ys, k)
+        })?;
+        Ok(err.to_array())
     }
 
     /// Completes lane `j`'s accepted step of size `h` to `t_new` in its state `c`, as
@@ -440,7 +418,7 @@ impl Work2 {
         t_new: f64,
         n: usize,
     ) -> Result<(), IntegrateError> {
-        let lane = |v: f64x2| v.to_array()[J];
+        let lane = |v: F64x2| v.to_array()[J];
         let (y, yn) = (&mut self.y[..n], &self.y_new[..n]);
         let k1 = &mut self.k1[..n];
         let (k3, k4, k5, k6, k7) = (
@@ -453,7 +431,7 @@ impl Work2 {
         if !yn.iter().all(|v| lane(*v).is_finite()) {
             return Err(IntegrateError::NonFiniteState { t: c.t + h });
         }
-        let hv = f64x2::splat(h);
+        let hv = F64x2::splat(h);
         let (cy, ck1) = (&mut c.y[..n], &mut c.k1[..n]);
         for (i, cc) in c.cont[..5 * n].chunks_exact_mut(5).enumerate() {
             let k = [k1[i], k3[i], k4[i], k5[i], k6[i], k7[i]];
@@ -473,7 +451,7 @@ impl Work2 {
 
 /// `old` with lane `J` replaced by that of `new`.
 #[inline(always)]
-fn keep_lane<const J: usize>(old: f64x2, new: f64x2) -> f64x2 {
+fn keep_lane<const J: usize>(old: F64x2, new: F64x2) -> F64x2 {
     let (o, n) = (old.to_array(), new.to_array());
-    f64x2::new(if J == 0 { [n[0], o[1]] } else { [o[0], n[1]] })
+    F64x2::new(if J == 0 { [n[0], o[1]] } else { [o[0], n[1]] })
 }
