@@ -32,11 +32,12 @@ section = { event = "th_link + c*t - h", direction = "rising", occurrence = 1, t
 conditions = ["w - q"]
 "#;
 
-fn map_at(q: f64) -> Result<ModelHalfMap, gaitfind_search::SearchError> {
-    let model = Model::from_toml_str_with(MODEL, &[("q".to_string(), q)]).expect("model");
+/// The search `s` of [`MODEL`] as written (at q = 1.4); continuation rebuilds it at q.
+fn map() -> ModelHalfMap {
+    let model = Model::from_toml_str(MODEL).expect("model");
     let table: toml::Table = toml::from_str(MODEL).unwrap();
     let spec: SearchSpec = table["search"]["s"].clone().try_into().unwrap();
-    ModelHalfMap::new(&model, "s", &spec)
+    ModelHalfMap::new(&model, "s", &spec).expect("valid search")
 }
 
 /// The largest change of the section time between neighbouring branch points.
@@ -51,12 +52,11 @@ fn largest_time_step(b: &gaitfind_search::Branch) -> f64 {
 fn an_earlier_crossing_is_recounted_and_the_orbit_followed() {
     // At w = 1.4 the first swing stays below the section, the second reaches it (t ≈ 2.1 s);
     // near w ≈ 1.8 the first swing's crest reaches it too, at t ≈ 0.4 s.
+    let map = map();
     let branch = Continuation::new(1.4, 2.2)
-        .run(
-            &map_at,
-            &[1.4],
-            &mut |_| std::ops::ControlFlow::Continue(()),
-        )
+        .run(&|q| map.at_parameter("q", q), &[1.4], &mut |_| {
+            std::ops::ControlFlow::Continue(())
+        })
         .unwrap();
     assert_eq!(branch.stop, ContinuationStop::Reached, "{:?}", branch.stop);
     assert_eq!(branch.crossings.len(), 1, "{:?}", branch.crossings);
@@ -91,12 +91,11 @@ fn an_earlier_crossing_is_recounted_and_the_orbit_followed() {
 fn a_lost_crossing_ends_the_branch() {
     // Going down in w, the second swing's crest drops below the section near w ≈ 1.1: the
     // tracked crossing disappears and the next one is a swing later.
+    let map = map();
     let branch = Continuation::new(1.4, 0.8)
-        .run(
-            &map_at,
-            &[1.4],
-            &mut |_| std::ops::ControlFlow::Continue(()),
-        )
+        .run(&|q| map.at_parameter("q", q), &[1.4], &mut |_| {
+            std::ops::ControlFlow::Continue(())
+        })
         .unwrap();
     let ContinuationStop::CrossingLost { p, phase } = branch.stop else {
         panic!("{:?}", branch.stop);
@@ -147,22 +146,11 @@ fn the_five_link_branch_stalls_next_to_a_release_crossing_change() {
     // forearm touches theta_rel before the tracked release (an earlier crossing appears).
     // The corrector cannot cross it (the event-time derivative blows up at the tangency);
     // the stop says so. Found with this code; no published value.
-    use gaitfind_acceptance::{model_source, search_spec};
+    use gaitfind_acceptance::{half_map, model};
     // Models past eps = 1 (the difference quotient in eps) have a singular mass matrix: the
     // build reports it as an error instead of panicking.
-    let (source, spec) = (
-        model_source("five_link"),
-        search_spec("five_link", "ricochet"),
-    );
-    let build = |e: f64| {
-        let m = Model::from_toml_str_with(&source, &[("eps".to_string(), e)]).map_err(|err| {
-            gaitfind_search::SearchError::Invalid {
-                place: format!("eps = {e}"),
-                reason: err.to_string(),
-            }
-        })?;
-        ModelHalfMap::new(&m, "ricochet", &spec)
-    };
+    let map = half_map("five_link", &model("five_link"), "ricochet");
+    let build = |e: f64| map.at_parameter("eps", e);
     let start = [
         13.696793216368725,
         -2.479151711232877,

@@ -308,13 +308,8 @@ fn continuation_of_the_three_link_gait_in_the_release_angle() {
     // Issue 5 (continuation of a plain parameter): carry the 20° three-link gait to 22.3°
     // by pseudo-arclength in theta_rel, and compare with Newton at 22.3° directly.
     use gaitfind_search::{Continuation, ContinuationStop};
-    let build = |p: f64| {
-        Ok(half_map(
-            "three_link",
-            &model_with("three_link", &[("theta_rel", p)]),
-            "ricochet",
-        ))
-    };
+    let map = half_map("three_link", &model("three_link"), "ricochet");
+    let build = |p: f64| map.at_parameter("theta_rel", p);
     let start = [9.99154407961616, 3.5008409269869265, -6.91996998252932];
     let (a, b) = (20f64.to_radians(), 22.3f64.to_radians());
     let branch = Continuation::new(a, b)
@@ -350,13 +345,8 @@ fn three_to_five_links_by_inertial_coupling_homotopy() {
     let g3 = Newton::default().solve(&map3, &[10.1, 1.8, -8.6], &mut map3.workspace());
     assert!(g3.converged());
     let start = [g3.x[0], g3.x[0], g3.x[1], g3.x[1], g3.x[2]];
-    let build = |e: f64| {
-        Ok(half_map(
-            "five_link",
-            &model_with("five_link", &[("eps", e)]),
-            "ricochet",
-        ))
-    };
+    let map = half_map("five_link", &model("five_link"), "ricochet");
+    let build = |e: f64| map.at_parameter("eps", e);
     let t0 = std::time::Instant::now();
     let branch = Continuation::new(0.01, 1.0)
         .run(&build, &start, &mut |_| std::ops::ControlFlow::Continue(()))
@@ -390,13 +380,8 @@ fn pseudo_arclength_follows_a_fold_that_natural_stepping_cannot() {
     // branch "release angle for spacing D" turns back at D_max. Pseudo-arclength goes round
     // the fold and comes back down in D; natural stepping stalls at the fold.
     use gaitfind_search::{Continuation, ContinuationStop, Stepping};
-    let build = |d: f64| {
-        Ok(half_map(
-            "point_mass",
-            &model_with("point_mass", &[("D_target", d)]),
-            "release_angle",
-        ))
-    };
+    let map = half_map("point_mass", &model("point_mass"), "release_angle");
+    let build = |d: f64| map.at_parameter("D_target", d);
     let (a, b) = (1.0899884794986687, 1.3);
     let start = [30f64.to_radians()];
     let go = |stepping| {
@@ -440,13 +425,8 @@ fn one_link_to_two_links_by_inertial_coupling() {
     // ceiling). Its state in the middle of the swing, time-reversed, is a gait of the plain
     // two-link model's k = 1 search: re-solved there, ‖r‖ < 1e-10.
     use gaitfind_search::{Continuation, ContinuationStop};
-    let build = |e: f64| {
-        Ok(half_map(
-            "one_to_two_link",
-            &model_with("one_to_two_link", &[("eps", e)]),
-            "split",
-        ))
-    };
+    let map = half_map("one_to_two_link", &model("one_to_two_link"), "split");
+    let build = |e: f64| map.at_parameter("eps", e);
     let branch = Continuation::new(0.001, 1.0)
         .run(&build, &[std::f64::consts::PI], &mut |_| {
             std::ops::ControlFlow::Continue(())
@@ -486,13 +466,12 @@ fn damper_and_spring_coupling_homotopies() {
     // eps ≈ 4.85 instead of reaching the uncoupled model.
     use gaitfind_search::{Continuation, ContinuationStop};
     let run = |set: &'static str, param: &'static str, a: f64, b: f64| {
-        let build = move |e: f64| {
-            Ok(half_map(
-                "one_to_two_link",
-                &model_with("one_to_two_link", &[(set, 1.0), (param, e)]),
-                "split",
-            ))
-        };
+        let map = half_map(
+            "one_to_two_link",
+            &model_with("one_to_two_link", &[(set, 1.0)]),
+            "split",
+        );
+        let build = |e: f64| map.at_parameter(param, e);
         Continuation::new(a, b)
             .run(&build, &[std::f64::consts::PI], &mut |_| {
                 std::ops::ControlFlow::Continue(())

@@ -185,7 +185,8 @@ pub struct Branch {
     pub stop: ContinuationStop,
 }
 
-/// Builds the half-map at a parameter value.
+/// Builds the half-map at a parameter value: usually `&|p| map.at_parameter(name, p)`
+/// ([`ModelHalfMap::at_parameter`]) for a model parameter `name`.
 pub type MapAt<'a> = dyn Fn(f64) -> Result<ModelHalfMap, SearchError> + 'a;
 
 fn norm(v: &[f64]) -> f64 {

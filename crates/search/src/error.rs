@@ -54,6 +54,18 @@ pub enum SearchError {
         /// Found length.
         found: usize,
     },
+    /// A parameter value the model file does not accept (a mass that turns negative, a
+    /// singular mass matrix, …), met when the model is rebuilt at that value
+    /// ([`ModelHalfMap::at_parameter`](crate::ModelHalfMap::at_parameter)).
+    #[error("{parameter} = {value}: {error}")]
+    Parameter {
+        /// The parameter's name.
+        parameter: String,
+        /// The value that was set.
+        value: f64,
+        /// Why the model refused it.
+        error: Box<gaitfind_dynamics::ModelError>,
+    },
     /// The integrator rejected its configuration.
     #[error("integrator setup: {0}")]
     Integrator(#[from] gaitfind_dynamics::ode::IntegrateError),

@@ -375,6 +375,8 @@ fn validate_unknowns(spec: &SearchSpec, place: &dyn Fn(&str) -> String) -> Resul
 #[derive(Debug, Clone)]
 pub struct ModelHalfMap {
     name: String,
+    /// The model as given to [`new`](Self::new) (before any phase re-roots it).
+    given: Model,
     model: Model,
     eom: Arc<Eom>,
     unknown_names: Vec<String>,
@@ -475,6 +477,7 @@ impl ModelHalfMap {
     /// [`SearchError`] naming the key for any expression that does not compile, an
     /// over-determined setup, or invalid settings.
     pub fn new(model: &Model, name: &str, spec: &SearchSpec) -> Result<Self, SearchError> {
+        let model_in = model;
         let place = |k: &str| format!("search.{name}.{k}");
         let unknown_names: Vec<String> = spec.unknowns.iter().map(|u| u.name.clone()).collect();
         if unknown_names.is_empty() {
@@ -794,6 +797,7 @@ impl ModelHalfMap {
             .max(1);
         Ok(Self {
             name: name.to_string(),
+            given: model_in.clone(),
             model: first.clone(),
             eom: phases[0].eom.clone(),
             unknown_names,
@@ -814,6 +818,36 @@ impl ModelHalfMap {
             method: spec.method.unwrap_or(Method::Dopri5),
             max_vars,
         })
+    }
+
+    /// The same half-map (search, integrator tolerance, method and exit crossings) with the
+    /// model's parameter `name` set to `value`: the model file is re-read with that override
+    /// (the others of the model kept), so the value reaches every expression that uses it.
+    /// Continuation builds its maps this way.
+    ///
+    /// # Errors
+    /// [`SearchError::Parameter`] naming the parameter and value when the model refuses it
+    /// (an unknown name, a mass that turns negative, a singular mass matrix), and any error
+    /// of [`new`](Self::new) for the search at that value.
+    pub fn at_parameter(&self, name: &str, value: f64) -> Result<Self, SearchError> {
+        let model = self
+            .given
+            .with_parameters(&[(name.to_string(), value)])
+            .map_err(|error| SearchError::Parameter {
+                parameter: name.to_string(),
+                value,
+                error: Box::new(error),
+            })?;
+        let mut map = Self::new(&model, &self.name, &self.spec)?;
+        map.tol = self.tol;
+        map.method = self.method;
+        for k in 0..self.phases.len() {
+            let o = self.exit_occurrence(k);
+            if map.exit_occurrence(k) != o {
+                map = map.with_exit_occurrence(k, o);
+            }
+        }
+        Ok(map)
     }
 
     /// The same half-map at another integrator tolerance (relative = absolute), not
@@ -1553,6 +1587,80 @@ impl HalfMap for ModelHalfMap {
                 x[1] *= s;
                 Ok(())
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_link() -> (String, SearchSpec) {
+        let src = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../models/two_link.toml"
+        ))
+        .expect("models/two_link.toml");
+        let table: toml::Table = toml::from_str(&src).expect("valid TOML");
+        let spec = table["search"]["k1"].clone().try_into().expect("search.k1");
+        (src, spec)
+    }
+
+    fn residual(map: &ModelHalfMap, x: &[f64]) -> Vec<f64> {
+        let mut r = vec![0.0; map.n_conditions()];
+        map.eval(x, &mut r, &mut map.workspace())
+            .expect("evaluates");
+        r
+    }
+
+    #[test]
+    fn at_parameter_is_the_map_of_the_model_read_with_that_value() {
+        let (src, spec) = two_link();
+        let map = ModelHalfMap::new(&Model::from_toml_str(&src).unwrap(), "k1", &spec).unwrap();
+        let set = [("l_fore".to_string(), 0.3)];
+        let direct =
+            ModelHalfMap::new(&Model::from_toml_str_with(&src, &set).unwrap(), "k1", &spec)
+                .unwrap();
+        let rebuilt = map.at_parameter("l_fore", 0.3).unwrap();
+        let x = [1.55, 11.7];
+        let (a, b) = (residual(&direct, &x), residual(&rebuilt, &x));
+        assert_eq!(
+            a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            b.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        assert_ne!(a, residual(&map, &x), "the parameter changes the map");
+    }
+
+    #[test]
+    fn at_parameter_keeps_the_tolerance_method_and_crossings() {
+        let (src, spec) = two_link();
+        let map = ModelHalfMap::new(&Model::from_toml_str(&src).unwrap(), "k1", &spec)
+            .unwrap()
+            .with_tolerance(1e-12)
+            .with_method(Method::Radau5)
+            .with_exit_occurrence(0, 3);
+        let at = map.at_parameter("l_fore", 0.3).unwrap();
+        assert_eq!(
+            (at.tolerance(), at.method(), at.exit_occurrence(0)),
+            (1e-12, Method::Radau5, 3)
+        );
+    }
+
+    #[test]
+    fn at_parameter_names_the_parameter_the_model_refuses() {
+        let (src, spec) = two_link();
+        let map = ModelHalfMap::new(&Model::from_toml_str(&src).unwrap(), "k1", &spec).unwrap();
+        for (name, value) in [("rho", -1000.0), ("no_such_parameter", 2.0)] {
+            let e = map.at_parameter(name, value).unwrap_err();
+            assert!(
+                matches!(&e, SearchError::Parameter { parameter, value: v, .. }
+                    if parameter == name && *v == value),
+                "{e:?}"
+            );
+            assert!(
+                e.to_string().starts_with(&format!("{name} = {value}: ")),
+                "{e}"
+            );
         }
     }
 }
