@@ -13,7 +13,8 @@
 //! tangent     [∂r/∂x  ∂r/∂p; t_kᵀ] t_{k+1} = [0; 1]     then normalised
 //! ```
 //!
-//! A fold is where the tangent's p-component changes sign.
+//! A fold is where the tangent's p-component changes sign. Both correctors (bordered, and
+//! at fixed p for natural stepping and the ends) are [`Newton::correct`].
 //!
 //! ## Reference
 //! Keller, "Numerical solution of bifurcation and nonlinear eigenvalue problems", in
@@ -23,9 +24,10 @@
 use std::cell::RefCell;
 use std::ops::ControlFlow;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 use crate::halfmap::{HalfMap, ModelHalfMap, PointFailure};
+use crate::newton::{Border, CorrectorError, CorrectorReport, Linearisation, Newton};
 use crate::SearchError;
 
 /// How to step along the branch.
@@ -193,42 +195,70 @@ fn norm(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |a, b| a.max(b.abs()))
 }
 
+/// Why the map could not be evaluated at (x, p).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+enum EvalError {
+    /// The map could not be built at p.
+    #[error("{error}")]
+    Build { error: SearchError },
+    /// The map failed at x.
+    #[error("{error}")]
+    Point { error: PointFailure },
+    /// Neither one-sided difference in p is smooth.
+    #[error("the map is not smooth in the parameter within ±{h:e} of {p} (a crossing changes on both sides)")]
+    NotSmooth { p: f64, h: f64 },
+}
+
+impl From<SearchError> for EvalError {
+    fn from(error: SearchError) -> Self {
+        Self::Build { error }
+    }
+}
+
+impl From<PointFailure> for EvalError {
+    fn from(error: PointFailure) -> Self {
+        Self::Point { error }
+    }
+}
+
+/// The map's linearisation at (x, p) with its section time and phase end times.
 struct Eval {
-    r: Vec<f64>,
-    jx: Vec<f64>,
-    jp: Vec<f64>,
+    lin: Linearisation,
     t: f64,
     phase_times: Vec<f64>,
 }
 
+impl AsRef<Linearisation> for Eval {
+    fn as_ref(&self) -> &Linearisation {
+        &self.lin
+    }
+}
+
 /// The phase end times of the map at (x, p), without derivatives.
-fn phase_times_at(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Vec<f64>, String> {
-    let map = build(p).map_err(|e| e.to_string())?;
+fn phase_times_at(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Vec<f64>, EvalError> {
+    let map = build(p)?;
     let mut ws = map.workspace();
     let mut r = vec![0.0; map.n_conditions()];
-    map.eval(x, &mut r, &mut ws).map_err(|e| e.to_string())?;
+    map.eval(x, &mut r, &mut ws)?;
     Ok(ws.phase_times().to_vec())
 }
 
 /// r, ∂r/∂x and ∂r/∂p at (x, p).
-fn evaluate(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Eval, String> {
-    let map = build(p).map_err(|e| e.to_string())?;
+fn evaluate(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Eval, EvalError> {
+    let map = build(p)?;
     let (n, m) = (map.n_unknowns(), map.n_conditions());
     let mut ws = map.workspace();
     let mut r = vec![0.0; m];
     let mut jx = vec![0.0; m * n];
-    let c = map
-        .eval(x, &mut r, &mut ws)
-        .map_err(|e: PointFailure| e.to_string())?;
+    let c = map.eval(x, &mut r, &mut ws)?;
     let phase_times = ws.phase_times().to_vec();
     let mut rr = vec![0.0; m];
-    map.eval_jacobian(x, &mut rr, &mut jx, &mut ws)
-        .map_err(|e| e.to_string())?;
+    map.eval_jacobian(x, &mut rr, &mut jx, &mut ws)?;
     // ∂r/∂p by a central difference; next to a change of crossing (an end time that jumps
     // within the difference step) by the one-sided difference on the smooth side.
     let h = 1e-6 * p.abs().max(1.0);
-    let side = |q: f64| -> Result<Option<Vec<f64>>, String> {
-        let mq = build(q).map_err(|e| e.to_string())?;
+    let side = |q: f64| -> Result<Option<Vec<f64>>, EvalError> {
+        let mq = build(q)?;
         let mut wq = mq.workspace();
         let mut rq = vec![0.0; m];
         match mq.eval(x, &mut rq, &mut wq) {
@@ -246,36 +276,20 @@ fn evaluate(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Eval, String> {
         }
     };
     let jp = match (side(p + h)?, side(p - h)?) {
-        (Some(rp), Some(rm)) => rp.iter().zip(&rm).map(|(a, b)| (a - b) / (2.0 * h)).collect(),
+        (Some(rp), Some(rm)) => rp
+            .iter()
+            .zip(&rm)
+            .map(|(a, b)| (a - b) / (2.0 * h))
+            .collect(),
         (Some(rp), None) => rp.iter().zip(&r).map(|(a, b)| (a - b) / h).collect(),
         (None, Some(rm)) => r.iter().zip(&rm).map(|(a, b)| (a - b) / h).collect(),
-        (None, None) => {
-            return Err(format!(
-                "the map is not smooth in the parameter within ±{h:e} of {p} (a crossing changes on both sides)"
-            ))
-        }
+        (None, None) => return Err(EvalError::NotSmooth { p, h }),
     };
     Ok(Eval {
-        r,
-        jx,
-        jp,
+        lin: Linearisation { r, jx, jp },
         t: c.t,
         phase_times,
     })
-}
-
-fn done(
-    points: Vec<BranchPoint>,
-    folds: Vec<usize>,
-    crossings: Vec<CrossingChange>,
-    stop: ContinuationStop,
-) -> Branch {
-    Branch {
-        points,
-        folds,
-        crossings,
-        stop,
-    }
 }
 
 /// Probes the map at the unknowns of `last` for parameter changes of 1, 2, 4, … 128
@@ -312,64 +326,6 @@ enum Recount {
     Lost(usize),
 }
 
-/// Compares the phase end times `t_new` at `znew = (x, p)` with the last branch point's and
-/// updates the crossing counts `occ` (see [`CrossingChange`]). `pending` holds a re-count
-/// that still has to find the orbit again.
-fn recount(
-    build: &MapAt<'_>,
-    occ: &RefCell<Vec<usize>>,
-    pending: &mut Option<(usize, f64, f64)>,
-    crossings: &mut Vec<CrossingChange>,
-    points: &[BranchPoint],
-    znew: &[f64],
-    t_new: &[f64],
-) -> Result<Recount, SearchError> {
-    let last = points.last().expect("invariant: non-empty branch");
-    if let Some((k, t_last, t_jump)) = *pending {
-        if (t_new[k] - t_last).abs() < 0.25 * (t_jump - t_last).abs() {
-            *pending = None;
-            return Ok(Recount::Keep);
-        }
-        // Re-counting did not find the orbit again: it ends here.
-        let c = crossings.last_mut().expect("invariant: pending change");
-        c.occurrence.1 = c.occurrence.0;
-        occ.borrow_mut()[k] = c.occurrence.0;
-        return Ok(Recount::Lost(k));
-    }
-    let Some(k) = jumped(build, last, znew, t_new) else {
-        return Ok(Recount::Keep);
-    };
-    let (t_last, t_jump) = (last.phase_times[k], t_new[k]);
-    let before = occ.borrow()[k];
-    // A crossing pair appeared before the tracked one (it now has a higher number), or an
-    // earlier pair vanished (a lower number); otherwise the tracked crossing itself is gone.
-    let step = if build(last.p)?.exit_is_directional(k) {
-        1
-    } else {
-        2
-    };
-    let after = if t_jump < t_last {
-        before + step
-    } else if before > step {
-        before - step
-    } else {
-        before
-    };
-    crossings.push(CrossingChange {
-        after_point: points.len() - 1,
-        phase: k,
-        p: (last.p, znew[znew.len() - 1]),
-        t: (t_last, t_jump),
-        occurrence: (before, after),
-    });
-    if after == before {
-        return Ok(Recount::Lost(k));
-    }
-    occ.borrow_mut()[k] = after;
-    *pending = Some((k, t_last, t_jump));
-    Ok(Recount::Retry)
-}
-
 /// The first phase whose end time jumps between the branch point `last` and the new point
 /// `znew = (x, p)` (end times `t_new`): it changes by more than 1e-3 of the half period and
 /// the midpoint's end time is further than a quarter of the change from the mean (a smooth
@@ -393,22 +349,16 @@ fn jumped(build: &MapAt<'_>, last: &BranchPoint, znew: &[f64], t_new: &[f64]) ->
 
 /// The unit tangent solving `[Jx Jp; prev] t = [0; 1]`.
 fn tangent(ev: &Eval, n: usize, prev: &[f64]) -> Option<Vec<f64>> {
-    let mut a = DMatrix::<f64>::zeros(n + 1, n + 1);
-    for i in 0..n {
-        for j in 0..n {
-            a[(i, j)] = ev.jx[i * n + j];
-        }
-        a[(i, n)] = ev.jp[i];
-    }
-    for j in 0..=n {
-        a[(n, j)] = prev[j];
-    }
+    let a = ev.lin.bordered(prev);
     let mut b = DVector::<f64>::zeros(n + 1);
     b[n] = 1.0;
     let t = a.lu().solve(&b)?;
     let len = t.norm();
     (len.is_finite() && len > 0.0).then(|| t.iter().map(|v| v / len).collect())
 }
+
+/// A corrected point z = (x, p), or why the corrector failed.
+type Corrected = Result<CorrectorReport<Eval>, CorrectorError<EvalError>>;
 
 impl Continuation {
     /// Follows the solution `x0` (at `self.from`) of the maps built by `build`; `obs` sees
@@ -423,14 +373,10 @@ impl Continuation {
         x0: &[f64],
         obs: &mut dyn FnMut(&BranchPoint) -> ControlFlow<()>,
     ) -> Result<Branch, SearchError> {
-        let bad = |reason: String| SearchError::Invalid {
-            place: "continuation".into(),
-            reason,
-        };
         let map0 = build(self.from)?;
         let n = map0.n_unknowns();
         if map0.n_conditions() != n {
-            return Err(bad(format!(
+            return Err(invalid(format!(
                 "needs as many conditions as unknowns ({} vs {n})",
                 map0.n_conditions()
             )));
@@ -441,7 +387,6 @@ impl Continuation {
                 found: x0.len(),
             });
         }
-        let dir = (self.to - self.from).signum();
         // Every map is built with the crossing counts in force (see `CrossingChange`).
         let occ = RefCell::new(
             (0..map0.n_phases())
@@ -457,297 +402,384 @@ impl Continuation {
             }
             Ok(m)
         };
-        let build: &MapAt<'_> = &counted;
-        // Converge the start at p = from.
-        let start = self.correct_natural(build, x0, self.from).map_err(|e| {
-            bad(format!(
-                "the start does not converge at {} = {}: {e}",
-                "p", self.from
-            ))
-        })?;
-        let mut points = vec![start.0.clone()];
-        let mut folds = Vec::new();
-        let mut crossings: Vec<CrossingChange> = Vec::new();
-        // A re-counted crossing waiting for its first point: (phase, end time there, the
-        // end time the old count jumped to).
-        let mut pending: Option<(usize, f64, f64)> = None;
-        if obs(&points[0]).is_break() {
-            return Ok(done(points, folds, crossings, ContinuationStop::Observer));
+        let mut tracer = Tracer::start(self, &counted, &occ, x0)?;
+        if obs(&tracer.points[0]).is_break() {
+            return Ok(tracer.finish(ContinuationStop::Observer));
         }
-        // Initial tangent: along +p (toward `to`), then projected onto the branch.
-        let ev = start.1;
-        let mut guess = vec![0.0; n + 1];
-        guess[n] = dir;
-        let mut t = tangent(&ev, n, &guess)
-            .ok_or_else(|| bad("singular bordered system at the start".into()))?;
-        if t[n] * dir < 0.0 {
-            t.iter_mut().for_each(|v| *v = -*v);
-        }
-        let mut ds = self.initial_step.min(self.max_step);
         loop {
-            if points.len() >= self.max_points {
-                return Ok(done(points, folds, crossings, ContinuationStop::MaxPoints));
-            }
-            let last = points.last().expect("invariant: non-empty").clone();
-            let z: Vec<f64> = last
-                .x
-                .iter()
-                .copied()
-                .chain(std::iter::once(last.p))
-                .collect();
-            // Predictor (kept to look for a crossing change when the corrector fails).
-            let mut pred_z: Vec<f64> = z.iter().zip(&t).map(|(a, b)| a + ds * b).collect();
-            let (attempt, iters) = match self.stepping {
-                Stepping::PseudoArclength => self.correct_arclength(build, &pred_z, &t),
-                Stepping::Natural => {
-                    let p = last.p + dir * ds;
-                    // x(p + Δp) ≈ x + (dx/dp) Δp with dx/dp = t_x / t_p from the last tangent.
-                    let tp = if t[n].abs() > 1e-12 {
-                        t[n]
-                    } else {
-                        1e-12 * dir
-                    };
-                    let pred: Vec<f64> = last
-                        .x
-                        .iter()
-                        .zip(&t)
-                        .map(|(a, b)| a + b / tp * (p - last.p))
-                        .collect();
-                    pred_z = pred.iter().copied().chain(std::iter::once(p)).collect();
-                    match self.correct_natural(build, &pred, p) {
-                        Ok((bp, e)) => (
-                            Ok((bp.x.iter().copied().chain(std::iter::once(p)).collect(), e)),
-                            bp.iterations,
-                        ),
-                        Err(e) => (Err(e), self.max_iter),
-                    }
-                }
-            };
-            match attempt {
-                Ok((znew, evn)) => {
-                    let pnew = znew[n];
-                    // Past the end: solve exactly at `to` and stop.
-                    if (pnew - self.to) * dir > 0.0 {
-                        match self.correct_natural(build, &znew[..n], self.to) {
-                            Ok((mut bp, _)) => {
-                                bp.step = ds;
-                                bp.tangent_p = t[n];
-                                let _ = obs(&bp);
-                                points.push(bp);
-                                return Ok(done(
-                                    points,
-                                    folds,
-                                    crossings,
-                                    ContinuationStop::Reached,
-                                ));
-                            }
-                            Err(_) => {
-                                ds *= 0.5;
-                                if ds < self.min_step {
-                                    return Ok(done(
-                                        points,
-                                        folds,
-                                        crossings,
-                                        ContinuationStop::MinStep {
-                                            p: last.p,
-                                            near_crossing: crossing_near(build, &last),
-                                        },
-                                    ));
-                                }
-                                continue;
-                            }
-                        }
-                    }
-                    // Back out of the range on the start side (after a fold): stop there.
-                    if (pnew - self.from) * dir < 0.0 {
-                        return Ok(done(
-                            points,
-                            folds,
-                            crossings,
-                            ContinuationStop::LeftRange { p: last.p },
-                        ));
-                    }
-                    // A phase end time that jumped: the count of crossings changed.
-                    match recount(
-                        build,
-                        &occ,
-                        &mut pending,
-                        &mut crossings,
-                        &points,
-                        &znew,
-                        &evn.phase_times,
-                    )? {
-                        Recount::Keep => {}
-                        Recount::Retry => continue,
-                        Recount::Lost(phase) => {
-                            let stop = ContinuationStop::CrossingLost { p: last.p, phase };
-                            return Ok(done(points, folds, crossings, stop));
-                        }
-                    }
-                    let tn = match tangent(&evn, n, &t) {
-                        Some(mut v) => {
-                            // Keep the orientation of travel.
-                            if v.iter().zip(&t).map(|(a, b)| a * b).sum::<f64>() < 0.0 {
-                                v.iter_mut().for_each(|x| *x = -*x);
-                            }
-                            v
-                        }
-                        None => t.clone(),
-                    };
-                    let bp = BranchPoint {
-                        p: pnew,
-                        x: znew[..n].to_vec(),
-                        residual_norm: norm(&evn.r),
-                        half_period: evn.t,
-                        step: ds,
-                        iterations: iters,
-                        tangent_p: tn[n],
-                        phase_times: evn.phase_times.clone(),
-                    };
-                    if tn[n] * t[n] < 0.0 {
-                        folds.push(points.len() - 1);
-                    }
-                    t = tn;
-                    let stop = obs(&bp).is_break();
-                    points.push(bp);
-                    if stop {
-                        return Ok(done(points, folds, crossings, ContinuationStop::Observer));
-                    }
-                    if iters <= 3 {
-                        ds = (ds * 1.5).min(self.max_step);
-                    } else if iters >= 6 {
-                        ds *= 0.7;
-                    }
-                }
-                Err(reason) => {
-                    // A corrector that still fails at tiny steps may have met a crossing
-                    // change: the map jumps between the last point and the predictor. (At
-                    // larger steps the end times may just be far from linear.)
-                    if pending.is_none() && ds < 64.0 * self.min_step {
-                        if let Ok(tp) = phase_times_at(build, &pred_z[..n], pred_z[n]) {
-                            match recount(
-                                build,
-                                &occ,
-                                &mut pending,
-                                &mut crossings,
-                                &points,
-                                &pred_z,
-                                &tp,
-                            )? {
-                                Recount::Keep => {}
-                                Recount::Retry => continue,
-                                Recount::Lost(phase) => {
-                                    let stop = ContinuationStop::CrossingLost { p: last.p, phase };
-                                    return Ok(done(points, folds, crossings, stop));
-                                }
-                            }
-                        }
-                    }
-                    ds *= 0.5;
-                    if ds < self.min_step {
-                        if let Some((phase, _, _)) = pending {
-                            // The re-counted orbit was never found: the crossing is lost.
-                            let c = crossings.last_mut().expect("invariant: pending change");
-                            c.occurrence.1 = c.occurrence.0;
-                            let stop = ContinuationStop::CrossingLost { p: last.p, phase };
-                            return Ok(done(points, folds, crossings, stop));
-                        }
-                        let stop = if reason.starts_with("map:") {
-                            ContinuationStop::MapFailed {
-                                p: last.p,
-                                reason: reason.trim_start_matches("map:").trim().to_string(),
-                            }
-                        } else {
-                            ContinuationStop::MinStep {
-                                p: last.p,
-                                near_crossing: crossing_near(build, &last),
-                            }
-                        };
-                        return Ok(done(points, folds, crossings, stop));
-                    }
-                }
+            if let Some(stop) = tracer.step(obs)? {
+                return Ok(tracer.finish(stop));
             }
         }
     }
 
-    /// Newton in x at fixed p.
+    /// The corrector's settings.
+    fn newton(&self) -> Newton {
+        Newton {
+            tol: self.tol,
+            max_iter: self.max_iter,
+        }
+    }
+
+    /// Newton in x at fixed p, from x0: the branch point there.
     fn correct_natural(
         &self,
         build: &MapAt<'_>,
         x0: &[f64],
         p: f64,
-    ) -> Result<(BranchPoint, Eval), String> {
+    ) -> Result<(BranchPoint, Eval), CorrectorError<EvalError>> {
+        let z0: Vec<f64> = x0.iter().copied().chain(std::iter::once(p)).collect();
+        let c = self
+            .newton()
+            .correct(&z0, None, |x, p| evaluate(build, x, p))?;
         let n = x0.len();
-        let mut x = x0.to_vec();
-        for it in 0..=self.max_iter {
-            let ev = evaluate(build, &x, p).map_err(|e| format!("map: {e}"))?;
-            if norm(&ev.r) < self.tol {
-                let bp = BranchPoint {
-                    p,
-                    x,
-                    residual_norm: norm(&ev.r),
-                    half_period: ev.t,
-                    step: 0.0,
-                    iterations: it,
-                    tangent_p: 0.0,
-                    phase_times: ev.phase_times.clone(),
-                };
-                return Ok((bp, ev));
-            }
-            let j = DMatrix::from_row_slice(n, n, &ev.jx);
-            let dx = j
-                .lu()
-                .solve(&(-DVector::from_column_slice(&ev.r)))
-                .ok_or("singular Jacobian")?;
-            x.iter_mut().zip(dx.iter()).for_each(|(a, d)| *a += d);
+        let bp = BranchPoint {
+            p,
+            x: c.z[..n].to_vec(),
+            residual_norm: norm(&c.eval.lin.r),
+            half_period: c.eval.t,
+            step: 0.0,
+            iterations: c.iterations,
+            tangent_p: 0.0,
+            phase_times: c.eval.phase_times.clone(),
+        };
+        Ok((bp, c.eval))
+    }
+}
+
+/// A [`SearchError::Invalid`] of the continuation.
+fn invalid(reason: String) -> SearchError {
+    SearchError::Invalid {
+        place: "continuation".into(),
+        reason,
+    }
+}
+
+/// What to do after a step.
+type Next = Result<Option<ContinuationStop>, SearchError>;
+
+/// The state of a run of [`Continuation::run`].
+struct Tracer<'a> {
+    c: &'a Continuation,
+    /// Builds the map at p with the crossing counts `occ`.
+    build: &'a MapAt<'a>,
+    occ: &'a RefCell<Vec<usize>>,
+    /// Number of unknowns.
+    n: usize,
+    /// +1 toward `to`, −1 if `to` is below `from`.
+    dir: f64,
+    points: Vec<BranchPoint>,
+    folds: Vec<usize>,
+    crossings: Vec<CrossingChange>,
+    /// A re-counted crossing waiting for its first point: (phase, end time there, the end
+    /// time the old count jumped to).
+    pending: Option<(usize, f64, f64)>,
+    /// The unit tangent at the last point.
+    t: Vec<f64>,
+    /// The next step.
+    ds: f64,
+}
+
+impl<'a> Tracer<'a> {
+    /// Converges the start at p = `from` and takes the tangent there.
+    fn start(
+        c: &'a Continuation,
+        build: &'a MapAt<'a>,
+        occ: &'a RefCell<Vec<usize>>,
+        x0: &[f64],
+    ) -> Result<Self, SearchError> {
+        let n = x0.len();
+        let dir = (c.to - c.from).signum();
+        let (start, ev) = c.correct_natural(build, x0, c.from).map_err(|e| {
+            invalid(format!(
+                "the start does not converge at {} = {}: {e}",
+                "p", c.from
+            ))
+        })?;
+        // Initial tangent: along +p (toward `to`), then projected onto the branch.
+        let mut guess = vec![0.0; n + 1];
+        guess[n] = dir;
+        let mut t = tangent(&ev, n, &guess)
+            .ok_or_else(|| invalid("singular bordered system at the start".into()))?;
+        if t[n] * dir < 0.0 {
+            t.iter_mut().for_each(|v| *v = -*v);
         }
-        Err("corrector did not converge".into())
+        Ok(Self {
+            c,
+            build,
+            occ,
+            n,
+            dir,
+            points: vec![start],
+            folds: Vec::new(),
+            crossings: Vec::new(),
+            pending: None,
+            t,
+            ds: c.initial_step.min(c.max_step),
+        })
     }
 
-    /// Newton on the bordered system from the predicted point.
-    fn correct_arclength(
-        &self,
-        build: &MapAt<'_>,
-        pred: &[f64],
-        t: &[f64],
-    ) -> (Result<(Vec<f64>, Eval), String>, usize) {
-        let n = pred.len() - 1;
-        let mut z = pred.to_vec();
-        for it in 0..=self.max_iter {
-            let ev = match evaluate(build, &z[..n], z[n]) {
-                Ok(e) => e,
-                Err(e) => return (Err(format!("map: {e}")), it),
-            };
-            let arc: f64 = z
-                .iter()
-                .zip(pred)
-                .zip(t)
-                .map(|((a, b), c)| (a - b) * c)
-                .sum();
-            if norm(&ev.r) < self.tol && arc.abs() < 1e-12 {
-                return (Ok((z, ev)), it);
+    fn finish(self, stop: ContinuationStop) -> Branch {
+        Branch {
+            points: self.points,
+            folds: self.folds,
+            crossings: self.crossings,
+            stop,
+        }
+    }
+
+    /// One predictor–corrector step from the last point: the stop, if the run ends.
+    fn step(&mut self, obs: &mut dyn FnMut(&BranchPoint) -> ControlFlow<()>) -> Next {
+        if self.points.len() >= self.c.max_points {
+            return Ok(Some(ContinuationStop::MaxPoints));
+        }
+        let last = self.points.last().expect("invariant: non-empty").clone();
+        let (pred_z, attempt) = self.predict_correct(&last);
+        match attempt {
+            Ok(c) => self.accept(&last, c, obs),
+            Err(e) => self.retreat(&last, &pred_z, &e),
+        }
+    }
+
+    /// The predicted point (kept to look for a crossing change when the corrector fails)
+    /// and the corrector's answer from there.
+    fn predict_correct(&self, last: &BranchPoint) -> (Vec<f64>, Corrected) {
+        let (n, t, ds) = (self.n, &self.t, self.ds);
+        let z: Vec<f64> = last
+            .x
+            .iter()
+            .copied()
+            .chain(std::iter::once(last.p))
+            .collect();
+        let newton = self.c.newton();
+        let eval = |x: &[f64], p| evaluate(self.build, x, p);
+        match self.c.stepping {
+            Stepping::PseudoArclength => {
+                let pred_z: Vec<f64> = z.iter().zip(t).map(|(a, b)| a + ds * b).collect();
+                let border = Border {
+                    tangent: t,
+                    predicted: &pred_z,
+                };
+                let c = newton.correct(&pred_z, Some(border), eval);
+                (pred_z, c)
             }
-            let mut a = DMatrix::<f64>::zeros(n + 1, n + 1);
-            let mut b = DVector::<f64>::zeros(n + 1);
-            for i in 0..n {
-                for j in 0..n {
-                    a[(i, j)] = ev.jx[i * n + j];
-                }
-                a[(i, n)] = ev.jp[i];
-                b[i] = -ev.r[i];
-            }
-            for j in 0..=n {
-                a[(n, j)] = t[j];
-            }
-            b[n] = -arc;
-            let Some(dz) = a.lu().solve(&b) else {
-                return (Err("singular bordered system".into()), it);
-            };
-            z.iter_mut().zip(dz.iter()).for_each(|(a, d)| *a += d);
-            if !z.iter().all(|v| v.is_finite()) {
-                return (Err("corrector diverged".into()), it);
+            Stepping::Natural => {
+                let p = last.p + self.dir * ds;
+                // x(p + Δp) ≈ x + (dx/dp) Δp with dx/dp = t_x / t_p from the last tangent.
+                let tp = if t[n].abs() > 1e-12 {
+                    t[n]
+                } else {
+                    1e-12 * self.dir
+                };
+                let pred_z: Vec<f64> = last
+                    .x
+                    .iter()
+                    .zip(t)
+                    .map(|(a, b)| a + b / tp * (p - last.p))
+                    .chain(std::iter::once(p))
+                    .collect();
+                let c = newton.correct(&pred_z, None, eval);
+                (pred_z, c)
             }
         }
-        (Err("corrector did not converge".into()), self.max_iter)
+    }
+
+    /// Takes the corrected point `c` unless it is past an end of the range or its end
+    /// times say the crossing count changed.
+    fn accept(
+        &mut self,
+        last: &BranchPoint,
+        c: CorrectorReport<Eval>,
+        obs: &mut dyn FnMut(&BranchPoint) -> ControlFlow<()>,
+    ) -> Next {
+        let (n, dir) = (self.n, self.dir);
+        let pnew = c.z[n];
+        if (pnew - self.c.to) * dir > 0.0 {
+            return Ok(self.end_at_to(last, &c.z[..n], obs));
+        }
+        // Back out of the range on the start side (after a fold): stop there.
+        if (pnew - self.c.from) * dir < 0.0 {
+            return Ok(Some(ContinuationStop::LeftRange { p: last.p }));
+        }
+        // A phase end time that jumped: the count of crossings changed.
+        match self.recount(&c.z, &c.eval.phase_times)? {
+            Recount::Keep => {}
+            Recount::Retry => return Ok(None),
+            Recount::Lost(phase) => {
+                return Ok(Some(ContinuationStop::CrossingLost { p: last.p, phase }))
+            }
+        }
+        let tn = match tangent(&c.eval, n, &self.t) {
+            Some(mut v) => {
+                // Keep the orientation of travel.
+                if v.iter().zip(&self.t).map(|(a, b)| a * b).sum::<f64>() < 0.0 {
+                    v.iter_mut().for_each(|x| *x = -*x);
+                }
+                v
+            }
+            None => self.t.clone(),
+        };
+        let bp = BranchPoint {
+            p: pnew,
+            x: c.z[..n].to_vec(),
+            residual_norm: norm(&c.eval.lin.r),
+            half_period: c.eval.t,
+            step: self.ds,
+            iterations: c.iterations,
+            tangent_p: tn[n],
+            phase_times: c.eval.phase_times.clone(),
+        };
+        if tn[n] * self.t[n] < 0.0 {
+            self.folds.push(self.points.len() - 1);
+        }
+        self.t = tn;
+        let stop = obs(&bp).is_break();
+        self.points.push(bp);
+        if stop {
+            return Ok(Some(ContinuationStop::Observer));
+        }
+        if c.iterations <= 3 {
+            self.ds = (self.ds * 1.5).min(self.c.max_step);
+        } else if c.iterations >= 6 {
+            self.ds *= 0.7;
+        }
+        Ok(None)
+    }
+
+    /// A step that went past `to`: solves exactly there and ends, or halves the step.
+    fn end_at_to(
+        &mut self,
+        last: &BranchPoint,
+        x: &[f64],
+        obs: &mut dyn FnMut(&BranchPoint) -> ControlFlow<()>,
+    ) -> Option<ContinuationStop> {
+        match self.c.correct_natural(self.build, x, self.c.to) {
+            Ok((mut bp, _)) => {
+                bp.step = self.ds;
+                bp.tangent_p = self.t[self.n];
+                let _ = obs(&bp);
+                self.points.push(bp);
+                Some(ContinuationStop::Reached)
+            }
+            Err(_) => {
+                self.ds *= 0.5;
+                (self.ds < self.c.min_step).then(|| ContinuationStop::MinStep {
+                    p: last.p,
+                    near_crossing: crossing_near(self.build, last),
+                })
+            }
+        }
+    }
+
+    /// After a failed corrector: looks for a crossing change between the last point and
+    /// the predictor `pred_z`, or halves the step and ends at the smallest.
+    fn retreat(
+        &mut self,
+        last: &BranchPoint,
+        pred_z: &[f64],
+        error: &CorrectorError<EvalError>,
+    ) -> Next {
+        let n = self.n;
+        // A corrector that still fails at tiny steps may have met a crossing change: the
+        // map jumps between the last point and the predictor. (At larger steps the end
+        // times may just be far from linear.)
+        if self.pending.is_none() && self.ds < 64.0 * self.c.min_step {
+            if let Ok(tp) = phase_times_at(self.build, &pred_z[..n], pred_z[n]) {
+                match self.recount(pred_z, &tp)? {
+                    Recount::Keep => {}
+                    Recount::Retry => return Ok(None),
+                    Recount::Lost(phase) => {
+                        return Ok(Some(ContinuationStop::CrossingLost { p: last.p, phase }))
+                    }
+                }
+            }
+        }
+        self.ds *= 0.5;
+        if self.ds < self.c.min_step {
+            Ok(Some(self.smallest_step_stop(last, error)))
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// Why the run ends when the corrector failed with `error` at the smallest step.
+    fn smallest_step_stop(
+        &mut self,
+        last: &BranchPoint,
+        error: &CorrectorError<EvalError>,
+    ) -> ContinuationStop {
+        if let Some((phase, _, _)) = self.pending {
+            // The re-counted orbit was never found: the crossing is lost.
+            let c = self
+                .crossings
+                .last_mut()
+                .expect("invariant: pending change");
+            c.occurrence.1 = c.occurrence.0;
+            return ContinuationStop::CrossingLost { p: last.p, phase };
+        }
+        match error {
+            CorrectorError::Map { error, .. } => ContinuationStop::MapFailed {
+                p: last.p,
+                reason: error.to_string().trim().to_string(),
+            },
+            _ => ContinuationStop::MinStep {
+                p: last.p,
+                near_crossing: crossing_near(self.build, last),
+            },
+        }
+    }
+
+    /// Compares the phase end times `t_new` at `znew = (x, p)` with the last branch
+    /// point's and updates the crossing counts (see [`CrossingChange`]); a re-count that
+    /// still has to find the orbit again waits in `pending`.
+    fn recount(&mut self, znew: &[f64], t_new: &[f64]) -> Result<Recount, SearchError> {
+        let last = self.points.last().expect("invariant: non-empty branch");
+        if let Some((k, t_last, t_jump)) = self.pending {
+            if (t_new[k] - t_last).abs() < 0.25 * (t_jump - t_last).abs() {
+                self.pending = None;
+                return Ok(Recount::Keep);
+            }
+            // Re-counting did not find the orbit again: it ends here.
+            let c = self
+                .crossings
+                .last_mut()
+                .expect("invariant: pending change");
+            c.occurrence.1 = c.occurrence.0;
+            self.occ.borrow_mut()[k] = c.occurrence.0;
+            return Ok(Recount::Lost(k));
+        }
+        let Some(k) = jumped(self.build, last, znew, t_new) else {
+            return Ok(Recount::Keep);
+        };
+        let (t_last, t_jump) = (last.phase_times[k], t_new[k]);
+        let before = self.occ.borrow()[k];
+        // A crossing pair appeared before the tracked one (it now has a higher number), or
+        // an earlier pair vanished (a lower number); otherwise the tracked crossing itself
+        // is gone.
+        let step = if (self.build)(last.p)?.exit_is_directional(k) {
+            1
+        } else {
+            2
+        };
+        let after = if t_jump < t_last {
+            before + step
+        } else if before > step {
+            before - step
+        } else {
+            before
+        };
+        self.crossings.push(CrossingChange {
+            after_point: self.points.len() - 1,
+            phase: k,
+            p: (last.p, znew[znew.len() - 1]),
+            t: (t_last, t_jump),
+            occurrence: (before, after),
+        });
+        if after == before {
+            return Ok(Recount::Lost(k));
+        }
+        self.occ.borrow_mut()[k] = after;
+        self.pending = Some((k, t_last, t_jump));
+        Ok(Recount::Retry)
     }
 }

@@ -38,7 +38,9 @@ pub use halfmap::{
     tolerance_problem, Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PhaseObserver,
     PointFailure, SectionEvent, MIN_TOLERANCE,
 };
-pub use newton::{Newton, NewtonReport, NewtonStatus};
+pub use newton::{
+    Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,
+};
 pub use report::{
     default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Touchdown, Travel,
     REST_RATE, TIGHTEST_TOLERANCE,

@@ -6,9 +6,17 @@
 //! is damped by backtracking on ‖r‖ (halving up to 8 times), which also retreats from
 //! points where the half-map fails.
 //!
+//! [`Newton::correct`] is the plain (undamped) corrector of continuation on r(x; p) = 0:
+//! at fixed p, or on the system bordered by the pseudo-arclength row
+//!
+//! ```text
+//! [∂r/∂x  ∂r/∂p; tᵀ] dz = −[r; t · (z − z̃)]      z = (x, p), z̃ the predicted point
+//! ```
+//!
 //! ## Reference
 //! Deuflhard, *Newton Methods for Nonlinear Problems*, Springer 2004, §2.1 (damped Newton)
-//! and §4.4.1 (Gauss–Newton for underdetermined systems).
+//! and §4.4.1 (Gauss–Newton for underdetermined systems); Allgower & Georg, *Introduction
+//! to Numerical Continuation Methods*, SIAM 2003, §2.2 (the bordered corrector).
 
 use nalgebra::{DMatrix, DVector};
 
@@ -76,6 +84,109 @@ fn norm(r: &[f64]) -> f64 {
     r.iter().fold(0.0f64, |a, v| a.max(v.abs()))
 }
 
+/// r(x; p) and its derivatives at one point, as [`Newton::correct`] needs them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linearisation {
+    /// The residuals r (length n).
+    pub r: Vec<f64>,
+    /// ∂r/∂x (n × n, row-major).
+    pub jx: Vec<f64>,
+    /// ∂r/∂p (length n).
+    pub jp: Vec<f64>,
+}
+
+impl Linearisation {
+    /// The bordered matrix `[∂r/∂x ∂r/∂p; rowᵀ]` ((n + 1) × (n + 1); `row` has n + 1
+    /// entries).
+    pub fn bordered(&self, row: &[f64]) -> DMatrix<f64> {
+        let n = self.r.len();
+        let mut a = DMatrix::<f64>::zeros(n + 1, n + 1);
+        for i in 0..n {
+            for j in 0..n {
+                a[(i, j)] = self.jx[i * n + j];
+            }
+            a[(i, n)] = self.jp[i];
+        }
+        for j in 0..=n {
+            a[(n, j)] = row[j];
+        }
+        a
+    }
+}
+
+/// The pseudo-arclength row of [`Newton::correct`]: the corrected point z = (x, p) must
+/// satisfy `tangent · (z − predicted) = 0`, to [`Border::TOL`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Border<'a> {
+    /// The unit tangent t at the last point (length n + 1).
+    pub tangent: &'a [f64],
+    /// The predicted point z̃ (length n + 1).
+    pub predicted: &'a [f64],
+}
+
+impl Border<'_> {
+    /// Tolerance on |t · (z − z̃)| (1e-12).
+    pub const TOL: f64 = 1e-12;
+
+    /// `t · (z − z̃)`.
+    fn offset(&self, z: &[f64]) -> f64 {
+        z.iter()
+            .zip(self.predicted)
+            .zip(self.tangent)
+            .map(|((a, b), c)| (a - b) * c)
+            .sum()
+    }
+}
+
+/// A converged [`Newton::correct`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct CorrectorReport<T> {
+    /// The solution z = (x, p).
+    pub z: Vec<f64>,
+    /// The evaluation at `z`.
+    pub eval: T,
+    /// Newton steps taken.
+    pub iterations: usize,
+}
+
+/// Why [`Newton::correct`] failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CorrectorError<E> {
+    /// The system could not be evaluated at an iterate.
+    #[error("map: {error}")]
+    Map {
+        /// The iterate's number (0 = the start).
+        iteration: usize,
+        /// Why.
+        error: E,
+    },
+    /// ∂r/∂x is singular (at fixed p).
+    #[error("singular Jacobian")]
+    SingularJacobian {
+        /// The iterate's number.
+        iteration: usize,
+    },
+    /// The bordered matrix is singular.
+    #[error("singular bordered system")]
+    SingularBorderedSystem {
+        /// The iterate's number.
+        iteration: usize,
+    },
+    /// A bordered step left the finite numbers.
+    #[error("corrector diverged")]
+    Diverged {
+        /// The number of the step that did.
+        iteration: usize,
+    },
+    /// Not converged within [`Newton::max_iter`] steps.
+    #[error("corrector did not converge")]
+    NotConverged {
+        /// Steps taken.
+        iterations: usize,
+    },
+}
+
 impl Newton {
     /// Solves `map(x) = 0` from `x0`.
     pub fn solve<M: HalfMap>(&self, map: &M, x0: &[f64], ws: &mut M::Workspace) -> NewtonReport {
@@ -90,6 +201,74 @@ impl Newton {
     /// tolerance.
     pub fn refine<M: HalfMap>(&self, map: &M, x0: &[f64], ws: &mut M::Workspace) -> NewtonReport {
         self.solve_at_least(map, x0, ws, 1)
+    }
+
+    /// Plain (undamped) Newton on r(x; p) = 0 from `z0 = (x0, p0)` (length n + 1), with
+    /// `eval(x, p)` giving r and its derivatives: without a `border` p stays p0 and the
+    /// step solves `∂r/∂x dx = −r`; with one, z moves on the bordered system (see the
+    /// module docs). Converged when ‖r‖∞ < [`tol`](Self::tol) (and the border's row meets
+    /// [`Border::TOL`]), after at most [`max_iter`](Self::max_iter) steps.
+    ///
+    /// Continuation corrects with it: no damping, since a predicted point far from the
+    /// branch is answered with a smaller step, not a longer search. At fixed p a step is
+    /// not checked for finiteness: the next evaluation fails at a non-finite x.
+    ///
+    /// # Errors
+    /// [`CorrectorError`]: the evaluation's error at an iterate, a singular matrix, a
+    /// bordered step that is not finite, or no convergence.
+    pub fn correct<T, E>(
+        &self,
+        z0: &[f64],
+        border: Option<Border<'_>>,
+        mut eval: impl FnMut(&[f64], f64) -> Result<T, E>,
+    ) -> Result<CorrectorReport<T>, CorrectorError<E>>
+    where
+        T: AsRef<Linearisation>,
+    {
+        let n = z0.len() - 1;
+        let mut z = z0.to_vec();
+        for iteration in 0..=self.max_iter {
+            let ev =
+                eval(&z[..n], z[n]).map_err(|error| CorrectorError::Map { iteration, error })?;
+            let lin = ev.as_ref();
+            let arc = border.map(|b| b.offset(&z));
+            if norm(&lin.r) < self.tol && arc.is_none_or(|a| a.abs() < Border::TOL) {
+                return Ok(CorrectorReport {
+                    z,
+                    eval: ev,
+                    iterations: iteration,
+                });
+            }
+            match (border, arc) {
+                (Some(b), Some(arc)) => {
+                    let mut rhs = DVector::<f64>::zeros(n + 1);
+                    for i in 0..n {
+                        rhs[i] = -lin.r[i];
+                    }
+                    rhs[n] = -arc;
+                    let dz = lin
+                        .bordered(b.tangent)
+                        .lu()
+                        .solve(&rhs)
+                        .ok_or(CorrectorError::SingularBorderedSystem { iteration })?;
+                    z.iter_mut().zip(dz.iter()).for_each(|(a, d)| *a += d);
+                    if !z.iter().all(|v| v.is_finite()) {
+                        return Err(CorrectorError::Diverged { iteration });
+                    }
+                }
+                _ => {
+                    let j = DMatrix::from_row_slice(n, n, &lin.jx);
+                    let dx = j
+                        .lu()
+                        .solve(&(-DVector::from_column_slice(&lin.r)))
+                        .ok_or(CorrectorError::SingularJacobian { iteration })?;
+                    z[..n].iter_mut().zip(dx.iter()).for_each(|(a, d)| *a += d);
+                }
+            }
+        }
+        Err(CorrectorError::NotConverged {
+            iterations: self.max_iter,
+        })
     }
 
     fn solve_at_least<M: HalfMap>(
@@ -230,5 +409,141 @@ mod tests {
         );
         assert_eq!(a, b);
         assert_eq!(a.iterations, 1);
+    }
+
+    /// r(x; p) = x² + p² − 1 (the unit circle) and its derivatives.
+    fn circle(x: &[f64], p: f64) -> Result<Linearisation, &'static str> {
+        if !x[0].is_finite() {
+            return Err("not finite");
+        }
+        Ok(Linearisation {
+            r: vec![x[0] * x[0] + p * p - 1.0],
+            jx: vec![2.0 * x[0]],
+            jp: vec![2.0 * p],
+        })
+    }
+
+    impl AsRef<Linearisation> for Linearisation {
+        fn as_ref(&self) -> &Linearisation {
+            self
+        }
+    }
+
+    #[test]
+    fn correct_at_fixed_p_finds_the_root_and_keeps_p() {
+        let c = Newton::default()
+            .correct(&[1.0, 0.6], None, circle)
+            .unwrap();
+        assert_eq!(c.z[1], 0.6);
+        assert!((c.z[0] - 0.8).abs() < 1e-12, "{:?}", c.z);
+        assert!(c.eval.r[0].abs() < 1e-12);
+        assert!(
+            c.iterations >= 3,
+            "from 1.0 it takes steps: {}",
+            c.iterations
+        );
+    }
+
+    #[test]
+    fn correct_with_a_border_lands_on_the_circle_and_the_row() {
+        // From (0.8, 0.6) along the tangent (−0.6, 0.8) by 0.1: the corrected point is on
+        // the circle and on the line through the predictor normal to the tangent.
+        let t = [-0.6, 0.8];
+        let pred = [0.8 - 0.06, 0.6 + 0.08];
+        let border = Border {
+            tangent: &t,
+            predicted: &pred,
+        };
+        let c = Newton::default()
+            .correct(&pred, Some(border), circle)
+            .unwrap();
+        let (x, p) = (c.z[0], c.z[1]);
+        assert!((x * x + p * p - 1.0).abs() < 1e-12, "{:?}", c.z);
+        let row = (x - pred[0]) * t[0] + (p - pred[1]) * t[1];
+        assert!(row.abs() < Border::TOL, "{row}");
+        assert!(p > 0.6 && x < 0.8, "it moved along the branch: {:?}", c.z);
+    }
+
+    #[test]
+    fn correct_reports_a_singular_jacobian_at_its_iterate() {
+        let e = Newton::default()
+            .correct(&[0.0, 0.6], None, circle)
+            .unwrap_err();
+        assert_eq!(e, CorrectorError::SingularJacobian { iteration: 0 });
+        assert_eq!(e.to_string(), "singular Jacobian");
+    }
+
+    #[test]
+    fn correct_without_a_root_stops_after_max_iter_steps() {
+        // x² = −3 has no real root: Newton wanders.
+        let newton = Newton {
+            tol: 1e-10,
+            max_iter: 8,
+        };
+        let e = newton.correct(&[1.0, 2.0], None, circle).unwrap_err();
+        assert_eq!(e, CorrectorError::NotConverged { iterations: 8 });
+        assert_eq!(e.to_string(), "corrector did not converge");
+    }
+
+    #[test]
+    fn correct_passes_the_evaluation_error_on_with_the_iterate() {
+        let mut calls = 0;
+        let e = Newton::default()
+            .correct(&[1.0, 0.6], None, |x, p| {
+                calls += 1;
+                if calls == 2 {
+                    Err("gone")
+                } else {
+                    circle(x, p)
+                }
+            })
+            .unwrap_err();
+        assert_eq!(
+            e,
+            CorrectorError::Map {
+                iteration: 1,
+                error: "gone"
+            }
+        );
+        assert_eq!(e.to_string(), "map: gone");
+    }
+
+    #[test]
+    fn correct_stops_a_bordered_step_that_is_not_finite() {
+        // ∂r/∂x = 1e-320 (not zero, so the matrix is not singular) and r = 1: the step
+        // overflows.
+        let tiny = |_: &[f64], _: f64| -> Result<Linearisation, &'static str> {
+            Ok(Linearisation {
+                r: vec![1.0],
+                jx: vec![1e-320],
+                jp: vec![0.0],
+            })
+        };
+        let (t, pred) = ([0.0, 1.0], [0.0, 0.0]);
+        let border = Border {
+            tangent: &t,
+            predicted: &pred,
+        };
+        let e = Newton::default()
+            .correct(&pred, Some(border), tiny)
+            .unwrap_err();
+        assert_eq!(e, CorrectorError::Diverged { iteration: 0 });
+        // At fixed p the same step reaches the next evaluation, which refuses it.
+        let e = Newton::default()
+            .correct(&[0.0, 0.0], None, |x, p| {
+                if x[0].is_finite() {
+                    tiny(x, p)
+                } else {
+                    Err("not finite")
+                }
+            })
+            .unwrap_err();
+        assert_eq!(
+            e,
+            CorrectorError::Map {
+                iteration: 1,
+                error: "not finite"
+            }
+        );
     }
 }
