@@ -26,9 +26,9 @@ use std::ops::ControlFlow;
 
 use nalgebra::DVector;
 
+use crate::error::SearchError;
 use crate::halfmap::{HalfMap, ModelHalfMap, PointFailure};
 use crate::newton::{Border, CorrectorError, CorrectorReport, Linearisation, Newton};
-use crate::SearchError;
 
 /// How to step along the branch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -21,7 +21,7 @@ use gaitfind_dynamics::model::params::MAX_DIFF_OPS;
 use gaitfind_dynamics::model::Expr;
 use gaitfind_dynamics::{Dual, Eom, Model, Scalar, Vec2};
 
-use crate::SearchError;
+use crate::error::SearchError;
 
 /// One named quantity, resolved against a model.
 #[derive(Debug, Clone, Copy, PartialEq)]

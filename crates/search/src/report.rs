@@ -6,11 +6,10 @@ use std::ops::ControlFlow;
 use gaitfind_dynamics::ode::{DenseStep, StepObserver};
 use rayon::prelude::*;
 
+use crate::error::SearchError;
 use crate::halfmap::{HalfMap, ModelHalfMap};
 use crate::newton::{Newton, NewtonReport};
 use crate::scan::{thread_pool, Axis, GridScan, Par, Progress, ScanReport};
-use crate::spec::{GridKind, SearchSpec};
-use crate::SearchError;
 
 /// Which way a gait travels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -173,18 +172,6 @@ impl SearchReport {
     }
 }
 
-/// `r` if it is a finite interval `[lo, hi]` with lo < hi; else an error at `key`.
-pub(crate) fn finite_range(r: [f64; 2], key: String) -> Result<[f64; 2], SearchError> {
-    if r[0].is_finite() && r[1].is_finite() && r[0] < r[1] {
-        Ok(r)
-    } else {
-        Err(SearchError::Invalid {
-            place: key,
-            reason: format!("[{}, {}] must be finite with lo < hi", r[0], r[1]),
-        })
-    }
-}
-
 /// The default grid of a search: the spec's axes, with `points` overriding the number of
 /// points per axis (one number for all axes, or one per axis; from `--grid`).
 ///
@@ -194,97 +181,20 @@ pub(crate) fn finite_range(r: [f64; 2], key: String) -> Result<[f64; 2], SearchE
 /// match the axes.
 pub fn default_grid(map: &ModelHalfMap, points: Option<&[usize]>) -> Result<GridScan, SearchError> {
     let place = |k: &str| format!("search.{}.{k}", map.name());
+    let axes = map
+        .spec()
+        .grid_axes(&place, points, true)?
+        .expect("invariant: ranges required");
     Ok(GridScan {
-        axes: grid_axes(map.spec(), &place, points, true)?.expect("invariant: ranges required"),
-    })
-}
-
-/// The scan axes of `spec` (`None` when an `unknowns` grid lacks a range and
-/// `need_ranges` is false: such a search can still run from given starts). `place` makes
-/// the key of a message; `points` are the counts given on the command line.
-pub(crate) fn grid_axes(
-    spec: &SearchSpec,
-    place: &dyn Fn(&str) -> String,
-    points: Option<&[usize]>,
-    need_ranges: bool,
-) -> Result<Option<Vec<Axis>>, SearchError> {
-    let (ranges, default_points): (Vec<[f64; 2]>, Vec<usize>) = match spec.grid.kind {
-        GridKind::Unknowns => {
-            let mut v = Vec::new();
-            for (i, u) in spec.unknowns.iter().enumerate() {
-                match u.range {
-                    Some(r) => v.push(finite_range(r, place(&format!("unknowns[{i}].range")))?),
-                    None if need_ranges => {
-                        return Err(SearchError::Invalid {
-                            place: place("unknowns"),
-                            reason: format!(
-                                "unknown `{}` needs a range = [lo, hi] to be scanned",
-                                u.name
-                            ),
-                        })
-                    }
-                    None => {}
-                }
-            }
-            let n = spec.unknowns.len();
-            (v, vec![if n == 1 { 401 } else { 101 }; n])
-        }
-        GridKind::PhaseEnergy => (
-            vec![
-                finite_range(
-                    spec.grid
-                        .phase
-                        .unwrap_or([-std::f64::consts::PI, std::f64::consts::PI]),
-                    place("grid.phase"),
-                )?,
-                finite_range(
-                    spec.grid.energy.unwrap_or([0.01, 2.0]),
-                    place("grid.energy"),
-                )?,
-            ],
-            vec![181, 100],
-        ),
-    };
-    let n_axes = default_points.len();
-    let key = if points.is_some() {
-        "--grid".to_string()
-    } else {
-        place("grid.points")
-    };
-    let pts: Vec<usize> = match points.or(spec.grid.points.as_deref()) {
-        None => default_points,
-        Some([one]) => vec![*one; n_axes],
-        Some(p) if p.len() == n_axes => p.to_vec(),
-        Some(p) => {
-            return Err(SearchError::Invalid {
-                place: key,
-                reason: format!(
-                "{} point counts for {n_axes} axes (give one count for all axes, or one per axis)",
-                p.len()
-            ),
-            })
-        }
-    };
-    if let Some(p) = pts.iter().find(|&&p| p < 2) {
-        return Err(SearchError::Invalid {
-            place: key,
-            reason: format!("every axis needs at least 2 points, one has {p}"),
-        });
-    }
-    if ranges.len() < n_axes {
-        return Ok(None);
-    }
-    Ok(Some(
-        ranges
-            .iter()
-            .zip(&pts)
-            .map(|(r, &p)| Axis {
+        axes: axes
+            .into_iter()
+            .map(|(r, points)| Axis {
                 lo: r[0],
                 hi: r[1],
-                points: p,
+                points,
             })
             .collect(),
-    ))
+    })
 }
 
 /// Follows the first phase: sign reversals of every rate, and the range of the watched

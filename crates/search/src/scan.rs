@@ -14,8 +14,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
 
+use crate::error::SearchError;
 use crate::halfmap::{HalfMap, PointFailure};
-use crate::SearchError;
 
 /// Parallelism of a scan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,9 +1,12 @@
 //! The wire form of a search, as written in a model file's `[search.NAME]` table.
-//! (De)serialisable with serde; reading TOML is the caller's business.
+//! (De)serialisable with serde; reading TOML is the caller's business. The checks that
+//! need no model (ranges and the grid's axes) live here too.
 
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
+
+use crate::error::SearchError;
 
 /// One unknown of a half-map.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -252,6 +255,107 @@ pub struct SearchSpec {
     /// The gait cycle for `simulate --steps`.
     #[serde(default)]
     pub steps: Option<StepsSpec>,
+}
+
+/// One axis of a search's grid: its range `[lo, hi]` and number of points.
+pub(crate) type GridAxis = ([f64; 2], usize);
+
+impl SearchSpec {
+    /// The scan axes as (range, number of points): `None` when an `unknowns` grid lacks a
+    /// range and `need_ranges` is false (such a search can still run from given starts).
+    /// `place` makes the key of a message (`search.NAME.key`); `points` are the counts
+    /// given on the command line (`--grid`), else the table's `grid.points`.
+    ///
+    /// # Errors
+    /// [`SearchError::Invalid`] for a range that is empty or not finite, a missing range
+    /// when `need_ranges`, fewer than 2 points on an axis, or counts that do not match the
+    /// axes.
+    pub(crate) fn grid_axes(
+        &self,
+        place: &dyn Fn(&str) -> String,
+        points: Option<&[usize]>,
+        need_ranges: bool,
+    ) -> Result<Option<Vec<GridAxis>>, SearchError> {
+        let (ranges, default_points): (Vec<[f64; 2]>, Vec<usize>) = match self.grid.kind {
+            GridKind::Unknowns => {
+                let mut v = Vec::new();
+                for (i, u) in self.unknowns.iter().enumerate() {
+                    match u.range {
+                        Some(r) => v.push(finite_range(r, place(&format!("unknowns[{i}].range")))?),
+                        None if need_ranges => {
+                            return Err(SearchError::Invalid {
+                                place: place("unknowns"),
+                                reason: format!(
+                                    "unknown `{}` needs a range = [lo, hi] to be scanned",
+                                    u.name
+                                ),
+                            })
+                        }
+                        None => {}
+                    }
+                }
+                let n = self.unknowns.len();
+                (v, vec![if n == 1 { 401 } else { 101 }; n])
+            }
+            GridKind::PhaseEnergy => (
+                vec![
+                    finite_range(
+                        self.grid
+                            .phase
+                            .unwrap_or([-std::f64::consts::PI, std::f64::consts::PI]),
+                        place("grid.phase"),
+                    )?,
+                    finite_range(
+                        self.grid.energy.unwrap_or([0.01, 2.0]),
+                        place("grid.energy"),
+                    )?,
+                ],
+                vec![181, 100],
+            ),
+        };
+        let n_axes = default_points.len();
+        let key = if points.is_some() {
+            "--grid".to_string()
+        } else {
+            place("grid.points")
+        };
+        let pts: Vec<usize> = match points.or(self.grid.points.as_deref()) {
+            None => default_points,
+            Some([one]) => vec![*one; n_axes],
+            Some(p) if p.len() == n_axes => p.to_vec(),
+            Some(p) => {
+                return Err(SearchError::Invalid {
+                    place: key,
+                    reason: format!(
+                    "{} point counts for {n_axes} axes (give one count for all axes, or one per axis)",
+                    p.len()
+                ),
+                })
+            }
+        };
+        if let Some(p) = pts.iter().find(|&&p| p < 2) {
+            return Err(SearchError::Invalid {
+                place: key,
+                reason: format!("every axis needs at least 2 points, one has {p}"),
+            });
+        }
+        if ranges.len() < n_axes {
+            return Ok(None);
+        }
+        Ok(Some(ranges.into_iter().zip(pts).collect()))
+    }
+}
+
+/// `r` if it is a finite interval `[lo, hi]` with lo < hi; else an error at `key`.
+pub(crate) fn finite_range(r: [f64; 2], key: String) -> Result<[f64; 2], SearchError> {
+    if r[0].is_finite() && r[1].is_finite() && r[0] < r[1] {
+        Ok(r)
+    } else {
+        Err(SearchError::Invalid {
+            place: key,
+            reason: format!("[{}, {}] must be finite with lo < hi", r[0], r[1]),
+        })
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,152 @@
+//! [`ModelHalfMap`] as a [`HalfMap`]: residuals at the section, and the grid's
+//! coordinates (the unknowns, or a phase and an energy) mapped to unknowns.
+
+use gaitfind_dynamics::ode::IntegrateError;
+
+use super::model::ModelHalfMap;
+use super::problem::{check_len, Crossing, HalfMap, PointFailure};
+use super::workspace::HalfMapWorkspace;
+use crate::quantity::{Compiled, Inputs};
+use crate::spec::GridKind;
+
+impl HalfMap for ModelHalfMap {
+    type Workspace = HalfMapWorkspace;
+
+    fn n_unknowns(&self) -> usize {
+        self.unknown_names.len()
+    }
+    fn n_conditions(&self) -> usize {
+        self.conditions.len()
+    }
+    fn workspace(&self) -> HalfMapWorkspace {
+        self.new_workspace()
+    }
+
+    fn eval(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<Crossing, PointFailure> {
+        check_len("r", self.n_conditions(), r.len())?;
+        let c = self.run(x, ws)?;
+        self.residuals(c.t, x, r, ws)?;
+        Ok(c)
+    }
+
+    fn eval2(
+        &self,
+        x: [&[f64]; 2],
+        r: [&mut [f64]; 2],
+        ws: &mut HalfMapWorkspace,
+    ) -> [Result<Crossing, PointFailure>; 2] {
+        self.eval_pair(x, r, ws)
+    }
+
+    fn eval_jacobian(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        jac: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<Crossing, PointFailure> {
+        self.jacobian_to(x, r, jac, ws)
+    }
+
+    fn grid_to_unknowns(
+        &self,
+        g: &[f64],
+        x: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<(), PointFailure> {
+        match self.spec.grid.kind {
+            GridKind::Unknowns => {
+                x.copy_from_slice(g);
+                Ok(())
+            }
+            GridKind::PhaseEnergy => {
+                let e_ref = self.energy_ref.expect("invariant: checked in new()");
+                let (phi, e) = (g[0], g[1]);
+                x[0] = phi.cos();
+                x[1] = phi.sin();
+                // Rates are linear in the unknowns: scale the direction to the energy.
+                self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)?;
+                let nc = self.eom.n_coords();
+                let (q, qd) = ws.y0.split_at(nc);
+                let ke = self.eom.energy(q, qd, &mut ws.wsf).kinetic;
+                if !(ke > 0.0) || !(e >= 0.0) {
+                    return Err(PointFailure::Grid {
+                        reason: "direction carries no kinetic energy or energy is negative",
+                    });
+                }
+                let s = (e * e_ref / ke).sqrt();
+                x[0] *= s;
+                x[1] *= s;
+                Ok(())
+            }
+        }
+    }
+}
+
+impl ModelHalfMap {
+    /// The conditions at the section state of the last run into `r`.
+    pub(super) fn residuals(
+        &self,
+        t: f64,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<(), PointFailure> {
+        let eom = self.last_eom().clone();
+        let n = eom.n_coords();
+        let need_acc = self.conditions.iter().any(Compiled::needs_accel);
+        let qdd = if need_acc {
+            let (q, qd) = ws.end.split_at(n);
+            eom.qdd_to(q, qd, &mut ws.qdd[..n], &mut ws.wsf)
+                .map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
+            Some(&ws.qdd[..n])
+        } else {
+            None
+        };
+        let inp = Inputs {
+            t,
+            x,
+            y: &ws.end,
+            qdd,
+        };
+        for (i, c) in self.conditions.iter().enumerate() {
+            r[i] = c.eval(&eom, &inp, &mut ws.buf);
+            if !r[i].is_finite() {
+                return Err(PointFailure::NonFiniteResidual { index: i });
+            }
+        }
+        Ok(())
+    }
+
+    /// Evaluates `c` at the section state of the last run, with `x` the unknowns.
+    pub(crate) fn eval_at_end(
+        &self,
+        c: &Compiled,
+        t: f64,
+        x: &[f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> f64 {
+        let eom = self.last_eom().clone();
+        let n = eom.n_coords();
+        let qdd = if c.needs_accel() {
+            let (q, qd) = ws.end.split_at(n);
+            eom.qdd_to(q, qd, &mut ws.qdd[..n], &mut ws.wsf)
+                .ok()
+                .map(|_| &ws.qdd[..n])
+        } else {
+            None
+        };
+        let inp = Inputs {
+            t,
+            x,
+            y: &ws.end,
+            qdd,
+        };
+        c.eval(&eom, &inp, &mut ws.buf)
+    }
+}

@@ -1,0 +1,328 @@
+//! The compiled form of a search ([`ModelHalfMap`]): its phases, expressions and settings,
+//! the variants of a map (another tolerance, method or exit crossing), what it describes,
+//! and its start state. Compiling is in `compile`, running in `phases`.
+
+use std::sync::Arc;
+
+use gaitfind_dynamics::ode::{Direction, EventSpec, IntegrateError, Method};
+use gaitfind_dynamics::{Eom, Model, Vec2};
+
+use super::event::SectionEvent;
+use super::problem::{check_len, tolerance_problem, usable, HalfMap, PointFailure};
+use crate::error::SearchError;
+use crate::quantity::Compiled;
+use crate::spec::SearchSpec;
+
+/// How one coordinate of a phase is obtained from the previous phase's state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Transfer {
+    /// The same coordinate (a body angle) at this index of the previous phase.
+    Coord(usize),
+    /// The floating root point's position (`axis`) from the previous phase's kinematics.
+    Base {
+        body: usize,
+        local: Vec2,
+        axis: usize,
+    },
+}
+
+/// One phase: the tree as held, the event that ends it, the state transfer into it.
+#[derive(Debug, Clone)]
+pub(super) struct Phase {
+    /// The equations the phase integrates (with its locked bodies held).
+    pub(super) eom: Arc<Eom>,
+    /// The unconstrained equations, for quantities (what a locked body would do).
+    pub(super) qeom: Arc<Eom>,
+    pub(super) exit: Compiled,
+    pub(super) exit_spec: EventSpec,
+    pub(super) transfer: Vec<Transfer>,
+}
+
+/// A half-map described by a model file's search.
+#[derive(Debug, Clone)]
+pub struct ModelHalfMap {
+    pub(super) name: String,
+    /// The model as given to [`new`](Self::new) (before any phase re-roots it).
+    pub(super) given: Model,
+    pub(super) model: Model,
+    pub(super) eom: Arc<Eom>,
+    pub(super) unknown_names: Vec<String>,
+    pub(super) spec: SearchSpec,
+    pub(super) start_angles: Vec<Compiled>,
+    pub(super) start_rates: Vec<Compiled>,
+    pub(super) phases: Vec<Phase>,
+    pub(super) phase_models: Vec<Model>,
+    pub(super) event: Compiled,
+    pub(super) event_spec: EventSpec,
+    pub(super) conditions: Vec<Compiled>,
+    pub(super) watch: Vec<Compiled>,
+    pub(super) at_start: Vec<Compiled>,
+    pub(super) touchdown: Option<(usize, Vec2)>,
+    pub(super) spacing: Option<Compiled>,
+    pub(super) energy_ref: Option<f64>,
+    pub(super) tol: f64,
+    pub(super) method: Method,
+    pub(super) max_vars: usize,
+}
+
+impl ModelHalfMap {
+    /// The same half-map at another integrator tolerance (relative = absolute), not
+    /// checked: a tolerance the integrators refuse (not finite, or ≤ 0) makes every
+    /// evaluation fail with [`PointFailure::Integration`];
+    /// [`try_with_tolerance`](Self::try_with_tolerance) checks it.
+    pub fn with_tolerance(&self, tol: f64) -> Self {
+        let mut s = self.clone();
+        s.tol = tol;
+        s
+    }
+
+    /// The same half-map at another integrator tolerance (relative = absolute).
+    ///
+    /// # Errors
+    /// [`SearchError::Invalid`] at `search.NAME.tolerance` unless `tol` is in
+    /// [[`MIN_TOLERANCE`](super::MIN_TOLERANCE), 1).
+    pub fn try_with_tolerance(&self, tol: f64) -> Result<Self, SearchError> {
+        match tolerance_problem(tol) {
+            Some(reason) => Err(SearchError::Invalid {
+                place: format!("search.{}.tolerance", self.name),
+                reason,
+            }),
+            None => Ok(self.with_tolerance(tol)),
+        }
+    }
+
+    /// The tolerance the workspace's integrators are built with: a placeholder when
+    /// [`with_tolerance`](Self::with_tolerance) was given one they refuse (every run then
+    /// fails in [`check_tolerance`](Self::check_tolerance) before it starts).
+    pub(super) fn solver_tol(&self) -> f64 {
+        if usable(self.tol) {
+            self.tol
+        } else {
+            1e-10
+        }
+    }
+
+    pub(super) fn check_tolerance(&self) -> Result<(), PointFailure> {
+        if usable(self.tol) {
+            Ok(())
+        } else {
+            Err(PointFailure::Integration(
+                IntegrateError::InvalidTolerance {
+                    what: "rel_tol must be finite and > 0",
+                },
+            ))
+        }
+    }
+
+    /// The same half-map with another integration method.
+    pub fn with_method(&self, method: Method) -> Self {
+        let mut s = self.clone();
+        s.method = method;
+        s
+    }
+
+    /// Which crossing of its exit event ends phase `k` (1 = the first; the last phase's exit
+    /// is the section).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn exit_occurrence(&self, k: usize) -> usize {
+        self.phases[k].exit_spec.occurrence
+    }
+
+    /// Whether phase `k`'s exit event counts crossings in one direction only (`false` for
+    /// `either`).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn exit_is_directional(&self, k: usize) -> bool {
+        self.phases[k].exit_spec.direction != Direction::Either
+    }
+
+    /// The same half-map with phase `k` ended by the `occurrence`-th crossing of its exit
+    /// event (continuation uses it to stay on an orbit when a crossing appears before the
+    /// tracked one).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases) or `occurrence` is 0.
+    pub fn with_exit_occurrence(&self, k: usize, occurrence: usize) -> Self {
+        assert!(occurrence >= 1, "crossings are counted from 1");
+        let mut s = self.clone();
+        s.phases[k].exit_spec.occurrence = occurrence;
+        if k + 1 == s.phases.len() {
+            s.event_spec.occurrence = occurrence;
+        }
+        s
+    }
+
+    /// The integration method (the search's `method`, default DOPRI5, unless changed by
+    /// [`with_method`](Self::with_method)).
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// The integrator tolerance.
+    pub fn tolerance(&self) -> f64 {
+        self.tol
+    }
+
+    /// The search's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The equations of motion.
+    pub fn eom(&self) -> &Arc<Eom> {
+        &self.eom
+    }
+
+    /// The search description.
+    pub fn spec(&self) -> &SearchSpec {
+        &self.spec
+    }
+
+    /// Names of the unknowns.
+    pub fn unknown_names(&self) -> &[String] {
+        &self.unknown_names
+    }
+
+    /// The conditions' texts.
+    pub fn condition_texts(&self) -> Vec<String> {
+        self.conditions
+            .iter()
+            .map(|c| c.text().to_string())
+            .collect()
+    }
+
+    /// The reference energy, if the search defines one (J).
+    pub fn energy_ref(&self) -> Option<f64> {
+        self.energy_ref
+    }
+
+    /// The watched expressions (evaluated along the first phase).
+    pub(crate) fn watch_exprs(&self) -> &[Compiled] {
+        &self.watch
+    }
+
+    /// The touchdown point (body index and body-frame position in the last phase).
+    pub(crate) fn touchdown_point(&self) -> Option<(usize, Vec2)> {
+        self.touchdown
+    }
+
+    /// The expressions reported at the start state.
+    pub(crate) fn at_start_exprs(&self) -> &[Compiled] {
+        &self.at_start
+    }
+
+    /// The spacing expression, if any.
+    pub(crate) fn spacing_expr(&self) -> Option<&Compiled> {
+        self.spacing.as_ref()
+    }
+
+    /// The section event of this search, for unknowns `x`.
+    pub fn section_event(&self, x: &[f64]) -> SectionEvent {
+        SectionEvent::new(self.eom.clone(), self.event.clone(), self.event_spec, x)
+    }
+
+    /// The section's time limit (s).
+    pub fn t_max(&self) -> f64 {
+        self.spec.section.t_max
+    }
+
+    /// The counting argument: n unknowns, m conditions, expected family dimension n − m.
+    pub fn counting(&self) -> (usize, usize, usize) {
+        let (n, m) = (self.n_unknowns(), self.n_conditions());
+        (n, m, n - m)
+    }
+
+    /// The start state `[q, q̇]` at `x` into `y0` and, if given, its derivative
+    /// `dy0/dx` (2n_coords × n_unknowns, column-major: column c at `c·2n_coords`).
+    pub fn start_state_to(
+        &self,
+        x: &[f64],
+        y0: &mut [f64],
+        mut dy0: Option<&mut [f64]>,
+        buf: &mut [f64],
+        grad: &mut [f64],
+    ) -> Result<(), PointFailure> {
+        let nc = self.eom.n_coords();
+        let d = 2 * nc;
+        check_len("x", self.n_unknowns(), x.len())?;
+        check_len("y0", d, y0.len())?;
+        check_len("grad", self.n_unknowns(), grad.len())?;
+        if buf.len() < self.max_vars {
+            return Err(PointFailure::DimensionMismatch {
+                what: "buf",
+                expected: self.max_vars,
+                found: buf.len(),
+            });
+        }
+        if let Some(dy) = dy0.as_deref() {
+            check_len("dy0", d * self.n_unknowns(), dy.len())?;
+        }
+        for (i, c) in self
+            .start_angles
+            .iter()
+            .chain(&self.start_rates)
+            .enumerate()
+        {
+            let v = c.eval_start(x, buf, grad);
+            if !v.is_finite() {
+                return Err(PointFailure::NonFiniteStart { coord: i % nc });
+            }
+            y0[i] = v;
+            if let Some(dy) = dy0.as_deref_mut() {
+                for (col, g) in grad.iter().enumerate() {
+                    dy[col * d + i] = *g;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of phases.
+    pub fn n_phases(&self) -> usize {
+        self.phases.len()
+    }
+
+    /// The tree as held in phase `k` (its root, its bodies and their points; body indices
+    /// and coordinates of that phase's states refer to it).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn phase_model(&self, k: usize) -> &Model {
+        &self.phase_models[k]
+    }
+
+    /// The equations of motion of phase `k` without locked bodies (for kinematics and
+    /// energy of that phase's states).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn phase_eom(&self, k: usize) -> &Arc<Eom> {
+        &self.phases[k].qeom
+    }
+
+    /// Whether phase `k` holds some bodies locked (its support forces are then not those
+    /// of [`phase_eom`](Self::phase_eom)).
+    ///
+    /// # Panics
+    /// If `k` is not below [`n_phases`](Self::n_phases).
+    pub fn phase_locked(&self, k: usize) -> bool {
+        !self.phases[k].eom.locked().is_empty()
+    }
+
+    /// The equations of motion of the last phase (where the conditions are evaluated).
+    pub fn last_eom(&self) -> &Arc<Eom> {
+        &self
+            .phases
+            .last()
+            .expect("invariant: at least one phase")
+            .qeom
+    }
+}

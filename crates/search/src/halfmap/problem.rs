@@ -1,0 +1,168 @@
+//! What a half-map is: the [`HalfMap`] trait (a root-finding problem r(x) = 0 defined by
+//! integrating a model), where a run ended ([`Crossing`]), why a point has no value
+//! ([`PointFailure`]), and which integrator tolerances a search accepts.
+
+use gaitfind_dynamics::ode::IntegrateError;
+
+/// Where a half-map ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crossing {
+    /// Section time (s): the half period of the gait.
+    pub t: f64,
+}
+
+/// Why a half-map could not be evaluated at a point. Recorded, not fatal.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PointFailure {
+    /// The section event did not occur before `t_max`.
+    #[error("section event not reached before t = {t_max} s")]
+    EventNotFound {
+        /// The time limit (s).
+        t_max: f64,
+    },
+    /// The integrator failed.
+    #[error("integration failed: {0}")]
+    Integration(#[from] IntegrateError),
+    /// The start state is not finite.
+    #[error("start state is not finite (coordinate {coord})")]
+    NonFiniteStart {
+        /// The coordinate index.
+        coord: usize,
+    },
+    /// A residual is NaN.
+    #[error("condition {index} is not finite at the section")]
+    NonFiniteResidual {
+        /// The condition index.
+        index: usize,
+    },
+    /// The grid point has no unknowns (e.g. zero kinetic energy direction).
+    #[error("grid point does not map to unknowns: {reason}")]
+    Grid {
+        /// Why.
+        reason: &'static str,
+    },
+    /// The section is crossed tangentially, so the Jacobian is undefined.
+    #[error("the section is crossed tangentially (dg/dt = {rate:e})")]
+    TangentialCrossing {
+        /// The event function's time derivative.
+        rate: f64,
+    },
+    /// A slice passed to the map has the wrong length.
+    #[error("`{what}` has {found} entries, expected {expected}")]
+    DimensionMismatch {
+        /// Which argument (`x`, `r`, `jac`, `y0`).
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Found length.
+        found: usize,
+    },
+}
+
+/// Err unless `found == expected`.
+pub(super) fn check_len(
+    what: &'static str,
+    expected: usize,
+    found: usize,
+) -> Result<(), PointFailure> {
+    if found == expected {
+        Ok(())
+    } else {
+        Err(PointFailure::DimensionMismatch {
+            what,
+            expected,
+            found,
+        })
+    }
+}
+
+/// The smallest integrator tolerance (relative = absolute) a search accepts: 100 ε ≈
+/// 2.2e-14, with ε = 2.2e-16 the spacing of doubles at 1.
+///
+/// A step's result is rounded to about ε·|y| however small the step, so a tolerance
+/// within a few ε cannot be verified by the error estimate: the step size shrinks until the
+/// step limit or an underflow ends every run (1e-30 fails at every point after 100 000
+/// steps). Hairer's RADAU5 refuses `rtol ≤ 10·UROUND`; the convergence test
+/// ([`SearchOptions::convergence_test`](crate::SearchOptions)) re-solves at a tenth of the
+/// tolerance, which at this floor is 10 ε, at that limit.
+pub const MIN_TOLERANCE: f64 = 100.0 * f64::EPSILON;
+
+/// Why `tol` is not an integrator tolerance a search accepts (in [[`MIN_TOLERANCE`], 1)),
+/// or `None` if it is one.
+pub fn tolerance_problem(tol: f64) -> Option<String> {
+    if !(tol.is_finite() && tol > 0.0 && tol < 1.0) {
+        Some(format!("must be in (0, 1), is {tol}"))
+    } else if tol < MIN_TOLERANCE {
+        Some(format!(
+            "{tol:e} is below {MIN_TOLERANCE:.1e} (100 x the double-precision epsilon), which double precision cannot meet"
+        ))
+    } else {
+        None
+    }
+}
+
+/// Returns true if and only if the integrators take `tol` (finite and positive).
+pub(super) fn usable(tol: f64) -> bool {
+    tol.is_finite() && tol > 0.0
+}
+
+/// A root-finding problem r(x) = 0 defined by integrating a model.
+pub trait HalfMap: Sync {
+    /// Per-thread scratch: integrators and buffers.
+    type Workspace: Send;
+    /// Number of unknowns n.
+    fn n_unknowns(&self) -> usize;
+    /// Number of conditions m ≤ n.
+    fn n_conditions(&self) -> usize;
+    /// A fresh workspace.
+    fn workspace(&self) -> Self::Workspace;
+    /// Residuals `r` (length m) at `x` (length n).
+    ///
+    /// # Errors
+    /// A [`PointFailure`] saying why this point has no value.
+    fn eval(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut Self::Workspace,
+    ) -> Result<Crossing, PointFailure>;
+    /// [`eval`](HalfMap::eval) at two points, `r[j]` the residuals at `x[j]`: the results
+    /// are those of two calls, bit for bit, but a map may compute both at once
+    /// ([`ModelHalfMap`](super::ModelHalfMap) integrates them side by side). What the workspace holds afterwards
+    /// (a last run's state or counters) is unspecified.
+    fn eval2(
+        &self,
+        x: [&[f64]; 2],
+        r: [&mut [f64]; 2],
+        ws: &mut Self::Workspace,
+    ) -> [Result<Crossing, PointFailure>; 2] {
+        let [r0, r1] = r;
+        [self.eval(x[0], r0, ws), self.eval(x[1], r1, ws)]
+    }
+    /// Residuals and Jacobian `jac` (m×n, row-major).
+    ///
+    /// # Errors
+    /// As [`HalfMap::eval`].
+    fn eval_jacobian(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        jac: &mut [f64],
+        ws: &mut Self::Workspace,
+    ) -> Result<Crossing, PointFailure>;
+    /// Maps a grid point to unknowns (identity unless the grid uses other coordinates).
+    ///
+    /// # Errors
+    /// [`PointFailure::Grid`] when the grid point has no image.
+    fn grid_to_unknowns(
+        &self,
+        g: &[f64],
+        x: &mut [f64],
+        ws: &mut Self::Workspace,
+    ) -> Result<(), PointFailure> {
+        let _ = ws;
+        x.copy_from_slice(g);
+        Ok(())
+    }
+}

@@ -1,0 +1,154 @@
+//! The scratch of one thread ([`HalfMapWorkspace`]): the integrators of every phase and
+//! of the paired run, and the buffers of start states, derivatives and results.
+
+use gaitfind_dynamics::ode::{DormandPrince45x2, Method, Solver, Stats, Tolerances};
+use gaitfind_dynamics::{Dual, MultibodySystem, VariationalSystem, Workspace};
+
+use super::event::SectionEvent;
+use super::model::ModelHalfMap;
+use super::problem::HalfMap;
+
+/// Integrators of one phase.
+#[derive(Debug)]
+pub(super) struct PhaseWorkspace {
+    pub(super) solver: Solver,
+    pub(super) sys: MultibodySystem,
+    pub(super) vsolver: Option<(Solver, VariationalSystem)>,
+    pub(super) event: SectionEvent,
+}
+
+/// The integrator and events of [`HalfMap::eval2`] on two points side by side.
+#[derive(Debug)]
+pub(super) struct PairWorkspace {
+    pub(super) solver: DormandPrince45x2,
+    pub(super) events: [SectionEvent; 2],
+}
+
+/// Scratch of one thread for a [`ModelHalfMap`].
+#[derive(Debug)]
+pub struct HalfMapWorkspace {
+    pub(super) phases: Vec<PhaseWorkspace>,
+    /// For single-phase DOPRI5 searches.
+    pub(super) pair: Option<PairWorkspace>,
+    pub(super) y0: Vec<f64>,
+    pub(super) yv: Vec<f64>,
+    pub(super) grad: Vec<f64>,
+    pub(super) buf: Vec<f64>,
+    pub(super) dbuf: Vec<Dual>,
+    pub(super) dy: Vec<Dual>,
+    pub(super) dx: Vec<Dual>,
+    pub(super) dqdd: Vec<Dual>,
+    pub(super) qdd: Vec<f64>,
+    pub(super) cur: Vec<f64>,
+    pub(super) end: Vec<f64>,
+    pub(super) phase_times: Vec<f64>,
+    pub(super) tangents: Vec<Vec<f64>>,
+    pub(super) wsf: Workspace<f64>,
+    pub(super) wsd: Workspace<Dual>,
+}
+
+impl HalfMapWorkspace {
+    /// The state `[q, q̇]` (of the last phase's coordinates) at the section after the last
+    /// successful evaluation.
+    pub fn end_state(&self) -> &[f64] {
+        &self.end
+    }
+    /// The start state `[q, q̇]` of the last evaluation.
+    pub fn start_state(&self) -> &[f64] {
+        &self.y0
+    }
+    /// The end time of every phase of the last evaluation (s; the last is the section).
+    pub fn phase_times(&self) -> &[f64] {
+        &self.phase_times
+    }
+    /// Work counters of the last evaluation, summed over the phases it reached
+    /// (right-hand-side calls, attempted, accepted and rejected steps, and an implicit
+    /// method's Jacobians and factorisations), the state integration only.
+    pub fn stats(&self) -> Stats {
+        let reached = (self.phase_times.len() + 1).min(self.phases.len());
+        let mut s = Stats::default();
+        for p in &self.phases[..reached] {
+            let q = p.solver.stats();
+            s.n_rhs += q.n_rhs;
+            s.n_steps += q.n_steps;
+            s.n_accepted += q.n_accepted;
+            s.n_rejected += q.n_rejected;
+            s.n_jacobian += q.n_jacobian;
+            s.n_lu += q.n_lu;
+        }
+        s
+    }
+}
+
+impl ModelHalfMap {
+    /// A fresh workspace: integrators for every phase (and for two points side by side in
+    /// a single-phase DOPRI5 search), buffers sized for the largest phase.
+    pub(super) fn new_workspace(&self) -> HalfMapWorkspace {
+        let nu = self.n_unknowns();
+        let tol = Tolerances::scalar(self.solver_tol(), self.solver_tol());
+        let dmax = self
+            .phases
+            .iter()
+            .map(|p| 2 * p.eom.n_coords())
+            .max()
+            .expect("invariant: a phase");
+        let phases = self
+            .phases
+            .iter()
+            .map(|p| PhaseWorkspace {
+                solver: Solver::new(self.method, 2 * p.eom.n_coords(), tol.clone())
+                    .expect("invariant: tolerance validated in new()"),
+                sys: MultibodySystem::new(p.eom.clone()),
+                vsolver: None,
+                event: SectionEvent::new(
+                    p.qeom.clone(),
+                    p.exit.clone(),
+                    p.exit_spec,
+                    &vec![0.0; nu],
+                ),
+            })
+            .collect();
+        let wmax = self
+            .phases
+            .iter()
+            .max_by_key(|p| p.eom.n_coords())
+            .expect("invariant")
+            .eom
+            .clone();
+        let pair = match (self.method, &self.phases[..]) {
+            (Method::Dopri5, [p]) => {
+                let event = || {
+                    SectionEvent::new(p.qeom.clone(), p.exit.clone(), p.exit_spec, &vec![0.0; nu])
+                };
+                Some(PairWorkspace {
+                    solver: DormandPrince45x2::new(
+                        2 * p.eom.n_coords(),
+                        Method::Dopri5.default_options(self.solver_tol(), self.solver_tol()),
+                    )
+                    .expect("invariant: tolerance validated in new()"),
+                    events: [event(), event()],
+                })
+            }
+            _ => None,
+        };
+        HalfMapWorkspace {
+            phases,
+            pair,
+            y0: vec![0.0; 2 * self.eom.n_coords()],
+            yv: vec![0.0; dmax * (1 + nu)],
+            grad: vec![0.0; nu],
+            buf: vec![0.0; self.max_vars],
+            dbuf: vec![Dual::default(); self.max_vars],
+            dy: vec![Dual::default(); dmax],
+            dx: vec![Dual::default(); nu],
+            dqdd: vec![Dual::default(); dmax / 2],
+            qdd: vec![0.0; dmax / 2],
+            cur: vec![0.0; dmax],
+            end: vec![0.0; 2 * self.last_eom().n_coords()],
+            phase_times: Vec::with_capacity(self.phases.len()),
+            tangents: vec![vec![0.0; dmax]; nu],
+            wsf: wmax.workspace(),
+            wsd: wmax.workspace(),
+        }
+    }
+}
