@@ -783,3 +783,148 @@ impl<'a> Tracer<'a> {
         Ok(Recount::Retry)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gaitfind_dynamics::Model;
+
+    /// r(w; p) = w² + p² − 1 (a pendulum run to t = 0.1 whose condition reads only the
+    /// unknown and the parameter): the branch w = ±√(1 − p²) turns back at p = 1.
+    const CIRCLE: &str = r#"
+name = "circle"
+description = "a branch with a fold at p = 1"
+
+[parameters]
+p = 0
+
+[root]
+body = "link"
+kind = "pinned"
+
+[[body]]
+name = "link"
+mass = 1
+inertia = "1/12"
+com = 0.5
+
+[search.s]
+unknowns = [{ name = "w", range = [-2, 2] }]
+start.rates = { link = "w" }
+section = { event = "t - 0.1", direction = "rising", t_max = 1 }
+conditions = ["w^2 + p^2 - 1"]
+"#;
+
+    fn circle() -> ModelHalfMap {
+        let model = Model::from_toml_str(CIRCLE).expect("model");
+        let table: toml::Table = toml::from_str(CIRCLE).expect("TOML");
+        let spec = table["search"]["s"].clone().try_into().expect("search");
+        ModelHalfMap::new(&model, "s", &spec).expect("search compiles")
+    }
+
+    fn follow(stepping: Stepping) -> Branch {
+        let map = circle();
+        let mut c = Continuation::new(0.0, 2.0);
+        c.stepping = stepping;
+        c.run(&|p| map.at_parameter("p", p), &[1.0], &mut |_| {
+            ControlFlow::Continue(())
+        })
+        .expect("the start converges")
+    }
+
+    #[test]
+    fn pseudo_arclength_goes_round_the_fold() {
+        let b = follow(Stepping::PseudoArclength);
+        for q in &b.points {
+            let r = q.x[0] * q.x[0] + q.p * q.p - 1.0;
+            assert!(r.abs() < 1e-10, "off the circle at {q:?}");
+        }
+        assert_eq!(b.folds.len(), 1, "{:?}", b.stop);
+        let fold = b.folds[0];
+        // The fold sits between the point before the turn and the one after it.
+        let (before, after) = (&b.points[fold], &b.points[fold + 1]);
+        assert!(before.x[0] > -0.5 && after.x[0] < 0.5 && before.p > 0.8);
+        assert!(before.tangent_p > 0.0 && after.tangent_p < 0.0);
+        // Before the fold w > 0 and p grows, after it w < 0 and p shrinks.
+        assert!(b.points[..=fold].windows(2).all(|w| w[1].p > w[0].p));
+        assert!(b.points[fold + 1..].windows(2).all(|w| w[1].p < w[0].p));
+        assert!(b.points[fold + 1..].iter().all(|q| q.x[0] < 0.0));
+        let ContinuationStop::LeftRange { p } = b.stop else {
+            panic!("{:?}", b.stop);
+        };
+        assert_eq!(p, b.points.last().unwrap().p);
+        assert!(p > 0.0 && p < 0.8, "left the range at p = {p}");
+    }
+
+    #[test]
+    fn natural_stepping_stops_at_the_fold() {
+        let b = follow(Stepping::Natural);
+        assert!(b.folds.is_empty());
+        assert!(b.points.iter().all(|q| q.x[0] > 0.0));
+        let ContinuationStop::MinStep { p, near_crossing } = b.stop else {
+            panic!("{:?}", b.stop);
+        };
+        assert_eq!(near_crossing, None);
+        assert_eq!(p, b.points.last().unwrap().p);
+        assert!(p > 0.99 && p <= 1.0, "stalled at p = {p}");
+    }
+
+    #[test]
+    fn the_start_must_converge() {
+        // At p = 2 the circle has no point: the start fails, naming the parameter value.
+        let map = circle();
+        let e = Continuation::new(2.0, 3.0)
+            .run(&|p| map.at_parameter("p", p), &[1.0], &mut |_| {
+                ControlFlow::Continue(())
+            })
+            .unwrap_err();
+        let SearchError::Invalid { place, reason } = &e else {
+            panic!("{e:?}");
+        };
+        assert_eq!(place, "continuation");
+        assert!(
+            reason.starts_with("the start does not converge at p = 2: "),
+            "{reason}"
+        );
+    }
+
+    #[test]
+    fn an_observer_stops_the_run() {
+        let map = circle();
+        let mut seen = 0;
+        let b = Continuation::new(0.0, 0.5)
+            .run(&|p| map.at_parameter("p", p), &[1.0], &mut |_| {
+                seen += 1;
+                if seen == 3 {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(())
+                }
+            })
+            .unwrap();
+        assert_eq!(
+            (b.stop, b.points.len(), seen),
+            (ContinuationStop::Observer, 3, 3)
+        );
+    }
+
+    #[test]
+    fn a_parameter_the_model_refuses_ends_the_run_as_a_map_failure() {
+        // A model with a mass that turns negative past p = 0.5.
+        let src = CIRCLE.replace("mass = 1", "mass = \"1 - 2*p\"");
+        let model = Model::from_toml_str(&src).expect("model");
+        let table: toml::Table = toml::from_str(&src).expect("TOML");
+        let spec = table["search"]["s"].clone().try_into().expect("search");
+        let map = ModelHalfMap::new(&model, "s", &spec).expect("search compiles");
+        let b = Continuation::new(0.0, 0.9)
+            .run(&|p| map.at_parameter("p", p), &[1.0], &mut |_| {
+                ControlFlow::Continue(())
+            })
+            .unwrap();
+        let ContinuationStop::MapFailed { p, reason } = &b.stop else {
+            panic!("{:?}", b.stop);
+        };
+        assert!(*p < 0.5 && *p > 0.49, "last good point at {p}");
+        assert!(reason.starts_with("p = 0.5"), "{reason}");
+    }
+}

@@ -30,6 +30,8 @@ pub mod quantity;
 pub mod report;
 pub mod scan;
 pub mod spec;
+#[cfg(test)]
+mod toy;
 pub mod trajectory;
 
 pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping};

@@ -546,4 +546,114 @@ mod tests {
             }
         );
     }
+
+    use crate::toy::Squares;
+
+    /// Newton limited to `max_iter` steps.
+    fn steps(max_iter: usize) -> Newton {
+        Newton {
+            max_iter,
+            ..Newton::default()
+        }
+    }
+
+    #[test]
+    fn solve_converges_quadratically_to_the_root() {
+        // r = x² − 2 from 1: near the root r_{k+1} = r_k² / 8 (e_{k+1} = e_k² / 2√2).
+        let map = Squares::new(1, 2.0);
+        let nr = Newton::default().solve(&map, &[1.0], &mut ());
+        assert!(nr.converged(), "{nr:?}");
+        assert!((nr.x[0] - 2f64.sqrt()).abs() < 1e-12, "{}", nr.x[0]);
+        assert!(nr.residual_norm < 1e-12);
+        let r: Vec<f64> = (0..nr.iterations)
+            .map(|k| steps(k).solve(&map, &[1.0], &mut ()).residual_norm)
+            .collect();
+        let ratios: Vec<f64> = r
+            .windows(2)
+            .filter(|w| w[0] < 1e-2)
+            .map(|w| w[1] / (w[0] * w[0]))
+            .collect();
+        assert!(ratios.len() >= 2, "{r:?}");
+        for q in &ratios {
+            assert!((q - 0.125).abs() < 0.002, "r_(k+1) / r_k^2 = {q} in {r:?}");
+        }
+    }
+
+    #[test]
+    fn solve_reports_a_singular_jacobian() {
+        let nr = Newton::default().solve(&Squares::new(1, 2.0), &[0.0], &mut ());
+        assert_eq!(
+            (nr.status, nr.iterations, nr.x),
+            (NewtonStatus::SingularJacobian, 1, vec![0.0])
+        );
+    }
+
+    #[test]
+    fn solve_without_a_root_does_not_converge() {
+        // x² + 1 has no real root: the damped steps settle towards its minimum at 0.
+        let nr = Newton::default().solve(&Squares::new(1, -1.0), &[0.5], &mut ());
+        assert!(!nr.converged());
+        assert!(nr.residual_norm >= 1.0, "{nr:?}");
+        assert!(matches!(nr.status, NewtonStatus::Stalled), "{nr:?}");
+    }
+
+    #[test]
+    fn solve_stops_at_the_iteration_limit() {
+        let nr = steps(2).solve(&Squares::new(1, 2.0), &[10.0], &mut ());
+        assert_eq!(
+            (nr.status.clone(), nr.iterations),
+            (NewtonStatus::MaxIterations, 2)
+        );
+        assert!(
+            nr.residual_norm < 98.0 && nr.residual_norm > 1e-12,
+            "{nr:?}"
+        );
+    }
+
+    #[test]
+    fn solve_passes_on_a_point_failure_at_the_start() {
+        let map = Squares {
+            fail_above: 3.0,
+            ..Squares::new(1, 2.0)
+        };
+        let nr = Newton::default().solve(&map, &[5.0], &mut ());
+        assert_eq!(
+            (nr.status, nr.iterations, nr.x),
+            (
+                NewtonStatus::PointFailed(PointFailure::EventNotFound { t_max: 1.0 }),
+                0,
+                vec![5.0]
+            )
+        );
+    }
+
+    #[test]
+    fn solve_passes_on_a_failing_jacobian() {
+        let map = Squares {
+            jacobian_fails: true,
+            ..Squares::new(1, 2.0)
+        };
+        let nr = Newton::default().solve(&map, &[1.0], &mut ());
+        assert_eq!(
+            (nr.status, nr.iterations),
+            (
+                NewtonStatus::PointFailed(PointFailure::TangentialCrossing { rate: 0.0 }),
+                0
+            )
+        );
+    }
+
+    #[test]
+    fn solve_damps_a_step_into_points_that_fail() {
+        // From 0.3 the full step lands at 3.48, where the map fails: half of it is taken.
+        let map = Squares {
+            fail_above: 3.0,
+            ..Squares::new(1, 2.0)
+        };
+        let full = 0.3 - (0.3f64 * 0.3 - 2.0) / 0.6;
+        assert!(map.eval(&[full], &mut [0.0], &mut ()).is_err(), "{full}");
+        let nr = Newton::default().solve(&map, &[0.3], &mut ());
+        assert!(nr.converged(), "{nr:?}");
+        assert!((nr.x[0] - 2f64.sqrt()).abs() < 1e-12);
+    }
 }

@@ -525,34 +525,12 @@ pub fn search(
     let (scan, starts) = match grid {
         Some(g) if starts.is_empty() => {
             let scan = g.run(map, opts.par, progress)?;
-            let mut ws = map.workspace();
-            let mut xs = Vec::new();
-            for gpt in scan.seeds() {
-                let mut x = vec![0.0; n];
-                if map.grid_to_unknowns(&gpt, &mut x, &mut ws).is_ok() {
-                    xs.push(x);
-                }
-            }
+            let xs = seed_starts(map, &scan);
             (Some(scan), xs)
         }
         _ => (None, starts.to_vec()),
     };
-    let solve = |ws: &mut _, x: &Vec<f64>| opts.newton.solve(map, x, ws);
-    let newton: Vec<NewtonReport> = match opts.par {
-        Par::Seq => {
-            let mut ws = map.workspace();
-            starts.iter().map(|x| solve(&mut ws, x)).collect()
-        }
-        Par::Threads(t) => {
-            let pool = thread_pool(t)?;
-            pool.install(|| {
-                starts
-                    .par_iter()
-                    .map_init(|| map.workspace(), solve)
-                    .collect()
-            })
-        }
-    };
+    let newton = solve_starts(map, &starts, &opts.newton, opts.par)?;
     let periods: Vec<Option<f64>> = map.spec().unknowns.iter().map(|u| u.period).collect();
     let mirror: Vec<f64> = map
         .spec()
@@ -560,18 +538,7 @@ pub fn search(
         .iter()
         .map(|u| u.mirror.unwrap_or(1.0))
         .collect();
-    let has_mirror = mirror.iter().any(|m| *m != 1.0);
-    let mut unique: Vec<&NewtonReport> = Vec::new();
-    for nr in newton.iter().filter(|r| r.converged()) {
-        let mirrored: Vec<f64> = nr.x.iter().zip(&mirror).map(|(v, m)| v * m).collect();
-        let dup = unique.iter().any(|u| {
-            same(&u.x, &nr.x, &periods, opts.dedup_tol)
-                || (has_mirror && same(&u.x, &mirrored, &periods, opts.dedup_tol))
-        });
-        if !dup {
-            unique.push(nr);
-        }
-    }
+    let unique = distinct(&newton, &periods, &mirror, opts.dedup_tol);
     let reports = |nr: &&NewtonReport| gait_report(map, nr, opts);
     let mut solutions: Vec<GaitReport> = match opts.par {
         Par::Seq => unique.iter().map(reports).collect(),
@@ -580,34 +547,8 @@ pub fn search(
             pool.install(|| unique.par_iter().map(reports).collect())
         }
     };
-    // Of a mirror pair, report the one that travels forward.
-    if has_mirror {
-        let flip = |s: &mut GaitReport| {
-            if s.travel == Some(Travel::Backward) {
-                let mx: Vec<f64> = s.x.iter().zip(&mirror).map(|(v, m)| v * m).collect();
-                // The mirror image is solved at the tolerance `s` was: a solution the
-                // convergence test tightened need not be within Newton's tolerance of a
-                // root of the search's own map.
-                let tightened = (s.solve_tolerance != map.tolerance())
-                    .then(|| map.with_tolerance(s.solve_tolerance));
-                let at = tightened.as_ref().unwrap_or(map);
-                let mut ws = at.workspace();
-                let nr = opts.newton.solve(at, &mx, &mut ws);
-                if nr.converged() {
-                    let r = gait_report(at, &nr, opts);
-                    if r.travel == Some(Travel::Forward) {
-                        *s = r;
-                    }
-                }
-            }
-        };
-        match opts.par {
-            Par::Seq => solutions.iter_mut().for_each(flip),
-            Par::Threads(t) => {
-                let pool = thread_pool(t)?;
-                pool.install(|| solutions.par_iter_mut().for_each(flip));
-            }
-        }
+    if mirror.iter().any(|m| *m != 1.0) {
+        forward_mirrors(map, &mut solutions, &mirror, opts)?;
     }
     // Gaits by increasing energy, then the trivial solutions (at rest).
     solutions.sort_by(|a, b| {
@@ -624,9 +565,114 @@ pub fn search(
     })
 }
 
+/// The scan's Newton seeds ([`ScanReport::seeds`]) as unknowns, in order; seeds whose
+/// grid point has no unknowns are left out.
+pub(crate) fn seed_starts<M: HalfMap>(map: &M, scan: &ScanReport) -> Vec<Vec<f64>> {
+    let n = map.n_unknowns();
+    let mut ws = map.workspace();
+    let mut xs = Vec::new();
+    for gpt in scan.seeds() {
+        let mut x = vec![0.0; n];
+        if map.grid_to_unknowns(&gpt, &mut x, &mut ws).is_ok() {
+            xs.push(x);
+        }
+    }
+    xs
+}
+
+/// Newton from every start, the reports in the order of the starts whatever `par`.
+///
+/// # Errors
+/// [`SearchError::Invalid`] when the thread pool cannot be built.
+pub(crate) fn solve_starts<M: HalfMap>(
+    map: &M,
+    starts: &[Vec<f64>],
+    newton: &Newton,
+    par: Par,
+) -> Result<Vec<NewtonReport>, SearchError> {
+    let solve = |ws: &mut _, x: &Vec<f64>| newton.solve(map, x, ws);
+    Ok(match par {
+        Par::Seq => {
+            let mut ws = map.workspace();
+            starts.iter().map(|x| solve(&mut ws, x)).collect()
+        }
+        Par::Threads(t) => {
+            let pool = thread_pool(t)?;
+            pool.install(|| {
+                starts
+                    .par_iter()
+                    .map_init(|| map.workspace(), solve)
+                    .collect()
+            })
+        }
+    })
+}
+
+/// The distinct converged solves of `newton`, in order: a solution within `tol` (relative,
+/// max-norm, modulo each unknown's period) of an earlier one, or of its mirror image
+/// (`mirror`: the factor ±1 of each unknown), is left out.
+pub(crate) fn distinct<'a>(
+    newton: &'a [NewtonReport],
+    periods: &[Option<f64>],
+    mirror: &[f64],
+    tol: f64,
+) -> Vec<&'a NewtonReport> {
+    let has_mirror = mirror.iter().any(|m| *m != 1.0);
+    let mut unique: Vec<&NewtonReport> = Vec::new();
+    for nr in newton.iter().filter(|r| r.converged()) {
+        let mirrored: Vec<f64> = nr.x.iter().zip(mirror).map(|(v, m)| v * m).collect();
+        let dup = unique.iter().any(|u| {
+            same(&u.x, &nr.x, periods, tol) || (has_mirror && same(&u.x, &mirrored, periods, tol))
+        });
+        if !dup {
+            unique.push(nr);
+        }
+    }
+    unique
+}
+
+/// Of a mirror pair, reports the one that travels forward: a solution travelling backward
+/// is replaced by its mirror image when that solves and travels forward.
+fn forward_mirrors(
+    map: &ModelHalfMap,
+    solutions: &mut [GaitReport],
+    mirror: &[f64],
+    opts: &SearchOptions,
+) -> Result<(), SearchError> {
+    let flip = |s: &mut GaitReport| {
+        if s.travel == Some(Travel::Backward) {
+            let mx: Vec<f64> = s.x.iter().zip(mirror).map(|(v, m)| v * m).collect();
+            // The mirror image is solved at the tolerance `s` was: a solution the
+            // convergence test tightened need not be within Newton's tolerance of a
+            // root of the search's own map.
+            let tightened = (s.solve_tolerance != map.tolerance())
+                .then(|| map.with_tolerance(s.solve_tolerance));
+            let at = tightened.as_ref().unwrap_or(map);
+            let mut ws = at.workspace();
+            let nr = opts.newton.solve(at, &mx, &mut ws);
+            if nr.converged() {
+                let r = gait_report(at, &nr, opts);
+                if r.travel == Some(Travel::Forward) {
+                    *s = r;
+                }
+            }
+        }
+    };
+    match opts.par {
+        Par::Seq => solutions.iter_mut().for_each(flip),
+        Par::Threads(t) => {
+            let pool = thread_pool(t)?;
+            pool.install(|| solutions.par_iter_mut().for_each(flip));
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{travel, Travel};
+    use super::{distinct, seed_starts, solve_starts, travel, Newton, Travel};
+    use crate::scan::{Axis, GridScan, Par};
+    use crate::toy::{Sine, Squares};
 
     #[test]
     fn travel_follows_the_sign_of_the_spacing() {
@@ -640,5 +686,81 @@ mod tests {
     fn travel_of_a_nan_spacing_is_none() {
         assert_eq!(travel(f64::NAN), None);
         assert_eq!(travel(f64::INFINITY), None);
+    }
+
+    /// The distinct roots from the seeds of a scan of `map` over `axis` in every unknown,
+    /// with the number of seeds.
+    fn roots<M: crate::HalfMap>(
+        map: &M,
+        axis: Axis,
+        periods: &[Option<f64>],
+        mirror: &[f64],
+    ) -> (usize, Vec<Vec<f64>>) {
+        let grid = GridScan {
+            axes: vec![axis; map.n_unknowns()],
+        };
+        let scan = grid.run(map, Par::Seq, &|_| {}).unwrap();
+        let starts = seed_starts(map, &scan);
+        let newton = solve_starts(map, &starts, &Newton::default(), Par::Seq).unwrap();
+        assert!(newton.iter().all(|r| r.converged()), "{newton:?}");
+        let unique = distinct(&newton, periods, mirror, 1e-7);
+        (starts.len(), unique.iter().map(|r| r.x.clone()).collect())
+    }
+
+    #[test]
+    fn seeds_converge_to_the_distinct_roots_once_each() {
+        // On 9 points from −2 to 2 the roots ±1 of x² − 1 are grid points, so every root
+        // lies in the corner of four cells that all change sign: 16 seeds, 4 roots.
+        let axis = Axis {
+            lo: -2.0,
+            hi: 2.0,
+            points: 9,
+        };
+        let (seeds, mut found) = roots(&Squares::new(2, 1.0), axis, &[None, None], &[1.0, 1.0]);
+        assert_eq!(seeds, 16);
+        found.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let expected = [[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]];
+        assert_eq!(found.len(), 4, "{found:?}");
+        for (x, r) in found.iter().zip(expected) {
+            assert!((x[0] - r[0]).abs() < 1e-12 && (x[1] - r[1]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn mirror_images_are_one_solution() {
+        // With both unknowns mirrored (x → −x), (1, 1) is (−1, −1) and (1, −1) is (−1, 1).
+        let axis = Axis {
+            lo: -2.0,
+            hi: 2.0,
+            points: 9,
+        };
+        let (_, found) = roots(&Squares::new(2, 1.0), axis, &[None, None], &[-1.0, -1.0]);
+        assert_eq!(found.len(), 2, "{found:?}");
+        assert!(
+            (found[0][0] * found[0][1] + found[1][0] * found[1][1]).abs() < 1e-12,
+            "one of each pair: {found:?}"
+        );
+    }
+
+    #[test]
+    fn copies_a_period_apart_are_one_solution() {
+        // sin x on −1..7 has the roots 0 (a grid point: two seeds), π and 2π; modulo 2π
+        // the last is the first.
+        let axis = Axis {
+            lo: -1.0,
+            hi: 7.0,
+            points: 9,
+        };
+        let pi = std::f64::consts::PI;
+        let (seeds, plain) = roots(&Sine, axis, &[None], &[1.0]);
+        assert_eq!(seeds, 4);
+        let plain: Vec<f64> = plain.iter().map(|x| x[0]).collect();
+        assert_eq!(plain.len(), 3, "{plain:?}");
+        for (x, r) in plain.iter().zip([0.0, pi, 2.0 * pi]) {
+            assert!((x - r).abs() < 1e-12, "{plain:?}");
+        }
+        let (_, periodic) = roots(&Sine, axis, &[Some(2.0 * pi)], &[1.0]);
+        assert_eq!(periodic.len(), 2, "{periodic:?}");
+        assert!(periodic[0][0].abs() < 1e-12 && (periodic[1][0] - pi).abs() < 1e-12);
     }
 }

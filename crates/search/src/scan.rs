@@ -382,3 +382,71 @@ impl ScanReport {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::toy::Squares;
+
+    fn square(points: usize) -> GridScan {
+        let axis = Axis {
+            lo: -2.0,
+            hi: 2.0,
+            points,
+        };
+        GridScan {
+            axes: vec![axis, axis],
+        }
+    }
+
+    #[test]
+    fn seeds_are_the_cells_where_every_residual_changes_sign() {
+        // x² − 1 and y² − 1 on 8 × 8 points from −2 to 2: each root (±1, ±1) lies inside
+        // one cell (spacing 4/7), and only those four cells change sign in both.
+        let scan = square(8)
+            .run(&Squares::new(2, 1.0), Par::Seq, &|_| {})
+            .unwrap();
+        assert_eq!(scan.points.len(), 64);
+        assert_eq!(scan.failures(), 0);
+        let mut seeds = scan.seeds();
+        seeds.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let half_cell = 2.0 / 7.0;
+        let roots = [[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]];
+        assert_eq!(seeds.len(), 4, "{seeds:?}");
+        for (s, r) in seeds.iter().zip(roots) {
+            assert!(
+                (s[0] - r[0]).abs() < half_cell && (s[1] - r[1]).abs() < half_cell,
+                "seed {s:?} for root {r:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_scan_is_the_same_on_every_thread_count() {
+        let map = Squares::new(2, 1.0);
+        let seq = square(9).run(&map, Par::Seq, &|_| {}).unwrap();
+        let par = square(9)
+            .run(&map, Par::Threads(NonZeroUsize::new(2).unwrap()), &|_| {})
+            .unwrap();
+        assert_eq!(format!("{seq:?}"), format!("{par:?}"));
+    }
+
+    #[test]
+    fn failing_points_are_recorded_and_their_cells_give_no_seeds() {
+        // Points with a coordinate beyond 1.5 fail: the cells around (±1, ±1) that reach
+        // ±2 have a failing corner, so only cells within [−1.5, 1.5] seed.
+        let map = Squares {
+            fail_above: 1.5,
+            ..Squares::new(2, 1.0)
+        };
+        let scan = square(9).run(&map, Par::Seq, &|_| {}).unwrap();
+        // 9 × 9 points, of which those with a coordinate ±2 fail: 81 − 49.
+        assert_eq!(scan.failures(), 32);
+        let seeds = scan.seeds();
+        assert!(!seeds.is_empty());
+        assert!(
+            seeds.iter().all(|s| s.iter().all(|v| v.abs() < 1.5)),
+            "{seeds:?}"
+        );
+    }
+}
