@@ -30,6 +30,8 @@ pub mod quantity;
 pub mod report;
 pub mod scan;
 pub mod spec;
+#[cfg(test)]
+mod toy;
 pub mod trajectory;
 
 pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping};
@@ -38,7 +40,9 @@ pub use halfmap::{
     tolerance_problem, Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PhaseObserver,
     PointFailure, SectionEvent, MIN_TOLERANCE,
 };
-pub use newton::{Newton, NewtonReport, NewtonStatus};
+pub use newton::{
+    Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,
+};
 pub use report::{
     default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Touchdown, Travel,
     REST_RATE, TIGHTEST_TOLERANCE,
