@@ -30,6 +30,7 @@ pub mod quantity;
 pub mod report;
 pub mod scan;
 pub mod spec;
+pub mod steps;
 pub mod trajectory;
 
 pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping};
@@ -48,3 +49,4 @@ pub use spec::{
     DirectionSpec, GridKind, GridSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec, SearchSpec,
     SectionSpec, StartSpec, StepsSpec, UnknownSpec,
 };
+pub use steps::{StepReport, StepsError, Walk, WalkObserver, WalkOptions, WalkReport, WalkStop};

@@ -14,7 +14,7 @@ use gaitfind_search::quantity::{Compiled, Scope};
 use gaitfind_search::trajectory::{
     body_infos, gait_trajectory, BodyInfo, Frame, Poser, Trajectory,
 };
-use gaitfind_search::SectionEvent;
+use gaitfind_search::{SectionEvent, StepsError, Walk, WalkObserver, WalkOptions};
 
 use crate::args::SimulateOpts;
 use crate::commands::render::gait_pictures;
@@ -22,7 +22,7 @@ use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
 use crate::output::csv::coord_columns;
 use crate::output::mcap::{write_mcap, McapInfo};
-use crate::output::schema::{ImpactOut, SimulateOutput, StatsOut, StepsOutput};
+use crate::output::schema::{ImpactOut, SimulateOutput, StepsOutput};
 
 struct Sampler<'a> {
     eom: &'a Eom,
@@ -38,44 +38,33 @@ struct Sampler<'a> {
     frames: Option<Frames<'a>>,
 }
 
-/// The frames of an MCAP trajectory, drawn with `poser`, tagged `phase`.
+/// The frames of an MCAP trajectory, drawn with `poser`.
 struct Frames<'a> {
     poser: &'a Poser,
-    phase: usize,
     list: Vec<Frame>,
 }
 
-impl<'a> Sampler<'a> {
-    /// A sampler from `t0` on that writes no CSV.
-    fn frames_only(eom: &'a Eom, dt: f64, t0: f64, frames: Frames<'a>) -> Self {
-        Self {
-            eom,
-            points: Vec::new(),
-            dt,
-            next: t0,
-            y: vec![0.0; 2 * eom.n_coords()],
-            out: None,
-            ws: eom.workspace(),
-            err: None,
-            rows: 0,
-            frames: Some(frames),
-        }
+/// The drawn frame of the state `y = [q, q̇]` (of energy `energy`, J) at `t`, tagged `phase`.
+fn frame(eom: &Eom, poser: &Poser, phase: usize, t: f64, y: &[f64], energy: f64) -> Frame {
+    let (q, qd) = y.split_at(eom.n_coords());
+    Frame {
+        t,
+        phase,
+        mirrored: false,
+        q: q.to_vec(),
+        qd: qd.to_vec(),
+        energy,
+        bodies: poser.pose(eom, q, qd),
     }
+}
 
+impl Sampler<'_> {
     fn row(&mut self, t: f64) {
         let n = self.eom.n_coords();
         let (q, qd) = self.y.split_at(n);
         let e = self.eom.energy(q, qd, &mut self.ws).total();
         if let Some(f) = self.frames.as_mut() {
-            f.list.push(Frame {
-                t,
-                phase: f.phase,
-                mirrored: false,
-                q: q.to_vec(),
-                qd: qd.to_vec(),
-                energy: e,
-                bodies: f.poser.pose(self.eom, q, qd),
-            });
+            f.list.push(frame(self.eom, f.poser, 0, t, &self.y, e));
         }
         self.rows += 1;
         let Some(w) = self.out.as_mut() else {
@@ -297,7 +286,6 @@ pub fn run(o: &SimulateOpts) -> Result<u8> {
     let poser = Poser::new(m, &infos);
     let frames = (o.mcap.is_some() && map.is_none()).then(|| Frames {
         poser: &poser,
-        phase: 0,
         list: Vec::new(),
     });
     let mut sampler = Sampler {
@@ -490,158 +478,29 @@ fn run_steps(
     x: &[f64],
     steps: usize,
 ) -> Result<u8> {
-    let bad = |e: anyhow::Error| coded(INVALID_INPUT, e);
-    let spec = map.spec().steps.clone().ok_or_else(|| {
-        bad(anyhow!(
-            "search `{}` has no [search.{}.steps] table (contacts and grab event)",
-            map.name(),
-            map.name()
-        ))
-    })?;
-    if spec.contacts.len() < 2 {
-        return Err(bad(anyhow!(
-            "search.{}.steps.contacts needs at least two contact points",
-            map.name()
-        )));
-    }
-    let contacts: Vec<(String, String)> = spec
-        .contacts
-        .iter()
-        .map(|c| {
-            c.split_once('.')
-                .map(|(b, p)| (b.to_string(), p.to_string()))
-                .ok_or_else(|| bad(anyhow!("contact `{c}`: expected body.point")))
-        })
-        .collect::<Result<_>>()?;
-    let mut model = map.model().clone();
+    let walk = Walk::new(map).map_err(walk_error)?;
     if x.len() != map.unknown_names().len() {
-        return Err(bad(anyhow!(
-            "--start: {} values for {} unknowns",
-            x.len(),
-            map.unknown_names().len()
-        )));
+        return Err(coded(
+            INVALID_INPUT,
+            anyhow!(
+                "--start: {} values for {} unknowns",
+                x.len(),
+                map.unknown_names().len()
+            ),
+        ));
     }
-    let n = model.n_coords();
-    let mut y = vec![0.0; 2 * n];
-    let mut buf = vec![0.0; 64];
-    let mut grad = vec![0.0; x.len()];
-    map.start_state_to(x, &mut y, None, &mut buf, &mut grad)
-        .map_err(|e| bad(anyhow!("start state: {e}")))?;
-    let method = o.method.into();
-    let direction: Direction = spec.grab.direction.into();
-    let mut t = 0.0;
-    let mut impacts = Vec::new();
-    let mut stats = StatsOut {
-        n_rhs: 0,
-        n_steps: 0,
-        n_accepted: 0,
-        n_rejected: 0,
+    let opts = WalkOptions {
+        method: o.method.into(),
+        tolerance: o.tol,
     };
     let bar = crate::progress::bar(steps as u64, o.quiet, "steps", "impacts");
-    // With --mcap: the samples of every step, tagged with the step index (each step's tree is
-    // rooted at another contact, so its coordinates are listed per step).
-    let infos = body_infos(&model);
-    let first_model = model.clone();
-    let mut frames: Vec<Frame> = Vec::new();
-    let mut coords: Vec<Vec<String>> = Vec::new();
-    let mut next_sample = 0.0;
-    for step in 0..steps {
-        bar.set_position(step as u64);
-        let (nb, np) = &contacts[(step + 1) % contacts.len()];
-        let text = spec.grab.event.replace("{next}", &format!("{nb}_{np}"));
-        let c = Compiled::new(
-            &model,
-            map.unknown_names(),
-            &text,
-            Scope::State,
-            "steps.grab.event",
-        )
-        .map_err(|e| bad(e.into()))?;
-        let eom = Arc::new(Eom::new(&model));
-        let mut ev = SectionEvent::new(
-            eom.clone(),
-            c,
-            EventSpec {
-                direction,
-                occurrence: spec.grab.occurrence,
-            },
-            x,
-        );
-        let mut sys = MultibodySystem::new(eom.clone());
-        let mut solver = Solver::new(method, 2 * n, Tolerances::scalar(o.tol, o.tol))
-            .map_err(|e| bad(e.into()))?;
-        solver.reset(t, &y).map_err(|e| bad(e.into()))?;
-        let poser = Poser::new(&model, &infos);
-        let mut sampler = o.mcap.is_some().then(|| {
-            coords.push(model.coord_names());
-            let list = std::mem::take(&mut frames);
-            Sampler::frames_only(
-                &eom,
-                o.dt,
-                next_sample,
-                Frames {
-                    poser: &poser,
-                    phase: step,
-                    list,
-                },
-            )
-        });
-        let failed = |e| coded(INTEGRATION_FAILED, anyhow!("step {step}: {e}"));
-        if spec.after > 0.0 {
-            let end = t + spec.after;
-            match sampler.as_mut() {
-                Some(s) => solver.integrate(&mut sys, &mut (), end, s),
-                None => solver.integrate(&mut sys, &mut (), end, &mut ()),
-            }
-            .map_err(failed)?;
-        }
-        let end = t + spec.grab.t_max;
-        let stop = match sampler.as_mut() {
-            Some(s) => solver.integrate(&mut sys, &mut ev, end, s),
-            None => solver.integrate(&mut sys, &mut ev, end, &mut ()),
-        }
-        .map_err(failed)?;
-        if let Some(s) = sampler {
-            next_sample = s.next;
-            frames = s.frames.map(|f| f.list).unwrap_or_default();
-        }
-        let st = solver.stats();
-        stats.n_rhs += st.n_rhs;
-        stats.n_steps += st.n_steps;
-        stats.n_accepted += st.n_accepted;
-        stats.n_rejected += st.n_rejected;
-        let Stop::Event { t: te, .. } = stop else {
-            return Err(coded(
-                INTEGRATION_FAILED,
-                anyhow!(
-                    "step {step}: the grab event `{text}` never fired within {} s",
-                    spec.grab.t_max
-                ),
-            ));
-        };
-        t = te;
-        let ys = solver.state().1.to_vec();
-        let imp = gaitfind_dynamics::plastic_impact(&model, &ys, nb, np)
-            .map_err(|e| coded(INTEGRATION_FAILED, anyhow!("step {step}: impact: {e}")))?;
-        let pos = match imp.model.root() {
-            gaitfind_dynamics::Root::Pinned { at } => *at,
-            gaitfind_dynamics::Root::Floating => [f64::NAN; 2],
-        };
-        impacts.push(ImpactOut {
-            step,
-            t,
-            contact: format!("{nb}.{np}"),
-            position: pos,
-            contact_speed: imp.contact_speed,
-            energy_loss: imp.energy_loss,
-        });
-        model = imp.model;
-        y = imp.state;
-    }
+    let mut obs = StepFrames::new(body_infos(map.model()), o.dt, o.mcap.is_some(), &bar);
+    let report = walk.run(x, steps, &opts, &mut obs).map_err(walk_error)?;
+    let impacts: Vec<ImpactOut> = report.steps.iter().map(ImpactOut::from).collect();
     let mut written = None;
     if let Some(path) = &o.mcap {
         let supports = impacts.iter().map(|i| i.position).collect();
-        let tr = plain_trajectory(&first_model, infos, coords, frames, supports);
+        let tr = plain_trajectory(map.model(), obs.infos, obs.coords, obs.frames, supports);
         let info = McapInfo {
             kind: "steps",
             search: Some(map.name()),
@@ -665,8 +524,8 @@ fn run_steps(
         impacts,
         max_energy_loss,
         total_energy_loss,
-        t_final: t,
-        stats,
+        t_final: report.steps.last().map_or(0.0, |s| s.t_impact),
+        stats: report.stats().into(),
         frames: written.0,
     };
     writeln!(
@@ -676,6 +535,77 @@ fn run_steps(
     )?;
     written.1?;
     Ok(SUCCESS)
+}
+
+/// A walk's error with its exit code: a setup the file or the arguments got wrong is
+/// invalid input, a step that fails is a failed integration.
+fn walk_error(e: StepsError) -> anyhow::Error {
+    let code = match e {
+        StepsError::Integration { .. }
+        | StepsError::GrabNotFound { .. }
+        | StepsError::Impact { .. } => INTEGRATION_FAILED,
+        _ => INVALID_INPUT,
+    };
+    coded(code, anyhow!("{e}"))
+}
+
+/// The progress of a walk and, for `--mcap`, its samples every `dt`, tagged with the step
+/// index (each step's tree is rooted at another contact, so its coordinates are listed per
+/// step).
+struct StepFrames<'a> {
+    infos: Vec<BodyInfo>,
+    dt: f64,
+    next: f64,
+    y: Vec<f64>,
+    record: bool,
+    bar: &'a indicatif::ProgressBar,
+    /// The current step's poser and energy scratch.
+    stance: Option<(Poser, gaitfind_dynamics::Workspace<f64>)>,
+    coords: Vec<Vec<String>>,
+    frames: Vec<Frame>,
+}
+
+impl<'a> StepFrames<'a> {
+    fn new(infos: Vec<BodyInfo>, dt: f64, record: bool, bar: &'a indicatif::ProgressBar) -> Self {
+        Self {
+            infos,
+            dt,
+            next: 0.0,
+            y: Vec::new(),
+            record,
+            bar,
+            stance: None,
+            coords: Vec::new(),
+            frames: Vec::new(),
+        }
+    }
+}
+
+impl WalkObserver for StepFrames<'_> {
+    fn on_stance(&mut self, step: usize, model: &Model, eom: &Eom) {
+        self.bar.set_position(step as u64);
+        if self.record {
+            self.coords.push(model.coord_names());
+            self.y = vec![0.0; 2 * eom.n_coords()];
+            self.stance = Some((Poser::new(model, &self.infos), eom.workspace()));
+        }
+    }
+
+    fn on_step(&mut self, step: usize, eom: &Eom, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        let Some((poser, ws)) = self.stance.as_mut() else {
+            return ControlFlow::Continue(());
+        };
+        while self.next <= dense.t_end() {
+            if dense.eval_to(self.next, &mut self.y).is_ok() {
+                let (q, qd) = self.y.split_at(eom.n_coords());
+                let e = eom.energy(q, qd, ws).total();
+                self.frames
+                    .push(frame(eom, poser, step, self.next, &self.y, e));
+            }
+            self.next += self.dt;
+        }
+        ControlFlow::Continue(())
+    }
 }
 
 /// A trajectory that is not a mirrored gait: `frames` of `model` (phase `k` has coordinates

@@ -125,6 +125,23 @@ pub struct ImpactOut {
     pub energy_loss: f64,
 }
 
+impl From<&gaitfind_search::StepReport> for ImpactOut {
+    fn from(s: &gaitfind_search::StepReport) -> Self {
+        let (body, point) = &s.contact;
+        Self {
+            step: s.step,
+            t: s.t_impact,
+            contact: format!("{body}.{point}"),
+            position: match s.impact.model.root() {
+                gaitfind_dynamics::Root::Pinned { at } => *at,
+                gaitfind_dynamics::Root::Floating => [f64::NAN; 2],
+            },
+            contact_speed: s.impact.contact_speed,
+            energy_loss: s.impact.energy_loss,
+        }
+    }
+}
+
 /// `gaitfind simulate --steps` summary.
 #[derive(Debug, Serialize)]
 pub struct StepsOutput {
