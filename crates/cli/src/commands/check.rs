@@ -9,6 +9,7 @@ use gaitfind_dynamics::{Eom, Model, Root};
 use crate::args::CheckOpts;
 use crate::config;
 use crate::error::SUCCESS;
+use crate::output::family;
 
 pub fn run(o: &CheckOpts) -> Result<u8> {
     let l = config::load(&o.model, &o.set)?;
@@ -78,15 +79,6 @@ pub fn run(o: &CheckOpts) -> Result<u8> {
         }
     }
     Ok(SUCCESS)
-}
-
-/// The counting argument in words.
-pub fn family(dim: usize) -> String {
-    match dim {
-        0 => "isolated solutions".into(),
-        1 => "a one-parameter family".into(),
-        d => format!("a {d}-parameter family"),
-    }
 }
 
 /// Notes on stderr for force elements with a negative coefficient. They are allowed (a

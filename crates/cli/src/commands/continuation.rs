@@ -7,9 +7,9 @@ use gaitfind_search::{Continuation, ContinuationStop, Stepping};
 use serde::Serialize;
 
 use crate::args::{BranchFormat, ContinueOpts};
-use crate::commands::render::{branch_picture, gait_pictures, BranchView};
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
+use crate::output::svg::{branch_picture, gait_pictures, BranchView};
 
 #[derive(Serialize)]
 struct PointOut {

@@ -1,6 +1,6 @@
 //! One module per subcommand; each receives validated options and returns an exit code.
 
-pub mod check;
+mod check;
 mod continuation;
 mod render;
 mod search;

@@ -9,20 +9,20 @@ use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
     default_grid, search, GaitReport, GridKind, ModelHalfMap, Newton, NewtonStatus, Progress,
-    SearchOptions, SearchReport, Travel, REST_RATE, TIGHTEST_TOLERANCE,
+    SearchOptions, SearchReport, Travel, TIGHTEST_TOLERANCE,
 };
 
 use crate::args::{Format, SearchOpts};
-use crate::commands::check::family;
-use crate::commands::render::{gait_pictures, gait_title, scan_pictures};
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
+use crate::output::family;
 use crate::output::mcap::{write_mcap, McapInfo};
 use crate::output::schema::{
     ContactOut, Counting, LiftOffOut, SearchOutput, SolutionOut, TouchdownOut,
 };
-use crate::output::time;
+use crate::output::svg::{gait_pictures, gait_title, scan_pictures};
+use crate::output::table::write_table;
 
 pub fn run(o: &SearchOpts) -> Result<u8> {
     let started = Instant::now();
@@ -246,102 +246,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             serde_json::to_writer_pretty(&mut stdout, &out)?;
             writeln!(stdout)?;
         }
-        Format::Table => {
-            let names = map.unknown_names();
-            let mut h: Vec<String> = vec!["#".into()];
-            h.extend(names.iter().map(|s| format!("{s:>20}")));
-            h.extend([
-                "|r|".into(),
-                "digits".into(),
-                "tol".into(),
-                "T/2 (s)".into(),
-                "E/E_ref".into(),
-                "spacing".into(),
-                "travel".into(),
-                "reversals".into(),
-            ]);
-            writeln!(stdout, "{}", h.join("  "))?;
-            for (i, s) in out.solutions.iter().enumerate() {
-                let mut row = vec![format!("{i}")];
-                row.extend(s.x.iter().map(|v| format!("{v:>20.15}")));
-                row.push(format!("{:.1e}", s.residual_norm));
-                row.push(format!("{:.1}", s.digits));
-                row.push(format!("{:.1e}", s.solve_tolerance));
-                row.push(time(s.half_period, 6));
-                row.push(s.energy_ratio.map_or("-".into(), |e| format!("{e:.4}")));
-                row.push(s.spacing.map_or("-".into(), |d| format!("{d:.4}")));
-                row.push(s.travel.clone().unwrap_or_else(|| "-".into()));
-                row.push(format!("{:?}", s.reversals));
-                writeln!(stdout, "{}", row.join("  "))?;
-                if s.trivial {
-                    writeln!(
-                        stdout,
-                        "      trivial: the model stays at rest (every rate below {REST_RATE:e}): a root of the half-map, not a gait"
-                    )?;
-                }
-                for (e, lo, hi) in &s.watch {
-                    writeln!(
-                        stdout,
-                        "      {e}: min {lo:.6e}, max {hi:.6e} over the first phase"
-                    )?;
-                }
-                for (e, v) in &s.at_start {
-                    writeln!(stdout, "      {e} at the start: {v:.6e}")?;
-                }
-                for l in &s.lift_offs {
-                    // At a lift-off by zero normal force the acceleration vanishes and the
-                    // jerk decides.
-                    let (value, unit) = if l.acceleration_away.abs() > 1e-9 {
-                        (l.acceleration_away, "acceleration (m/s^2)")
-                    } else {
-                        (l.jerk_away, "acceleration 0, jerk (m/s^3)")
-                    };
-                    let verdict = if value > 0.0 {
-                        "away from the support"
-                    } else {
-                        "INTO the support: the contact would have to pull"
-                    };
-                    writeln!(
-                        stdout,
-                        "      lift-off of {} at t = {} s (phase {}): {unit} {value:+.4e} {verdict}",
-                        l.point,
-                        time(l.t, 6),
-                        l.phase
-                    )?;
-                }
-                if let Some(c) = &s.contact {
-                    if let (Some(f), Some(t)) = (c.min_normal_force, c.min_normal_force_t) {
-                        let pull = if f < 0.0 {
-                            " (the foot must pull on the floor)"
-                        } else {
-                            ""
-                        };
-                        writeln!(
-                            stdout,
-                            "      stance normal force: min {f:.4e} N at t = {} s{pull}",
-                            time(t, 4)
-                        )?;
-                    }
-                    if let (Some(p), Some(h), Some(t)) =
-                        (&c.lowest_point, c.lowest_height, c.lowest_t)
-                    {
-                        let dip = if h < 0.0 { " (below the ground)" } else { "" };
-                        writeln!(
-                            stdout,
-                            "      lowest point: {p} at {h:.4e} m, t = {} s{dip}",
-                            time(t, 4)
-                        )?;
-                    }
-                }
-                if let Some(t) = &s.touchdown {
-                    writeln!(
-                        stdout,
-                        "      touchdown at t = {} s: height {:.2e} m, velocity ({:.2e}, {:.2e}) m/s, vertical acceleration {:.3e} m/s^2, vertical jerk {:.3e} m/s^3",
-                        time(t.t, 6), t.height, t.velocity[0], t.velocity[1], t.acceleration[1], t.jerk[1]
-                    )?;
-                }
-            }
-        }
+        Format::Table => write_table(&mut stdout, map.unknown_names(), &out.solutions)?,
     }
     stdout.flush()?;
     files?;

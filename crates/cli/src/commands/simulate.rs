@@ -17,12 +17,12 @@ use gaitfind_search::trajectory::{
 use gaitfind_search::{SectionEvent, StepsError, Walk, WalkObserver, WalkOptions};
 
 use crate::args::SimulateOpts;
-use crate::commands::render::gait_pictures;
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
 use crate::output::csv::coord_columns;
 use crate::output::mcap::{write_mcap, McapInfo};
 use crate::output::schema::{ImpactOut, SimulateOutput, StepsOutput};
+use crate::output::svg::gait_pictures;
 
 struct Sampler<'a> {
     eom: &'a Eom,

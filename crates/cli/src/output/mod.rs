@@ -6,6 +6,7 @@ pub mod csv;
 pub mod mcap;
 pub mod schema;
 pub mod svg;
+pub mod table;
 
 /// A time (s) for people to read: `decimals` decimals, or four significant digits in
 /// scientific notation when it is below 1 ms (where fixed decimals would show a few
@@ -15,6 +16,15 @@ pub fn time(t: f64, decimals: usize) -> String {
         format!("{t:.3e}")
     } else {
         format!("{t:.decimals$}")
+    }
+}
+
+/// The counting argument in words.
+pub fn family(dim: usize) -> String {
+    match dim {
+        0 => "isolated solutions".into(),
+        1 => "a one-parameter family".into(),
+        d => format!("a {d}-parameter family"),
     }
 }
 

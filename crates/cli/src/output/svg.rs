@@ -1,13 +1,18 @@
 //! SVG pictures: gait filmstrips, cycle plots, initial-condition plots and continuation
-//! diagrams, drawn with plotters' SVG backend. Text is emitted as SVG `<text>` in a generic
-//! `sans-serif` family, so nothing depends on the fonts installed where the file is made.
+//! diagrams, drawn with plotters' SVG backend, and the pictures of results built from them
+//! (`--svg DIR` on `search`, `continue` and `simulate`, and `gaitfind render`). Text is
+//! emitted as SVG `<text>` in a generic `sans-serif` family, so nothing depends on the fonts
+//! installed where the file is made.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
-use gaitfind_search::trajectory::{Frame, Trajectory};
+use anyhow::{anyhow, Context, Result};
+use gaitfind_search::trajectory::{gait_trajectory, Frame, Trajectory};
+use gaitfind_search::{GridKind, HalfMap, ModelHalfMap, ScanReport};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+
+use crate::error::{coded, INTEGRATION_FAILED};
 
 /// Colour of body `i` (links keep their colour across snapshots and plots).
 fn body_colour(i: usize) -> RGBColor {
@@ -446,4 +451,233 @@ pub fn scatter(path: &Path, s: &Scatter<'_>) -> Result<()> {
 /// Creates `dir` (and its parents), naming it in the error on failure.
 pub fn ensure_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))
+}
+
+/// Snapshots in a filmstrip.
+const SNAPSHOTS: usize = 9;
+
+/// Writes `<stem>_filmstrip.svg` and `<stem>_cycle.svg` for the gait at `x`; returns the
+/// files written.
+///
+/// # Errors
+/// The half-map failing at `x` (exit code 3), or writing a file.
+pub fn gait_pictures(
+    map: &ModelHalfMap,
+    x: &[f64],
+    dir: &Path,
+    stem: &str,
+    title: &str,
+) -> Result<Vec<PathBuf>> {
+    ensure_dir(dir)?;
+    let tr = gait_trajectory(map, x, f64::NAN)
+        .map_err(|e| coded(INTEGRATION_FAILED, anyhow!("{title}: {e}")))?;
+    let a = dir.join(format!("{stem}_filmstrip.svg"));
+    filmstrip(&a, &tr, SNAPSHOTS, title)?;
+    let b = dir.join(format!("{stem}_cycle.svg"));
+    cycle_plots(&b, &tr, title)?;
+    Ok(vec![a, b])
+}
+
+/// The title of gait `i`'s pictures.
+pub fn gait_title(
+    model: &str,
+    search: &str,
+    i: usize,
+    half_period: Option<f64>,
+    energy_ratio: Option<f64>,
+) -> String {
+    let mut t = format!("{model} — search {search}, gait {i}");
+    if let Some(h) = half_period {
+        t.push_str(&format!(": T/2 = {} s", super::time(h, 4)));
+    }
+    if let Some(e) = energy_ratio {
+        t.push_str(&format!(", E/E_ref = {e:.3}"));
+    }
+    t
+}
+
+/// The grid coordinates of the solution `x` (for marking it on a scan's plots).
+fn grid_coords(map: &ModelHalfMap, x: &[f64]) -> Option<Vec<f64>> {
+    match map.spec().grid.kind {
+        GridKind::Unknowns => Some(x.to_vec()),
+        GridKind::PhaseEnergy => {
+            let mut ws = map.workspace();
+            map.run_observed(x, &mut ws, &mut ()).ok()?;
+            let eom = map.eom();
+            let n = eom.n_coords();
+            let (q, qd) = ws.start_state().split_at(n);
+            let ke = eom.energy(q, qd, &mut eom.workspace()).kinetic;
+            Some(vec![x[1].atan2(x[0]), ke / map.energy_ref()?])
+        }
+    }
+}
+
+/// The scan's pictures: for a 2-D grid the initial-condition plot (the zero curves of every
+/// residual in the grid coordinates, gaits marked) and, with two or more conditions, the
+/// modified plot (along the zero curve of the first residual, the second residual against
+/// the first grid coordinate: its zeros are the gaits); for a 1-D grid the residuals along
+/// the axis.
+///
+/// # Errors
+/// Writing a file.
+pub fn scan_pictures(
+    map: &ModelHalfMap,
+    scan: &ScanReport,
+    grid_names: &[String],
+    solutions: &[Vec<f64>],
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
+    ensure_dir(dir)?;
+    let conds = map.condition_texts();
+    let title = format!("{} — search {}", map.model().name(), map.name());
+    let marks: Vec<(String, Vec<f64>)> = solutions
+        .iter()
+        .enumerate()
+        .filter_map(|(i, x)| grid_coords(map, x).map(|g| (format!(" {i}"), g)))
+        .collect();
+    let mut out = Vec::new();
+    match scan.axes.len() {
+        2 => {
+            let zeros: Vec<_> = (0..conds.len()).map(|c| scan.zero_set(c, 0.1)).collect();
+            let p = dir.join("initial_conditions.svg");
+            scatter(
+                &p,
+                &Scatter {
+                    title: &format!("{title}: initial conditions where a residual vanishes"),
+                    x_desc: &grid_names[0],
+                    y_desc: &grid_names[1],
+                    sets: zeros
+                        .iter()
+                        .zip(&conds)
+                        .map(|(z, c)| {
+                            let pts = z.iter().map(|p| (p.grid[0], p.grid[1])).collect();
+                            (format!("{c} = 0"), pts)
+                        })
+                        .collect(),
+                    marks: marks
+                        .iter()
+                        .map(|(l, g)| (l.clone(), (g[0], g[1])))
+                        .collect(),
+                    zero_line: false,
+                    lines: false,
+                },
+            )?;
+            out.push(p);
+            if conds.len() >= 2 {
+                let p = dir.join("modified.svg");
+                scatter(
+                    &p,
+                    &Scatter {
+                        title: &format!("{title}: {} where {} = 0", conds[1], conds[0]),
+                        x_desc: &grid_names[0],
+                        y_desc: &conds[1],
+                        sets: vec![(
+                            format!("{} = 0", conds[0]),
+                            zeros[0]
+                                .iter()
+                                .map(|p| (p.grid[0], p.residuals[1]))
+                                .collect(),
+                        )],
+                        marks: marks
+                            .iter()
+                            .map(|(l, g)| (l.clone(), (g[0], 0.0)))
+                            .collect(),
+                        zero_line: true,
+                        lines: false,
+                    },
+                )?;
+                out.push(p);
+            }
+        }
+        1 => {
+            let sets = conds
+                .iter()
+                .enumerate()
+                .map(|(c, name)| {
+                    let pts = scan
+                        .points
+                        .iter()
+                        .filter_map(|p| p.outcome.as_ref().ok().map(|(r, _)| (p.grid[0], r[c])))
+                        .collect();
+                    (name.clone(), pts)
+                })
+                .collect();
+            let p = dir.join("scan.svg");
+            scatter(
+                &p,
+                &Scatter {
+                    title: &format!("{title}: residuals along the scan"),
+                    x_desc: &grid_names[0],
+                    y_desc: "residual",
+                    sets,
+                    marks: marks
+                        .iter()
+                        .map(|(l, g)| (l.clone(), (g[0], 0.0)))
+                        .collect(),
+                    zero_line: true,
+                    lines: true,
+                },
+            )?;
+            out.push(p);
+        }
+        _ => {}
+    }
+    Ok(out)
+}
+
+/// One continuation branch for [`branch_picture`].
+pub struct BranchView<'a> {
+    /// Model and search, for the title.
+    pub title: &'a str,
+    /// The continuation parameter's name.
+    pub parameter: &'a str,
+    /// Unknown names.
+    pub unknowns: &'a [String],
+    /// `(p, x)` of every point.
+    pub points: Vec<(f64, &'a [f64])>,
+    /// Indices of points next to a fold.
+    pub folds: &'a [usize],
+}
+
+/// The continuation diagram: every unknown against the parameter, folds marked.
+///
+/// # Errors
+/// Writing the file.
+pub fn branch_picture(b: &BranchView<'_>, dir: &Path) -> Result<PathBuf> {
+    ensure_dir(dir)?;
+    let p = dir.join("branch.svg");
+    let sets = b
+        .unknowns
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            (
+                name.clone(),
+                b.points.iter().map(|(p, x)| (*p, x[i])).collect(),
+            )
+        })
+        .collect();
+    let marks = b
+        .folds
+        .iter()
+        .filter_map(|&k| b.points.get(k))
+        .flat_map(|(p, x)| {
+            x.iter()
+                .map(move |v| (" fold".to_string(), (*p, *v)))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    scatter(
+        &p,
+        &Scatter {
+            title: &format!("{}: continuation in {}", b.title, b.parameter),
+            x_desc: b.parameter,
+            y_desc: "unknowns",
+            sets,
+            marks,
+            zero_line: false,
+            lines: true,
+        },
+    )?;
+    Ok(p)
 }
