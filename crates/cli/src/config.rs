@@ -10,6 +10,7 @@ use gaitfind_search::{GridKind, ModelHalfMap, SearchError, SearchSpec};
 use serde::Deserialize;
 
 use crate::error::{coded, INVALID_INPUT};
+use crate::output::schema::{Needs, ResultFile};
 
 /// Splits `--set NAME=EXPR` into the name and the value's text.
 fn split_set(s: &str) -> Result<(&str, &str)> {
@@ -60,16 +61,6 @@ fn in_file(path: &Path, e: impl std::fmt::Display) -> anyhow::Error {
     coded(INVALID_INPUT, anyhow!("{}: {e}", path.display()))
 }
 
-/// Reads an input file (a model, a result, a solutions file) as text.
-///
-/// # Errors
-/// Invalid input (exit code 2) naming the file and the cause: missing, a directory, not
-/// UTF-8, unreadable.
-pub fn read_input(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path)
-        .map_err(|e| coded(INVALID_INPUT, anyhow!("reading {}: {e}", path.display())))
-}
-
 /// A `solutions.json` written by `search -o` or `continue -o`, as `--from-solution` reads it.
 pub struct Solutions {
     path: std::path::PathBuf,
@@ -78,31 +69,13 @@ pub struct Solutions {
     xs: Vec<Vec<f64>>,
 }
 
-#[derive(Deserialize)]
-struct SolutionsIn {
-    #[serde(default)]
-    parameters_set: Vec<(String, f64)>,
-    solutions: Vec<XIn>,
-}
-
-#[derive(Deserialize)]
-struct XIn {
-    x: Vec<f64>,
-}
-
 /// Reads a `solutions.json` for `--from-solution`.
 fn read_solutions(path: &Path) -> Result<Solutions> {
-    let text = read_input(path)?;
-    let doc: SolutionsIn = serde_json::from_str(&text).map_err(|e| {
-        coded(
-            INVALID_INPUT,
-            anyhow!("{}: not a solutions.json of gaitfind ({e})", path.display()),
-        )
-    })?;
+    let doc = ResultFile::read(path, "a solutions.json", Needs::Solutions)?;
     Ok(Solutions {
         path: path.to_path_buf(),
         parameters_set: doc.parameters_set,
-        xs: doc.solutions.into_iter().map(|s| s.x).collect(),
+        xs: doc.solutions.into_iter().flatten().map(|s| s.x).collect(),
     })
 }
 
@@ -209,7 +182,7 @@ pub fn load_with_solutions(
 
 /// Reads and validates a model file with parameter overrides.
 pub fn load(path: &Path, sets: &[String]) -> Result<Loaded> {
-    let source = read_input(path)?;
+    let source = crate::io::read_input(path)?;
     let overrides = eval_sets(&source, path, sets)?;
     let model = Model::from_toml_str_with(&source, &overrides).map_err(|e| in_file(path, e))?;
     let parsed: SearchesOnly = toml::from_str(&source).map_err(|e| {

@@ -1,4 +1,4 @@
-//! Writing to the standard streams without panicking.
+//! Writing to the standard streams without panicking, and reading input files.
 //!
 //! `println!` and `eprintln!` panic when the stream fails (a closed pipe, a full disk). The
 //! results go through [`stdout`] instead, whose errors are returned to the command and end
@@ -7,6 +7,11 @@
 //! what stderr cannot take: a failing stderr must not cost the results on stdout.
 
 use std::io::{self, StdoutLock, Write};
+use std::path::Path;
+
+use anyhow::{anyhow, Result};
+
+use crate::error::{coded, INVALID_INPUT};
 
 /// stdout, locked, with errors that say they came from writing stdout.
 pub struct Stdout(StdoutLock<'static>);
@@ -51,3 +56,13 @@ macro_rules! note {
     }};
 }
 pub(crate) use note;
+
+/// Reads an input file (a model, a result, a solutions file) as text.
+///
+/// # Errors
+/// Invalid input (exit code 2) naming the file and the cause: missing, a directory, not
+/// UTF-8, unreadable.
+pub fn read_input(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path)
+        .map_err(|e| coded(INVALID_INPUT, anyhow!("reading {}: {e}", path.display())))
+}

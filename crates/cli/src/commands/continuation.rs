@@ -4,73 +4,12 @@ use std::io::Write;
 
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::{Continuation, ContinuationStop, Stepping};
-use serde::Serialize;
 
 use crate::args::{BranchFormat, ContinueOpts};
 use crate::config;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
+use crate::output::schema::{write_json, BranchOutput, EndPointOutput, EndPointX};
 use crate::output::svg::{branch_picture, gait_pictures, BranchView};
-
-#[derive(Serialize)]
-struct PointOut {
-    p: f64,
-    x: Vec<f64>,
-    residual_norm: f64,
-    half_period: f64,
-    step: f64,
-    iterations: usize,
-    tangent_p: f64,
-    /// End time of every phase (s; the last is the section).
-    phase_times: Vec<f64>,
-}
-
-#[derive(Serialize)]
-struct BranchOut {
-    schema_version: u32,
-    model: String,
-    model_file: String,
-    search: String,
-    /// The `--set` overrides (the continuation parameter varies along the branch).
-    parameters_set: Vec<(String, f64)>,
-    parameter: String,
-    unknowns: Vec<String>,
-    points: Vec<PointOut>,
-    /// Indices of points next to a fold.
-    folds: Vec<usize>,
-    /// Changes of the crossing a phase ends at (see `gaitfind continue --help`).
-    crossings: Vec<CrossingOut>,
-    /// `reached`, `left_range …`, `min_step …`, `map_failed …`, `crossing_lost …`,
-    /// `max_points`.
-    stop: String,
-    wall_seconds: f64,
-}
-
-#[derive(Serialize)]
-struct CrossingOut {
-    after_point: usize,
-    phase: usize,
-    p: (f64, f64),
-    t: (f64, f64),
-    occurrence: (usize, usize),
-    /// `recounted` (the orbit goes on at the new crossing number) or `lost`.
-    outcome: &'static str,
-}
-
-#[derive(Serialize)]
-struct SolutionFile {
-    schema_version: u32,
-    model: String,
-    model_file: String,
-    search: String,
-    unknowns: Vec<String>,
-    parameters_set: Vec<(String, f64)>,
-    solutions: Vec<SolutionX>,
-}
-
-#[derive(Serialize)]
-struct SolutionX {
-    x: Vec<f64>,
-}
 
 pub fn run(o: &ContinueOpts) -> Result<u8> {
     let started = std::time::Instant::now();
@@ -201,7 +140,7 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         }
     }
     crate::io::note!("{} points; stop: {stop}", branch.points.len());
-    let out = BranchOut {
+    let out = BranchOutput {
         schema_version: 1,
         model: loaded.model.name().to_string(),
         model_file: o.model.display().to_string(),
@@ -209,37 +148,9 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
         parameters_set: sets.clone(),
         parameter: o.param.clone(),
         unknowns: map0.unknown_names().to_vec(),
-        points: branch
-            .points
-            .iter()
-            .map(|b| PointOut {
-                p: b.p,
-                x: b.x.clone(),
-                residual_norm: b.residual_norm,
-                half_period: b.half_period,
-                step: b.step,
-                iterations: b.iterations,
-                tangent_p: b.tangent_p,
-                phase_times: b.phase_times.clone(),
-            })
-            .collect(),
+        points: branch.points.iter().map(Into::into).collect(),
         folds: branch.folds.clone(),
-        crossings: branch
-            .crossings
-            .iter()
-            .map(|c| CrossingOut {
-                after_point: c.after_point,
-                phase: c.phase,
-                p: c.p,
-                t: c.t,
-                occurrence: c.occurrence,
-                outcome: if c.occurrence.0 == c.occurrence.1 {
-                    "lost"
-                } else {
-                    "recounted"
-                },
-            })
-            .collect(),
+        crossings: branch.crossings.iter().map(Into::into).collect(),
         stop: stop.clone(),
         wall_seconds: started.elapsed().as_secs_f64(),
     };
@@ -286,21 +197,21 @@ pub fn run(o: &ContinueOpts) -> Result<u8> {
                 "branch.csv",
                 String::from_utf8(table).expect("invariant: CSV is UTF-8"),
             )?;
-            write("branch.json", serde_json::to_string_pretty(&out)? + "\n")?;
+            write_json(&dir.join("branch.json"), &out)?;
             if let Some(last) = branch.points.last() {
                 let mut set = sets.clone();
                 set.retain(|(n, _)| *n != o.param);
                 set.push((o.param.clone(), last.p));
-                let sol = SolutionFile {
+                let sol = EndPointOutput {
                     schema_version: 1,
                     model: out.model.clone(),
                     model_file: out.model_file.clone(),
                     search: search_name.clone(),
                     unknowns: out.unknowns.clone(),
                     parameters_set: set,
-                    solutions: vec![SolutionX { x: last.x.clone() }],
+                    solutions: vec![EndPointX { x: last.x.clone() }],
                 };
-                write("solutions.json", serde_json::to_string_pretty(&sol)? + "\n")?;
+                write_json(&dir.join("solutions.json"), &sol)?;
             }
             crate::io::note!("wrote {}", dir.display());
         }

@@ -7,40 +7,8 @@ use anyhow::{anyhow, Result};
 use crate::args::RenderOpts;
 use crate::config;
 use crate::error::{coded, INVALID_INPUT, SUCCESS};
+use crate::output::schema::{Needs, ResultFile};
 use crate::output::svg::{branch_picture, gait_pictures, gait_title, BranchView};
-
-#[derive(serde::Deserialize)]
-struct ResultIn {
-    #[serde(default)]
-    model_file: Option<PathBuf>,
-    search: String,
-    #[serde(default)]
-    parameters_set: Vec<(String, f64)>,
-    #[serde(default)]
-    solutions: Vec<XIn>,
-    // A branch (continue -o branch.json).
-    #[serde(default)]
-    parameter: Option<String>,
-    #[serde(default)]
-    points: Vec<PointIn>,
-    #[serde(default)]
-    folds: Vec<usize>,
-}
-
-#[derive(serde::Deserialize)]
-struct XIn {
-    x: Vec<f64>,
-    #[serde(default)]
-    half_period: Option<f64>,
-    #[serde(default)]
-    energy_ratio: Option<f64>,
-}
-
-#[derive(serde::Deserialize)]
-struct PointIn {
-    p: f64,
-    x: Vec<f64>,
-}
 
 /// The model file a result names: as written if it is absolute or exists relative to the
 /// current directory, else relative to the result's directory (a result moved together with
@@ -66,16 +34,8 @@ fn model_next_to(result: &Path, named: &Path) -> Result<PathBuf> {
 
 /// `gaitfind render RESULT.json`.
 pub fn run(o: &RenderOpts) -> Result<u8> {
-    let text = config::read_input(&o.result)?;
-    let r: ResultIn = serde_json::from_str(&text).map_err(|e| {
-        coded(
-            INVALID_INPUT,
-            anyhow!(
-                "{}: not a solutions.json or branch.json of gaitfind ({e})",
-                o.result.display()
-            ),
-        )
-    })?;
+    let r = ResultFile::read(&o.result, "a solutions.json or branch.json", Needs::Search)?;
+    let search = r.search.clone().unwrap_or_default();
     let model_file = match (&o.model, &r.model_file) {
         (Some(m), _) => m.clone(),
         (None, Some(m)) => model_next_to(&o.result, m)?,
@@ -95,14 +55,14 @@ pub fn run(o: &RenderOpts) -> Result<u8> {
         .map(|(k, v)| format!("{k}={v}"))
         .collect();
     let l = config::load(&model_file, &sets)?;
-    let map = l.half_map(&model_file, Some(&r.search))?;
+    let map = l.half_map(&model_file, Some(search.as_str()))?;
     let dir = o.out.clone().unwrap_or_else(|| {
         o.result
             .parent()
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
     });
     let mut written = Vec::new();
-    let title = format!("{} — search {}", l.model.name(), r.search);
+    let title = format!("{} — search {}", l.model.name(), search);
     if let Some(param) = &r.parameter {
         written.push(branch_picture(
             &BranchView {
@@ -115,7 +75,7 @@ pub fn run(o: &RenderOpts) -> Result<u8> {
             &dir,
         )?);
     }
-    for (i, s) in r.solutions.iter().enumerate() {
+    for (i, s) in r.solutions.iter().flatten().enumerate() {
         if s.x.len() != map.unknown_names().len() {
             return Err(coded(
                 INVALID_INPUT,
@@ -127,7 +87,7 @@ pub fn run(o: &RenderOpts) -> Result<u8> {
                 ),
             ));
         }
-        let t = gait_title(l.model.name(), &r.search, i, s.half_period, s.energy_ratio);
+        let t = gait_title(l.model.name(), &search, i, s.half_period, s.energy_ratio);
         written.extend(gait_pictures(&map, &s.x, &dir, &format!("gait_{i}"), &t)?);
     }
     if written.is_empty() {

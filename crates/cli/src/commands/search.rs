@@ -9,7 +9,7 @@ use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
     default_grid, search, GaitReport, GridKind, ModelHalfMap, Newton, NewtonStatus, Progress,
-    SearchOptions, SearchReport, Travel, TIGHTEST_TOLERANCE,
+    SearchOptions, SearchReport, TIGHTEST_TOLERANCE,
 };
 
 use crate::args::{Format, SearchOpts};
@@ -18,9 +18,7 @@ use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, NO_SOLUTION, SUCCES
 use crate::output::csv::{write_scan, write_zeros};
 use crate::output::family;
 use crate::output::mcap::{write_mcap, McapInfo};
-use crate::output::schema::{
-    ContactOut, Counting, LiftOffOut, SearchOutput, SolutionOut, TouchdownOut,
-};
+use crate::output::schema::{write_json, Counting, SearchOutput, SolutionOut};
 use crate::output::svg::{gait_pictures, gait_title, scan_pictures};
 use crate::output::table::write_table;
 
@@ -180,60 +178,7 @@ pub fn run(o: &SearchOpts) -> Result<u8> {
             .map(|g| g.axes.iter().map(|a| a.points).collect()),
         newton_starts: report.starts.len(),
         newton_converged: converged,
-        solutions: report
-            .solutions
-            .iter()
-            .map(|s| SolutionOut {
-                x: s.x.clone(),
-                residual: s.residual.clone(),
-                residual_norm: s.residual_norm,
-                converged: s.converged,
-                iterations: s.iterations,
-                digits: s.digits,
-                solve_tolerance: s.solve_tolerance,
-                trivial: s.trivial,
-                half_period: s.half_period,
-                energy: s.energy,
-                energy_ratio: s.energy_ratio,
-                spacing: s.spacing,
-                travel: s.travel.map(|t| match t {
-                    Travel::Forward => "forward".into(),
-                    Travel::Backward => "backward".into(),
-                    Travel::Returns => "returns".into(),
-                }),
-                reversals: s.reversals.clone(),
-                watch: s.watch.clone(),
-                at_start: s.at_start.clone(),
-                touchdown: s.touchdown.as_ref().map(|t| TouchdownOut {
-                    t: t.t,
-                    height: t.height,
-                    velocity: t.velocity,
-                    acceleration: t.acceleration,
-                    jerk: t.jerk,
-                }),
-                contact: s.contact.as_ref().map(|c| ContactOut {
-                    min_normal_force: c.min_normal_force.map(|f| f.0),
-                    min_normal_force_t: c.min_normal_force.map(|f| f.1),
-                    lowest_point: c.lowest_point.as_ref().map(|l| l.0.clone()),
-                    lowest_height: c.lowest_point.as_ref().map(|l| l.1),
-                    lowest_t: c.lowest_point.as_ref().map(|l| l.2),
-                    samples: c.samples,
-                }),
-                lift_offs: s
-                    .lift_offs
-                    .iter()
-                    .map(|l| LiftOffOut {
-                        t: l.t,
-                        phase: l.phase,
-                        point: l.point.clone(),
-                        acceleration_away: l.acceleration_away,
-                        jerk_away: l.jerk_away,
-                    })
-                    .collect(),
-                start_state: s.start_state.clone(),
-                end_state: s.end_state.clone(),
-            })
-            .collect(),
+        solutions: report.solutions.iter().map(SolutionOut::from).collect(),
         failures: report.failures(),
         wall_seconds: started.elapsed().as_secs_f64(),
     };
@@ -312,10 +257,7 @@ fn write_files(
                 }
             }
         }
-        let mut w = create("solutions.json")?;
-        serde_json::to_writer_pretty(&mut w, &out)?;
-        writeln!(w)?;
-        w.flush()?;
+        write_json(&dir.join("solutions.json"), out)?;
         crate::io::note!("wrote {}", dir.display());
     }
     if let Some(dir) = &o.svg {

@@ -1,7 +1,28 @@
 //! JSON wire types (schema_version 1). Scripts depend on these field names; add fields,
 //! never rename them without bumping `schema_version`.
+//!
+//! The files other commands read back are written and read here only: `solutions.json`
+//! ([`SearchOutput`] from `search -o`, [`EndPointOutput`] from `continue -o`) and
+//! `branch.json` ([`BranchOutput`]), both read by [`ResultFile::read`] (`--from-solution`,
+//! `gaitfind render`).
 
-use serde::Serialize;
+use std::path::Path;
+
+use anyhow::{anyhow, Context, Result};
+use gaitfind_search::continuation::CrossingChange;
+use gaitfind_search::{BranchPoint, GaitReport, Travel};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{coded, INVALID_INPUT};
+
+/// Writes `value` as pretty JSON with a final newline to `path`.
+///
+/// # Errors
+/// Creating or writing the file.
+pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)? + "\n";
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
 
 #[derive(Debug, Serialize)]
 pub struct StatsOut {
@@ -158,6 +179,64 @@ pub struct StepsOutput {
     pub frames: Option<usize>,
 }
 
+impl From<&GaitReport> for SolutionOut {
+    fn from(s: &GaitReport) -> Self {
+        Self {
+            x: s.x.clone(),
+            residual: s.residual.clone(),
+            residual_norm: s.residual_norm,
+            converged: s.converged,
+            iterations: s.iterations,
+            digits: s.digits,
+            solve_tolerance: s.solve_tolerance,
+            trivial: s.trivial,
+            half_period: s.half_period,
+            energy: s.energy,
+            energy_ratio: s.energy_ratio,
+            spacing: s.spacing,
+            travel: s.travel.map(|t| {
+                match t {
+                    Travel::Forward => "forward",
+                    Travel::Backward => "backward",
+                    Travel::Returns => "returns",
+                }
+                .into()
+            }),
+            reversals: s.reversals.clone(),
+            watch: s.watch.clone(),
+            at_start: s.at_start.clone(),
+            touchdown: s.touchdown.as_ref().map(|t| TouchdownOut {
+                t: t.t,
+                height: t.height,
+                velocity: t.velocity,
+                acceleration: t.acceleration,
+                jerk: t.jerk,
+            }),
+            contact: s.contact.as_ref().map(|c| ContactOut {
+                min_normal_force: c.min_normal_force.map(|f| f.0),
+                min_normal_force_t: c.min_normal_force.map(|f| f.1),
+                lowest_point: c.lowest_point.as_ref().map(|l| l.0.clone()),
+                lowest_height: c.lowest_point.as_ref().map(|l| l.1),
+                lowest_t: c.lowest_point.as_ref().map(|l| l.2),
+                samples: c.samples,
+            }),
+            lift_offs: s
+                .lift_offs
+                .iter()
+                .map(|l| LiftOffOut {
+                    t: l.t,
+                    phase: l.phase,
+                    point: l.point.clone(),
+                    acceleration_away: l.acceleration_away,
+                    jerk_away: l.jerk_away,
+                })
+                .collect(),
+            start_state: s.start_state.clone(),
+            end_state: s.end_state.clone(),
+        }
+    }
+}
+
 #[derive(Debug, Serialize)]
 pub struct TouchdownOut {
     pub t: f64,
@@ -192,4 +271,184 @@ pub struct LiftOffOut {
     pub acceleration_away: f64,
     /// m/s³, away from the support (decides when the acceleration is zero).
     pub jerk_away: f64,
+}
+
+/// One point of a continuation branch.
+#[derive(Debug, Serialize)]
+pub struct BranchPointOut {
+    pub p: f64,
+    pub x: Vec<f64>,
+    pub residual_norm: f64,
+    pub half_period: f64,
+    pub step: f64,
+    pub iterations: usize,
+    pub tangent_p: f64,
+    /// End time of every phase (s; the last is the section).
+    pub phase_times: Vec<f64>,
+}
+
+impl From<&BranchPoint> for BranchPointOut {
+    fn from(b: &BranchPoint) -> Self {
+        Self {
+            p: b.p,
+            x: b.x.clone(),
+            residual_norm: b.residual_norm,
+            half_period: b.half_period,
+            step: b.step,
+            iterations: b.iterations,
+            tangent_p: b.tangent_p,
+            phase_times: b.phase_times.clone(),
+        }
+    }
+}
+
+/// `branch.json` and `gaitfind continue --format json`.
+#[derive(Debug, Serialize)]
+pub struct BranchOutput {
+    pub schema_version: u32,
+    pub model: String,
+    pub model_file: String,
+    pub search: String,
+    /// The `--set` overrides (the continuation parameter varies along the branch).
+    pub parameters_set: Vec<(String, f64)>,
+    pub parameter: String,
+    pub unknowns: Vec<String>,
+    pub points: Vec<BranchPointOut>,
+    /// Indices of points next to a fold.
+    pub folds: Vec<usize>,
+    /// Changes of the crossing a phase ends at (see `gaitfind continue --help`).
+    pub crossings: Vec<CrossingOut>,
+    /// `reached`, `left_range …`, `min_step …`, `map_failed …`, `crossing_lost …`,
+    /// `max_points`.
+    pub stop: String,
+    pub wall_seconds: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct CrossingOut {
+    pub after_point: usize,
+    pub phase: usize,
+    pub p: (f64, f64),
+    pub t: (f64, f64),
+    pub occurrence: (usize, usize),
+    /// `recounted` (the orbit goes on at the new crossing number) or `lost`.
+    pub outcome: &'static str,
+}
+
+impl From<&CrossingChange> for CrossingOut {
+    fn from(c: &CrossingChange) -> Self {
+        Self {
+            after_point: c.after_point,
+            phase: c.phase,
+            p: c.p,
+            t: c.t,
+            occurrence: c.occurrence,
+            outcome: if c.occurrence.0 == c.occurrence.1 {
+                "lost"
+            } else {
+                "recounted"
+            },
+        }
+    }
+}
+
+/// The `solutions.json` of `continue -o`: the branch's end point, with the parameters it
+/// was computed at.
+#[derive(Debug, Serialize)]
+pub struct EndPointOutput {
+    pub schema_version: u32,
+    pub model: String,
+    pub model_file: String,
+    pub search: String,
+    pub unknowns: Vec<String>,
+    pub parameters_set: Vec<(String, f64)>,
+    pub solutions: Vec<EndPointX>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct EndPointX {
+    pub x: Vec<f64>,
+}
+
+/// A `solutions.json` or `branch.json` read back: what `--from-solution` and `gaitfind
+/// render` use of it.
+#[derive(Debug, Deserialize)]
+pub struct ResultFile {
+    #[serde(default)]
+    pub model_file: Option<std::path::PathBuf>,
+    #[serde(default)]
+    pub search: Option<String>,
+    /// The parameters the result was computed with.
+    #[serde(default)]
+    pub parameters_set: Vec<(String, f64)>,
+    #[serde(default)]
+    pub solutions: Option<Vec<SolutionIn>>,
+    /// A branch's parameter, points and folds.
+    #[serde(default)]
+    pub parameter: Option<String>,
+    #[serde(default)]
+    pub points: Vec<BranchPointIn>,
+    #[serde(default)]
+    pub folds: Vec<usize>,
+}
+
+#[derive(Debug, Deserialize)]
+pub struct SolutionIn {
+    pub x: Vec<f64>,
+    #[serde(default)]
+    pub half_period: Option<f64>,
+    #[serde(default)]
+    pub energy_ratio: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+pub struct BranchPointIn {
+    pub p: f64,
+    pub x: Vec<f64>,
+}
+
+/// A field a [`ResultFile`] must have for its use.
+#[derive(Debug, Clone, Copy)]
+pub enum Needs {
+    /// `search` (to draw it).
+    Search,
+    /// `solutions` (to start from it).
+    Solutions,
+}
+
+#[derive(Deserialize)]
+struct WithSearch {
+    #[allow(dead_code)]
+    search: String,
+}
+
+#[derive(Deserialize)]
+struct WithSolutions {
+    #[allow(dead_code)]
+    solutions: Vec<SolutionIn>,
+}
+
+impl ResultFile {
+    /// Reads the result `path`, which must have the field `needs`; `what` names what it
+    /// should be, for the message when it is not (`a solutions.json`).
+    ///
+    /// # Errors
+    /// Invalid input (exit code 2): the file cannot be read or is not such a result (with
+    /// serde's message, which names the field and the place).
+    pub fn read(path: &Path, what: &str, needs: Needs) -> Result<Self> {
+        let text = crate::io::read_input(path)?;
+        let not = |e: serde_json::Error| {
+            coded(
+                INVALID_INPUT,
+                anyhow!("{}: not {what} of gaitfind ({e})", path.display()),
+            )
+        };
+        let doc: Self = serde_json::from_str(&text).map_err(not)?;
+        match needs {
+            Needs::Search => serde_json::from_str::<WithSearch>(&text).map(drop),
+            Needs::Solutions => serde_json::from_str::<WithSolutions>(&text).map(drop),
+        }
+        .map_err(not)?;
+        Ok(doc)
+    }
 }
