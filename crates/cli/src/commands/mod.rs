@@ -10,13 +10,14 @@ mod simulate_phases;
 use anyhow::Result;
 
 use crate::args::{Cli, Command};
+use crate::config::search::SearchConfig;
 
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
         Command::Check(o) => check::run(&o),
         Command::Simulate(o) => simulate::run(&o),
-        Command::Search(o) => search::run(&o),
+        Command::Search(o) => search::run(&SearchConfig::new(&o)?),
         Command::Continue(o) => continuation::run(&o),
         Command::Render(o) => render::run(&o),
     }

@@ -1,4 +1,8 @@
-//! Arguments plus the model file → validated inputs for the commands ("high args").
+//! Arguments plus the model file → validated inputs for the commands ("high args"): the
+//! model file with its `--set` overrides and searches here, one `*Config` per command in the
+//! submodules, built before any work.
+
+pub mod search;
 
 use std::collections::BTreeMap;
 use std::path::Path;

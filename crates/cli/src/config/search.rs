@@ -1,0 +1,180 @@
+//! `gaitfind search` arguments → [`SearchConfig`]: the model with its overrides, the
+//! compiled search, its starts or grid within the limits, and the library's options.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{anyhow, Result};
+use gaitfind_search::{default_grid, GridScan, ModelHalfMap, Newton, SearchOptions};
+
+use super::{load_with_solutions, parse_list, Loaded};
+use crate::args::{Format, SearchOpts};
+use crate::error::{coded, INVALID_INPUT};
+use crate::output::family;
+
+/// A validated `gaitfind search`.
+pub struct SearchConfig {
+    /// When the command started (for `wall_seconds`).
+    pub started: Instant,
+    /// The model file as given.
+    pub model_file: PathBuf,
+    pub loaded: Loaded,
+    /// The search, with `--range`, `--tol` and `--method` applied.
+    pub map: ModelHalfMap,
+    /// Newton starts from `--start` or `--from-solution` (then there is no grid).
+    pub starts: Vec<Vec<f64>>,
+    /// The grid to scan, within `--max-grid-points`.
+    pub grid: Option<GridScan>,
+    pub options: SearchOptions,
+    pub format: Format,
+    /// `-o`, `--svg` and `--mcap` directories, checked writable.
+    pub out: Option<PathBuf>,
+    pub svg: Option<PathBuf>,
+    pub mcap: Option<PathBuf>,
+    pub quiet: bool,
+}
+
+impl SearchConfig {
+    /// Validates `o`, loading and compiling what it names; says on stderr what the search
+    /// is and what it will scan.
+    ///
+    /// # Errors
+    /// Invalid input (exit code 2) or an output that cannot be written (exit code 4).
+    pub fn new(o: &SearchOpts) -> Result<Self> {
+        let started = Instant::now();
+        if !(0.0..=16.0).contains(&o.digits) {
+            return Err(coded(
+                INVALID_INPUT,
+                anyhow!("--digits must be between 0 and 16, is {}", o.digits),
+            ));
+        }
+        let (loaded, solutions) =
+            load_with_solutions(&o.model, &o.set, o.from_solution.as_deref(), None)?;
+        let map = compile(o, &loaded)?;
+        let par = crate::limits::threads(o.threads)?;
+        for (flag, dir) in [("-o", &o.out), ("--svg", &o.svg), ("--mcap", &o.mcap)] {
+            if let Some(d) = dir {
+                crate::limits::writable_dir(flag, d)?;
+            }
+        }
+        let options = SearchOptions {
+            newton: Newton::default(),
+            par,
+            target_digits: o.digits,
+            ..SearchOptions::default()
+        };
+        let n = map.unknown_names().len();
+        let starts = match (solutions, &o.start) {
+            (Some(s), _) => s.starts(n)?,
+            (None, Some(s)) => vec![start(&map, s)?],
+            (None, None) => Vec::new(),
+        };
+        let grid = if starts.is_empty() {
+            Some(grid(o, &loaded, &map, options.par)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            started,
+            model_file: o.model.clone(),
+            loaded,
+            map,
+            starts,
+            grid,
+            options,
+            format: o.format,
+            out: o.out.clone(),
+            svg: o.svg.clone(),
+            mcap: o.mcap.clone(),
+            quiet: o.quiet,
+        })
+    }
+}
+
+/// The search with `--range`, `--tol` and `--method`, announced on stderr.
+fn compile(o: &SearchOpts, l: &Loaded) -> Result<ModelHalfMap> {
+    let mut map = l.half_map_with_ranges(&o.model, o.search.as_deref(), &o.range)?;
+    if let Some(t) = o.tol {
+        map = map.with_tolerance(crate::limits::tolerance("--tol", t)?);
+    }
+    if let Some(m) = o.method {
+        map = map.with_method(m.into());
+    }
+    let (n, m, fam) = map.counting();
+    crate::io::note!(
+        "search `{}` of `{}`: {n} unknowns ({}), {m} conditions ({}) -> expect {}",
+        map.name(),
+        l.model.name(),
+        map.unknown_names().join(", "),
+        map.condition_texts().join(", "),
+        family(fam)
+    );
+    Ok(map)
+}
+
+/// `--start`, checked against the number of unknowns.
+fn start(map: &ModelHalfMap, s: &str) -> Result<Vec<f64>> {
+    let x = parse_list("--start", s)?;
+    let n = map.unknown_names().len();
+    if x.len() != n {
+        return Err(coded(
+            INVALID_INPUT,
+            anyhow!(
+                "--start: {} values for {n} unknowns ({})",
+                x.len(),
+                map.unknown_names().join(", ")
+            ),
+        ));
+    }
+    Ok(x)
+}
+
+/// The grid of `--grid` or the file, within `--max-grid-points`, announced on stderr.
+fn grid(
+    o: &SearchOpts,
+    l: &Loaded,
+    map: &ModelHalfMap,
+    par: gaitfind_search::Par,
+) -> Result<GridScan> {
+    let points = match &o.grid {
+        Some(g) => Some(
+            g.split(',')
+                .map(|t| {
+                    t.trim()
+                        .parse::<usize>()
+                        .map_err(|_| coded(INVALID_INPUT, anyhow!("--grid: `{t}` is not a count")))
+                })
+                .collect::<Result<Vec<_>>>()?,
+        ),
+        None => None,
+    };
+    let g = default_grid(map, points.as_deref())
+        .map_err(|e| l.search_error(&o.model, map.name(), e))?;
+    crate::limits::grid(map, &g, &grid_place(o, map), o.max_grid_points, par)?;
+    crate::io::note!(
+        "scanning {} grid points ({}) at tol {:e}",
+        g.len(),
+        g.axes
+            .iter()
+            .map(|a| a.points.to_string())
+            .collect::<Vec<_>>()
+            .join(" x "),
+        map.tolerance()
+    );
+    Ok(g)
+}
+
+/// Where the grid's point counts come from, for messages.
+fn grid_place(o: &SearchOpts, map: &ModelHalfMap) -> String {
+    if let Some(g) = &o.grid {
+        format!("--grid {g}")
+    } else if map.spec().grid.points.is_some() {
+        format!("{}: search.{}.grid.points", o.model.display(), map.name())
+    } else {
+        format!(
+            "{}: the default grid of search `{}`",
+            o.model.display(),
+            map.name()
+        )
+    }
+}
