@@ -9,7 +9,8 @@
 #   diff -r /tmp/before /tmp/after
 #
 # GAITFIND=path/to/binary uses that binary instead of building this checkout's. FAST=1 skips
-# the two slowest runs (the three-link default grids, about two minutes each on 2 cores).
+# the searches of three_link.toml (default grids of a million points, minutes each) and of
+# the two-link variants with other parameters (the same code paths as two_link.toml).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:?usage: scripts/outputs.sh DIR}
@@ -33,7 +34,7 @@ for model in models/*.toml; do
   m=$(basename "$model" .toml)
   run "check_$m" check "$model"
   for s in $(sed -n 's/^\[search\.\([A-Za-z0-9_]*\)\]$/\1/p' "$model"); do
-    if [ "${FAST:-0}" = 1 ] && [ "$m" = three_link ]; then
+    if [ "${FAST:-0}" = 1 ] && { [ "$m" = three_link ] || [[ "$m" == two_link_* ]]; }; then
       continue
     fi
     run "search_${m}_$s" search "$model" --search "$s" -o "$out/files_${m}_$s" --svg "$out/svg_${m}_$s"

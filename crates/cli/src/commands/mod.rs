@@ -10,6 +10,7 @@ mod simulate_phases;
 use anyhow::Result;
 
 use crate::args::{Cli, Command};
+use crate::config::continuation::ContinueConfig;
 use crate::config::search::SearchConfig;
 
 /// Runs the parsed command line.
@@ -18,7 +19,7 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::Check(o) => check::run(&o),
         Command::Simulate(o) => simulate::run(&o),
         Command::Search(o) => search::run(&SearchConfig::new(&o)?),
-        Command::Continue(o) => continuation::run(&o),
+        Command::Continue(o) => continuation::run(&ContinueConfig::new(&o)?),
         Command::Render(o) => render::run(&o),
     }
 }

@@ -2,6 +2,7 @@
 //! model file with its `--set` overrides and searches here, one `*Config` per command in the
 //! submodules, built before any work.
 
+pub mod continuation;
 pub mod search;
 
 use std::collections::BTreeMap;
