@@ -4,6 +4,7 @@
 
 pub mod continuation;
 pub mod search;
+pub mod simulate;
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -10,8 +10,10 @@ use gaitfind_dynamics::ode::DenseStep;
 use gaitfind_search::trajectory::{body_infos, BodyInfo, EveryDt, Poser};
 use gaitfind_search::{HalfMap, ModelHalfMap, PhaseObserver};
 
-use crate::error::{coded, INTEGRATION_FAILED};
+use crate::config::simulate::SimulateConfig;
+use crate::error::{coded, INTEGRATION_FAILED, SUCCESS};
 use crate::output::csv::coord_columns;
+use crate::output::mcap::{write_mcap, McapInfo};
 use crate::output::schema::SimulateOutput;
 
 /// Writes CSV rows of the phases' steps every `dt`.
@@ -95,12 +97,37 @@ impl PhaseObserver for PhaseCsv<'_, '_> {
     }
 }
 
+/// `simulate --search NAME` for a search with several phases: the half-map through every
+/// phase to the section (CSV and JSON summary), and its gait cycle for `--mcap`.
+pub fn run(c: &SimulateConfig, map: &ModelHalfMap, x: &[f64]) -> Result<u8> {
+    let mut out = super::csv_out(c)?;
+    let out = out.as_mut().map(|w| w.as_mut() as &mut dyn Write);
+    let mut summary = trace(map, x, c.dt, out)?;
+    let mut late = Ok(());
+    if let Some(path) = &c.mcap {
+        let tr = super::gait_cycle(c, map, x)?;
+        let info = McapInfo {
+            kind: "gait_cycle",
+            search: Some(map.name()),
+            unknowns: map.unknown_names(),
+            x,
+            parameters_set: &c.loaded.sets,
+            model_text: &c.loaded.source,
+            solution_json: None,
+        };
+        late = write_mcap(path, &tr, &info).map(|f| summary.frames = Some(f));
+    }
+    super::print_summary(c, &summary)?;
+    late?;
+    Ok(SUCCESS)
+}
+
 /// Runs the half-map of `map` at `x`, writing the trajectory to `out` (if any) every `dt`;
 /// returns the JSON summary.
 ///
 /// # Errors
 /// The half-map failing (exit code 3) or writing the CSV.
-pub fn run(
+fn trace(
     map: &ModelHalfMap,
     x: &[f64],
     dt: f64,
