@@ -69,22 +69,10 @@ fn single(
         poser: &poser,
         list: Vec::new(),
     });
-    let mut sampler = Sampler {
-        frames,
-        eom,
-        points: points.iter().map(|(_, b, p)| (*b, *p)).collect(),
-        dt: c.dt,
-        next: 0.0,
-        y: vec![0.0; 2 * n],
-        out,
-        ws: eom.workspace(),
-        err: None,
-        rows: 0,
-    };
+    let mut sampler = Sampler::new(eom, &points, c.dt, out, frames);
     if let Some(w) = sampler.out.as_mut() {
         writeln!(w, "{}", csv_header(m, &points))?;
     }
-    let e0 = eom.energy(&y0[..n], &y0[n..], &mut eom.workspace()).total();
     let result = match event.as_mut() {
         Some(ev) => solver.integrate(&mut sys, ev, c.t_end, &mut sampler),
         None => solver.integrate(&mut sys, &mut (), c.t_end, &mut sampler),
@@ -109,40 +97,16 @@ fn single(
     let mut written = None;
     if let Some(path) = &c.mcap {
         let (tr, kind) = single_trajectory(c, search, &mut sampler, infos)?;
-        let info = McapInfo {
-            kind,
-            search: search.map(|(mp, _)| mp.name()),
-            unknowns: search.map_or(&[], |(mp, _)| mp.unknown_names()),
-            x: search.map_or(&[], |(_, x)| x.as_slice()),
-            parameters_set: &c.loaded.sets,
-            model_text: &c.loaded.source,
-            solution_json: None,
-        };
-        written = Some(write_mcap(path, &tr, &info));
+        let (map, x) = search.map_or((None, &[][..]), |(mp, x)| (Some(mp), x.as_slice()));
+        written = Some(write_mcap(path, &tr, &mcap_info(c, kind, map, x)));
     }
     let written = late(written);
-    let e1 = eom.energy(&y[..n], &y[n..], &mut eom.workspace()).total();
-    let (stop_reason, event_time) = match stop {
-        Stop::Event { t, .. } => ("event", Some(t)),
-        Stop::Reached { .. } => ("t_end", None),
-        _ => ("observer", None),
-    };
     let summary = SimulateOutput {
-        schema_version: 1,
-        model: m.name().to_string(),
-        coordinates: m.coord_names(),
-        stop: stop_reason.into(),
-        t_final: t,
-        event_time,
-        q: y[..n].to_vec(),
-        qd: y[n..].to_vec(),
-        energy_start: e0,
-        energy_end: e1,
-        energy_drift: (e1 - e0) / e0.abs().max(1e-300),
-        stats: solver.stats().into(),
         rows: sampler.rows,
         frames: written.0,
+        ..summary(m, eom, stop, t, y0, &y, solver.stats())
     };
+    let event_time = summary.event_time;
     print_summary(c, &summary)?;
     written.1?;
     if c.until.is_some() && event_time.is_none() {
@@ -156,6 +120,43 @@ fn single(
         ));
     }
     Ok(SUCCESS)
+}
+
+/// The summary of a run of `m` from `y0` to `y` at `t` that ended with `stop` (without the
+/// counts of CSV rows and MCAP frames).
+fn summary(
+    m: &Model,
+    eom: &Eom,
+    stop: Stop,
+    t: f64,
+    y0: &[f64],
+    y: &[f64],
+    stats: gaitfind_dynamics::ode::Stats,
+) -> SimulateOutput {
+    let n = m.n_coords();
+    let e0 = eom.energy(&y0[..n], &y0[n..], &mut eom.workspace()).total();
+    let e1 = eom.energy(&y[..n], &y[n..], &mut eom.workspace()).total();
+    let (stop_reason, event_time) = match stop {
+        Stop::Event { t, .. } => ("event", Some(t)),
+        Stop::Reached { .. } => ("t_end", None),
+        _ => ("observer", None),
+    };
+    SimulateOutput {
+        schema_version: 1,
+        model: m.name().to_string(),
+        coordinates: m.coord_names(),
+        stop: stop_reason.into(),
+        t_final: t,
+        event_time,
+        q: y[..n].to_vec(),
+        qd: y[n..].to_vec(),
+        energy_start: e0,
+        energy_end: e1,
+        energy_drift: (e1 - e0) / e0.abs().max(1e-300),
+        stats: stats.into(),
+        rows: 0,
+        frames: None,
+    }
 }
 
 /// The `--mcap` trajectory of a single integration: the search's gait cycle, or the run's
@@ -177,6 +178,24 @@ fn single_trajectory(
             )
         }
     })
+}
+
+/// What an MCAP file of `simulate` says about its run.
+fn mcap_info<'a>(
+    c: &'a SimulateConfig,
+    kind: &'static str,
+    map: Option<&'a ModelHalfMap>,
+    x: &'a [f64],
+) -> McapInfo<'a> {
+    McapInfo {
+        kind,
+        search: map.map(ModelHalfMap::name),
+        unknowns: map.map_or(&[], |mp| mp.unknown_names()),
+        x,
+        parameters_set: &c.loaded.sets,
+        model_text: &c.loaded.source,
+        solution_json: None,
+    }
 }
 
 /// Every point of every body but its origin, named `<body>_<point>`, with its body index.
@@ -252,6 +271,31 @@ struct Sampler<'a> {
     rows: usize,
     /// With `--mcap`: every sample as a drawn frame.
     frames: Option<Frames<'a>>,
+}
+
+impl<'a> Sampler<'a> {
+    /// A sampler of `eom`'s states from t = 0 on, every `dt`, writing the CSV rows of
+    /// `points` to `out` and recording `frames`.
+    fn new(
+        eom: &'a Eom,
+        points: &[(String, usize, [f64; 2])],
+        dt: f64,
+        out: Option<Box<dyn Write + 'a>>,
+        frames: Option<Frames<'a>>,
+    ) -> Self {
+        Self {
+            frames,
+            eom,
+            points: points.iter().map(|(_, b, p)| (*b, *p)).collect(),
+            dt,
+            next: 0.0,
+            y: vec![0.0; 2 * eom.n_coords()],
+            out,
+            ws: eom.workspace(),
+            err: None,
+            rows: 0,
+        }
+    }
 }
 
 /// The frames of an MCAP trajectory, drawn with `poser`.

@@ -13,7 +13,7 @@ use gaitfind_search::{HalfMap, ModelHalfMap, PhaseObserver};
 use crate::config::simulate::SimulateConfig;
 use crate::error::{coded, INTEGRATION_FAILED, SUCCESS};
 use crate::output::csv::coord_columns;
-use crate::output::mcap::{write_mcap, McapInfo};
+use crate::output::mcap::write_mcap;
 use crate::output::schema::SimulateOutput;
 
 /// Writes CSV rows of the phases' steps every `dt`.
@@ -106,15 +106,7 @@ pub fn run(c: &SimulateConfig, map: &ModelHalfMap, x: &[f64]) -> Result<u8> {
     let mut late = Ok(());
     if let Some(path) = &c.mcap {
         let tr = super::gait_cycle(c, map, x)?;
-        let info = McapInfo {
-            kind: "gait_cycle",
-            search: Some(map.name()),
-            unknowns: map.unknown_names(),
-            x,
-            parameters_set: &c.loaded.sets,
-            model_text: &c.loaded.source,
-            solution_json: None,
-        };
+        let info = super::mcap_info(c, "gait_cycle", Some(map), x);
         late = write_mcap(path, &tr, &info).map(|f| summary.frames = Some(f));
     }
     super::print_summary(c, &summary)?;

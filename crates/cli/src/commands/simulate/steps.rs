@@ -14,7 +14,7 @@ use gaitfind_search::{ModelHalfMap, Walk, WalkObserver, WalkOptions};
 use super::{frame, late, plain_trajectory};
 use crate::config::simulate::{walk_error, SimulateConfig};
 use crate::error::SUCCESS;
-use crate::output::mcap::{write_mcap, McapInfo};
+use crate::output::mcap::write_mcap;
 use crate::output::schema::{ImpactOut, StepsOutput};
 
 /// `simulate --search NAME --steps N`: the gait cycle with a plastic impact at every grab.
@@ -32,15 +32,7 @@ pub fn run(c: &SimulateConfig, map: &ModelHalfMap, x: &[f64], steps: usize) -> R
     if let Some(path) = &c.mcap {
         let supports = impacts.iter().map(|i| i.position).collect();
         let tr = plain_trajectory(map.model(), obs.infos, obs.coords, obs.frames, supports);
-        let info = McapInfo {
-            kind: "steps",
-            search: Some(map.name()),
-            unknowns: map.unknown_names(),
-            x,
-            parameters_set: &c.loaded.sets,
-            model_text: &c.loaded.source,
-            solution_json: None,
-        };
+        let info = super::mcap_info(c, "steps", Some(map), x);
         written = Some(write_mcap(path, &tr, &info));
     }
     let written = late(written);
