@@ -20,7 +20,8 @@ use gaitfind_search::{
 const GAIT_A: [f64; 2] = [1.5505189108054311, 11.73304389640534];
 const TOL: f64 = 1e-12;
 
-fn k1() -> ModelHalfMap {
+/// Search `name` of `models/two_link.toml`.
+fn two_link(name: &str) -> ModelHalfMap {
     let src = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../models/two_link.toml"
@@ -28,13 +29,15 @@ fn k1() -> ModelHalfMap {
     .expect("models/two_link.toml");
     let model = Model::from_toml_str(&src).expect("two_link.toml loads");
     let table: toml::Table = toml::from_str(&src).expect("TOML");
-    let spec: SearchSpec = table["search"]["k1"]
+    let spec: SearchSpec = table["search"][name]
         .clone()
         .try_into()
-        .expect("[search.k1]");
-    ModelHalfMap::new(&model, "k1", &spec)
-        .expect("k1 compiles")
-        .with_tolerance(TOL)
+        .expect("[search.NAME]");
+    ModelHalfMap::new(&model, name, &spec).expect("the search compiles")
+}
+
+fn k1() -> ModelHalfMap {
+    two_link("k1").with_tolerance(TOL)
 }
 
 fn walk(map: &ModelHalfMap, x: &[f64], steps: usize) -> WalkReport {
@@ -201,15 +204,7 @@ fn the_observer_sees_every_step_of_the_walk() {
 
 #[test]
 fn a_search_without_steps_is_refused() {
-    let src = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../models/two_link.toml"
-    ))
-    .expect("models/two_link.toml");
-    let model = Model::from_toml_str(&src).expect("loads");
-    let table: toml::Table = toml::from_str(&src).expect("TOML");
-    let spec: SearchSpec = table["search"]["k2"].clone().try_into().expect("k2");
-    let map = ModelHalfMap::new(&model, "k2", &spec).expect("k2 compiles");
+    let map = two_link("k2");
     let e = Walk::new(&map).expect_err("k2 has no steps table");
     assert_eq!(
         e.to_string(),
