@@ -30,6 +30,7 @@ pub mod quantity;
 pub mod report;
 pub mod scan;
 pub mod spec;
+pub mod steps;
 #[cfg(test)]
 mod toy;
 pub mod trajectory;
@@ -52,3 +53,4 @@ pub use spec::{
     DirectionSpec, GridKind, GridSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec, SearchSpec,
     SectionSpec, StartSpec, StepsSpec, UnknownSpec,
 };
+pub use steps::{StepReport, StepsError, Walk, WalkObserver, WalkOptions, WalkReport, WalkStop};
