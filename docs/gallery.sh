@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Re-generates the gallery of seed gaits in docs/gallery/ with the gaitfind binary.
 # Every picture is computed: the two-link and double-stance searches scan their grids, the
-# others run Newton from a rough start (the printed values of SPEC, rounded) to the gait.
+# others run Newton from a rough start (the dissertation's printed values, rounded; docs/physics.md §4) to the gait.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release -q -p gaitfind
