@@ -351,41 +351,17 @@ impl Newton {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::halfmap::Crossing;
+    use crate::toy::Scalar;
 
-    /// r(x) = x − root: a map whose root sits below the Newton tolerance from 0.
-    struct Shifted {
-        root: f64,
-    }
-
-    impl HalfMap for Shifted {
-        type Workspace = ();
-        fn n_unknowns(&self) -> usize {
-            1
-        }
-        fn n_conditions(&self) -> usize {
-            1
-        }
-        fn workspace(&self) {}
-        fn eval(&self, x: &[f64], r: &mut [f64], _: &mut ()) -> Result<Crossing, PointFailure> {
-            r[0] = x[0] - self.root;
-            Ok(Crossing { t: 1.0 })
-        }
-        fn eval_jacobian(
-            &self,
-            x: &[f64],
-            r: &mut [f64],
-            jac: &mut [f64],
-            ws: &mut (),
-        ) -> Result<Crossing, PointFailure> {
-            jac[0] = 1.0;
-            self.eval(x, r, ws)
-        }
-    }
+    /// r(x) = x − 3e-13: a root below the Newton tolerance from 0.
+    const JUST_OFF: Scalar = Scalar {
+        r: |x| x - 3e-13,
+        dr: |_| 1.0,
+    };
 
     #[test]
     fn refine_moves_to_the_root_even_when_the_start_meets_the_tolerance() {
-        let map = Shifted { root: 3e-13 };
+        let map = JUST_OFF;
         let newton = Newton::default();
         let solved = newton.solve(&map, &[0.0], &mut ());
         assert_eq!(
@@ -401,7 +377,10 @@ mod tests {
 
     #[test]
     fn refine_iterates_as_solve_from_a_start_above_the_tolerance() {
-        let map = Shifted { root: 0.5 };
+        let map = Scalar {
+            r: |x| x - 0.5,
+            dr: |_| 1.0,
+        };
         let newton = Newton::default();
         let (a, b) = (
             newton.solve(&map, &[0.0], &mut ()),

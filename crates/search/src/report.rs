@@ -672,7 +672,7 @@ fn forward_mirrors(
 mod tests {
     use super::{distinct, seed_starts, solve_starts, travel, Newton, Travel};
     use crate::scan::{Axis, GridScan, Par};
-    use crate::toy::{Sine, Squares};
+    use crate::toy::{Squares, SINE};
 
     #[test]
     fn travel_follows_the_sign_of_the_spacing() {
@@ -752,14 +752,14 @@ mod tests {
             points: 9,
         };
         let pi = std::f64::consts::PI;
-        let (seeds, plain) = roots(&Sine, axis, &[None], &[1.0]);
+        let (seeds, plain) = roots(&SINE, axis, &[None], &[1.0]);
         assert_eq!(seeds, 4);
         let plain: Vec<f64> = plain.iter().map(|x| x[0]).collect();
         assert_eq!(plain.len(), 3, "{plain:?}");
         for (x, r) in plain.iter().zip([0.0, pi, 2.0 * pi]) {
             assert!((x - r).abs() < 1e-12, "{plain:?}");
         }
-        let (_, periodic) = roots(&Sine, axis, &[Some(2.0 * pi)], &[1.0]);
+        let (_, periodic) = roots(&SINE, axis, &[Some(2.0 * pi)], &[1.0]);
         assert_eq!(periodic.len(), 2, "{periodic:?}");
         assert!(periodic[0][0].abs() < 1e-12 && (periodic[1][0] - pi).abs() < 1e-12);
     }

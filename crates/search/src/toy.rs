@@ -62,10 +62,19 @@ impl HalfMap for Squares {
     }
 }
 
-/// r(x) = sin x: roots at every multiple of π, ∂r/∂x = cos x.
-pub(crate) struct Sine;
+/// One unknown, one condition: r(x) = `r(x)` with ∂r/∂x = `dr(x)`.
+pub(crate) struct Scalar {
+    pub(crate) r: fn(f64) -> f64,
+    pub(crate) dr: fn(f64) -> f64,
+}
 
-impl HalfMap for Sine {
+/// sin x: roots at every multiple of π.
+pub(crate) const SINE: Scalar = Scalar {
+    r: f64::sin,
+    dr: f64::cos,
+};
+
+impl HalfMap for Scalar {
     type Workspace = ();
     fn n_unknowns(&self) -> usize {
         1
@@ -75,7 +84,7 @@ impl HalfMap for Sine {
     }
     fn workspace(&self) {}
     fn eval(&self, x: &[f64], r: &mut [f64], _: &mut ()) -> Result<Crossing, PointFailure> {
-        r[0] = x[0].sin();
+        r[0] = (self.r)(x[0]);
         Ok(Crossing { t: 1.0 })
     }
     fn eval_jacobian(
@@ -85,7 +94,7 @@ impl HalfMap for Sine {
         jac: &mut [f64],
         ws: &mut (),
     ) -> Result<Crossing, PointFailure> {
-        jac[0] = x[0].cos();
+        jac[0] = (self.dr)(x[0]);
         self.eval(x, r, ws)
     }
 }
