@@ -16,6 +16,8 @@ use crate::args::SimulateOpts;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT};
 
 /// What `simulate` runs.
+// One value per run: boxing the half-maps would save nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum SimulateRun {
     /// No search: from `y0` (`--angles`, `--start` rates) to `--until`'s event, if any.
     Plain {

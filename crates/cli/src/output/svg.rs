@@ -45,6 +45,34 @@ fn frame_at(tr: &Trajectory, t: f64) -> &Frame {
         .expect("invariant: a trajectory has frames")
 }
 
+/// `[x_min, x_max, y_min, y_max]` of the finite points and marks of `s` (the unit square
+/// when there are none).
+fn scatter_bounds(s: &Scatter<'_>) -> [f64; 4] {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in s
+        .sets
+        .iter()
+        .flat_map(|(_, p)| p.iter())
+        .chain(s.marks.iter().map(|(_, p)| p))
+    {
+        if x.is_finite() && y.is_finite() {
+            x0 = x0.min(*x);
+            x1 = x1.max(*x);
+            y0 = y0.min(*y);
+            y1 = y1.max(*y);
+        }
+    }
+    if !(x1 >= x0) {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    [x0, x1, y0, y1]
+}
+
 /// A stick-figure filmstrip: `snapshots` equally spaced instants of the whole cycle, side by
 /// side, each with the ceiling or ground, the supports (the holding one filled), the links,
 /// joints and centres of mass, and the traced hand or foot path (grey: the whole cycle,
@@ -81,26 +109,12 @@ pub fn filmstrip(path: &Path, tr: &Trajectory, snapshots: usize, title: &str) ->
         let f = frame_at(tr, t);
         let dx = pitch * i as f64;
         let sh = |p: [f64; 2]| (p[0] + dx, p[1]);
-        // The surface.
-        if let Some(ys) = tr.surface_y {
-            let (a, b) = (x0 - pad * 0.5 + dx, x1 + pad * 0.5 + dx);
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    vec![(a, ys), (b, ys)],
-                    BLACK.stroke_width(2),
-                )))
-                .map_err(&e)?;
-            let step = (b - a) / 24.0;
-            let dir = if tr.hanging { 1.0 } else { -1.0 };
-            let hatch = (0..24).map(|k| {
-                let xa = a + step * k as f64;
-                PathElement::new(
-                    vec![(xa, ys), (xa + step, ys + dir * step)],
-                    BLACK.mix(0.5).stroke_width(1),
-                )
-            });
-            chart.draw_series(hatch).map_err(&e)?;
-        }
+        draw_surface(
+            &mut chart,
+            tr,
+            (x0 - pad * 0.5 + dx, x1 + pad * 0.5 + dx),
+            &e,
+        )?;
         // Supports: all in grey, the one holding this snapshot in red.
         let held = tr.support_of(f);
         chart
@@ -148,6 +162,38 @@ pub fn filmstrip(path: &Path, tr: &Trajectory, snapshots: usize, title: &str) ->
 }
 
 type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The ceiling or ground from x = `a` to `b`, hatched on the side away from the model.
+fn draw_surface<E2>(
+    chart: &mut Chart<'_, '_>,
+    tr: &Trajectory,
+    (a, b): (f64, f64),
+    e: &E2,
+) -> Result<()>
+where
+    E2: Fn(DrawingAreaErrorKind<std::io::Error>) -> anyhow::Error,
+{
+    let Some(ys) = tr.surface_y else {
+        return Ok(());
+    };
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(a, ys), (b, ys)],
+            BLACK.stroke_width(2),
+        )))
+        .map_err(e)?;
+    let step = (b - a) / 24.0;
+    let dir = if tr.hanging { 1.0 } else { -1.0 };
+    let hatch = (0..24).map(|k| {
+        let xa = a + step * k as f64;
+        PathElement::new(
+            vec![(xa, ys), (xa + step, ys + dir * step)],
+            BLACK.mix(0.5).stroke_width(1),
+        )
+    });
+    chart.draw_series(hatch).map_err(e)?;
+    Ok(())
+}
 
 /// Links (centre of mass to each point), joints (open circles) and centres of mass
 /// (filled dots) of one frame, shifted by `dx`.
@@ -357,28 +403,7 @@ pub struct Scatter<'a> {
 /// # Errors
 /// Creating or writing `path`.
 pub fn scatter(path: &Path, s: &Scatter<'_>) -> Result<()> {
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for (x, y) in s
-        .sets
-        .iter()
-        .flat_map(|(_, p)| p.iter())
-        .chain(s.marks.iter().map(|(_, p)| p))
-    {
-        if x.is_finite() && y.is_finite() {
-            x0 = x0.min(*x);
-            x1 = x1.max(*x);
-            y0 = y0.min(*y);
-            y1 = y1.max(*y);
-        }
-    }
-    if !(x1 >= x0) {
-        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
-    }
+    let [x0, x1, y0, y1] = scatter_bounds(s);
     let (px, py) = (((x1 - x0) * 0.03).max(1e-9), ((y1 - y0) * 0.05).max(1e-9));
     let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
     let e = wrap(path);
@@ -537,92 +562,122 @@ pub fn scan_pictures(
         .collect();
     let mut out = Vec::new();
     match scan.axes.len() {
-        2 => {
-            let zeros: Vec<_> = (0..conds.len()).map(|c| scan.zero_set(c, 0.1)).collect();
-            let p = dir.join("initial_conditions.svg");
-            scatter(
-                &p,
-                &Scatter {
-                    title: &format!("{title}: initial conditions where a residual vanishes"),
-                    x_desc: &grid_names[0],
-                    y_desc: &grid_names[1],
-                    sets: zeros
-                        .iter()
-                        .zip(&conds)
-                        .map(|(z, c)| {
-                            let pts = z.iter().map(|p| (p.grid[0], p.grid[1])).collect();
-                            (format!("{c} = 0"), pts)
-                        })
-                        .collect(),
-                    marks: marks
-                        .iter()
-                        .map(|(l, g)| (l.clone(), (g[0], g[1])))
-                        .collect(),
-                    zero_line: false,
-                    lines: false,
-                },
-            )?;
-            out.push(p);
-            if conds.len() >= 2 {
-                let p = dir.join("modified.svg");
-                scatter(
-                    &p,
-                    &Scatter {
-                        title: &format!("{title}: {} where {} = 0", conds[1], conds[0]),
-                        x_desc: &grid_names[0],
-                        y_desc: &conds[1],
-                        sets: vec![(
-                            format!("{} = 0", conds[0]),
-                            zeros[0]
-                                .iter()
-                                .map(|p| (p.grid[0], p.residuals[1]))
-                                .collect(),
-                        )],
-                        marks: marks
-                            .iter()
-                            .map(|(l, g)| (l.clone(), (g[0], 0.0)))
-                            .collect(),
-                        zero_line: true,
-                        lines: false,
-                    },
-                )?;
-                out.push(p);
-            }
-        }
-        1 => {
-            let sets = conds
-                .iter()
-                .enumerate()
-                .map(|(c, name)| {
-                    let pts = scan
-                        .points
-                        .iter()
-                        .filter_map(|p| p.outcome.as_ref().ok().map(|(r, _)| (p.grid[0], r[c])))
-                        .collect();
-                    (name.clone(), pts)
-                })
-                .collect();
-            let p = dir.join("scan.svg");
-            scatter(
-                &p,
-                &Scatter {
-                    title: &format!("{title}: residuals along the scan"),
-                    x_desc: &grid_names[0],
-                    y_desc: "residual",
-                    sets,
-                    marks: marks
-                        .iter()
-                        .map(|(l, g)| (l.clone(), (g[0], 0.0)))
-                        .collect(),
-                    zero_line: true,
-                    lines: true,
-                },
-            )?;
-            out.push(p);
-        }
+        2 => plane_pictures(dir, scan, (grid_names, &conds), &title, &marks, &mut out)?,
+        1 => out.push(line_picture(
+            dir,
+            scan,
+            (grid_names, &conds),
+            &title,
+            &marks,
+        )?),
         _ => {}
     }
     Ok(out)
+}
+
+/// Marks on a scan's plots: a label and grid coordinates.
+type Marks = [(String, Vec<f64>)];
+
+/// A 2-D scan's initial-condition plot and, with two or more conditions `conds`, its
+/// modified plot (see [`scan_pictures`]), pushed onto `out`.
+fn plane_pictures(
+    dir: &Path,
+    scan: &ScanReport,
+    (grid_names, conds): (&[String], &[String]),
+    title: &str,
+    marks: &Marks,
+    out: &mut Vec<PathBuf>,
+) -> Result<()> {
+    let zeros: Vec<_> = (0..conds.len()).map(|c| scan.zero_set(c, 0.1)).collect();
+    let p = dir.join("initial_conditions.svg");
+    scatter(
+        &p,
+        &Scatter {
+            title: &format!("{title}: initial conditions where a residual vanishes"),
+            x_desc: &grid_names[0],
+            y_desc: &grid_names[1],
+            sets: zeros
+                .iter()
+                .zip(conds)
+                .map(|(z, c)| {
+                    let pts = z.iter().map(|p| (p.grid[0], p.grid[1])).collect();
+                    (format!("{c} = 0"), pts)
+                })
+                .collect(),
+            marks: marks
+                .iter()
+                .map(|(l, g)| (l.clone(), (g[0], g[1])))
+                .collect(),
+            zero_line: false,
+            lines: false,
+        },
+    )?;
+    out.push(p);
+    if conds.len() >= 2 {
+        let p = dir.join("modified.svg");
+        scatter(
+            &p,
+            &Scatter {
+                title: &format!("{title}: {} where {} = 0", conds[1], conds[0]),
+                x_desc: &grid_names[0],
+                y_desc: &conds[1],
+                sets: vec![(
+                    format!("{} = 0", conds[0]),
+                    zeros[0]
+                        .iter()
+                        .map(|p| (p.grid[0], p.residuals[1]))
+                        .collect(),
+                )],
+                marks: marks
+                    .iter()
+                    .map(|(l, g)| (l.clone(), (g[0], 0.0)))
+                    .collect(),
+                zero_line: true,
+                lines: false,
+            },
+        )?;
+        out.push(p);
+    }
+    Ok(())
+}
+
+/// A 1-D scan's residuals along the axis (see [`scan_pictures`]).
+fn line_picture(
+    dir: &Path,
+    scan: &ScanReport,
+    (grid_names, conds): (&[String], &[String]),
+    title: &str,
+    marks: &Marks,
+) -> Result<PathBuf> {
+    let sets = conds
+        .iter()
+        .enumerate()
+        .map(|(c, name)| {
+            let pts = scan
+                .points
+                .iter()
+                .filter_map(|p| p.outcome.as_ref().ok().map(|(r, _)| (p.grid[0], r[c])))
+                .collect();
+            (name.clone(), pts)
+        })
+        .collect();
+    let p = dir.join("scan.svg");
+    scatter(
+        &p,
+        &Scatter {
+            title: &format!("{title}: residuals along the scan"),
+            x_desc: &grid_names[0],
+            y_desc: "residual",
+            sets,
+            marks: marks
+                .iter()
+                .map(|(l, g)| (l.clone(), (g[0], 0.0)))
+                .collect(),
+            zero_line: true,
+            lines: true,
+        },
+    )?;
+    Ok(p)
 }
 
 /// One continuation branch for [`branch_picture`].
