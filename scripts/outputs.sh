@@ -69,4 +69,7 @@ run bad_search search models/two_link.toml --search nope
 # compare equal.
 find "$out" -type f \( -name '*.stdout' -o -name '*.stderr' -o -name '*.json' -o -name '*.csv' \) \
   -exec sed -i "s|$out|\$OUT|g" {} +
+# Wall-clock times are the one thing that differs between two runs of the same build.
+find "$out" -type f \( -name '*.stdout' -o -name '*.json' \) \
+  -exec sed -i -E 's/("wall_seconds": *)[0-9.eE+-]+/\1T/g' {} +
 echo "outputs: $(find "$out" -type f | wc -l) files in $out"
