@@ -1,27 +1,26 @@
 //! `gaitfind simulate`: integrate a model from a start state; with `--search`, a search's
 //! half-map ([`phases`] for several phases) or its gait cycle of `--steps` ([`steps`]).
 
+mod common;
 mod phases;
 mod steps;
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::ops::ControlFlow;
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use gaitfind_dynamics::ode::{DenseStep, Solver, StepObserver, Stop, Tolerances};
-use gaitfind_dynamics::{Eom, Model, MultibodySystem, Root, Vec2};
-use gaitfind_search::trajectory::{
-    body_infos, gait_trajectory, BodyInfo, Frame, Poser, Trajectory,
-};
+use gaitfind_dynamics::{Eom, Model, MultibodySystem};
+use gaitfind_search::trajectory::{body_infos, BodyInfo, Frame, Poser, Trajectory};
 use gaitfind_search::{ModelHalfMap, SectionEvent};
 
 use crate::config::simulate::{SimulateConfig, SimulateRun};
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
 use crate::output::csv::coord_columns;
-use crate::output::mcap::{write_mcap, McapInfo};
+use crate::output::mcap::write_mcap;
 use crate::output::schema::SimulateOutput;
 use crate::output::svg::gait_pictures;
+use common::{csv_out, frame, gait_cycle, late, mcap_info, plain_trajectory, print_summary};
 
 pub fn run(c: &SimulateConfig) -> Result<u8> {
     if let (Some(dir), Some(mp)) = (&c.svg, c.run.map()) {
@@ -180,24 +179,6 @@ fn single_trajectory(
     })
 }
 
-/// What an MCAP file of `simulate` says about its run.
-fn mcap_info<'a>(
-    c: &'a SimulateConfig,
-    kind: &'static str,
-    map: Option<&'a ModelHalfMap>,
-    x: &'a [f64],
-) -> McapInfo<'a> {
-    McapInfo {
-        kind,
-        search: map.map(ModelHalfMap::name),
-        unknowns: map.map_or(&[], |mp| mp.unknown_names()),
-        x,
-        parameters_set: &c.loaded.sets,
-        model_text: &c.loaded.source,
-        solution_json: None,
-    }
-}
-
 /// Every point of every body but its origin, named `<body>_<point>`, with its body index.
 fn named_points(m: &Model) -> Vec<(String, usize, [f64; 2])> {
     m.bodies()
@@ -225,38 +206,6 @@ fn csv_header(m: &Model, points: &[(String, usize, [f64; 2])]) -> String {
         h.push(format!("y_{pn}"));
     }
     h.join(",")
-}
-
-/// The `--csv` writer: the file, stdout for `-`, or none.
-fn csv_out(c: &SimulateConfig) -> Result<Option<Box<dyn Write>>> {
-    Ok(match &c.csv {
-        None => None,
-        Some(p) if p.as_os_str() == "-" => Some(Box::new(BufWriter::new(crate::io::stdout()))),
-        Some(p) => Some(Box::new(BufWriter::new(
-            File::create(p).with_context(|| format!("creating {}", p.display()))?,
-        ))),
-    })
-}
-
-/// The JSON summary: on stdout, or on stderr when the CSV took stdout.
-fn print_summary(c: &SimulateConfig, summary: &impl serde::Serialize) -> Result<()> {
-    let json = serde_json::to_string_pretty(summary)?;
-    if c.csv_to_stdout() {
-        crate::io::note!("{json}");
-    } else {
-        writeln!(crate::io::stdout(), "{json}")?;
-    }
-    Ok(())
-}
-
-/// The whole mirrored cycle of the half-map at `x`, sampled every `--dt`.
-fn gait_cycle(c: &SimulateConfig, mp: &ModelHalfMap, x: &[f64]) -> Result<Trajectory> {
-    gait_trajectory(mp, x, c.dt).map_err(|e| {
-        coded(
-            INTEGRATION_FAILED,
-            anyhow!("{}: the gait cycle at --start: {e}", c.model_file.display()),
-        )
-    })
 }
 
 struct Sampler<'a> {
@@ -304,20 +253,6 @@ struct Frames<'a> {
     list: Vec<Frame>,
 }
 
-/// The drawn frame of the state `y = [q, q̇]` (of energy `energy`, J) at `t`, tagged `phase`.
-fn frame(eom: &Eom, poser: &Poser, phase: usize, t: f64, y: &[f64], energy: f64) -> Frame {
-    let (q, qd) = y.split_at(eom.n_coords());
-    Frame {
-        t,
-        phase,
-        mirrored: false,
-        q: q.to_vec(),
-        qd: qd.to_vec(),
-        energy,
-        bodies: poser.pose(eom, q, qd),
-    }
-}
-
 impl Sampler<'_> {
     fn row(&mut self, t: f64) {
         let n = self.eom.n_coords();
@@ -358,58 +293,5 @@ impl StepObserver for Sampler<'_> {
         } else {
             ControlFlow::Continue(())
         }
-    }
-}
-
-/// A trajectory that is not a mirrored gait: `frames` of `model` (phase `k` has coordinates
-/// `coords[k]`), with the model's own pinned support and `supports` (m).
-fn plain_trajectory(
-    model: &Model,
-    bodies: Vec<BodyInfo>,
-    coords: Vec<Vec<String>>,
-    frames: Vec<Frame>,
-    supports: Vec<Vec2>,
-) -> Trajectory {
-    let mut all: Vec<Vec2> = match model.root() {
-        Root::Pinned { at } => vec![*at],
-        Root::Floating => Vec::new(),
-    };
-    for p in supports {
-        if p.iter().all(|v| v.is_finite()) && !all.contains(&p) {
-            all.push(p);
-        }
-    }
-    let surface_y = all.first().map(|s| s[1]);
-    // The model hangs when its centre of mass starts below the support (point 1 is `com`).
-    let com_y = frames.first().map(|f| {
-        let (m, my) = bodies
-            .iter()
-            .zip(&f.bodies)
-            .filter_map(|(b, p)| p.as_ref().map(|p| (b.mass, b.mass * p.points[1][1])))
-            .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
-        my / m.max(f64::MIN_POSITIVE)
-    });
-    let hanging = matches!((com_y, surface_y), (Some(c), Some(s)) if c < s);
-    Trajectory {
-        model: model.name().to_string(),
-        bodies,
-        coords,
-        frames,
-        supports: all,
-        // Which support holds which frame is not tracked for simulated runs.
-        phase_roots: Vec::new(),
-        surface_y,
-        hanging,
-        mirror_x: None,
-        trace: None,
-    }
-}
-
-/// A file written after the run, split into what goes into the summary and the error to
-/// return once the summary is out (a failed write must not cost the printed results).
-fn late<T>(written: Option<Result<T>>) -> (Option<T>, Result<()>) {
-    match written.transpose() {
-        Ok(w) => (w, Ok(())),
-        Err(e) => (None, Err(e)),
     }
 }

@@ -100,16 +100,16 @@ impl PhaseObserver for PhaseCsv<'_, '_> {
 /// `simulate --search NAME` for a search with several phases: the half-map through every
 /// phase to the section (CSV and JSON summary), and its gait cycle for `--mcap`.
 pub fn run(c: &SimulateConfig, map: &ModelHalfMap, x: &[f64]) -> Result<u8> {
-    let mut out = super::csv_out(c)?;
+    let mut out = super::common::csv_out(c)?;
     let out = out.as_mut().map(|w| w.as_mut() as &mut dyn Write);
     let mut summary = trace(map, x, c.dt, out)?;
     let mut late = Ok(());
     if let Some(path) = &c.mcap {
-        let tr = super::gait_cycle(c, map, x)?;
-        let info = super::mcap_info(c, "gait_cycle", Some(map), x);
+        let tr = super::common::gait_cycle(c, map, x)?;
+        let info = super::common::mcap_info(c, "gait_cycle", Some(map), x);
         late = write_mcap(path, &tr, &info).map(|f| summary.frames = Some(f));
     }
-    super::print_summary(c, &summary)?;
+    super::common::print_summary(c, &summary)?;
     late?;
     Ok(SUCCESS)
 }

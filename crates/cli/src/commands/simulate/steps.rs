@@ -11,7 +11,7 @@ use gaitfind_dynamics::{Eom, Model};
 use gaitfind_search::trajectory::{body_infos, BodyInfo, Frame, Poser};
 use gaitfind_search::{ModelHalfMap, Walk, WalkObserver, WalkOptions};
 
-use super::{frame, late, plain_trajectory};
+use super::common::{frame, late, plain_trajectory};
 use crate::config::simulate::{walk_error, SimulateConfig};
 use crate::error::SUCCESS;
 use crate::output::mcap::write_mcap;
@@ -32,7 +32,7 @@ pub fn run(c: &SimulateConfig, map: &ModelHalfMap, x: &[f64], steps: usize) -> R
     if let Some(path) = &c.mcap {
         let supports = impacts.iter().map(|i| i.position).collect();
         let tr = plain_trajectory(map.model(), obs.infos, obs.coords, obs.frames, supports);
-        let info = super::mcap_info(c, "steps", Some(map), x);
+        let info = super::common::mcap_info(c, "steps", Some(map), x);
         written = Some(write_mcap(path, &tr, &info));
     }
     let written = late(written);
