@@ -770,10 +770,24 @@ fn cycle_finder_accepts_facades_tests_and_one_way_uses() {
 fn outside_patterns() -> Vec<String> {
     vec![
         ["..", "/shared"].concat(),
-        ["SPEC", " §"].concat(),
+        ["SPEC", " "].concat(),
         ["example", ".invalid"].concat(),
         ["/wo", "rk/"].concat(),
+        ["closing", " note"].concat(),
     ]
+}
+
+/// Whether a line refers to an issue of the tracker by number ("issue 12", "Issue 3"): the
+/// tracker is not part of the repository, so the reference means nothing to its reader.
+fn names_an_issue(line: &str) -> bool {
+    let lower = line.to_lowercase();
+    let word = ["iss", "ue "].concat();
+    lower.match_indices(word.as_str()).any(|(i, w)| {
+        lower[i + w.len()..]
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_digit())
+    })
 }
 
 /// (line, pattern) of every occurrence of a pattern in `text`.
@@ -784,6 +798,9 @@ fn outside_mentions(text: &str, patterns: &[String]) -> Vec<(usize, String)> {
             if l.contains(p.as_str()) {
                 out.push((i + 1, p.clone()));
             }
+        }
+        if names_an_issue(l) {
+            out.push((i + 1, "an issue number".to_string()));
         }
     }
     out
@@ -862,4 +879,10 @@ fn outside_mentions_are_found_with_their_lines() {
         [(2, p[0].clone()), (4, p[1].clone()), (4, p[3].clone())]
     );
     assert!(outside_mentions("docs/physics.md §4.2", &p).is_empty());
+    let numbered = ["fixed in Iss", "ue 12 and iss", "ue 3"].concat();
+    assert_eq!(
+        outside_mentions(&numbered, &p),
+        [(1, "an issue number".to_string())]
+    );
+    assert!(outside_mentions("no open issues; the issue is a fold", &p).is_empty());
 }
