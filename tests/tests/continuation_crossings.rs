@@ -1,4 +1,4 @@
-//! Crossing bookkeeping in continuation (issue 5): a pendulum whose section event
+//! Crossing bookkeeping in continuation: a pendulum whose section event
 //! `θ + c t − h` (rising) gains a crossing in an earlier swing, or loses the tracked one, as
 //! the start rate grows or shrinks along the branch.
 
@@ -112,7 +112,7 @@ fn a_lost_crossing_ends_the_branch() {
 fn a_time_triggered_release_has_the_angle_triggered_gait_as_its_root() {
     use gaitfind_acceptance::{half_map, model, model_with};
     use gaitfind_search::{HalfMap, Newton};
-    // The three-link gait at 20° (SPEC §4.4), released by angle...
+    // The three-link gait at 20° (docs/physics.md §4.4), released by angle...
     let m = model("three_link");
     let by_angle = half_map("three_link", &m, "ricochet").with_tolerance(1e-12);
     let mut ws = by_angle.workspace();

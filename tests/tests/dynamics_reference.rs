@@ -1,4 +1,4 @@
-//! Dynamics acceptance tests (issue 2): reference values of SPEC §3–§5 computed from the
+//! Dynamics acceptance tests: reference values of docs/physics.md §3–§5 computed from the
 //! model files in `models/` through the public API.
 
 use std::sync::Arc;
@@ -34,7 +34,7 @@ fn param(m: &Model, name: &str) -> f64 {
 
 #[test]
 fn composite_bodies_match_spec_table() {
-    // SPEC §3 table (unrounded derivations), to 1e-15 relative.
+    // docs/physics.md §3 table (unrounded derivations), to 1e-15 relative.
     let m = model("five_link");
     let close = |a: f64, b: f64, what: &str| {
         assert!(
@@ -60,7 +60,7 @@ fn composite_bodies_match_spec_table() {
 
 #[test]
 fn gait_a_reaches_the_ceiling_at_rest() {
-    // SPEC §4.3: from θ = 0 with gait A's rates, at the first zero of θ̇₁ the swing arm is
+    // docs/physics.md §4.3: from θ = 0 with gait A's rates, at the first zero of θ̇₁ the swing arm is
     // at rest and the swing hand at ceiling height (both < 1e-9).
     let m = model("two_link");
     let eom = Arc::new(Eom::new(&m));
@@ -229,7 +229,7 @@ fn inertially_coupled_split_pendulum_frequencies() {
     }
 }
 
-/// SPEC §5's spring-coupled split pendulum at eps = 1e-4 and a tilted straight link at rest.
+/// docs/physics.md §5's spring-coupled split pendulum at eps = 1e-4 and a tilted straight link at rest.
 fn stiff_split_pendulum() -> (MultibodySystem, [f64; 4]) {
     let m = model_with("split_pendulum_spring", &[("eps", 1e-4)]);
     (
@@ -282,7 +282,7 @@ fn stiff_spring_coupling_needs_fewer_evaluations_with_radau5() {
 
 #[test]
 fn a_link_added_at_its_centre_of_mass_starts_uncoupled_and_ends_as_the_double_pendulum() {
-    // SPEC §5, the fourth homotopy, from models/add_link_at_com.toml.
+    // docs/physics.md §5, the fourth homotopy, from models/add_link_at_com.toml.
     use gaitfind_acceptance::model_with;
     use gaitfind_dynamics::Eom;
     let states = [

@@ -1,5 +1,5 @@
-//! Release-and-flight gaits (issue 4, the part that exists): SPEC §4.2 ricochetal, §4.4
-//! three-link and §4.5 five-link, from the model files through the public API.
+//! Release-and-flight gaits: docs/physics.md §4.2 ricochetal, §4.4 three-link and §4.5
+//! five-link, from the model files through the public API.
 
 use std::sync::Arc;
 
@@ -10,7 +10,7 @@ use gaitfind_search::{default_grid, search, HalfMap, ModelHalfMap, Newton, Par, 
 
 #[test]
 fn rigid_body_ricochetal_at_45_degrees() {
-    // SPEC §4.2: θ_rel = 45°, θ̇_arm = 12 → θ̇_body = −9.993972627698206 (to 1e-8).
+    // docs/physics.md §4.2: θ_rel = 45°, θ̇_arm = 12 → θ̇_body = −9.993972627698206 (to 1e-8).
     let m = model("rigid_body_arm");
     let map = half_map("rigid_body_arm", &m, "ricochet");
     assert_eq!(map.n_phases(), 2);
@@ -70,7 +70,7 @@ fn assert_arrives_at_rest(pos: [f64; 2], vel: [f64; 2]) {
 
 #[test]
 fn three_link_at_20_degrees_from_printed_rates() {
-    // SPEC §4.4: Newton from the dissertation's printed rates converges to the root to 1e-8;
+    // docs/physics.md §4.4: Newton from the dissertation's printed rates converges to the root to 1e-8;
     // release at 0.0377486 s, apex at 0.2067624 s (printed to 7 digits).
     let m = model("three_link");
     let map = half_map("three_link", &m, "ricochet").with_tolerance(1e-12);
@@ -107,7 +107,7 @@ fn three_link_at_20_degrees_from_printed_rates() {
 
 #[test]
 fn five_link_at_22_3_degrees_from_the_locked_elbow_gait() {
-    // SPEC §4.5. The rough guess: scan the three-link model at the same release angle, and
+    // docs/physics.md §4.5. The rough guess: scan the three-link model at the same release angle, and
     // take its gait with the elbows locked (forearm rates = upper-arm rates).
     let theta = 22.3f64.to_radians();
     let m3 = model_with("three_link", &[("theta_rel", theta)]);
@@ -145,7 +145,7 @@ fn five_link_at_22_3_degrees_from_the_locked_elbow_gait() {
 
 #[test]
 fn point_mass_flight_time_and_spacing_match_closed_forms() {
-    // SPEC §4.1 (l = 0.55): T_f = 2 v sinθ/g, D = 2 l sinθ + v² sin2θ/g, including the
+    // docs/physics.md §4.1 (l = 0.55): T_f = 2 v sinθ/g, D = 2 l sinθ + v² sin2θ/g, including the
     // backward flight past θ = π/2. The half-map ends at the flight apex, so the "first
     // return to arm's length" trap of the backward case does not arise.
     for (w0, deg, t_f, d) in [
@@ -219,7 +219,7 @@ fn watched(g: &gaitfind_search::GaitReport, expr: &str) -> (f64, f64) {
 
 #[test]
 fn rimless_wheel_instantaneous_transfer_by_scan() {
-    // SPEC §4.6: φ̇ = −10.177410583917 (to 1e-9) from a 1-D scan; the old stance foot dips
+    // docs/physics.md §4.6: φ̇ = −10.177410583917 (to 1e-9) from a 1-D scan; the old stance foot dips
     // through the floor at weight shift, and gaitfind reports how deep.
     let sols = solve_report("rimless_wheel", "transfer", None);
     let g = sols
@@ -235,7 +235,7 @@ fn rimless_wheel_instantaneous_transfer_by_scan() {
 
 #[test]
 fn walker_reference_gait_and_its_reports() {
-    // SPEC §4.7: (φ, θ̇_t) = (1.3803660427724973, −31.370319355293493) to 1e-8, step time
+    // docs/physics.md §4.7: (φ, θ̇_t) = (1.3803660427724973, −31.370319355293493) to 1e-8, step time
     // ≈ 0.5846 s; the trailing foot accelerates upward at lift-off (+2.52 m/s²); the swing
     // foot scuffs and the stance foot must pull on the floor at some instant (reported).
     let sols = solve_report("walker", "step", Some(&[1.38, -31.37]));
@@ -279,7 +279,7 @@ fn walker_reference_gait_and_its_reports() {
 
 #[test]
 fn rimless_wheel_double_stance_by_scan_meets_the_four_touchdown_conditions() {
-    // SPEC §4.6 (n = 4): a 1-D scan of the torso rate finds gaits whose next foot arrives
+    // docs/physics.md §4.6 (n = 4): a 1-D scan of the torso rate finds gaits whose next foot arrives
     // with zero height, velocity and vertical acceleration (< 1e-9) and negative vertical
     // jerk at the end of the mirrored step (Table 4.1), from the single symmetric condition.
     let sols = solve_report("rimless_wheel_double_stance", "double_stance", None);
@@ -305,7 +305,7 @@ fn rimless_wheel_double_stance_by_scan_meets_the_four_touchdown_conditions() {
 
 #[test]
 fn continuation_of_the_three_link_gait_in_the_release_angle() {
-    // Issue 5 (continuation of a plain parameter): carry the 20° three-link gait to 22.3°
+    // Continuation of a plain parameter: carry the 20° three-link gait to 22.3°
     // by pseudo-arclength in theta_rel, and compare with Newton at 22.3° directly.
     use gaitfind_search::{Continuation, ContinuationStop};
     let map = half_map("three_link", &model("three_link"), "ricochet");
@@ -336,7 +336,7 @@ fn continuation_of_the_three_link_gait_in_the_release_angle() {
 
 #[test]
 fn three_to_five_links_by_inertial_coupling_homotopy() {
-    // Issue 5: elbow inertial couplings carry the locked-elbow (three-link) gait at 22.3°
+    // Elbow inertial couplings carry the locked-elbow (three-link) gait at 22.3°
     // from eps = 0.01 to eps = 1, where the end point solves the plain five-link model.
     use gaitfind_search::{Continuation, ContinuationStop};
     let theta = 22.3f64.to_radians();
@@ -420,7 +420,7 @@ fn pseudo_arclength_follows_a_fold_that_natural_stepping_cannot() {
 
 #[test]
 fn one_link_to_two_links_by_inertial_coupling() {
-    // SPEC §5: from the trivial straight-link gait (phi = pi) at small eps, the inertially
+    // docs/physics.md §5: from the trivial straight-link gait (phi = pi) at small eps, the inertially
     // coupled branch reaches eps = 1 at a two-link gait with phi > pi (hinge above the
     // ceiling). Its state in the middle of the swing, time-reversed, is a gait of the plain
     // two-link model's k = 1 search: re-solved there, ‖r‖ < 1e-10.
@@ -460,7 +460,7 @@ fn one_link_to_two_links_by_inertial_coupling() {
 
 #[test]
 fn damper_and_spring_coupling_homotopies() {
-    // SPEC §5's other couplings of the split link. What we find: the damper branch
+    // docs/physics.md §5's other couplings of the split link. What we find: the damper branch
     // (b = (1 − eps)/eps) reaches eps = 1 at the same two-link gait as the inertial one;
     // the spring branch (k = m g l / eps) from the straight link turns back at a fold near
     // eps ≈ 4.85 instead of reaching the uncoupled model.

@@ -1,4 +1,4 @@
-//! Search acceptance tests (issue 3): gaits of SPEC §4.2–§4.3 found from the model files.
+//! Search acceptance tests: gaits of docs/physics.md §4.2–§4.3 found from the model files.
 
 use std::num::NonZeroUsize;
 
@@ -58,7 +58,8 @@ fn two_link_k1_scan_finds_gait_a_and_the_other_gaits() {
 #[test]
 fn two_link_k2_and_k3_find_solutions() {
     // A coarser grid than the default keeps this test short; the full default-grid runs
-    // are `gaitfind search models/two_link.toml --search k2` (see the closing notes).
+    // are `gaitfind search models/two_link.toml --search k2` (docs/physics.md §4.3 lists
+    // what they find).
     let m = model("two_link");
     for (k, name) in [(2, "k2"), (3, "k3")] {
         let map = half_map("two_link", &m, name);
@@ -192,7 +193,7 @@ fn scans_in_pairs_equal_single_point_evaluations() {
 
 #[test]
 fn rigid_body_continuous_contact_reference() {
-    // SPEC §4.2: θ̇_arm = 9 → θ̇_body = −8.946938654017783 (to 1e-9), half period 0.2906610955 s.
+    // docs/physics.md §4.2: θ̇_arm = 9 → θ̇_body = −8.946938654017783 (to 1e-9), half period 0.2906610955 s.
     let m = model_with("rigid_body_arm", &[("w_arm_start", 9.0)]);
     let map = half_map("rigid_body_arm", &m, "continuous");
     let mut ws = map.workspace();
@@ -246,7 +247,7 @@ fn gibbon_like(s: &gaitfind_search::GaitReport) -> bool {
 
 #[test]
 fn parameter_studies_preuschoft_demes_and_swartz() {
-    // SPEC §4.3: many collisionless motions, none gibbon-like.
+    // docs/physics.md §4.3: many collisionless motions, none gibbon-like.
     for file in ["two_link_preuschoft_demes", "two_link_swartz"] {
         let sols = k1_solutions(file, &[]);
         assert!(sols.len() >= 2, "{file}: {} solutions", sols.len());
@@ -257,7 +258,7 @@ fn parameter_studies_preuschoft_demes_and_swartz() {
 
 #[test]
 fn parameter_study_6kg_heavier_arms() {
-    // SPEC §4.3: the initial-condition curve moves as the arms get heavier; with these
+    // docs/physics.md §4.3: the initial-condition curve moves as the arms get heavier; with these
     // dimensions gibbon-like gaits appear only at the heaviest arms.
     let light = k1_solutions("two_link_6kg", &[("arm_fraction", 0.25)]);
     let heavy = k1_solutions("two_link_6kg", &[("arm_fraction", 0.40)]);

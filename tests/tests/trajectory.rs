@@ -119,7 +119,7 @@ fn ricochetal_cycle_has_flight_on_both_sides() {
 #[test]
 fn contact_reports_without_watch_lists() {
     use gaitfind_search::trajectory::contact_report;
-    // Rimless wheel, instantaneous transfer (SPEC §4.6): the old stance foot dips through the
+    // Rimless wheel, instantaneous transfer (docs/physics.md §4.6): the old stance foot dips through the
     // floor; the stance foot always pushes.
     let m = model("rimless_wheel");
     let map = half_map("rimless_wheel", &m, "transfer").with_tolerance(1e-12);
@@ -135,7 +135,7 @@ fn contact_reports_without_watch_lists() {
     let (f, _) = c.min_normal_force.unwrap();
     assert!(f > 0.0, "the stance foot pushes: min normal force {f} N");
 
-    // Walker (SPEC §4.7): the published gait needs a pulling foot, and the swing foot
+    // Walker (docs/physics.md §4.7): the published gait needs a pulling foot, and the swing foot
     // scuffs.
     let m = model("walker");
     let map = half_map("walker", &m, "step").with_tolerance(1e-12);
@@ -164,7 +164,7 @@ fn contact_reports_without_watch_lists() {
 #[test]
 fn lift_offs_are_found_and_judged_without_naming_them() {
     use gaitfind_search::trajectory::lift_offs;
-    // Walker (SPEC §4.7): the trailing foot leaves the ground at t = 0 accelerating upward
+    // Walker (docs/physics.md §4.7): the trailing foot leaves the ground at t = 0 accelerating upward
     // at +2.52 m/s².
     let m = model("walker");
     let map = half_map("walker", &m, "step").with_tolerance(1e-12);
@@ -178,7 +178,7 @@ fn lift_offs_are_found_and_judged_without_naming_them() {
     );
     assert!((l[0].acceleration_away - 2.52).abs() < 0.01, "{l:?}");
 
-    // Rimless wheel, instantaneous transfer (SPEC §4.6): the old stance foot would have to
+    // Rimless wheel, instantaneous transfer (docs/physics.md §4.6): the old stance foot would have to
     // be pulled: it accelerates into the floor as the weight shifts.
     let m = model("rimless_wheel");
     let map = half_map("rimless_wheel", &m, "transfer").with_tolerance(1e-12);

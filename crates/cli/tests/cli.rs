@@ -234,7 +234,7 @@ fn steps(model: &str, search: &str, start: &str, n: &str) -> Vec<f64> {
 
 #[test]
 fn gait_a_ten_steps_lose_nothing_and_a_perturbed_start_does() {
-    // Issue 4: energy loss per impact <= 1e-9 J for gait A over 10 handholds; with the start
+    // Energy loss per impact <= 1e-9 J for gait A over 10 handholds; with the start
     // rates perturbed by 1e-3 every impact loses energy visibly (the loss is quadratic in the
     // grab speed: 1e-8 J at the first grab, growing as the perturbation grows).
     let exact = steps(
@@ -367,7 +367,7 @@ fn simulate_writes_a_multi_phase_trajectory() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    // SPEC §4.4: the apex (section) at 0.2067624 s, after release and flight.
+    // docs/physics.md §4.4: the apex (section) at 0.2067624 s, after release and flight.
     let t_end = v["event_time"].as_f64().unwrap();
     assert!((t_end - 0.2067624).abs() < 1e-6, "{t_end}");
     assert!(v["energy_drift"].as_f64().unwrap().abs() < 1e-8);

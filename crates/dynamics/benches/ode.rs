@@ -35,9 +35,9 @@ impl OdeSystem for DoublePendulum {
 }
 
 const MU: f64 = 0.012277471;
-#[allow(clippy::excessive_precision)] // all digits of SPEC §7
+#[allow(clippy::excessive_precision)] // all digits of docs/physics.md §7
 const ARENSTORF_T: f64 = 17.065_216_560_157_962_558_891_720_624_9;
-#[allow(clippy::excessive_precision)] // all digits of SPEC §7
+#[allow(clippy::excessive_precision)] // all digits of docs/physics.md §7
 const ARENSTORF_Y0: [f64; 4] = [0.994, 0.0, 0.0, -2.001_585_106_379_082_522_405_378_622_24];
 
 struct Arenstorf;

@@ -247,7 +247,7 @@ fn garbage_never_panics() {
 
 #[test]
 fn negative_coupling_inertia_is_named_in_the_singular_matrix_error() {
-    // SPEC §5: the inertial homotopy I_c = I(1 − ε)/ε breaks down for negative I_c; the
+    // docs/physics.md §5: the inertial homotopy I_c = I(1 − ε)/ε breaks down for negative I_c; the
     // error says which coupling did it.
     let src = GOOD.to_string() + "\n[[coupling]]\nbodies = [\"rod\", \"bob\"]\ninertia = -1000\n";
     match err(&src) {

@@ -1,4 +1,4 @@
-//! Reference test: the Arenstorf orbit (SPEC §7), Hairer's standard non-stiff problem.
+//! Reference test: the Arenstorf orbit (docs/physics.md §7), Hairer's standard non-stiff problem.
 //!
 //! Source: E. Hairer, S. P. Nørsett, G. Wanner, *Solving ODEs I*, 2nd ed., sec. II.0 and
 //! II.10, and the driver `dr_dopri5.f` distributed with `dopri5.f`, whose published run at
@@ -11,9 +11,9 @@ use gaitfind_dynamics::ode::{
 };
 
 const MU: f64 = 0.012277471;
-#[allow(clippy::excessive_precision)] // all digits of SPEC §7
+#[allow(clippy::excessive_precision)] // all digits of docs/physics.md §7
 const PERIOD: f64 = 17.065_216_560_157_962_558_891_720_624_9;
-#[allow(clippy::excessive_precision)] // all digits of SPEC §7
+#[allow(clippy::excessive_precision)] // all digits of docs/physics.md §7
 const Y0: [f64; 4] = [0.994, 0.0, 0.0, -2.001_585_106_379_082_522_405_378_622_24];
 
 /// Restricted three-body problem in rotating coordinates, state (y1, y2, y1', y2').
@@ -115,9 +115,9 @@ fn dopri5_arenstorf_1e10_counts() {
     eprintln!("DOPRI5 1e-10: {st:?}, error {:.3e}", period_error(&y));
     assert_eq!(
         st.n_rhs, 5060,
-        "SPEC §7: 5060 evaluations at 1e-10 ({st:?})"
+        "docs/physics.md §7: 5060 evaluations at 1e-10 ({st:?})"
     );
-    assert_eq!(st.n_steps, 843, "SPEC §7: 843 steps at 1e-10 ({st:?})");
+    assert_eq!(st.n_steps, 843, "docs/physics.md §7: 843 steps at 1e-10 ({st:?})");
 }
 
 #[test]
@@ -127,7 +127,7 @@ fn dopri5_arenstorf_1e12_counts() {
     eprintln!("DOPRI5 1e-12: {st:?}, error {err:.3e}");
     assert_eq!(
         st.n_rhs, 12692,
-        "SPEC §7: 12692 evaluations at 1e-12 ({st:?})"
+        "docs/physics.md §7: 12692 evaluations at 1e-12 ({st:?})"
     );
 }
 
@@ -141,10 +141,10 @@ fn dop853_arenstorf_1e12_closes_orbit() {
     );
     assert!(
         err_max < 1e-9,
-        "max-norm state error after one period = {err_max:.3e} must be < 1e-9 (SPEC §7: about 8e-10)"
+        "max-norm state error after one period = {err_max:.3e} must be < 1e-9 (docs/physics.md §7: about 8e-10)"
     );
     // dop853.f without dense output counts 2 + 11 per attempted step + 1 per accepted step
-    // (SPEC §7: about 4249); our dense output adds 3 calls per accepted step.
+    // (docs/physics.md §7: about 4249); our dense output adds 3 calls per accepted step.
     let without_dense = 2 + 11 * st.n_steps + st.n_accepted;
     assert_eq!(
         without_dense, 4249,

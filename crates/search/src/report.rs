@@ -38,7 +38,7 @@ fn travel(spacing: f64) -> Option<Travel> {
     })
 }
 
-/// The grabbing or touching-down point at the end of the mirrored half (SPEC §4.6's
+/// The grabbing or touching-down point at the end of the mirrored half (docs/physics.md §4.6's
 /// collisionless-touchdown conditions: zero height and velocity; for a touchdown that
 /// shares the load smoothly also zero vertical acceleration and negative vertical jerk).
 #[derive(Debug, Clone, PartialEq)]

@@ -1,7 +1,7 @@
 //! Whole-cycle trajectories of a gait, for pictures and animations.
 //!
 //! A solution of a symmetric half-map describes half a cycle; the other half is its mirror
-//! image in time and space (SPEC §1). [`gait_trajectory`] integrates the half-map at a
+//! image in time and space (docs/physics.md §1). [`gait_trajectory`] integrates the half-map at a
 //! solution through all its phases, samples it, and pastes the mirrored half in front, so
 //! the frames run from the mirror image of the section state (`t = −T`) through the
 //! symmetric start state (`t = 0`) to the section state (`t = T`).
@@ -427,7 +427,7 @@ fn centre_of_mass(model: &Model, f: &Frame) -> Vec2 {
     }
 }
 
-/// The one-sided contact report of a standing gait (SPEC §4.6, §4.7): a foot can push on
+/// The one-sided contact report of a standing gait (docs/physics.md §4.6, §4.7): a foot can push on
 /// the ground but not pull, and no point should pass below it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContactReport {

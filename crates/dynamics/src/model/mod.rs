@@ -96,7 +96,7 @@ pub enum Force {
         /// Coefficient (N m s/rad).
         coefficient: f64,
     },
-    /// Inertial coupling (SPEC §5): a differential-driven rotor with kinetic energy
+    /// Inertial coupling (docs/physics.md §5): a differential-driven rotor with kinetic energy
     /// `I_c (θ̇_a − θ̇_b)² / 8`. It enters the mass matrix; negative `I_c` is allowed and
     /// may make the mass matrix singular.
     InertialCoupling {
