@@ -117,7 +117,10 @@ fn dopri5_arenstorf_1e10_counts() {
         st.n_rhs, 5060,
         "docs/physics.md §7: 5060 evaluations at 1e-10 ({st:?})"
     );
-    assert_eq!(st.n_steps, 843, "docs/physics.md §7: 843 steps at 1e-10 ({st:?})");
+    assert_eq!(
+        st.n_steps, 843,
+        "docs/physics.md §7: 843 steps at 1e-10 ({st:?})"
+    );
 }
 
 #[test]

@@ -4,7 +4,7 @@ use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use gaitfind_search::{Branch, ContinuationStop, ModelHalfMap, SearchError};
+use gaitfind_search::{Branch, ContinuationStop};
 
 use crate::args::BranchFormat;
 use crate::config::continuation::ContinueConfig;
@@ -24,7 +24,7 @@ pub fn run(c: &ContinueConfig) -> Result<u8> {
     let bar = crate::progress::bar(1000, c.quiet, &c.param, "‰ of the range");
     let branch = c
         .continuation
-        .run(&|p| map_at_parameter(c, p), &c.x0, &mut |bp| {
+        .run(&|p| c.map.at_parameter(&c.param, p), &c.x0, &mut |bp| {
             let done = ((bp.p - c.from) / (c.to - c.from)).clamp(0.0, 1.0);
             bar.set_position((done * 1000.0).round() as u64);
             bar.set_message(format!(
@@ -63,21 +63,6 @@ pub fn run(c: &ContinueConfig) -> Result<u8> {
     stdout.flush()?;
     files?;
     Ok(exit_code(&branch.stop))
-}
-
-/// The half-map of the search with the continuation parameter at `p` (the other
-/// parameters as loaded): the model file is loaded again with `p` as one more override.
-fn map_at_parameter(c: &ContinueConfig, p: f64) -> Result<ModelHalfMap, SearchError> {
-    let mut set = c.loaded.sets.clone();
-    set.retain(|(n, _)| *n != c.param);
-    set.push((c.param.clone(), p));
-    let m = gaitfind_dynamics::Model::from_toml_str_with(&c.loaded.source, &set).map_err(|e| {
-        SearchError::Invalid {
-            place: format!("{} = {p}", c.param),
-            reason: e.to_string(),
-        }
-    })?;
-    ModelHalfMap::new(&m, &c.search, &c.spec)
 }
 
 /// How the branch ended, for people and `branch.json`.
@@ -172,7 +157,10 @@ fn write_files(c: &ContinueConfig, branch: &Branch, out: &BranchOutput) -> Resul
             dir,
         )?];
         if let Some(last) = branch.points.last() {
-            let map = map_at_parameter(c, last.p).map_err(|e| coded(INVALID_INPUT, e))?;
+            let map = c
+                .map
+                .at_parameter(&c.param, last.p)
+                .map_err(|e| coded(INVALID_INPUT, e))?;
             let t = format!("{title}, end point {} = {}", c.param, last.p);
             written.extend(gait_pictures(&map, &last.x, dir, "end", &t)?);
         }

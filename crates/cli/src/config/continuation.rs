@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
-use gaitfind_search::{Continuation, SearchSpec, Stepping};
+use gaitfind_search::{Continuation, ModelHalfMap, Stepping};
 
 use super::{load_with_solutions, parse_list, Loaded};
 use crate::args::{BranchFormat, ContinueOpts};
@@ -18,9 +18,11 @@ pub struct ContinueConfig {
     /// The model file as given.
     pub model_file: PathBuf,
     pub loaded: Loaded,
-    /// The search's name and description, with `--method` and `--tol` applied.
+    /// The search's name.
     pub search: String,
-    pub spec: SearchSpec,
+    /// The search's half-map at the file's parameters (and `--set`), with `--method` and
+    /// `--tol` applied: continuation rebuilds it at each value of `--param`.
+    pub map: ModelHalfMap,
     /// The search's unknowns.
     pub unknowns: Vec<String>,
     /// The solution at `from`.
@@ -82,6 +84,8 @@ impl ContinueConfig {
         if let Some(t) = o.tol {
             spec.tolerance = Some(crate::limits::tolerance("--tol", t)?);
         }
+        let map =
+            ModelHalfMap::new(&loaded.model, map0.name(), &spec).map_err(|e| bad(e.into()))?;
         for (flag, dir) in [("-o", &o.out), ("--svg", &o.svg)] {
             if let Some(d) = dir {
                 crate::limits::writable_dir(flag, d)?;
@@ -93,7 +97,7 @@ impl ContinueConfig {
             search: map0.name().to_string(),
             unknowns: map0.unknown_names().to_vec(),
             loaded,
-            spec,
+            map,
             x0,
             param: o.param.clone(),
             from: o.from,
