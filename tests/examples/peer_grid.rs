@@ -1,6 +1,7 @@
-//! The benchmark peers' workload (`../shared/bench/peers`): the two-link half-map on the
-//! 200 × 200 grid w1 ∈ [−8, 8], w2 ∈ [−16, 16], section at the first zero of θ̇₁, t ≤ 5 s,
-//! DOPRI5 at rtol = atol = TOL, one thread. Prints the peers' `RESULT` line so the run can
+//! The benchmark peers' workload (the same problem run by boost::odeint, Rust ODE crates and
+//! scipy; see docs/performance.md): the two-link half-map on the 200 × 200 grid
+//! w1 ∈ [−8, 8], w2 ∈ [−16, 16], section at the first zero of θ̇₁, t ≤ 5 s, DOPRI5 at
+//! rtol = atol = TOL, one thread. Prints the peers' `RESULT` line so the run can
 //! be appended to their results.log and tabulated side by side; with OUT, also writes the
 //! peers' per-map file (`i j event t* thd2 y_hand`).
 //!

@@ -777,8 +777,8 @@ fn outside_patterns() -> Vec<String> {
     ]
 }
 
-/// Whether a line refers to an issue of the tracker by number ("issue 12", "Issue 3"): the
-/// tracker is not part of the repository, so the reference means nothing to its reader.
+/// Whether a line refers to an issue of the tracker by number (the word followed by a
+/// number): the tracker is not part of the repository, so its reader cannot follow it.
 fn names_an_issue(line: &str) -> bool {
     let lower = line.to_lowercase();
     let word = ["iss", "ue "].concat();
