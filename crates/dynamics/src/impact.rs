@@ -32,6 +32,14 @@ pub struct ImpactReport {
     pub energy_loss: f64,
     /// Speed of the new contact point just before the impact (m/s).
     pub contact_speed: f64,
+    /// The impulse `Λ` the new contact applies (N·s, world x and y): the change of the
+    /// tree's linear momentum. A support can only push, so on level ground a real impact
+    /// has `Λ_y ≥ 0`.
+    pub impulse: [f64; 2],
+    /// Velocity of the old contact point just after the impact (m/s, world x and y): the
+    /// old support lets go, so on level ground a real impact has it moving up (`≥ 0`), and
+    /// a collisionless one leaves it at rest.
+    pub release_velocity: [f64; 2],
 }
 
 /// Applies a plastic impact at `body.point` to a pinned `model` in state `y = [q, q̇]`
@@ -124,6 +132,9 @@ pub fn plastic_impact(
         state,
         energy_loss,
         contact_speed: before.vel[0].hypot(before.vel[1]),
+        impulse: [sol[n], sol[n + 1]],
+        // The free tree's first two coordinates are the old root point's position.
+        release_velocity: [qd_plus[0], qd_plus[1]],
     })
 }
 
@@ -152,12 +163,58 @@ com = 0.5
 points = { tip = 1 }
 "#;
 
+    /// One uniform rod (m = 1, L = 1) pinned at its top end `a.origin`, hitting with its
+    /// other end `a.tip`.
+    const ONE_ROD: &str = r#"
+name = "one rod"
+[root]
+body = "a"
+kind = "pinned"
+[[body]]
+name = "a"
+mass = 1
+inertia = 0.0833333333333333
+com = 0.5
+points = { tip = 1 }
+"#;
+
+    #[test]
+    fn test_rod_impact_matches_the_closed_form() {
+        // The free rod's angular momentum about the tip is conserved through the impact
+        // (the impulse acts there): −m L² ω / 6 = (m L² / 3) ω⁺, so ω⁺ = −ω / 2. Then the
+        // centre of mass keeps half its velocity, Λ = m (v_c⁺ − v_c⁻) = −m v_tip⁻ / 4, the
+        // old pin moves at v_tip⁻ / 2, and the energy lost is m L² ω² / 8.
+        let m = Model::from_toml_str(ONE_ROD).unwrap();
+        let (th, w) = (0.4, 1.5);
+        let r = plastic_impact(&m, &[th, w], "a", "tip").unwrap();
+        let eom = Eom::new(&m);
+        let (b, local) = m.find_point("a", "tip").unwrap();
+        let v = eom.point(b, local, &[th], &[w], None, None).vel;
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        assert!(close(r.state[1], -w / 2.0), "ω⁺ = {}", r.state[1]);
+        assert!(close(r.energy_loss, w * w / 8.0), "{}", r.energy_loss);
+        for k in 0..2 {
+            assert!(
+                close(r.impulse[k], -v[k] / 4.0),
+                "Λ {:?} v {v:?}",
+                r.impulse
+            );
+            assert!(
+                close(r.release_velocity[k], v[k] / 2.0),
+                "v_release {:?} v {v:?}",
+                r.release_velocity
+            );
+        }
+    }
+
     #[test]
     fn test_contact_at_rest_loses_nothing() {
         let m = Model::from_toml_str(ROD).unwrap();
         let r = plastic_impact(&m, &[0.3, -0.2, 0.0, 0.0], "b", "tip").unwrap();
         assert!(r.energy_loss.abs() < 1e-15 && r.contact_speed == 0.0);
         assert!(r.state[2..].iter().all(|v| v.abs() < 1e-15));
+        assert!(r.impulse.iter().all(|v| v.abs() < 1e-15), "{:?}", r.impulse);
+        assert!(r.release_velocity.iter().all(|v| v.abs() < 1e-15));
     }
 
     #[test]
