@@ -142,7 +142,9 @@ pub fn plastic_impact(
 mod tests {
     use super::*;
 
-    const ROD: &str = r#"
+    /// One uniform rod (m = 1, L = 1) pinned at its top end `a.origin`, hitting with its
+    /// other end `a.tip`.
+    const ONE_ROD: &str = r#"
 name = "rod"
 [root]
 body = "a"
@@ -153,30 +155,22 @@ mass = 1
 inertia = 0.0833333333333333
 com = 0.5
 points = { tip = 1 }
-[[body]]
+"#;
+
+    /// [`ONE_ROD`] with a second rod hinged at its tip.
+    fn two_rods() -> String {
+        format!(
+            r#"{ONE_ROD}[[body]]
 name = "b"
 parent = "a"
 joint = "tip"
 mass = 1
 inertia = 0.0833333333333333
 com = 0.5
-points = { tip = 1 }
-"#;
-
-    /// One uniform rod (m = 1, L = 1) pinned at its top end `a.origin`, hitting with its
-    /// other end `a.tip`.
-    const ONE_ROD: &str = r#"
-name = "one rod"
-[root]
-body = "a"
-kind = "pinned"
-[[body]]
-name = "a"
-mass = 1
-inertia = 0.0833333333333333
-com = 0.5
-points = { tip = 1 }
-"#;
+points = {{ tip = 1 }}
+"#
+        )
+    }
 
     #[test]
     fn test_rod_impact_matches_the_closed_form() {
@@ -209,7 +203,7 @@ points = { tip = 1 }
 
     #[test]
     fn test_contact_at_rest_loses_nothing() {
-        let m = Model::from_toml_str(ROD).unwrap();
+        let m = Model::from_toml_str(&two_rods()).unwrap();
         let r = plastic_impact(&m, &[0.3, -0.2, 0.0, 0.0], "b", "tip").unwrap();
         assert!(r.energy_loss.abs() < 1e-15 && r.contact_speed == 0.0);
         assert!(r.state[2..].iter().all(|v| v.abs() < 1e-15));
@@ -219,7 +213,7 @@ points = { tip = 1 }
 
     #[test]
     fn test_moving_contact_loses_energy_and_stops() {
-        let m = Model::from_toml_str(ROD).unwrap();
+        let m = Model::from_toml_str(&two_rods()).unwrap();
         let r = plastic_impact(&m, &[0.3, -0.2, 1.0, 2.0], "b", "tip").unwrap();
         assert!(r.energy_loss > 1e-3 && r.contact_speed > 0.1);
         // The re-rooted state carries exactly the post-impact kinetic energy.
