@@ -24,6 +24,7 @@
 
 pub mod continuation;
 pub mod error;
+pub mod floquet;
 pub mod halfmap;
 pub mod newton;
 pub mod quantity;
@@ -37,6 +38,7 @@ pub mod trajectory;
 
 pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping};
 pub use error::SearchError;
+pub use floquet::{Floquet, Multiplier, Stability};
 pub use halfmap::{
     tolerance_problem, Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PhaseObserver,
     PointFailure, SectionEvent, MIN_TOLERANCE,

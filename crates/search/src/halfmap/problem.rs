@@ -151,6 +151,17 @@ pub trait HalfMap: Sync {
         jac: &mut [f64],
         ws: &mut Self::Workspace,
     ) -> Result<Crossing, PointFailure>;
+    /// The Floquet multipliers of the gait at a solution `x`: the eigenvalues of its return
+    /// map's Jacobian, with the rule that map follows. `None` when the map defines no cycle
+    /// to linearise (the default).
+    fn floquet(
+        &self,
+        x: &[f64],
+        ws: &mut Self::Workspace,
+    ) -> Option<Result<crate::floquet::Floquet, PointFailure>> {
+        let _ = (x, ws);
+        None
+    }
     /// Maps a grid point to unknowns (identity unless the grid uses other coordinates).
     ///
     /// # Errors
