@@ -45,10 +45,10 @@ pub use newton::{
     Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,
 };
 pub use report::{
-    default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Touchdown, Travel,
-    REST_RATE, TIGHTEST_TOLERANCE,
+    cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, solve_starts,
+    GaitReport, SearchOptions, SearchReport, Touchdown, Travel, REST_RATE, TIGHTEST_TOLERANCE,
 };
-pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, ZeroPoint};
+pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, SeedCell, ZeroPoint};
 pub use spec::{
     DirectionSpec, GridKind, GridSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec, SearchSpec,
     SectionSpec, StartSpec, StepsSpec, UnknownSpec,

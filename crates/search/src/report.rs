@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::error::SearchError;
 use crate::halfmap::{HalfMap, ModelHalfMap};
 use crate::newton::{Newton, NewtonReport};
-use crate::scan::{thread_pool, Axis, GridScan, Par, Progress, ScanReport};
+use crate::scan::{thread_pool, Axis, GridScan, Par, Progress, ScanReport, SeedCell};
 
 /// Which way a gait travels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -531,14 +531,26 @@ pub fn search(
         _ => (None, starts.to_vec()),
     };
     let newton = solve_starts(map, &starts, &opts.newton, opts.par)?;
-    let periods: Vec<Option<f64>> = map.spec().unknowns.iter().map(|u| u.period).collect();
-    let mirror: Vec<f64> = map
-        .spec()
-        .unknowns
-        .iter()
-        .map(|u| u.mirror.unwrap_or(1.0))
-        .collect();
-    let unique = distinct(&newton, &periods, &mirror, opts.dedup_tol);
+    finish_search(map, scan, starts, newton, opts)
+}
+
+/// The end of a [`search`] once Newton has run from every start: de-duplication in the
+/// order of the starts (mirror images and period copies included), the per-solution
+/// reports, and the order of the solutions. A search assembled from parts (the shards of
+/// a scan, each with its own Newton solves) gives the same report as [`search`] when
+/// `starts` and `newton` come in the same order, that of the scan's cells.
+///
+/// # Errors
+/// [`SearchError::Invalid`] when the thread pool cannot be built.
+pub fn finish_search(
+    map: &ModelHalfMap,
+    scan: Option<ScanReport>,
+    starts: Vec<Vec<f64>>,
+    newton: Vec<NewtonReport>,
+    opts: &SearchOptions,
+) -> Result<SearchReport, SearchError> {
+    let mirror = mirrors(map);
+    let unique = distinct_solves(map, &newton, opts.dedup_tol);
     let reports = |nr: &&NewtonReport| gait_report(map, nr, opts);
     let mut solutions: Vec<GaitReport> = match opts.par {
         Par::Seq => unique.iter().map(reports).collect(),
@@ -565,26 +577,57 @@ pub fn search(
     })
 }
 
-/// The scan's Newton seeds ([`ScanReport::seeds`]) as unknowns, in order; seeds whose
-/// grid point has no unknowns are left out.
-pub(crate) fn seed_starts<M: HalfMap>(map: &M, scan: &ScanReport) -> Vec<Vec<f64>> {
+/// The mirror factor ±1 of each unknown.
+fn mirrors(map: &ModelHalfMap) -> Vec<f64> {
+    map.spec()
+        .unknowns
+        .iter()
+        .map(|u| u.mirror.unwrap_or(1.0))
+        .collect()
+}
+
+/// The distinct converged solves of `newton`, in order, as [`search`] keeps them: a
+/// solution within `tol` (relative, max-norm, modulo each unknown's period) of an earlier
+/// one, or of its mirror image, is left out.
+pub fn distinct_solves<'a>(
+    map: &ModelHalfMap,
+    newton: &'a [NewtonReport],
+    tol: f64,
+) -> Vec<&'a NewtonReport> {
+    let periods: Vec<Option<f64>> = map.spec().unknowns.iter().map(|u| u.period).collect();
+    distinct(newton, &periods, &mirrors(map), tol)
+}
+
+/// The Newton starts of sign-change cells ([`GridScan::seed_cells`]): each cell's centre
+/// as unknowns, with the cell's first corner; cells whose centre has no unknowns are left
+/// out.
+pub fn cell_starts<M: HalfMap>(map: &M, cells: &[SeedCell]) -> Vec<(usize, Vec<f64>)> {
     let n = map.n_unknowns();
     let mut ws = map.workspace();
     let mut xs = Vec::new();
-    for gpt in scan.seeds() {
+    for c in cells {
         let mut x = vec![0.0; n];
-        if map.grid_to_unknowns(&gpt, &mut x, &mut ws).is_ok() {
-            xs.push(x);
+        if map.grid_to_unknowns(&c.centre, &mut x, &mut ws).is_ok() {
+            xs.push((c.base, x));
         }
     }
     xs
+}
+
+/// The scan's Newton seeds ([`ScanReport::seeds`]) as unknowns, in order; seeds whose
+/// grid point has no unknowns are left out.
+pub(crate) fn seed_starts<M: HalfMap>(map: &M, scan: &ScanReport) -> Vec<Vec<f64>> {
+    cell_starts(map, &scan.seed_cells())
+        .into_iter()
+        .map(|(_, x)| x)
+        .collect()
 }
 
 /// Newton from every start, the reports in the order of the starts whatever `par`.
 ///
 /// # Errors
 /// [`SearchError::Invalid`] when the thread pool cannot be built.
-pub(crate) fn solve_starts<M: HalfMap>(
+pub fn solve_starts<M: HalfMap>(
     map: &M,
     starts: &[Vec<f64>],
     newton: &Newton,

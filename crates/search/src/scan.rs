@@ -10,6 +10,7 @@
 //! grid edges by linear interpolation): the initial-condition curves of the dissertation.
 
 use std::num::NonZeroUsize;
+use std::ops::Range;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
@@ -146,18 +147,11 @@ impl GridScan {
         }
     }
 
-    /// Evaluates the map at every grid point.
+    /// Checks the grid against `map` and returns its number of points.
     ///
     /// # Errors
-    /// [`SearchError::Invalid`] for an axis with fewer than 2 points or more points than
-    /// fit in a `usize`; [`SearchError::DimensionMismatch`] for a grid whose dimension
-    /// differs from the map's number of unknowns.
-    pub fn run<M: HalfMap>(
-        &self,
-        map: &M,
-        par: Par,
-        progress: &(dyn Fn(Progress) + Sync),
-    ) -> Result<ScanReport, SearchError> {
+    /// As [`run`](Self::run).
+    pub fn check<M: HalfMap>(&self, map: &M) -> Result<usize, SearchError> {
         if self.axes.len() != map.n_unknowns() {
             return Err(SearchError::DimensionMismatch {
                 expected: map.n_unknowns(),
@@ -178,7 +172,7 @@ impl GridScan {
                 ),
             });
         }
-        let total = self.try_len().ok_or_else(|| SearchError::Invalid {
+        self.try_len().ok_or_else(|| SearchError::Invalid {
             place: "grid".into(),
             reason: format!(
                 "{} points overflow a {}-bit count",
@@ -189,15 +183,84 @@ impl GridScan {
                     .join(" x "),
                 usize::BITS
             ),
-        })?;
+        })
+    }
+
+    /// Evaluates the map at every grid point.
+    ///
+    /// # Errors
+    /// [`SearchError::Invalid`] for an axis with fewer than 2 points or more points than
+    /// fit in a `usize`; [`SearchError::DimensionMismatch`] for a grid whose dimension
+    /// differs from the map's number of unknowns.
+    pub fn run<M: HalfMap>(
+        &self,
+        map: &M,
+        par: Par,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<ScanReport, SearchError> {
+        let total = self.check(map)?;
+        Ok(ScanReport {
+            axes: self.axes.clone(),
+            points: self.run_range(map, par, 0..total, progress)?,
+        })
+    }
+
+    /// The `part`-th (0-based) of `parts` contiguous ranges of the linear point index,
+    /// as even as possible in pairs of points: every range starts at an even index, so
+    /// each point is evaluated in the same pair ([`HalfMap::eval2`]) as in a whole scan.
+    /// Ranges may be empty when there are more parts than pairs.
+    ///
+    /// # Panics
+    /// If `part >= parts`.
+    pub fn part(&self, part: usize, parts: usize) -> Range<usize> {
+        assert!(part < parts, "part {part} of {parts}");
+        let total = self.len();
+        let pairs = total.div_ceil(2);
+        let at = |k: usize| {
+            // k · pairs / parts without overflow.
+            let p = (k as u128 * pairs as u128 / parts as u128) as usize;
+            (2 * p).min(total)
+        };
+        at(part)..at(part + 1)
+    }
+
+    /// Evaluates the map at the grid points `range` (of the linear index), in order.
+    /// `range.start` must be even (or the end of the grid), so that the points pair as
+    /// in a whole scan. Progress counts the points of the range.
+    ///
+    /// # Errors
+    /// As [`run`](Self::run), and [`SearchError::Invalid`] for a range beyond the grid or
+    /// with an odd start.
+    pub fn run_range<M: HalfMap>(
+        &self,
+        map: &M,
+        par: Par,
+        range: Range<usize>,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<Vec<ScanPoint>, SearchError> {
+        let total = self.check(map)?;
+        if range.start > range.end
+            || range.end > total
+            || (range.start % 2 == 1 && range.start != total)
+        {
+            return Err(SearchError::Invalid {
+                place: "grid range".into(),
+                reason: format!(
+                    "{}..{} of {total} points: a range must lie in the grid and start at an even index",
+                    range.start, range.end
+                ),
+            });
+        }
+        let (first, end) = (range.start, range.end);
+        let len = end - first;
         let done = AtomicUsize::new(0);
-        let step = (total / 200).max(1);
+        let step = (len / 200).max(1);
         let dim = self.axes.len();
         let m = map.n_conditions();
         // Points go to the map two at a time (`HalfMap::eval2`, which may integrate them side
         // by side), always the same pairs of neighbours (2p, 2p + 1) whatever the threads.
         let eval = |ws: &mut M::Workspace, pair: usize| -> Vec<ScanPoint> {
-            let indices = 2 * pair..(2 * pair + 2).min(total);
+            let indices = 2 * pair..(2 * pair + 2).min(end);
             let mut pts: Vec<ScanPoint> = indices
                 .map(|index| {
                     let mut grid = vec![0.0; dim];
@@ -236,39 +299,31 @@ impl GridScan {
             }
             let k = pts.len();
             let d = done.fetch_add(k, Ordering::Relaxed) + k;
-            if d / step != (d - k) / step || d == total {
-                progress(Progress { done: d, total });
+            if d / step != (d - k) / step || d == len {
+                progress(Progress {
+                    done: d,
+                    total: len,
+                });
             }
             pts
         };
-        let pairs = total.div_ceil(2);
-        let points: Vec<ScanPoint> = match par {
+        let pairs = first / 2..end.div_ceil(2);
+        Ok(match par {
             Par::Seq => {
                 let mut ws = map.workspace();
-                (0..pairs).flat_map(|p| eval(&mut ws, p)).collect()
+                pairs.flat_map(|p| eval(&mut ws, p)).collect()
             }
             Par::Threads(t) => {
                 let pool = thread_pool(t)?;
                 pool.install(|| {
-                    (0..pairs)
+                    pairs
                         .into_par_iter()
                         .map_init(|| map.workspace(), |ws, p| eval(ws, p))
                         .flat_map_iter(|v| v)
                         .collect()
                 })
             }
-        };
-        Ok(ScanReport {
-            axes: self.axes.clone(),
-            points,
         })
-    }
-}
-
-impl ScanReport {
-    /// Number of points whose evaluation failed.
-    pub fn failures(&self) -> usize {
-        self.points.iter().filter(|p| p.outcome.is_err()).count()
     }
 
     fn strides(&self) -> Vec<usize> {
@@ -279,25 +334,38 @@ impl ScanReport {
         s
     }
 
-    /// Newton seeds: the centres (in grid coordinates) of cells whose corners all have
-    /// values and in which every residual component takes both signs. For more unknowns
-    /// than conditions the same test applies to the conditions there are.
-    pub fn seeds(&self) -> Vec<Vec<f64>> {
+    /// The sign-change cells among `points` (a contiguous run of the grid's points, in
+    /// order): the cells whose corners all lie in the run and have values, and in which
+    /// every residual component takes both signs (for more unknowns than conditions, the
+    /// conditions there are). Each is named by its first corner's linear index, with its
+    /// centre in grid coordinates, in grid order.
+    pub fn seed_cells(&self, points: &[ScanPoint]) -> Vec<SeedCell> {
+        let mut out = Vec::new();
+        let Some(first) = points.first().map(|p| p.index) else {
+            return out;
+        };
         let dim = self.axes.len();
         let strides = self.strides();
-        let mut out = Vec::new();
-        let cells: usize = self.axes.iter().map(|a| a.points - 1).product();
+        let reach: usize = strides.iter().sum();
+        let end = first + points.len();
         let mut corner_idx = vec![0usize; dim];
-        for cell in 0..cells {
-            let mut c = cell;
+        let mut lo: Vec<f64> = Vec::new();
+        let mut hi: Vec<f64> = Vec::new();
+        for base in first..end.saturating_sub(reach) {
+            let mut c = base;
             for k in (0..dim).rev() {
-                let n = self.axes[k].points - 1;
-                corner_idx[k] = c % n;
-                c /= n;
+                corner_idx[k] = c % self.axes[k].points;
+                c /= self.axes[k].points;
             }
-            let base: usize = corner_idx.iter().zip(&strides).map(|(i, s)| i * s).sum();
-            let mut lo: Vec<f64> = Vec::new();
-            let mut hi: Vec<f64> = Vec::new();
+            if corner_idx
+                .iter()
+                .zip(&self.axes)
+                .any(|(i, a)| *i + 1 >= a.points)
+            {
+                continue;
+            }
+            lo.clear();
+            hi.clear();
             let mut ok = true;
             for corner in 0..(1usize << dim) {
                 let mut idx = base;
@@ -306,11 +374,11 @@ impl ScanReport {
                         idx += strides[k];
                     }
                 }
-                match &self.points[idx].outcome {
+                match &points[idx - first].outcome {
                     Ok((r, _)) => {
                         if lo.is_empty() {
-                            lo = r.clone();
-                            hi = r.clone();
+                            lo.extend_from_slice(r);
+                            hi.extend_from_slice(r);
                         } else {
                             for i in 0..r.len() {
                                 lo[i] = lo[i].min(r[i]);
@@ -331,10 +399,46 @@ impl ScanReport {
                         0.5 * (a.value(corner_idx[k]) + a.value(corner_idx[k] + 1))
                     })
                     .collect();
-                out.push(centre);
+                out.push(SeedCell { base, centre });
             }
         }
         out
+    }
+
+    /// The linear index of the last corner of the cell whose first corner is `base`.
+    pub fn cell_last_corner(&self, base: usize) -> usize {
+        base + self.strides().iter().sum::<usize>()
+    }
+}
+
+/// A sign-change cell of a scan ([`GridScan::seed_cells`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeedCell {
+    /// Linear index of the cell's first corner (the one with the smallest index).
+    pub base: usize,
+    /// The cell's centre in grid coordinates.
+    pub centre: Vec<f64>,
+}
+
+impl ScanReport {
+    /// Number of points whose evaluation failed.
+    pub fn failures(&self) -> usize {
+        self.points.iter().filter(|p| p.outcome.is_err()).count()
+    }
+
+    /// Newton seeds: the centres (in grid coordinates) of cells whose corners all have
+    /// values and in which every residual component takes both signs. For more unknowns
+    /// than conditions the same test applies to the conditions there are.
+    pub fn seeds(&self) -> Vec<Vec<f64>> {
+        self.seed_cells().into_iter().map(|c| c.centre).collect()
+    }
+
+    /// The sign-change cells of the whole scan, in grid order ([`GridScan::seed_cells`]).
+    pub fn seed_cells(&self) -> Vec<SeedCell> {
+        GridScan {
+            axes: self.axes.clone(),
+        }
+        .seed_cells(&self.points)
     }
 
     /// The zero set of residual component `component` on a 2-D grid: one point on every

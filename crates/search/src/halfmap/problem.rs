@@ -48,6 +48,10 @@ pub enum PointFailure {
         /// The event function's time derivative.
         rate: f64,
     },
+    /// A failure read back from a file (a checkpoint or a shard of a scan): its message
+    /// as it was first reported.
+    #[error("{0}")]
+    Recorded(String),
     /// A slice passed to the map has the wrong length.
     #[error("`{what}` has {found} entries, expected {expected}")]
     DimensionMismatch {
