@@ -24,6 +24,37 @@ pub enum Command {
     Continue(ContinueOpts),
     /// Draw the pictures (SVG) of a solutions.json or branch.json written with `-o`.
     Render(RenderOpts),
+    /// Join the shards of a scan (`search --shard I/N -o DIR`) into the results of the whole
+    /// scan, as `search -o` writes them.
+    Merge(MergeOpts),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct MergeOpts {
+    /// The shards' directories (each written by `search --shard I/N -o DIR`), every shard
+    /// of the scan exactly once, in any order.
+    #[arg(required = true, value_name = "DIR")]
+    pub dirs: Vec<PathBuf>,
+    /// Write scan.csv, zeros_r{i}.csv and solutions.json into this directory.
+    #[arg(short = 'o', long = "out", value_name = "DIR", required = true)]
+    pub out: PathBuf,
+    /// Also write the pictures, into DIR (`--svg=DIR`) or, with no value, into the -o
+    /// directory.
+    #[arg(long, value_name = "DIR", num_args = 0..=1, require_equals = true,
+          default_missing_value = "")]
+    pub svg: Option<PathBuf>,
+    /// The model file (default: the one the shards name; its SHA-256 must be theirs).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Worker threads for the Newton solves (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Output format on stdout.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    pub format: Format,
+    /// No progress on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -271,4 +302,20 @@ pub struct SearchOpts {
     /// No progress on stderr.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Scan only the I-th of N parts of the grid (1-based; contiguous, even ranges of the
+    /// point index) and write its points and Newton solves into the -o directory, for
+    /// `gaitfind merge`. Without it, SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT and
+    /// SLURM_ARRAY_TASK_MIN select the shard when set.
+    #[arg(long, value_name = "I/N", conflicts_with_all = ["start", "from_solution", "no_shard"])]
+    pub shard: Option<String>,
+    /// Scan the whole grid even when the Slurm array variables are set.
+    #[arg(long)]
+    pub no_shard: bool,
+    /// Continue the interrupted run in the -o directory from the points it wrote (the
+    /// run's manifest.json must match this one).
+    #[arg(long)]
+    pub resume: bool,
+    /// Seconds of scan work per checkpoint chunk with -o (the work a kill can lose).
+    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    pub chunk_seconds: f64,
 }

@@ -66,3 +66,78 @@ pub fn read_input(path: &Path) -> Result<String> {
     std::fs::read_to_string(path)
         .map_err(|e| coded(INVALID_INPUT, anyhow!("reading {}: {e}", path.display())))
 }
+
+/// The temporary name `path` is written under before it is renamed into place: a hidden
+/// file in the same directory (a rename within one file system is atomic).
+pub fn temp_path(path: &Path) -> std::path::PathBuf {
+    let name = path
+        .file_name()
+        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
+/// Makes a rename in `dir` durable (fsync of the directory; a no-op where directories
+/// cannot be opened).
+pub fn sync_dir(dir: &Path) {
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+}
+
+/// Writes the file `path` through `write` under its [`temp_path`], flushed and fsync'd,
+/// then renames it into place: a reader sees the old file or the whole new one, never
+/// half a file.
+///
+/// # Errors
+/// Creating, writing or renaming the file, naming it; the temporary file is removed.
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<()>,
+) -> Result<()> {
+    use anyhow::Context as _;
+    let tmp = temp_path(path);
+    let run = || -> Result<()> {
+        let f =
+            std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let mut w = std::io::BufWriter::new(f);
+        write(&mut w)?;
+        let f = w
+            .into_inner()
+            .map_err(|e| anyhow!("writing {}: {}", path.display(), e.error()))?;
+        f.sync_all()
+            .with_context(|| format!("writing {}", path.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("renaming into {}", path.display()))
+    };
+    let r = run();
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    } else if let Some(dir) = path.parent() {
+        sync_dir(dir);
+    }
+    r
+}
+
+/// [`write_atomic`] for a writer that opens the file itself (a plotting backend): `write`
+/// gets the temporary path to create, which is then renamed to `path`.
+///
+/// # Errors
+/// As `write`, or the rename; the temporary file is removed.
+pub fn write_atomic_via(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    use anyhow::Context as _;
+    let tmp = temp_path(path);
+    let r = write(&tmp).and_then(|()| {
+        if let Ok(f) = std::fs::OpenOptions::new().append(true).open(&tmp) {
+            let _ = f.sync_all();
+        }
+        std::fs::rename(&tmp, path).with_context(|| format!("renaming into {}", path.display()))
+    });
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
+}

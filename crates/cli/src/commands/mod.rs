@@ -2,6 +2,7 @@
 
 mod check;
 mod continuation;
+mod merge;
 mod render;
 mod search;
 mod simulate;
@@ -21,5 +22,6 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::Search(o) => search::run(&SearchConfig::new(&o)?),
         Command::Continue(o) => continuation::run(&ContinueConfig::new(&o)?),
         Command::Render(o) => render::run(&o),
+        Command::Merge(o) => merge::run(&o),
     }
 }

@@ -7,11 +7,13 @@ use std::path::Path;
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
-    search, GaitReport, GridKind, ModelHalfMap, NewtonStatus, Progress, SearchOptions,
-    SearchReport, TIGHTEST_TOLERANCE,
+    cell_starts, distinct_solves, finish_search, search, solve_starts, GaitReport, GridScan,
+    ModelHalfMap, NewtonStatus, Progress, ScanReport, SearchOptions, SearchReport,
+    TIGHTEST_TOLERANCE,
 };
 
 use crate::args::Format;
+use crate::checkpoint::{self, manifest::Manifest};
 use crate::config::search::SearchConfig;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
@@ -35,13 +37,93 @@ pub fn run(c: &SearchConfig) -> Result<u8> {
             bar.finish_and_clear();
         }
     };
+    if let (Some(grid), Some(dir)) = (&c.grid, &c.out) {
+        return checkpointed(c, grid, dir, &progress);
+    }
+    if let Some(dir) = &c.out {
+        checkpoint::clear_results(dir)?;
+    }
     let report = search(map, c.grid.as_ref(), &c.starts, &c.options, &progress)
         .map_err(|e| coded(INVALID_INPUT, e))?;
+    present(c, &report, None)
+}
+
+/// A scan with `-o DIR`: in checkpointed chunks (resumable), then, for a whole grid, the
+/// rest of the search as without `-o`; for a shard, its own cells' Newton solves.
+fn checkpointed(
+    c: &SearchConfig,
+    grid: &GridScan,
+    dir: &Path,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<u8> {
+    let map = &c.map;
+    let range = match c.shard {
+        Some(s) => grid.part(s.index - 1, s.count),
+        None => 0..grid.len(),
+    };
+    let mut manifest = Manifest::new(c, range.clone());
+    let scanned = checkpoint::scan::scan(c, dir, range.clone(), &mut manifest, progress)?;
+    let cells = grid.seed_cells(&scanned);
+    let (bases, starts): (Vec<usize>, Vec<Vec<f64>>) = cell_starts(map, &cells).into_iter().unzip();
+    let newton = solve_starts(map, &starts, &c.options.newton, c.options.par)
+        .map_err(|e| coded(INVALID_INPUT, e))?;
+    let converged = newton.iter().filter(|r| r.converged()).count();
+    manifest.counts.sign_change_cells = Some(cells.len());
+    manifest.counts.newton_starts = Some(starts.len());
+    manifest.counts.newton_converged = Some(converged);
+    if let Some(s) = c.shard {
+        let distinct = distinct_solves(map, &newton, c.options.dedup_tol).len();
+        let solves: Vec<_> = bases
+            .iter()
+            .zip(&starts)
+            .zip(&newton)
+            .map(|((b, x), nr)| (*b, &x[..], nr))
+            .collect();
+        checkpoint::write_starts(dir, &solves)?;
+        manifest.counts.solutions = Some(distinct);
+        manifest.status = "complete".into();
+        manifest.timing.wall_seconds = c.started.elapsed().as_secs_f64();
+        manifest.write(dir)?;
+        crate::io::note!(
+            "shard {s}: points {}..{} of {} ({} failed; {:.3e} s per point on {} threads), {} \
+             sign-change cells, {converged} of {} Newton starts converged, {distinct} distinct; \
+             wrote {}",
+            range.start,
+            range.end,
+            grid.len(),
+            manifest.counts.failed_points,
+            manifest.timing.seconds_per_point.unwrap_or(f64::NAN),
+            manifest.timing.threads,
+            cells.len(),
+            starts.len(),
+            dir.display()
+        );
+        return Ok(SUCCESS);
+    }
+    let scan = ScanReport {
+        axes: grid.axes.clone(),
+        points: scanned,
+    };
+    let report = finish_search(map, Some(scan), starts, newton, &c.options)
+        .map_err(|e| coded(INVALID_INPUT, e))?;
+    manifest.counts.solutions = Some(report.solutions.len());
+    manifest.status = "complete".into();
+    present(c, &report, Some(manifest))
+}
+
+/// What follows the search: the notes on stderr, the files, the results on stdout, and
+/// (after the files) the run's manifest.
+pub(crate) fn present(
+    c: &SearchConfig,
+    report: &SearchReport,
+    manifest: Option<Manifest>,
+) -> Result<u8> {
+    let map = &c.map;
     // Starts the user gave deserve a reason when Newton fails from them.
     if !c.starts.is_empty() {
-        newton_failures(&report);
+        newton_failures(report);
     }
-    let out = output(c, &report);
+    let out = output(c, report);
     crate::io::note!(
         "{} Newton starts, {} converged, {} distinct solutions; {} grid points failed",
         report.starts.len(),
@@ -52,7 +134,13 @@ pub fn run(c: &SearchConfig) -> Result<u8> {
     report_digits(&report.solutions, &c.options, map.tolerance());
     // The files first (a closed stdout must not cost them), but the results reach stdout
     // even when a file cannot be written.
-    let files = write_files(c, &report, &out);
+    let files = write_files(c, report, &out).and_then(|()| match (manifest, &c.out) {
+        (Some(mut m), Some(dir)) => {
+            m.timing.wall_seconds = c.started.elapsed().as_secs_f64();
+            m.write(dir)
+        }
+        _ => Ok(()),
+    });
     let mut stdout = crate::io::stdout();
     match c.format {
         Format::Json => {
@@ -126,18 +214,10 @@ fn output(c: &SearchConfig, report: &SearchReport) -> SearchOutput {
     }
 }
 
-/// The names of the grid's coordinates (for the scan's CSV and pictures).
-fn grid_names(c: &SearchConfig) -> Vec<String> {
-    match c.map.spec().grid.kind {
-        GridKind::PhaseEnergy if c.grid.is_some() => vec!["phase".into(), "energy_ratio".into()],
-        _ => c.map.unknown_names().to_vec(),
-    }
-}
-
 /// `-o`, `--svg` and `--mcap`.
 fn write_files(c: &SearchConfig, report: &SearchReport, out: &SearchOutput) -> Result<()> {
     let map = &c.map;
-    let grid_names = &grid_names(c);
+    let grid_names = &c.grid_names();
     if let Some(dir) = &c.out {
         write_results(dir, map, report, out, grid_names)?;
     }
@@ -160,21 +240,21 @@ fn write_results(
 ) -> Result<()> {
     let m = map.counting().1;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let create = |name: &str| -> Result<BufWriter<File>> {
+    let create = |name: &str, write: &dyn Fn(&mut BufWriter<File>) -> std::io::Result<()>| {
         let p = dir.join(name);
-        Ok(BufWriter::new(
-            File::create(&p).with_context(|| format!("creating {}", p.display()))?,
-        ))
+        crate::io::write_atomic(&p, |w| {
+            write(w).with_context(|| format!("writing {}", p.display()))
+        })
     };
     if let Some(scan) = &report.scan {
-        let mut w = create("scan.csv")?;
-        write_scan(&mut w, grid_names, map.unknown_names(), m, scan)?;
-        w.flush()?;
+        create("scan.csv", &|w| {
+            write_scan(w, grid_names, map.unknown_names(), m, scan)
+        })?;
         if scan.axes.len() == 2 {
             for c in 0..m {
-                let mut w = create(&format!("zeros_r{c}.csv"))?;
-                write_zeros(&mut w, grid_names, m, &scan.zero_set(c, 0.1))?;
-                w.flush()?;
+                create(&format!("zeros_r{c}.csv"), &|w| {
+                    write_zeros(w, grid_names, m, &scan.zero_set(c, 0.1))
+                })?;
             }
         }
     }
@@ -191,6 +271,8 @@ fn write_pictures(
     out: &SearchOutput,
     grid_names: &[String],
 ) -> Result<()> {
+    crate::output::svg::ensure_dir(dir)?;
+    checkpoint::clear_pictures(dir)?;
     let mut written = Vec::new();
     if let Some(scan) = &report.scan {
         let xs: Vec<Vec<f64>> = out
@@ -248,6 +330,7 @@ fn report_digits(solutions: &[GaitReport], opts: &SearchOptions, tol: f64) {
 /// 5 ms (200 frames/s) keeps a slow one smooth at real-time playback.
 fn write_gaits(dir: &Path, model_text: &str, map: &ModelHalfMap, out: &SearchOutput) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    checkpoint::clear_gaits(dir)?;
     let mut n = 0;
     for (i, s) in out
         .solutions

@@ -4,6 +4,7 @@
 
 pub mod continuation;
 pub mod search;
+pub mod shard;
 pub mod simulate;
 
 use std::collections::BTreeMap;

@@ -5,10 +5,11 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
-use gaitfind_search::{default_grid, GridScan, ModelHalfMap, Newton, SearchOptions};
+use gaitfind_search::{default_grid, GridKind, GridScan, ModelHalfMap, Newton, SearchOptions};
 
+use super::shard::Shard;
 use super::{load_with_solutions, parse_list, Loaded};
-use crate::args::{Format, SearchOpts};
+use crate::args::{Format, MethodArg, SearchOpts};
 use crate::error::{coded, INVALID_INPUT};
 use crate::output::family;
 
@@ -32,6 +33,26 @@ pub struct SearchConfig {
     pub svg: Option<PathBuf>,
     pub mcap: Option<PathBuf>,
     pub quiet: bool,
+    /// The shard of the grid to scan (`--shard`, or the Slurm array variables).
+    pub shard: Option<Shard>,
+    /// `--resume`.
+    pub resume: bool,
+    /// `--chunk-seconds`.
+    pub chunk_seconds: f64,
+    /// The arguments that say what is computed, as given (for the manifest).
+    pub args: SearchArgs,
+}
+
+/// The arguments of a search that a merge needs to rebuild it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchArgs {
+    pub search: Option<String>,
+    pub set: Vec<String>,
+    pub range: Vec<String>,
+    pub grid: Option<String>,
+    pub tol: Option<f64>,
+    pub method: Option<MethodArg>,
+    pub digits: f64,
 }
 
 impl SearchConfig {
@@ -69,6 +90,8 @@ impl SearchConfig {
             (None, Some(s)) => vec![start(&map, s)?],
             (None, None) => Vec::new(),
         };
+        let shard = shard(o)?;
+        checkpoint_args(o, shard, starts.is_empty())?;
         let grid = if starts.is_empty() {
             Some(grid(o, &loaded, &map, options.par)?)
         } else {
@@ -87,8 +110,83 @@ impl SearchConfig {
             svg: o.svg.clone(),
             mcap: o.mcap.clone(),
             quiet: o.quiet,
+            shard,
+            resume: o.resume,
+            chunk_seconds: o.chunk_seconds,
+            args: SearchArgs {
+                search: o.search.clone(),
+                set: o.set.clone(),
+                range: o.range.clone(),
+                grid: o.grid.clone(),
+                tol: o.tol,
+                method: o.method,
+                digits: o.digits,
+            },
         })
     }
+}
+
+/// The names of the grid's coordinates (for the scan's CSV, pictures and manifest).
+impl SearchConfig {
+    pub fn grid_names(&self) -> Vec<String> {
+        match self.map.spec().grid.kind {
+            GridKind::PhaseEnergy if self.grid.is_some() => {
+                vec!["phase".into(), "energy_ratio".into()]
+            }
+            _ => self.map.unknown_names().to_vec(),
+        }
+    }
+}
+
+/// `--shard`, or the shard the Slurm array variables select (said on stderr).
+fn shard(o: &SearchOpts) -> Result<Option<Shard>> {
+    if let Some(s) = &o.shard {
+        return super::shard::parse(s).map(Some);
+    }
+    if o.no_shard {
+        return Ok(None);
+    }
+    let Some((s, why)) = super::shard::from_env(|k| std::env::var(k).ok())? else {
+        return Ok(None);
+    };
+    crate::io::note!("{why}");
+    Ok(Some(s))
+}
+
+/// The checks of `--shard`, `--resume` and `--chunk-seconds` against the other options.
+fn checkpoint_args(o: &SearchOpts, shard: Option<Shard>, scans: bool) -> Result<()> {
+    let bad = |m: String| Err(coded(INVALID_INPUT, anyhow!(m)));
+    if !(o.chunk_seconds > 0.0 && o.chunk_seconds.is_finite()) {
+        return bad(format!(
+            "--chunk-seconds must be a positive number of seconds, is {}",
+            o.chunk_seconds
+        ));
+    }
+    if let Some(s) = shard {
+        let from = if o.shard.is_some() {
+            "--shard"
+        } else {
+            "the Slurm array variables"
+        };
+        if !scans {
+            return bad(format!("shard {s} (from {from}) needs a grid scan, not --start or --from-solution (--no-shard ignores the Slurm variables)"));
+        }
+        if o.out.is_none() {
+            return bad(format!("shard {s} (from {from}) needs -o DIR for its points (--no-shard ignores the Slurm variables)"));
+        }
+        for (flag, given) in [("--svg", o.svg.is_some()), ("--mcap", o.mcap.is_some())] {
+            if given {
+                return bad(format!("shard {s} (from {from}): a shard writes no pictures or gaits ({flag}); pass it to `gaitfind merge`"));
+            }
+        }
+    }
+    if o.resume && (o.out.is_none() || !scans) {
+        return bad(
+            "--resume continues a grid scan written with -o DIR: give the same -o DIR and grid"
+                .into(),
+        );
+    }
+    Ok(())
 }
 
 /// The search with `--range`, `--tol` and `--method`, announced on stderr.

@@ -496,9 +496,14 @@ fn state_schema(tr: &Trajectory) -> Value {
 /// # Errors
 /// Creating or writing the file (exit code [`IO_ERROR`], the message names the file).
 pub fn write_mcap(path: &Path, tr: &Trajectory, info: &McapInfo<'_>) -> Result<usize> {
-    write_to(path, tr, info)
-        .with_context(|| format!("writing {}", path.display()))
-        .map_err(|e| coded(IO_ERROR, e))
+    let mut n = 0;
+    crate::io::write_atomic_via(path, |p| {
+        n = write_to(p, tr, info)?;
+        Ok(())
+    })
+    .map(|()| n)
+    .with_context(|| format!("writing {}", path.display()))
+    .map_err(|e| coded(IO_ERROR, e))
 }
 
 fn write_to(path: &Path, tr: &Trajectory, info: &McapInfo<'_>) -> Result<usize> {

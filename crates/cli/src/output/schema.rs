@@ -21,7 +21,11 @@ use crate::error::{coded, INVALID_INPUT};
 /// Creating or writing the file.
 pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value)? + "\n";
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+    crate::io::write_atomic(path, |w| {
+        use std::io::Write as _;
+        w.write_all(text.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))
+    })
 }
 
 #[derive(Debug, Serialize)]

@@ -81,6 +81,10 @@ fn scatter_bounds(s: &Scatter<'_>) -> [f64; 4] {
 /// # Errors
 /// Creating or writing `path`.
 pub fn filmstrip(path: &Path, tr: &Trajectory, snapshots: usize, title: &str) -> Result<()> {
+    crate::io::write_atomic_via(path, |p| filmstrip_to(p, tr, snapshots, title))
+}
+
+fn filmstrip_to(path: &Path, tr: &Trajectory, snapshots: usize, title: &str) -> Result<()> {
     let snapshots = snapshots.max(2);
     let [x0, x1, y0, y1] = tr.bounds();
     let (w, h) = ((x1 - x0).max(1e-3), (y1 - y0).max(1e-3));
@@ -329,6 +333,10 @@ fn draw_panel(
 /// # Errors
 /// Creating or writing `path`.
 pub fn cycle_plots(path: &Path, tr: &Trajectory, title: &str) -> Result<()> {
+    crate::io::write_atomic_via(path, |p| cycle_plots_to(p, tr, title))
+}
+
+fn cycle_plots_to(path: &Path, tr: &Trajectory, title: &str) -> Result<()> {
     let mut angles = Vec::new();
     let mut rates = Vec::new();
     for info in &tr.bodies {
@@ -403,6 +411,10 @@ pub struct Scatter<'a> {
 /// # Errors
 /// Creating or writing `path`.
 pub fn scatter(path: &Path, s: &Scatter<'_>) -> Result<()> {
+    crate::io::write_atomic_via(path, |p| scatter_to(p, s))
+}
+
+fn scatter_to(path: &Path, s: &Scatter<'_>) -> Result<()> {
     let [x0, x1, y0, y1] = scatter_bounds(s);
     let (px, py) = (((x1 - x0) * 0.03).max(1e-9), ((y1 - y0) * 0.05).max(1e-9));
     let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
