@@ -1,9 +1,11 @@
 //! A sharded scan through a real batch scheduler: `scripts/slurm/local-cluster.sh` brings up
 //! a one-node Slurm cluster (munged, slurmctld, slurmd) in a temporary directory,
-//! `scripts/slurm/submit.sh` submits a 4-shard scan of `models/five_link.toml` as an array
-//! job and `gaitfind merge` as a job that depends on it, and the merged `solutions.json` and
-//! `scan.csv` must be byte-identical to those of one unsharded `gaitfind search -o` run on
-//! this machine, apart from the timings (`wall_seconds`, set to 0 in both before comparing).
+//! `scripts/slurm/submit.sh` submits a 4-shard scan of `models/three_link.toml` as an array
+//! job and `gaitfind merge` as a job that depends on it. Each array task must have scanned
+//! its own quarter of the grid (shard I+1 of 4 for task I, as the shards' manifest.json
+//! say, their point ranges tiling the grid), and the merged `solutions.json` and `scan.csv`
+//! must be byte-identical to those of one unsharded `gaitfind search -o` run on this
+//! machine, apart from the timings (`wall_seconds`, set to 0 in both before comparing).
 //! A second submission whose shards all fail must get its merge job cancelled (not left
 //! pending). The daemons are stopped by their PIDs when the test ends, passed or failed
 //! (the [`Cluster`] guard), and `ps` must no longer list them.
@@ -17,9 +19,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-/// The scan: five_link's first search on a 4⁵ grid (1 024 half-maps; it finds gaits).
-const MODEL: &str = "five_link.toml";
-const GRID: &str = "4";
+/// The scan: three_link's first search on a 15³ grid (3 375 half-maps, about 4 s of CPU;
+/// it finds two gaits, one of them from a sign-change cell across a shard boundary).
+const MODEL: &str = "three_link.toml";
+const GRID: &str = "15";
 const SHARDS: usize = 4;
 /// How long the merge job may take to finish after submission.
 const JOB_WAIT: Duration = Duration::from_secs(240);
@@ -268,6 +271,41 @@ fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// Shard directories `out/shard-0` … : task I scanned shard I+1 of [`SHARDS`] (the array
+/// variables chose it), and their point ranges tile the grid.
+fn check_shards(out: &Path) {
+    let mut next = 0;
+    for i in 0..SHARDS {
+        let file = out.join(format!("shard-{i}")).join("manifest.json");
+        let m: serde_json::Value = serde_json::from_str(&read(&file))
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let want = serde_json::json!({"index": i + 1, "count": SHARDS});
+        assert_eq!(
+            m["shard"],
+            want,
+            "{}: which shard task {i} scanned",
+            file.display()
+        );
+        assert_eq!(m["status"], "complete", "{}", file.display());
+        assert_eq!(
+            m["range"]["first"],
+            next,
+            "{}: where the range starts",
+            file.display()
+        );
+        next = m["range"]["end"].as_u64().expect("range.end");
+        let points = m["grid"]["points"].as_u64().expect("grid.points");
+        if i + 1 == SHARDS {
+            assert_eq!(
+                next,
+                points,
+                "{}: the last shard ends the grid",
+                file.display()
+            );
+        }
+    }
+}
+
 /// The merged result in `merged` equals the unsharded one in `local`.
 fn compare(local: &Path, merged: &Path) {
     let a = read(&local.join("scan.csv"));
@@ -377,10 +415,7 @@ fn sharded_scan_through_slurm_matches_one_run() {
         vec!["COMPLETED"; SHARDS],
         "the array job {search}'s tasks"
     );
-    for i in 0..SHARDS {
-        let dir = out.join(format!("shard-{i}"));
-        assert!(dir.is_dir(), "no {}", dir.display());
-    }
+    check_shards(&out);
     compare(&local, &out.join("merged"));
 
     // Shards that fail (an unknown search) must cancel the merge, not leave it pending.
