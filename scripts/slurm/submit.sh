@@ -21,8 +21,9 @@ Prints SEARCH_JOB=<id> and MERGE_JOB=<id> on stdout.
   -s, --search NAME       the [search.NAME] to scan (default: the model's first)
   -n, --shards N          how many array tasks (default 4)
   -g, --gaitfind PATH     the gaitfind binary (default: `gaitfind` on the nodes' PATH)
-  -c, --cpus-per-task C   CPUs per shard (sbatch --cpus-per-task, and gaitfind --threads C);
-                          default: the cluster's, and gaitfind uses the CPUs it is given
+  -c, --cpus-per-task C   CPUs per job (sbatch --cpus-per-task, and --threads C for
+                          search and merge); default: the cluster's, and gaitfind uses
+                          the CPUs it is given
   -p, --partition P       sbatch --partition, for every job
   -t, --time LIMIT        sbatch --time, for every job (e.g. 30:00)
   -A, --account A         sbatch --account, for every job
@@ -147,7 +148,9 @@ merge_cmd=("$gaitfind" merge)
 for ((i = 0; i < shards; i++)); do
   merge_cmd+=("$out/shard-$i")
 done
-merge_cmd+=(-o "$out/merged" ${merge_args[@]+"${merge_args[@]}"})
+merge_cmd+=(-o "$out/merged")
+[ -z "$cpus" ] || merge_cmd+=(--threads "$cpus")
+merge_cmd+=(${merge_args[@]+"${merge_args[@]}"})
 cat >"$out/slurm/merge.sh" <<EOF
 #!/usr/bin/env bash
 # Written by scripts/slurm/submit.sh: merges the $shards shards into one result.
@@ -158,10 +161,11 @@ chmod +x "$out/slurm/search.sh" "$out/slurm/merge.sh"
 
 array="0-$((shards - 1))"
 [ -z "$max_running" ] || array+="%$max_running"
-common=(--parsable --chdir="$out" ${sbatch_args[@]+"${sbatch_args[@]}"})
-search_sbatch=(sbatch "${common[@]}" --job-name=gaitfind-search --array="$array")
-[ -z "$cpus" ] || search_sbatch+=(--cpus-per-task="$cpus")
-search_sbatch+=(--output="$out/logs/search-%A_%a.out" "$out/slurm/search.sh")
+common=(--parsable --chdir="$out")
+[ -z "$cpus" ] || common+=(--cpus-per-task="$cpus")
+common+=(${sbatch_args[@]+"${sbatch_args[@]}"})
+search_sbatch=(sbatch "${common[@]}" --job-name=gaitfind-search --array="$array"
+  --output="$out/logs/search-%A_%a.out" "$out/slurm/search.sh")
 # The merge job's sbatch command for search job $1. afterok: only when every task
 # succeeded; kill-on-invalid-dep: a failed shard cancels the merge instead of leaving it
 # pending for ever.
