@@ -225,7 +225,7 @@ impl Manifest {
         Ok((m, value))
     }
 
-    /// This manifest's fields as JSON values read back from its text (as [`read`] gives
+    /// This manifest's fields as JSON values read back from its text (as [`Manifest::read`] gives
     /// them: both sides of a comparison go through the same parser).
     pub fn value(&self) -> Value {
         let text = serde_json::to_string(self).expect("invariant: a manifest serialises");
