@@ -1,5 +1,5 @@
 //! What a scan with `-o DIR` keeps on disk so that it can be resumed, split into shards
-//! and merged: `manifest.json` (what the run is, [`Manifest`]), `points.chunks` (the scan's
+//! and merged: `manifest.json` (what the run is, [`manifest::Manifest`]), `points.chunks` (the scan's
 //! points, [`chunks`]) and, for a shard, `starts.txt` (its Newton solves).
 
 pub mod chunks;
