@@ -32,6 +32,15 @@ pub fn run(o: &CheckOpts) -> Result<u8> {
         )?,
         Root::Floating => writeln!(out, "root: `{}` floating", m.bodies()[m.root_body()].name)?,
     }
+    if m.slope() != 0.0 {
+        let [gx, gy] = m.gravity_vector();
+        writeln!(
+            out,
+            "slope: γ = {} rad ({:.4}°), downhill toward +x; gravity in the ground's frame ({gx:.6}, {gy:.6}) m/s²",
+            m.slope(),
+            m.slope().to_degrees()
+        )?;
+    }
     writeln!(out, "\nbodies (frame: [along axis, perpendicular], m):")?;
     for b in m.bodies() {
         let parent = b

@@ -1,5 +1,5 @@
 //! Assembly of `M(q)` and `Q − C q̇²` from the precomputed tables: the composite-body
-//! terms of every coupled pair, gravity, a floating root's rows, and the force elements.
+//! terms of every coupled pair, gravity (normal and, on a slope, along the ground), a floating root's rows, and the force elements.
 
 use super::tables::{Eom, Scratch, Workspace, SMALL};
 use crate::model::{Force, Vec2};
@@ -61,6 +61,9 @@ impl Eom {
             ws.m[0] = S::cst(self.m_tot);
             ws.m[n + 1] = S::cst(self.m_tot);
             ws.b[1] = S::cst(-self.g * self.m_tot);
+            if self.gs != 0.0 {
+                ws.b[0] = S::cst(self.gs * self.m_tot);
+            }
         }
         for bj in 0..n {
             if bj < base {
@@ -69,6 +72,10 @@ impl Eom {
             let hw = ws.hw[bj];
             ws.m[bj * n + bj] = S::cst(diag[bj - base]);
             ws.b[bj] -= hw[0] * self.g;
+            if self.gs != 0.0 {
+                // Q_j = g⃗ · ∂(R h_j)/∂θ_j with ∂(R h)/∂θ = (−hw_y, hw_x).
+                ws.b[bj] -= hw[1] * self.gs;
+            }
             if base == 2 {
                 let w2 = qd[bj] * qd[bj];
                 ws.m[bj] = -hw[1];

@@ -24,7 +24,8 @@ pub struct PointKinematics {
 pub struct Energy {
     /// Kinetic energy, including inertial couplings (J).
     pub kinetic: f64,
-    /// Gravitational potential energy, zero at y = 0 (J).
+    /// Gravitational potential energy `−m g⃗·r_cm`, zero at the origin of the ground's frame
+    /// (J); on level ground `m g y_cm`.
     pub gravity: f64,
     /// Spring potential energy (J).
     pub spring: f64,
@@ -152,6 +153,19 @@ impl Eom {
         for j in 0..self.nb {
             moment_y += ws.hw[self.base + j][1];
         }
+        let mut potential = self.g * moment_y;
+        if self.gs != 0.0 {
+            let x_root = if self.base == 2 {
+                q[0]
+            } else {
+                self.root_at[0]
+            };
+            let mut moment_x = self.m_tot * x_root;
+            for j in 0..self.nb {
+                moment_x += ws.hw[self.base + j][0];
+            }
+            potential -= self.gs * moment_x;
+        }
         let mut spring = 0.0;
         for f in &self.forces {
             if let Force::Spring {
@@ -167,7 +181,7 @@ impl Eom {
         }
         Energy {
             kinetic: 0.5 * ke,
-            gravity: self.g * moment_y,
+            gravity: potential,
             spring,
         }
     }
@@ -188,8 +202,8 @@ impl Eom {
         p
     }
 
-    /// The force the support exerts on the tree at the pin (N): rate of change of the
-    /// total momentum minus gravity. Zero (to rounding) for a floating root.
+    /// The force the support exerts on the tree at the pin (N, ground frame): rate of
+    /// change of the total momentum minus gravity `m g (sin γ, −cos γ)`. Zero (to rounding) for a floating root.
     pub fn pin_force(&self, q: &[f64], qd: &[f64], qdd: &[f64]) -> Vec2 {
         self.pin_force_s(q, qd, qdd)
     }
@@ -209,6 +223,9 @@ impl Eom {
             f[1] += hw[0] * al - hw[1] * (w * w);
         }
         f[1] += S::cst(self.m_tot * self.g);
+        if self.gs != 0.0 {
+            f[0] -= S::cst(self.m_tot * self.gs);
+        }
         f
     }
 }

@@ -13,7 +13,12 @@ pub struct Eom {
     pub(super) nb: usize,
     pub(super) base: usize,
     pub(super) root_at: Vec2,
+    /// Gravity's component normal to the ground, `g cos γ` (exactly `g` on level ground).
     pub(super) g: f64,
+    /// Gravity's component along the ground (downhill, +x), `g sin γ` (zero on level ground,
+    /// and then every term it would add is skipped, so level-ground results are those of
+    /// the level-ground code bit for bit).
+    pub(super) gs: f64,
     pub(super) m_tot: f64,
     pub(super) h: Vec<Vec2>,
     pub(super) diag: Vec<f64>,
@@ -168,12 +173,14 @@ impl Eom {
             Root::Pinned { at } => at,
             Root::Floating => [0.0, 0.0],
         };
+        let (sin_slope, cos_slope) = libm::sincos(model.slope);
         Self {
             n,
             nb,
             base,
             root_at,
-            g: model.gravity,
+            g: model.gravity * cos_slope,
+            gs: model.gravity * sin_slope,
             m_tot: model.total_mass(),
             h,
             diag,

@@ -120,6 +120,7 @@ pub struct Model {
     pub(crate) root: Root,
     pub(crate) forces: Vec<Force>,
     pub(crate) gravity: f64,
+    pub(crate) slope: f64,
     pub(crate) parameters: Parameters,
     pub(crate) source: String,
     pub(crate) overrides: Vec<(String, f64)>,
@@ -157,6 +158,17 @@ impl Model {
     /// Gravitational acceleration (m/s², parameter `g`, default 9.81).
     pub fn gravity(&self) -> f64 {
         self.gravity
+    }
+    /// The ground's inclination γ (rad, top-level key `slope`, default 0). The model is
+    /// written in the ground's frame: x along the slope, downhill toward +x, y normal to it;
+    /// gravity there is `g (sin γ, −cos γ)`. Every phase and re-rooted tree keeps it.
+    pub fn slope(&self) -> f64 {
+        self.slope
+    }
+    /// The gravity vector in the ground's frame (m/s²): `g (sin γ, −cos γ)`.
+    pub fn gravity_vector(&self) -> Vec2 {
+        let (s, c) = libm::sincos(self.slope);
+        [self.gravity * s, -(self.gravity * c)]
     }
     /// The evaluated parameters (built-ins `pi` and `g` included).
     pub fn parameters(&self) -> &Parameters {

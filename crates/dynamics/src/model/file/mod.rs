@@ -15,7 +15,7 @@ use ctx::{Ctx, Lines};
 use spec::FileSpec;
 
 use super::validate::check_mass_matrix_at_rest;
-use super::Model;
+use super::{params, Model};
 use crate::ModelError;
 
 impl Model {
@@ -58,6 +58,7 @@ fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, ModelError> {
     let spec: FileSpec = toml::from_str(src).map_err(|e| toml_error(src, e))?;
     let ctx = Ctx::new(Lines(src), &spec.parameters, overrides)?;
     let gravity = ctx.params.get("g").expect("invariant: g is built in");
+    let slope = read_slope(&ctx, spec.slope.as_ref())?;
     let mut bodies = bodies::read(&ctx, &spec.bodies)?;
     let root_body = tree::link(&ctx, &spec, &mut bodies)?;
     let root = tree::hold(&ctx, &spec.root, &mut bodies, root_body)?;
@@ -70,12 +71,33 @@ fn load(src: &str, overrides: &[(String, f64)]) -> Result<Model, ModelError> {
         root,
         forces,
         gravity,
+        slope,
         parameters: ctx.params,
         source: src.to_string(),
         overrides: overrides.to_vec(),
     };
     check_mass_matrix_at_rest(&model)?;
     Ok(model)
+}
+
+/// The top-level `slope` (rad, 0 when absent): finite and strictly between −π/2 and π/2,
+/// so that gravity still presses the ground (its normal component `g cos γ` is positive).
+fn read_slope(
+    ctx: &Ctx<'_>,
+    v: Option<&toml::Spanned<params::NumOrExpr>>,
+) -> Result<f64, ModelError> {
+    let Some(v) = v else { return Ok(0.0) };
+    let gamma = ctx.num(v, "slope")?;
+    if gamma.abs() >= std::f64::consts::FRAC_PI_2 {
+        return Err(ModelError::Invalid {
+            toml_path: "slope".into(),
+            reason: format!(
+                "the slope γ = {gamma} rad must lie strictly between −π/2 and π/2 (the ground's inclination, downhill toward +x)"
+            ),
+            line: ctx.lines.of(v.span().start),
+        });
+    }
+    Ok(gamma)
 }
 
 /// A TOML syntax or type error, located and worded for the user.

@@ -17,6 +17,9 @@ pub(super) struct FileSpec {
     pub(super) description: String,
     #[serde(default)]
     pub(super) parameters: BTreeMap<String, Spanned<NumOrExpr>>,
+    /// The ground's inclination γ (rad), downhill toward +x.
+    #[serde(default)]
+    pub(super) slope: Option<Spanned<NumOrExpr>>,
     pub(super) root: RootSpec,
     #[serde(rename = "body")]
     pub(super) bodies: Vec<BodySpec>,
