@@ -52,6 +52,14 @@ impl Eom {
         out[..self.n * self.n].copy_from_slice(&ws.m);
     }
 
+    /// [`Eom::mass_matrix_to`] in any scalar type: with [`Dual`](crate::Dual) angles the
+    /// tangent is the directional derivative of `M(q)`.
+    pub fn mass_matrix_s<S: Scalar>(&self, q: &[S], out: &mut [S], ws: &mut Workspace<S>) {
+        let zeros = vec![S::cst(0.0); self.n];
+        self.assemble(q, &zeros, ws);
+        out[..self.n * self.n].copy_from_slice(&ws.m);
+    }
+
     /// Kinematics of the point `local` (body frame) of body `body`. Pass `qdd` (and
     /// `qddd`) to get acceleration (and jerk); otherwise those are zero.
     pub fn point(
