@@ -52,7 +52,7 @@ pub use report::{
 };
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, ZeroPoint};
 pub use spec::{
-    DirectionSpec, GridKind, GridSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec, SearchSpec,
-    SectionSpec, StartSpec, StepsSpec, UnknownSpec,
+    DirectionSpec, GridKind, GridSpec, ImpactSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec,
+    SearchSpec, SectionSpec, StartSpec, StepsSpec, UnknownSpec,
 };
 pub use steps::{StepReport, StepsError, Walk, WalkObserver, WalkOptions, WalkReport, WalkStop};

@@ -77,6 +77,10 @@ pub struct SectionSpec {
     /// Give up if the section is not reached by this time (s; default 10).
     #[serde(default = "ten")]
     pub t_max: f64,
+    /// Arming rule: an expression of state quantities; a crossing counts only where it is
+    /// positive at the crossing (default: every crossing counts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub when: Option<String>,
 }
 
 fn one() -> usize {
@@ -190,12 +194,22 @@ pub struct StepsSpec {
     /// pinned root.
     pub contacts: Vec<String>,
     /// The grab (touchdown) event; `{next}` stands for the next contact as `body_point`
-    /// (e.g. `vy_{next}`).
+    /// (e.g. `vy_{next}`), `{stance}` for the body of the current contact (in the event and
+    /// its `when`).
     pub grab: SectionSpec,
     /// Crossings of the grab event earlier than this after a step's start are ignored
     /// (s; default 0): the event is armed only then, with the sign it has at that time.
     #[serde(default)]
     pub after: f64,
+}
+
+/// The plastic impact that ends a step map: the contact that strikes at the section.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImpactSpec {
+    /// The new contact point `body.point` (of the last phase's tree); the tree re-roots
+    /// there, pinned, and the old root lets go.
+    pub contact: String,
 }
 
 /// A whole search.
@@ -216,8 +230,17 @@ pub struct SearchSpec {
     pub phases: Vec<PhaseSpec>,
     /// The section event (ends the last phase).
     pub section: SectionSpec,
-    /// Conditions r(x) = 0 at the section state.
+    /// Conditions r(x) = 0 at the section state (a half-map; a step map has none).
+    #[serde(default)]
     pub conditions: Vec<String>,
+    /// A step map: the plastic impact at the section. The conditions are then
+    /// P(x) − x = 0, with P the [`returns`](Self::returns) after the impact.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub impact: Option<ImpactSpec>,
+    /// A step map's return values: one expression per unknown, in order, evaluated on the
+    /// re-rooted tree just after the impact (its positions measured from the new contact).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub returns: Vec<String>,
     /// The scan grid.
     #[serde(default)]
     pub grid: GridSpec,

@@ -262,8 +262,16 @@ impl<'a> Walk<'a> {
 
     /// The grab event of step `step`, with `{next}` filled in.
     pub fn grab_event(&self, step: usize) -> String {
+        self.fill(step, &self.spec.grab.event)
+    }
+
+    /// `text` for step `step`: `{next}` is the next contact as `body_point`, `{stance}`
+    /// the body of the current one.
+    fn fill(&self, step: usize, text: &str) -> String {
         let (b, p) = self.contact(step);
-        self.spec.grab.event.replace("{next}", &format!("{b}_{p}"))
+        let stance = &self.contacts[step % self.contacts.len()].0;
+        text.replace("{next}", &format!("{b}_{p}"))
+            .replace("{stance}", stance)
     }
 
     /// Walks `steps` steps from the start state at the unknowns `x`, calling `obs` for the
@@ -356,6 +364,22 @@ impl<'a> Walk<'a> {
             "steps.grab.event",
         )
         .map_err(StepsError::Expression)?;
+        let when = self
+            .spec
+            .grab
+            .when
+            .as_ref()
+            .map(|w| {
+                Compiled::new(
+                    model,
+                    self.map.unknown_names(),
+                    &self.fill(step, w),
+                    Scope::State,
+                    "steps.grab.when",
+                )
+            })
+            .transpose()
+            .map_err(StepsError::Expression)?;
         let eom = Arc::new(Eom::new(model));
         let grab = &self.spec.grab;
         let mut ev = SectionEvent::new(
@@ -366,7 +390,8 @@ impl<'a> Walk<'a> {
                 occurrence: grab.occurrence,
             },
             x,
-        );
+        )
+        .with_when(when);
         let mut sys = MultibodySystem::new(eom.clone());
         let tol = Tolerances::scalar(opts.tolerance, opts.tolerance);
         let mut solver = Solver::new(opts.method, y.len(), tol).map_err(StepsError::Setup)?;

@@ -24,6 +24,11 @@
 //!   three interior points, and two crossings inside one step are found however close they
 //!   are (down to that resolution), where sampling misses any pair between two samples.
 //!   Refinement then evaluates that one component only.
+//!
+//! An event may also have an arming rule ([`EventSet::has_arming`]): each of its crossings
+//! that passes the direction filter is located, and counted towards the occurrence only
+//! where [`EventSet::armed`] accepts the state there (a heel strike that counts only with
+//! the stance leg past the vertical). Such events are always sampled.
 
 use super::dense::{bernstein, DenseStep, Interpolant};
 use super::root::find_root;
@@ -102,6 +107,21 @@ pub trait EventSet {
         let _ = i;
         None
     }
+
+    /// Returns true if and only if event `i` has an arming rule: then each of its
+    /// crossings that passes the direction filter is located and counted only where
+    /// [`armed`](EventSet::armed) says so. Read once per `integrate()` call. Default: false.
+    fn has_arming(&self, i: usize) -> bool {
+        let _ = i;
+        false
+    }
+
+    /// Whether a crossing of event `i` located at `(t, y)` counts (only called for events
+    /// with [`has_arming`](EventSet::has_arming)). Must not allocate. Default: true.
+    fn armed(&mut self, i: usize, t: f64, y: &[f64]) -> bool {
+        let _ = (i, t, y);
+        true
+    }
 }
 
 /// No events.
@@ -142,8 +162,11 @@ pub(crate) struct EventTracker {
     specs: Vec<EventSpec>,
     /// `(j, c)` per event when every event is a component level `y_j − c`.
     levels: Vec<(usize, f64)>,
-    /// True if and only if every event of the current call is a component level.
+    /// True if and only if every event of the current call is a component level (and none
+    /// has an arming rule).
     all_levels: bool,
+    /// Whether each event has an arming rule ([`EventSet::has_arming`]).
+    arming: Vec<bool>,
     /// Last nonzero sign of each g (0 if none seen yet in this call).
     sign: Vec<i8>,
     /// Time and value of g at the previous sample of each event.
@@ -192,7 +215,10 @@ impl EventTracker {
                 None => break,
             }
         }
-        self.all_levels = self.levels.len() == m;
+        self.arming.clear();
+        self.arming.extend((0..m).map(|i| events.has_arming(i)));
+        // An armed event is checked at each located crossing, on the sampled path.
+        self.all_levels = self.levels.len() == m && !self.arming.contains(&true);
         self.count[..m].fill(0);
         events.eval(t, y, &mut self.g_prev[..m]);
         for (s, &g) in self.sign[..m].iter_mut().zip(&self.g_prev[..m]) {
@@ -207,6 +233,21 @@ impl EventTracker {
     /// one. A zero sample carries no sign and changes nothing.
     #[inline]
     fn sample(&mut self, i: usize, g: f64) -> bool {
+        self.crossed(i, g) && self.reached(i)
+    }
+
+    /// Counts a qualifying crossing of event `i`; returns true if and only if it is the
+    /// stopping one.
+    #[inline]
+    fn reached(&mut self, i: usize) -> bool {
+        self.count[i] += 1;
+        self.count[i] == self.specs[i].occurrence
+    }
+
+    /// Takes the sample `g` of event `i`: returns true if and only if it completes a
+    /// crossing that passes the direction filter (not yet counted).
+    #[inline]
+    fn crossed(&mut self, i: usize, g: f64) -> bool {
         let s_new = sign(g);
         if s_new == 0 {
             return false;
@@ -216,12 +257,7 @@ impl EventTracker {
         if s_old == 0 || s_old == s_new {
             return false;
         }
-        let spec = self.specs[i];
-        if !spec.direction.accepts(s_old, s_new) {
-            return false;
-        }
-        self.count[i] += 1;
-        self.count[i] == spec.occurrence
+        self.specs[i].direction.accepts(s_old, s_new)
     }
 
     /// Scans the step of `dense` (which ends at the state `y_end`). Returns the event index
@@ -250,10 +286,22 @@ impl EventTracker {
             }
             let mut best: Option<(usize, f64)> = None;
             for i in 0..m {
-                if !self.sample(i, self.g_cur[i]) {
-                    continue;
-                }
-                let te = self.locate(events, dense, i, tj);
+                let te = if self.arming[i] {
+                    if !self.crossed(i, self.g_cur[i]) {
+                        continue;
+                    }
+                    let te = self.locate(events, dense, i, tj);
+                    dense.eval_unchecked(te, &mut self.y_tmp);
+                    if !events.armed(i, te, &self.y_tmp) || !self.reached(i) {
+                        continue;
+                    }
+                    te
+                } else {
+                    if !self.sample(i, self.g_cur[i]) {
+                        continue;
+                    }
+                    self.locate(events, dense, i, tj)
+                };
                 match best {
                     Some((_, tb)) if tb <= te => {}
                     _ => best = Some((i, te)),

@@ -45,7 +45,9 @@ impl ModelHalfMap {
         let s = Search { name, spec };
         let unknown_names = unknowns(&s, model)?;
         let n = unknown_names.len();
-        counting(&s, n)?;
+        if spec.impact.is_none() {
+            counting(&s, n)?;
+        }
         let (phases, phase_models) = compile_phases(&s, model, &unknown_names)?;
         let first = phase_models[0].clone();
         let last_model = phase_models
@@ -60,6 +62,7 @@ impl ModelHalfMap {
         }
         let list =
             |m: &Model, texts: &[String], key: &str| state_list(&s, m, &unknown_names, texts, key);
+        let step = super::stepmap::compile(name, spec, &last_model, &unknown_names)?;
         let conditions = list(&last_model, &spec.conditions, "conditions")?;
         let watch = list(&first, &spec.watch, "watch")?;
         let at_start = list(&first, &spec.at_start, "at_start")?;
@@ -87,6 +90,8 @@ impl ModelHalfMap {
             .chain(&watch)
             .chain(&at_start)
             .chain(spacing.iter())
+            .chain(step.iter().flat_map(|st| st.returns()))
+            .chain(phases.iter().filter_map(|p| p.exit_when.as_ref()))
             .map(|c| c.vars().len())
             .max()
             .unwrap_or(0)
@@ -105,6 +110,7 @@ impl ModelHalfMap {
             event,
             event_spec,
             conditions,
+            step,
             watch,
             at_start,
             touchdown,
@@ -237,6 +243,14 @@ fn compile_phases(
         };
         check_names(&pm, unknown_names, &names_place)?;
         let exit = Compiled::new(&pm, unknown_names, &ev.event, Scope::State, &what)?;
+        let exit_when = ev
+            .when
+            .as_ref()
+            .map(|w| {
+                let key = what.strip_suffix(".event").unwrap_or(&what);
+                Compiled::new(&pm, unknown_names, w, Scope::State, &format!("{key}.when"))
+            })
+            .transpose()?;
         let direction: Direction = ev.direction.into();
         let transfer = match phase_models.last() {
             Some(prev) => transfer(prev, &pm, ps, &pplace)?,
@@ -256,6 +270,7 @@ fn compile_phases(
                 direction,
                 occurrence: ev.occurrence,
             },
+            exit_when,
             transfer,
         });
         phase_models.push(pm);
@@ -565,7 +580,7 @@ fn grid_and_tolerance(
 
 #[cfg(test)]
 mod tests {
-    use super::super::problem::HalfMap;
+    use super::super::problem::{HalfMap, PointFailure};
     use super::*;
 
     fn two_link() -> (String, SearchSpec) {
@@ -617,6 +632,57 @@ mod tests {
             (at.tolerance(), at.method(), at.exit_occurrence(0)),
             (1e-12, Method::Radau5, 3)
         );
+    }
+
+    /// Section times of `spec` at `x` with the section's `occurrence` and arming rule.
+    fn section_time(src: &str, spec: &SearchSpec, occurrence: usize, when: Option<&str>) -> f64 {
+        let mut spec = spec.clone();
+        spec.section.occurrence = occurrence;
+        spec.section.when = when.map(String::from);
+        // A long enough t_max for three swings.
+        spec.section.t_max = 20.0;
+        let map = ModelHalfMap::new(&Model::from_toml_str(src).unwrap(), "k1", &spec).unwrap();
+        let mut r = vec![0.0; map.n_conditions()];
+        map.eval(&[1.0, -2.0], &mut r, &mut map.workspace())
+            .expect("evaluates")
+            .t
+    }
+
+    #[test]
+    fn when_skips_the_crossings_where_it_is_not_positive() {
+        let (src, spec) = two_link();
+        let (t1, t2, t3) = (
+            section_time(&src, &spec, 1, None),
+            section_time(&src, &spec, 2, None),
+            section_time(&src, &spec, 3, None),
+        );
+        assert!(t1 < t2 && t2 < t3, "{t1} {t2} {t3}");
+        // Armed only after the first crossing: the second crossing is the first counted.
+        let mid = 0.5 * (t1 + t2);
+        let armed = section_time(&src, &spec, 1, Some(&format!("t - {mid}")));
+        // (An armed event is located on sampled values, a plain level on its polynomial:
+        // the two agree to the event-time tolerance, 1e-13 s, not bit for bit.)
+        assert!((armed - t2).abs() < 1e-11, "{armed} vs {t2}");
+        // Occurrences count armed crossings only.
+        let second = section_time(&src, &spec, 2, Some(&format!("t - {mid}")));
+        assert!((second - t3).abs() < 1e-11, "{second} vs {t3}");
+        // A rule that is never positive leaves no crossing.
+        let mut never = spec.clone();
+        never.section.when = Some("-1 - t".into());
+        let map = ModelHalfMap::new(&Model::from_toml_str(&src).unwrap(), "k1", &never).unwrap();
+        let mut r = vec![0.0; 2];
+        assert!(matches!(
+            map.eval(&[1.0, -2.0], &mut r, &mut map.workspace()),
+            Err(PointFailure::EventNotFound { .. })
+        ));
+    }
+
+    #[test]
+    fn a_when_that_does_not_compile_names_its_key() {
+        let (src, mut spec) = two_link();
+        spec.section.when = Some("th_nobody".into());
+        let e = ModelHalfMap::new(&Model::from_toml_str(&src).unwrap(), "k1", &spec).unwrap_err();
+        assert!(e.to_string().contains("search.k1.section.when"), "{e}");
     }
 
     #[test]

@@ -16,7 +16,11 @@ impl HalfMap for ModelHalfMap {
         self.unknown_names.len()
     }
     fn n_conditions(&self) -> usize {
-        self.conditions.len()
+        if self.step.is_some() {
+            self.unknown_names.len()
+        } else {
+            self.conditions.len()
+        }
     }
     fn workspace(&self) -> HalfMapWorkspace {
         self.new_workspace()
@@ -51,6 +55,17 @@ impl HalfMap for ModelHalfMap {
         ws: &mut HalfMapWorkspace,
     ) -> Result<Crossing, PointFailure> {
         self.jacobian_to(x, r, jac, ws)
+    }
+
+    fn floquet(
+        &self,
+        x: &[f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Option<Result<crate::floquet::Floquet, PointFailure>> {
+        if let Some(st) = &self.step {
+            return Some(self.step_floquet(st, x, ws));
+        }
+        None
     }
 
     fn grid_to_unknowns(
@@ -97,6 +112,9 @@ impl ModelHalfMap {
         r: &mut [f64],
         ws: &mut HalfMapWorkspace,
     ) -> Result<(), PointFailure> {
+        if let Some(st) = &self.step {
+            return self.step_residuals(st, t, x, r, ws);
+        }
         let eom = self.last_eom().clone();
         let n = eom.n_coords();
         let need_acc = self.conditions.iter().any(Compiled::needs_accel);

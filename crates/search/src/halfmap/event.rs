@@ -21,6 +21,8 @@ pub struct SectionEvent {
     ws: Workspace<f64>,
     /// The state component the event function is, when it is one (the common case).
     direct: Option<usize>,
+    /// The arming rule: a crossing counts only where this is positive.
+    when: Option<Compiled>,
 }
 
 impl SectionEvent {
@@ -39,7 +41,45 @@ impl SectionEvent {
             buf: vec![0.0; k],
             ws,
             direct,
+            when: None,
         }
+    }
+
+    /// The same event with the arming rule `when` (a crossing counts only where `when` is
+    /// positive at the crossing; `None`: every crossing counts).
+    pub fn with_when(mut self, when: Option<Compiled>) -> Self {
+        if let Some(w) = &when {
+            let k = w.vars().len().max(self.buf.len());
+            self.buf.resize(k, 0.0);
+        }
+        self.when = when;
+        self
+    }
+
+    /// The event function (`when` false) or the arming rule (`when` true) at `(t, y)`,
+    /// with the accelerations when it needs them.
+    fn value(&mut self, when: bool, t: f64, y: &[f64]) -> f64 {
+        let c = match (when, &self.when) {
+            (true, Some(w)) => w,
+            _ => &self.expr,
+        };
+        let n = self.eom.n_coords();
+        let qdd = if c.needs_accel() {
+            let (q, qd) = y[..2 * n].split_at(n);
+            match self.eom.qdd_to(q, qd, &mut self.qdd, &mut self.ws) {
+                Ok(()) => Some(&self.qdd[..]),
+                Err(_) => None,
+            }
+        } else {
+            None
+        };
+        let inp = Inputs {
+            t,
+            x: &self.x,
+            y,
+            qdd,
+        };
+        c.eval(&self.eom, &inp, &mut self.buf)
     }
 }
 
@@ -58,22 +98,12 @@ impl EventSet for SectionEvent {
             g[0] = y[i];
             return;
         }
-        let n = self.eom.n_coords();
-        let qdd = if self.expr.needs_accel() {
-            let (q, qd) = y[..2 * n].split_at(n);
-            match self.eom.qdd_to(q, qd, &mut self.qdd, &mut self.ws) {
-                Ok(()) => Some(&self.qdd[..]),
-                Err(_) => None,
-            }
-        } else {
-            None
-        };
-        let inp = Inputs {
-            t,
-            x: &self.x,
-            y,
-            qdd,
-        };
-        g[0] = self.expr.eval(&self.eom, &inp, &mut self.buf);
+        g[0] = self.value(false, t, y);
+    }
+    fn has_arming(&self, _i: usize) -> bool {
+        self.when.is_some()
+    }
+    fn armed(&mut self, _i: usize, t: f64, y: &[f64]) -> bool {
+        self.when.is_none() || self.value(true, t, y) > 0.0
     }
 }

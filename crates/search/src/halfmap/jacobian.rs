@@ -86,14 +86,24 @@ impl ModelHalfMap {
                 .map_err(|e| PointFailure::Integration(IntegrateError::Rhs { t, source: e }))?;
             let exit = self.phases[k].exit.clone();
             let yend = state[..d].to_vec();
-            let gdot = self.derivative(k, &exit, t, x, &yend, &f, 1.0, None, ws)?;
+            let gdot =
+                self.derivative_on(&self.phases[k].qeom, &exit, t, x, &yend, &f, 1.0, None, ws)?;
             if !(gdot.abs() > 1e-300) || !gdot.is_finite() {
                 return Err(PointFailure::TangentialCrossing { rate: gdot });
             }
             for col in 0..nu {
                 let phi = &state[d * (col + 1)..d * (col + 2)];
-                let gphi =
-                    self.derivative(k, &exit, t, x, &yend, phi, dt_total[col], Some(col), ws)?;
+                let gphi = self.derivative_on(
+                    &self.phases[k].qeom,
+                    &exit,
+                    t,
+                    x,
+                    &yend,
+                    phi,
+                    dt_total[col],
+                    Some(col),
+                    ws,
+                )?;
                 let dtau = -gphi / gdot;
                 dt_total[col] += dtau;
                 let tan = &mut ws.tangents[col];
@@ -102,24 +112,38 @@ impl ModelHalfMap {
             }
         }
         self.residuals(t, x, r, ws)?;
+        if let Some(st) = &self.step {
+            self.step_jacobian(st, t, x, &dt_total, jac, ws)?;
+            return Ok(Crossing { t });
+        }
         let kl = self.phases.len() - 1;
         let yend = ws.end.clone();
         for col in 0..nu {
             let tan = ws.tangents[col].clone();
             for (i, c) in self.conditions.iter().enumerate() {
-                jac[i * nu + col] =
-                    self.derivative(kl, c, t, x, &yend, &tan, dt_total[col], Some(col), ws)?;
+                jac[i * nu + col] = self.derivative_on(
+                    &self.phases[kl].qeom,
+                    c,
+                    t,
+                    x,
+                    &yend,
+                    &tan,
+                    dt_total[col],
+                    Some(col),
+                    ws,
+                )?;
             }
         }
         Ok(Crossing { t })
     }
 
-    /// Directional derivative of `c` of phase `k` at the state `y` along (`tangent_y`,
-    /// `dt`, unit vector `dxcol` in the unknowns).
+    /// Directional derivative of `c`, compiled for the tree of `eom` (a phase's
+    /// unconstrained equations), at the state `y` along (`tangent_y`, `dt`, unit vector
+    /// `dxcol` in the unknowns).
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn derivative(
+    pub(super) fn derivative_on(
         &self,
-        k: usize,
+        eom: &gaitfind_dynamics::Eom,
         c: &Compiled,
         t: f64,
         x: &[f64],
@@ -129,7 +153,6 @@ impl ModelHalfMap {
         dxcol: Option<usize>,
         ws: &mut HalfMapWorkspace,
     ) -> Result<f64, PointFailure> {
-        let eom = &self.phases[k].qeom;
         let n = eom.n_coords();
         for i in 0..2 * n {
             ws.dy[i] = Dual::new(y[i], tangent_y[i]);

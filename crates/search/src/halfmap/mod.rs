@@ -14,7 +14,9 @@
 //!   ([`PhaseObserver`]);
 //! - `jacobian`: the variational Jacobian;
 //! - `pair`: two points integrated side by side ([`HalfMap::eval2`]);
-//! - `eval`: [`ModelHalfMap`] as a [`HalfMap`].
+//! - `eval`: [`ModelHalfMap`] as a [`HalfMap`];
+//! - `stepmap`: a step map's impact at the section, its return values, their Jacobian,
+//!   the impact check and the multipliers.
 
 mod compile;
 mod eval;
@@ -24,10 +26,12 @@ mod model;
 mod pair;
 mod phases;
 mod problem;
+mod stepmap;
 mod workspace;
 
 pub use event::SectionEvent;
 pub use model::ModelHalfMap;
 pub use phases::PhaseObserver;
 pub use problem::{tolerance_problem, Crossing, HalfMap, PointFailure, MIN_TOLERANCE};
+pub use stepmap::ImpactCheck;
 pub use workspace::HalfMapWorkspace;

@@ -35,6 +35,8 @@ pub(super) struct Phase {
     pub(super) qeom: Arc<Eom>,
     pub(super) exit: Compiled,
     pub(super) exit_spec: EventSpec,
+    /// The exit event's arming rule (`when`).
+    pub(super) exit_when: Option<Compiled>,
     pub(super) transfer: Vec<Transfer>,
 }
 
@@ -55,6 +57,8 @@ pub struct ModelHalfMap {
     pub(super) event: Compiled,
     pub(super) event_spec: EventSpec,
     pub(super) conditions: Vec<Compiled>,
+    /// The impact and return values of a step map (`None` for a half-map).
+    pub(super) step: Option<super::stepmap::StepMap>,
     pub(super) watch: Vec<Compiled>,
     pub(super) at_start: Vec<Compiled>,
     pub(super) touchdown: Option<(usize, Vec2)>,
@@ -191,12 +195,20 @@ impl ModelHalfMap {
         &self.unknown_names
     }
 
-    /// The conditions' texts.
+    /// The conditions' texts (for a step map, `P_i − x_i` as `(return) - unknown`).
     pub fn condition_texts(&self) -> Vec<String> {
+        if let Some(st) = &self.step {
+            return st.condition_texts(&self.unknown_names);
+        }
         self.conditions
             .iter()
             .map(|c| c.text().to_string())
             .collect()
+    }
+
+    /// Returns true if and only if this search is a step map (it has an `impact`).
+    pub fn is_step_map(&self) -> bool {
+        self.step.is_some()
     }
 
     /// The reference energy, if the search defines one (J).
@@ -226,7 +238,8 @@ impl ModelHalfMap {
 
     /// The section event of this search, for unknowns `x`.
     pub fn section_event(&self, x: &[f64]) -> SectionEvent {
-        SectionEvent::new(self.eom.clone(), self.event.clone(), self.event_spec, x)
+        let when = self.phases.last().and_then(|p| p.exit_when.clone());
+        SectionEvent::new(self.eom.clone(), self.event.clone(), self.event_spec, x).with_when(when)
     }
 
     /// The section's time limit (s).

@@ -48,6 +48,13 @@ pub enum PointFailure {
         /// The event function's time derivative.
         rate: f64,
     },
+    /// A step map's impact at the section failed (a singular impact system), or its
+    /// linearisation has no multipliers.
+    #[error("impact at the section: {reason}")]
+    Impact {
+        /// Why.
+        reason: String,
+    },
     /// A slice passed to the map has the wrong length.
     #[error("`{what}` has {found} entries, expected {expected}")]
     DimensionMismatch {

@@ -105,7 +105,8 @@ impl ModelHalfMap {
                     p.exit.clone(),
                     p.exit_spec,
                     &vec![0.0; nu],
-                ),
+                )
+                .with_when(p.exit_when.clone()),
             })
             .collect();
         let wmax = self
@@ -119,6 +120,7 @@ impl ModelHalfMap {
             (Method::Dopri5, [p]) => {
                 let event = || {
                     SectionEvent::new(p.qeom.clone(), p.exit.clone(), p.exit_spec, &vec![0.0; nu])
+                        .with_when(p.exit_when.clone())
                 };
                 Some(PairWorkspace {
                     solver: DormandPrince45x2::new(
