@@ -40,15 +40,15 @@ pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapA
 pub use error::SearchError;
 pub use floquet::{Floquet, Multiplier, Stability};
 pub use halfmap::{
-    tolerance_problem, Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PhaseObserver,
-    PointFailure, SectionEvent, MIN_TOLERANCE,
+    tolerance_problem, Crossing, HalfMap, HalfMapWorkspace, ImpactCheck, ModelHalfMap,
+    PhaseObserver, PointFailure, SectionEvent, MIN_TOLERANCE,
 };
 pub use newton::{
     Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,
 };
 pub use report::{
-    default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, Touchdown, Travel,
-    REST_RATE, TIGHTEST_TOLERANCE,
+    default_grid, gait_report, search, GaitReport, SearchOptions, SearchReport, StepMapReport,
+    Touchdown, Travel, REST_RATE, STABILITY_TOL, TIGHTEST_TOLERANCE,
 };
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, ZeroPoint};
 pub use spec::{

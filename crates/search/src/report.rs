@@ -108,7 +108,28 @@ pub struct GaitReport {
     pub start_state: Vec<f64>,
     /// Section state `[q, q̇]`.
     pub end_state: Vec<f64>,
+    /// The gait's Floquet multipliers ([`HalfMap::floquet`]): `None` when the map defines
+    /// no cycle to linearise, `Some(Err)` when the linearisation failed at `x`.
+    pub floquet: Option<Result<crate::Floquet, String>>,
+    /// A step map's impact at the section and its step; `None` for a half-map.
+    pub step: Option<StepMapReport>,
 }
+
+/// What a step-map solution does in one step (docs/physics.md: step maps).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepMapReport {
+    /// Step time: the section time (s).
+    pub step_time: f64,
+    /// The impact, checked: impulse and the old contact's release velocity.
+    pub impact: crate::halfmap::ImpactCheck,
+    /// Why this zero of P(x) − x is not a gait (the ground would pull, or the old contact
+    /// would not leave it), with the numbers; `None` for a gait.
+    pub refused: Option<String>,
+}
+
+/// Tolerance on the largest multiplier's modulus for the stability verdict: within it of
+/// 1 a gait is neutral.
+pub const STABILITY_TOL: f64 = 1e-6;
 
 /// Settings of a whole search.
 #[derive(Debug, Clone, PartialEq)]
@@ -445,6 +466,10 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
         Err(_) => (f64::NAN, vec![f64::NAN; 2 * nc], None),
     };
     let start_state = ws.start_state().to_vec();
+    let floquet = map
+        .floquet(&nr.x, &mut ws)
+        .map(|r| r.map_err(|e| e.to_string()));
+    let step = step_report(map, &nr.x, half_period);
     let watch: Vec<(String, f64, f64)> = map
         .watch_exprs()
         .iter()
@@ -497,7 +522,20 @@ pub fn gait_report(map: &ModelHalfMap, nr: &NewtonReport, opts: &SearchOptions) 
         at_start,
         start_state,
         end_state,
+        floquet,
+        step,
     }
+}
+
+/// The step of a step-map solution at `x` with section time `t` (`None` for a half-map,
+/// or when the impact cannot be computed).
+fn step_report(map: &ModelHalfMap, x: &[f64], t: f64) -> Option<StepMapReport> {
+    let impact = map.impact_check(x)?.ok()?;
+    Some(StepMapReport {
+        step_time: t,
+        refused: impact.refusal(),
+        impact,
+    })
 }
 
 /// Runs a whole search: the scan (unless `starts` are given), Newton from every seed,
@@ -550,10 +588,13 @@ pub fn search(
     if mirror.iter().any(|m| *m != 1.0) {
         forward_mirrors(map, &mut solutions, &mirror, opts)?;
     }
-    // Gaits by increasing energy, then the trivial solutions (at rest).
+    // Gaits by increasing energy, then the refused step-map zeros, then the trivial
+    // solutions (at rest).
+    let refused = |s: &GaitReport| s.step.as_ref().is_some_and(|st| st.refused.is_some());
     solutions.sort_by(|a, b| {
         a.trivial
             .cmp(&b.trivial)
+            .then_with(|| refused(a).cmp(&refused(b)))
             .then_with(|| a.energy.total_cmp(&b.energy))
             .then_with(|| a.x[0].total_cmp(&b.x[0]))
     });

@@ -106,6 +106,45 @@ pub struct SolutionOut {
     pub lift_offs: Vec<LiftOffOut>,
     pub start_state: Vec<f64>,
     pub end_state: Vec<f64>,
+    /// Floquet multipliers of the gait's return map, each `[re, im]`, largest modulus
+    /// first; null when the search defines no cycle to linearise (a half-map).
+    pub multipliers: Option<Vec<[f64; 2]>>,
+    /// For each multiplier, in the same order, why it is trivial (a property of the
+    /// coordinates, left out of the verdict), or null when it counts.
+    pub multipliers_trivial: Option<Vec<Option<String>>>,
+    /// The largest modulus of the counted multipliers.
+    pub max_multiplier: Option<f64>,
+    /// `stable`, `unstable` or `neutral` (within 1e-6 of modulus 1).
+    pub stability: Option<String>,
+    /// The return map the multipliers belong to, in words.
+    pub rule: Option<String>,
+    /// Why the multipliers could not be computed at this solution (null otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub multipliers_error: Option<String>,
+    /// A step map's step (absent for a half-map).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step_map: Option<StepMapOut>,
+}
+
+/// The step of a step-map solution.
+#[derive(Debug, Serialize)]
+pub struct StepMapOut {
+    /// Step time (s).
+    pub step_time: f64,
+    /// The new contact, `body.point`.
+    pub contact: String,
+    /// Its impulse (N s, model frame `[x, y]`; y is the ground normal).
+    pub impulse: [f64; 2],
+    /// The old contact's velocity just after the impact (m/s, `[x, y]`).
+    pub release_velocity: [f64; 2],
+    /// Kinetic energy lost in the impact (J): the energy lost per step.
+    pub energy_loss: f64,
+    /// Speed of the new contact just before the impact (m/s).
+    pub contact_speed: f64,
+    /// False when the zero of P(x) − x is not a gait (see `refused`).
+    pub gait: bool,
+    /// Why it is not a gait, with the numbers (null for a gait).
+    pub refused: Option<String>,
 }
 
 /// `gaitfind search --format json`.
@@ -181,6 +220,7 @@ pub struct StepsOutput {
 
 impl From<&GaitReport> for SolutionOut {
     fn from(s: &GaitReport) -> Self {
+        let floquet = s.floquet.as_ref().and_then(|r| r.as_ref().ok());
         Self {
             x: s.x.clone(),
             residual: s.residual.clone(),
@@ -233,6 +273,27 @@ impl From<&GaitReport> for SolutionOut {
                 .collect(),
             start_state: s.start_state.clone(),
             end_state: s.end_state.clone(),
+            multipliers: floquet.map(|f| f.multipliers.iter().map(|m| [m.re, m.im]).collect()),
+            multipliers_trivial: floquet
+                .map(|f| f.multipliers.iter().map(|m| m.trivial.clone()).collect()),
+            max_multiplier: floquet.map(gaitfind_search::Floquet::max_modulus),
+            stability: floquet.map(|f| {
+                f.stability(gaitfind_search::STABILITY_TOL)
+                    .as_str()
+                    .to_string()
+            }),
+            rule: floquet.map(|f| f.rule.clone()),
+            multipliers_error: s.floquet.as_ref().and_then(|r| r.as_ref().err().cloned()),
+            step_map: s.step.as_ref().map(|st| StepMapOut {
+                step_time: st.step_time,
+                contact: st.impact.contact.clone(),
+                impulse: st.impact.impulse,
+                release_velocity: st.impact.release_velocity,
+                energy_loss: st.impact.energy_loss,
+                contact_speed: st.impact.contact_speed,
+                gait: st.refused.is_none(),
+                refused: st.refused.clone(),
+            }),
         }
     }
 }

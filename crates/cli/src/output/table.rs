@@ -56,6 +56,7 @@ fn details(w: &mut impl Write, s: &SolutionOut) -> std::io::Result<()> {
             "      trivial: the model stays at rest (every rate below {REST_RATE:e}): a root of the half-map, not a gait"
         )?;
     }
+    step_map_details(w, s)?;
     for (e, lo, hi) in &s.watch {
         writeln!(
             w,
@@ -113,6 +114,47 @@ fn details(w: &mut impl Write, s: &SolutionOut) -> std::io::Result<()> {
             w,
             "      touchdown at t = {} s: height {:.2e} m, velocity ({:.2e}, {:.2e}) m/s, vertical acceleration {:.3e} m/s^2, vertical jerk {:.3e} m/s^3",
             time(t.t, 6), t.height, t.velocity[0], t.velocity[1], t.acceleration[1], t.jerk[1]
+        )?;
+    }
+    Ok(())
+}
+
+/// A step map's lines: the verdict of the impact check, the step, and the multipliers.
+fn step_map_details(w: &mut impl Write, s: &SolutionOut) -> std::io::Result<()> {
+    if let Some(st) = &s.step_map {
+        if let Some(why) = &st.refused {
+            writeln!(w, "      REFUSED, not a gait: {why}")?;
+        }
+        writeln!(
+            w,
+            "      step: time {:.9} s, energy lost {:.6e} J; impact at {}: impulse [{:.6e}, {:.6e}] N s, old contact leaves at [{:.6e}, {:.6e}] m/s",
+            st.step_time,
+            st.energy_loss,
+            st.contact,
+            st.impulse[0],
+            st.impulse[1],
+            st.release_velocity[0],
+            st.release_velocity[1]
+        )?;
+    }
+    if let Some(e) = &s.multipliers_error {
+        writeln!(w, "      multipliers: not computed ({e})")?;
+    }
+    if let (Some(m), Some(r), Some(v)) = (s.max_multiplier, &s.stability, &s.multipliers) {
+        let list: Vec<String> = v
+            .iter()
+            .map(|z| {
+                if z[1] == 0.0 {
+                    format!("{:.9}", z[0])
+                } else {
+                    format!("{:.9}{:+.9}i", z[0], z[1])
+                }
+            })
+            .collect();
+        writeln!(
+            w,
+            "      multipliers: largest |λ| {m:.9}, {r}: {}",
+            list.join(", ")
         )?;
     }
     Ok(())
