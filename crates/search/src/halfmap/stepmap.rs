@@ -18,7 +18,7 @@
 
 use std::sync::Arc;
 
-use gaitfind_dynamics::{plastic_impact, Eom, ImpactReport, Model, Root};
+use gaitfind_dynamics::{plastic_impact, plastic_impact_jacobian, Eom, ImpactReport, Model, Root};
 
 use super::model::ModelHalfMap;
 use super::problem::{Crossing, HalfMap, PointFailure};
@@ -371,26 +371,12 @@ impl ModelHalfMap {
     }
 }
 
-/// The impact at the state `y` (of the tree at the section) and its Jacobian DΔ
+/// The impact at the state `y` (of the tree at the section) and its exact Jacobian DΔ
 /// (2n×2n, row-major): ∂(state after, re-rooted tree)/∂(state before).
 fn impact_jacobian(st: &StepMap, y: &[f64]) -> Result<(ImpactReport, Vec<f64>), PointFailure> {
-    // Stand-in until the exact impact Jacobian is available: central differences.
-    let imp = st.impact(y)?;
-    let d = y.len();
-    let mut dd = vec![0.0; d * d];
-    let mut yp = y.to_vec();
-    for j in 0..d {
-        let h = 1e-6 * y[j].abs().max(1.0);
-        yp[j] = y[j] + h;
-        let a = st.impact(&yp)?.state;
-        yp[j] = y[j] - h;
-        let b = st.impact(&yp)?.state;
-        yp[j] = y[j];
-        for i in 0..d {
-            dd[i * d + j] = (a[i] - b[i]) / (2.0 * h);
-        }
-    }
-    Ok((imp, dd))
+    plastic_impact_jacobian(&st.before, y, &st.body, &st.point).map_err(|e| PointFailure::Impact {
+        reason: e.to_string(),
+    })
 }
 
 #[cfg(test)]
