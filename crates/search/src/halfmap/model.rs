@@ -40,6 +40,20 @@ pub(super) struct Phase {
     pub(super) transfer: Vec<Transfer>,
 }
 
+/// The impact and return values of a step map.
+#[derive(Debug, Clone)]
+pub(crate) struct StepMap {
+    /// The new contact: body and point names.
+    pub(super) body: String,
+    pub(super) point: String,
+    /// The tree as held at the section (the last phase's).
+    pub(super) before: Model,
+    /// The tree re-rooted at the new contact, pinned at the origin.
+    pub(super) after_eom: Arc<Eom>,
+    /// One expression per unknown, on the re-rooted tree.
+    pub(super) returns: Vec<Compiled>,
+}
+
 /// A half-map described by a model file's search.
 #[derive(Debug, Clone)]
 pub struct ModelHalfMap {
@@ -58,7 +72,7 @@ pub struct ModelHalfMap {
     pub(super) event_spec: EventSpec,
     pub(super) conditions: Vec<Compiled>,
     /// The impact and return values of a step map (`None` for a half-map).
-    pub(super) step: Option<super::stepmap::StepMap>,
+    pub(super) step: Option<StepMap>,
     pub(super) watch: Vec<Compiled>,
     pub(super) at_start: Vec<Compiled>,
     pub(super) touchdown: Option<(usize, Vec2)>,

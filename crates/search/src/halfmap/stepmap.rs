@@ -20,27 +20,13 @@ use std::sync::Arc;
 
 use gaitfind_dynamics::{plastic_impact, plastic_impact_jacobian, Eom, ImpactReport, Model, Root};
 
-use super::model::ModelHalfMap;
+use super::model::{ModelHalfMap, StepMap};
 use super::problem::{Crossing, HalfMap, PointFailure};
 use super::workspace::HalfMapWorkspace;
 use crate::error::SearchError;
 use crate::floquet::Floquet;
 use crate::quantity::{Compiled, Inputs, Scope};
 use crate::spec::SearchSpec;
-
-/// The impact and return values of a step map.
-#[derive(Debug, Clone)]
-pub(crate) struct StepMap {
-    /// The new contact: body and point names.
-    body: String,
-    point: String,
-    /// The tree as held at the section (the last phase's).
-    before: Model,
-    /// The tree re-rooted at the new contact, pinned at the origin.
-    after_eom: Arc<Eom>,
-    /// One expression per unknown, on the re-rooted tree.
-    returns: Vec<Compiled>,
-}
 
 impl StepMap {
     /// The conditions as text: `(return) - unknown`.
