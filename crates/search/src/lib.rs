@@ -40,19 +40,20 @@ pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapA
 pub use error::SearchError;
 pub use floquet::{Floquet, Multiplier, Stability};
 pub use halfmap::{
-    tolerance_problem, Crossing, HalfMap, HalfMapWorkspace, ModelHalfMap, PhaseObserver,
-    PointFailure, SectionEvent, MIN_TOLERANCE,
+    tolerance_problem, Crossing, HalfMap, HalfMapWorkspace, ImpactCheck, ModelHalfMap,
+    PhaseObserver, PointFailure, SectionEvent, MIN_TOLERANCE,
 };
 pub use newton::{
     Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,
 };
 pub use report::{
     cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, solve_starts,
-    GaitReport, SearchOptions, SearchReport, Touchdown, Travel, REST_RATE, TIGHTEST_TOLERANCE,
+    GaitReport, SearchOptions, SearchReport, StepMapReport, Touchdown, Travel, REST_RATE,
+    STABILITY_TOL, TIGHTEST_TOLERANCE,
 };
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, SeedCell, ZeroPoint};
 pub use spec::{
-    DirectionSpec, GridKind, GridSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec, SearchSpec,
-    SectionSpec, StartSpec, StepsSpec, UnknownSpec,
+    DirectionSpec, GridKind, GridSpec, ImpactSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec,
+    SearchSpec, SectionSpec, StartSpec, StepsSpec, UnknownSpec,
 };
 pub use steps::{StepReport, StepsError, Walk, WalkObserver, WalkOptions, WalkReport, WalkStop};

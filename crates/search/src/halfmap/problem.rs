@@ -52,6 +52,13 @@ pub enum PointFailure {
     /// as it was first reported.
     #[error("{0}")]
     Recorded(String),
+    /// A step map's impact at the section failed (a singular impact system), or its
+    /// linearisation has no multipliers.
+    #[error("impact at the section: {reason}")]
+    Impact {
+        /// Why.
+        reason: String,
+    },
     /// A slice passed to the map has the wrong length.
     #[error("`{what}` has {found} entries, expected {expected}")]
     DimensionMismatch {
