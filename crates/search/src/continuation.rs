@@ -26,8 +26,10 @@ use std::ops::ControlFlow;
 
 use nalgebra::DVector;
 
+use crate::bifurcation::{self, Bifurcation, Probe};
 use crate::error::SearchError;
-use crate::halfmap::{HalfMap, ModelHalfMap, PointFailure};
+use crate::floquet::Floquet;
+use crate::halfmap::{HalfMap, HalfMapWorkspace, ModelHalfMap, PointFailure};
 use crate::newton::{Border, CorrectorError, CorrectorReport, Linearisation, Newton};
 
 /// How to step along the branch.
@@ -100,6 +102,14 @@ pub struct BranchPoint {
     /// The end time of every phase (s; the last is the section), as counted with the
     /// crossings of [`Branch::crossings`] in force at this point.
     pub phase_times: Vec<f64>,
+    /// The gait's Floquet multipliers here, when the map defines them
+    /// ([`HalfMap::floquet`]); `None` for a map without multipliers or where they failed.
+    pub floquet: Option<Floquet>,
+    /// Why the multipliers could not be computed here (the point itself stands).
+    pub floquet_error: Option<String>,
+    /// The step length or handhold spacing (m) where the map defines one, computed with
+    /// the multipliers (`None` where there are none).
+    pub spacing: Option<f64>,
 }
 
 /// A change of which crossing of a phase's exit event the tracked orbit uses.
@@ -183,13 +193,76 @@ pub struct Branch {
     pub folds: Vec<usize>,
     /// Changes of the crossing a phase ends at, in order.
     pub crossings: Vec<CrossingChange>,
+    /// Where a counted multiplier crossed the unit circle between two points, located
+    /// along the branch, in order.
+    pub bifurcations: Vec<Bifurcation>,
     /// Why it ended.
     pub stop: ContinuationStop,
 }
 
 /// Builds the half-map at a parameter value: usually `&|p| map.at_parameter(name, p)`
 /// ([`ModelHalfMap::at_parameter`]) for a model parameter `name`.
-pub type MapAt<'a> = dyn Fn(f64) -> Result<ModelHalfMap, SearchError> + 'a;
+pub type MapAt<'a, M = ModelHalfMap> = dyn Fn(f64) -> Result<M, SearchError> + 'a;
+
+/// What continuation needs of a half-map beyond [`HalfMap`]: the end times of its phases
+/// and which crossing of each phase's exit event it counts (see [`CrossingChange`]). A map
+/// without phases (a formula, such as a test's analytic map) keeps the defaults: no phase,
+/// so no crossing ever changes.
+pub trait BranchMap: HalfMap + Sized {
+    /// The end time of every phase of the last evaluation in `ws` (s; the last is the
+    /// section).
+    fn phase_times(ws: &Self::Workspace) -> &[f64] {
+        let _ = ws;
+        &[]
+    }
+    /// Number of phases.
+    fn n_phases(&self) -> usize {
+        0
+    }
+    /// Which crossing of its exit event ends phase `k` (1 = the first).
+    fn exit_occurrence(&self, k: usize) -> usize {
+        let _ = k;
+        1
+    }
+    /// Whether phase `k`'s exit counts crossings in one direction only.
+    fn exit_is_directional(&self, k: usize) -> bool {
+        let _ = k;
+        true
+    }
+    /// The same map with phase `k` ending at crossing `occurrence`.
+    #[must_use]
+    fn with_exit_occurrence(&self, k: usize, occurrence: usize) -> Self;
+    /// The step length or handhold spacing of the gait at the solution `x` (m), when the
+    /// map defines one (a search's `spacing`); `None` by default.
+    fn spacing_at(&self, x: &[f64], ws: &mut Self::Workspace) -> Option<f64> {
+        let _ = (x, ws);
+        None
+    }
+}
+
+impl BranchMap for ModelHalfMap {
+    fn phase_times(ws: &HalfMapWorkspace) -> &[f64] {
+        ws.phase_times()
+    }
+    fn n_phases(&self) -> usize {
+        ModelHalfMap::n_phases(self)
+    }
+    fn exit_occurrence(&self, k: usize) -> usize {
+        ModelHalfMap::exit_occurrence(self, k)
+    }
+    fn exit_is_directional(&self, k: usize) -> bool {
+        ModelHalfMap::exit_is_directional(self, k)
+    }
+    fn with_exit_occurrence(&self, k: usize, occurrence: usize) -> Self {
+        ModelHalfMap::with_exit_occurrence(self, k, occurrence)
+    }
+    fn spacing_at(&self, x: &[f64], ws: &mut HalfMapWorkspace) -> Option<f64> {
+        let e = self.spacing_expr()?;
+        let mut r = vec![0.0; self.n_conditions()];
+        let c = self.eval(x, &mut r, ws).ok()?;
+        Some(self.eval_at_end(e, c.t, x, ws))
+    }
+}
 
 fn norm(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |a, b| a.max(b.abs()))
@@ -222,36 +295,44 @@ impl From<PointFailure> for EvalError {
 }
 
 /// The map's linearisation at (x, p) with its section time and phase end times.
-struct Eval {
+struct Eval<M: HalfMap> {
     lin: Linearisation,
     t: f64,
     phase_times: Vec<f64>,
+    /// The map at p and its workspace after the run at x (for the multipliers there),
+    /// boxed: a workspace holds every phase's integrators, too big to move from frame to
+    /// frame on the stack.
+    run: Box<(M, M::Workspace)>,
 }
 
-impl AsRef<Linearisation> for Eval {
+impl<M: HalfMap> AsRef<Linearisation> for Eval<M> {
     fn as_ref(&self) -> &Linearisation {
         &self.lin
     }
 }
 
 /// The phase end times of the map at (x, p), without derivatives.
-fn phase_times_at(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Vec<f64>, EvalError> {
+fn phase_times_at<M: BranchMap>(
+    build: &MapAt<'_, M>,
+    x: &[f64],
+    p: f64,
+) -> Result<Vec<f64>, EvalError> {
     let map = build(p)?;
     let mut ws = map.workspace();
     let mut r = vec![0.0; map.n_conditions()];
     map.eval(x, &mut r, &mut ws)?;
-    Ok(ws.phase_times().to_vec())
+    Ok(M::phase_times(&ws).to_vec())
 }
 
 /// r, ∂r/∂x and ∂r/∂p at (x, p).
-fn evaluate(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Eval, EvalError> {
+fn evaluate<M: BranchMap>(build: &MapAt<'_, M>, x: &[f64], p: f64) -> Result<Eval<M>, EvalError> {
     let map = build(p)?;
     let (n, m) = (map.n_unknowns(), map.n_conditions());
     let mut ws = map.workspace();
     let mut r = vec![0.0; m];
     let mut jx = vec![0.0; m * n];
     let c = map.eval(x, &mut r, &mut ws)?;
-    let phase_times = ws.phase_times().to_vec();
+    let phase_times = M::phase_times(&ws).to_vec();
     let mut rr = vec![0.0; m];
     map.eval_jacobian(x, &mut rr, &mut jx, &mut ws)?;
     // ∂r/∂p by a central difference; next to a change of crossing (an end time that jumps
@@ -264,8 +345,7 @@ fn evaluate(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Eval, EvalError> {
         match mq.eval(x, &mut rq, &mut wq) {
             Ok(cq) => {
                 let scale = 1e-3 * c.t.abs().max(1e-9);
-                let smooth = wq
-                    .phase_times()
+                let smooth = M::phase_times(&wq)
                     .iter()
                     .zip(&phase_times)
                     .all(|(a, b)| (a - b).abs() < scale)
@@ -289,13 +369,17 @@ fn evaluate(build: &MapAt<'_>, x: &[f64], p: f64) -> Result<Eval, EvalError> {
         lin: Linearisation { r, jx, jp },
         t: c.t,
         phase_times,
+        run: Box::new((map, ws)),
     })
 }
 
 /// Probes the map at the unknowns of `last` for parameter changes of 1, 2, 4, … 128
 /// difference steps either way: the first where a phase's end time jumps (by more than
 /// 1e-3 of the half period), as `(phase, p, t at the point, t there)`.
-fn crossing_near(build: &MapAt<'_>, last: &BranchPoint) -> Option<(usize, f64, f64, f64)> {
+fn crossing_near<M: BranchMap>(
+    build: &MapAt<'_, M>,
+    last: &BranchPoint,
+) -> Option<(usize, f64, f64, f64)> {
     let h = 1e-6 * last.p.abs().max(1.0);
     let scale = 1e-3 * last.half_period.abs().max(1e-9);
     for k in 0..8 {
@@ -330,7 +414,12 @@ enum Recount {
 /// `znew = (x, p)` (end times `t_new`): it changes by more than 1e-3 of the half period and
 /// the midpoint's end time is further than a quarter of the change from the mean (a smooth
 /// change would put it near the mean). A midpoint where the map fails counts as a jump.
-fn jumped(build: &MapAt<'_>, last: &BranchPoint, znew: &[f64], t_new: &[f64]) -> Option<usize> {
+fn jumped<M: BranchMap>(
+    build: &MapAt<'_, M>,
+    last: &BranchPoint,
+    znew: &[f64],
+    t_new: &[f64],
+) -> Option<usize> {
     let n = last.x.len();
     let scale = 1e-3 * last.half_period.abs().max(1e-9);
     let big: Vec<usize> = (0..t_new.len().min(last.phase_times.len()))
@@ -348,7 +437,7 @@ fn jumped(build: &MapAt<'_>, last: &BranchPoint, znew: &[f64], t_new: &[f64]) ->
 }
 
 /// The unit tangent solving `[Jx Jp; prev] t = [0; 1]`.
-fn tangent(ev: &Eval, n: usize, prev: &[f64]) -> Option<Vec<f64>> {
+fn tangent<M: HalfMap>(ev: &Eval<M>, n: usize, prev: &[f64]) -> Option<Vec<f64>> {
     let a = ev.lin.bordered(prev);
     let mut b = DVector::<f64>::zeros(n + 1);
     b[n] = 1.0;
@@ -358,7 +447,7 @@ fn tangent(ev: &Eval, n: usize, prev: &[f64]) -> Option<Vec<f64>> {
 }
 
 /// A corrected point z = (x, p), or why the corrector failed.
-type Corrected = Result<CorrectorReport<Eval>, CorrectorError<EvalError>>;
+type Corrected<M> = Result<CorrectorReport<Eval<M>>, CorrectorError<EvalError>>;
 
 impl Continuation {
     /// Follows the solution `x0` (at `self.from`) of the maps built by `build`; `obs` sees
@@ -367,9 +456,9 @@ impl Continuation {
     /// # Errors
     /// [`SearchError::Invalid`] when the start does not converge or the system is not
     /// square (continuation of families is not supported).
-    pub fn run(
+    pub fn run<M: BranchMap>(
         &self,
-        build: &MapAt<'_>,
+        build: &MapAt<'_, M>,
         x0: &[f64],
         obs: &mut dyn FnMut(&BranchPoint) -> ControlFlow<()>,
     ) -> Result<Branch, SearchError> {
@@ -393,7 +482,7 @@ impl Continuation {
                 .map(|k| map0.exit_occurrence(k))
                 .collect::<Vec<_>>(),
         );
-        let counted = |p: f64| -> Result<ModelHalfMap, SearchError> {
+        let counted = |p: f64| -> Result<M, SearchError> {
             let mut m = build(p)?;
             for (k, &o) in occ.borrow().iter().enumerate() {
                 if m.exit_occurrence(k) != o {
@@ -422,17 +511,18 @@ impl Continuation {
     }
 
     /// Newton in x at fixed p, from x0: the branch point there.
-    fn correct_natural(
+    fn correct_natural<M: BranchMap>(
         &self,
-        build: &MapAt<'_>,
+        build: &MapAt<'_, M>,
         x0: &[f64],
         p: f64,
-    ) -> Result<(BranchPoint, Eval), CorrectorError<EvalError>> {
+    ) -> Result<(BranchPoint, Eval<M>), CorrectorError<EvalError>> {
         let z0: Vec<f64> = x0.iter().copied().chain(std::iter::once(p)).collect();
-        let c = self
+        let mut c = self
             .newton()
             .correct(&z0, None, |x, p| evaluate(build, x, p))?;
         let n = x0.len();
+        let (floquet, floquet_error, spacing) = stability_at(&mut c.eval, &c.z[..n]);
         let bp = BranchPoint {
             p,
             x: c.z[..n].to_vec(),
@@ -442,9 +532,39 @@ impl Continuation {
             iterations: c.iterations,
             tangent_p: 0.0,
             phase_times: c.eval.phase_times.clone(),
+            floquet,
+            floquet_error,
+            spacing,
         };
         Ok((bp, c.eval))
     }
+}
+
+/// The multipliers at the solution `x` of the map of `ev` (its workspace is reused), or
+/// why they failed; `(None, None)` for a map without multipliers.
+fn multipliers<M: HalfMap>(ev: &mut Eval<M>, x: &[f64]) -> (Option<Floquet>, Option<String>) {
+    let (map, ws) = &mut *ev.run;
+    match map.floquet(x, ws) {
+        None => (None, None),
+        Some(Ok(f)) => (Some(f), None),
+        Some(Err(e)) => (None, Some(e.to_string())),
+    }
+}
+
+/// What a branch point carries about its gait's stability: the multipliers, why they
+/// failed, and (only with multipliers, for the bifurcation picture) the spacing.
+type Stab = (Option<Floquet>, Option<String>, Option<f64>);
+
+/// [`multipliers`] and, where there are any, the spacing.
+fn stability_at<M: BranchMap>(ev: &mut Eval<M>, x: &[f64]) -> Stab {
+    let (f, e) = multipliers(ev, x);
+    let sp = if f.is_some() || e.is_some() {
+        let (map, ws) = &mut *ev.run;
+        map.spacing_at(x, ws)
+    } else {
+        None
+    };
+    (f, e, sp)
 }
 
 /// A [`SearchError::Invalid`] of the continuation.
@@ -459,10 +579,10 @@ fn invalid(reason: String) -> SearchError {
 type Next = Result<Option<ContinuationStop>, SearchError>;
 
 /// The state of a run of [`Continuation::run`].
-struct Tracer<'a> {
+struct Tracer<'a, M: BranchMap> {
     c: &'a Continuation,
     /// Builds the map at p with the crossing counts `occ`.
-    build: &'a MapAt<'a>,
+    build: &'a MapAt<'a, M>,
     occ: &'a RefCell<Vec<usize>>,
     /// Number of unknowns.
     n: usize,
@@ -471,6 +591,7 @@ struct Tracer<'a> {
     points: Vec<BranchPoint>,
     folds: Vec<usize>,
     crossings: Vec<CrossingChange>,
+    bifurcation_list: Vec<Bifurcation>,
     /// A re-counted crossing waiting for its first point: (phase, end time there, the end
     /// time the old count jumped to).
     pending: Option<(usize, f64, f64)>,
@@ -480,11 +601,11 @@ struct Tracer<'a> {
     ds: f64,
 }
 
-impl<'a> Tracer<'a> {
+impl<'a, M: BranchMap> Tracer<'a, M> {
     /// Converges the start at p = `from` and takes the tangent there.
     fn start(
         c: &'a Continuation,
-        build: &'a MapAt<'a>,
+        build: &'a MapAt<'a, M>,
         occ: &'a RefCell<Vec<usize>>,
         x0: &[f64],
     ) -> Result<Self, SearchError> {
@@ -513,6 +634,7 @@ impl<'a> Tracer<'a> {
             points: vec![start],
             folds: Vec::new(),
             crossings: Vec::new(),
+            bifurcation_list: Vec::new(),
             pending: None,
             t,
             ds: c.initial_step.min(c.max_step),
@@ -524,6 +646,7 @@ impl<'a> Tracer<'a> {
             points: self.points,
             folds: self.folds,
             crossings: self.crossings,
+            bifurcations: self.bifurcation_list,
             stop,
         }
     }
@@ -543,7 +666,7 @@ impl<'a> Tracer<'a> {
 
     /// The predicted point (kept to look for a crossing change when the corrector fails)
     /// and the corrector's answer from there.
-    fn predict_correct(&self, last: &BranchPoint) -> (Vec<f64>, Corrected) {
+    fn predict_correct(&self, last: &BranchPoint) -> (Vec<f64>, Corrected<M>) {
         let (n, t, ds) = (self.n, &self.t, self.ds);
         let z: Vec<f64> = last
             .x
@@ -589,7 +712,7 @@ impl<'a> Tracer<'a> {
     fn accept(
         &mut self,
         last: &BranchPoint,
-        c: CorrectorReport<Eval>,
+        mut c: CorrectorReport<Eval<M>>,
         obs: &mut dyn FnMut(&BranchPoint) -> ControlFlow<()>,
     ) -> Next {
         let (n, dir) = (self.n, self.dir);
@@ -619,6 +742,7 @@ impl<'a> Tracer<'a> {
             }
             None => self.t.clone(),
         };
+        let (floquet, floquet_error, spacing) = stability_at(&mut c.eval, &c.z[..n]);
         let bp = BranchPoint {
             p: pnew,
             x: c.z[..n].to_vec(),
@@ -628,6 +752,9 @@ impl<'a> Tracer<'a> {
             iterations: c.iterations,
             tangent_p: tn[n],
             phase_times: c.eval.phase_times.clone(),
+            floquet,
+            floquet_error,
+            spacing,
         };
         if tn[n] * self.t[n] < 0.0 {
             self.folds.push(self.points.len() - 1);
@@ -635,6 +762,7 @@ impl<'a> Tracer<'a> {
         self.t = tn;
         let stop = obs(&bp).is_break();
         self.points.push(bp);
+        self.bifurcations();
         if stop {
             return Ok(Some(ContinuationStop::Observer));
         }
@@ -644,6 +772,60 @@ impl<'a> Tracer<'a> {
             self.ds *= 0.7;
         }
         Ok(None)
+    }
+
+    /// Locates every bifurcation between the last two points (see [`crate::bifurcation`]):
+    /// bisection along their secant, each probe a point of the branch corrected on the
+    /// hyperplane normal to the secant at that arclength (the pseudo-arclength corrector).
+    fn bifurcations(&mut self) {
+        let k = self.points.len() - 2;
+        let (a, b) = (&self.points[k], &self.points[k + 1]);
+        let (Some(fa), Some(fb)) = (&a.floquet, &b.floquet) else {
+            return;
+        };
+        if bifurcation::n_unstable(fa) == bifurcation::n_unstable(fb) {
+            return;
+        }
+        let z = |q: &BranchPoint| -> Vec<f64> { q.x.iter().copied().chain([q.p]).collect() };
+        let (za, zb) = (z(a), z(b));
+        let len = za
+            .iter()
+            .zip(&zb)
+            .map(|(u, v)| (v - u) * (v - u))
+            .sum::<f64>()
+            .sqrt();
+        let d: Vec<f64> = za.iter().zip(&zb).map(|(u, v)| (v - u) / len).collect();
+        let (n, build, newton) = (self.n, self.build, self.c.newton());
+        let mut probe = |s: f64| -> Result<Probe, String> {
+            let pred: Vec<f64> = za.iter().zip(&d).map(|(u, v)| u + s * v).collect();
+            let border = Border {
+                tangent: &d,
+                predicted: &pred,
+            };
+            let mut c = newton
+                .correct(&pred, Some(border), |x, p| evaluate(build, x, p))
+                .map_err(|e| format!("the corrector failed at {} = {}: {e}", "p", pred[n]))?;
+            match stability_at(&mut c.eval, &c.z[..n]) {
+                (Some(floquet), _, spacing) => Ok(Probe {
+                    z: c.z,
+                    floquet,
+                    spacing,
+                }),
+                (None, e, _) => Err(e.unwrap_or_else(|| "the map gave no multipliers".into())),
+            }
+        };
+        let start = Probe {
+            z: za.clone(),
+            floquet: fa.clone(),
+            spacing: a.spacing,
+        };
+        let end = Probe {
+            z: zb.clone(),
+            floquet: fb.clone(),
+            spacing: b.spacing,
+        };
+        let found = bifurcation::locate(start, &end, len, self.c.tol, k, &mut probe);
+        self.bifurcation_list.extend(found);
     }
 
     /// A step that went past `to`: solves exactly there and ends, or halves the step.
@@ -659,6 +841,7 @@ impl<'a> Tracer<'a> {
                 bp.tangent_p = self.t[self.n];
                 let _ = obs(&bp);
                 self.points.push(bp);
+                self.bifurcations();
                 Some(ContinuationStop::Reached)
             }
             Err(_) => {
@@ -787,6 +970,8 @@ impl<'a> Tracer<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bifurcation::BifurcationKind;
+    use crate::toy::{FixedPoint, LOGISTIC, NEIMARK_SACKER, SADDLE_NODE};
     use gaitfind_dynamics::Model;
 
     /// r(w; p) = w² + p² − 1 (a pendulum run to t = 0.1 whose condition reads only the
@@ -926,5 +1111,85 @@ conditions = ["w^2 + p^2 - 1"]
         };
         assert!(*p < 0.5 && *p > 0.49, "last good point at {p}");
         assert!(reason.starts_with("p = 0.5"), "{reason}");
+    }
+
+    /// Follows the fixed point of the toy `map` from `from` to `to`.
+    fn toy(map: FixedPoint, x0: &[f64], from: f64, to: f64) -> Branch {
+        Continuation::new(from, to)
+            .run(&|mu| Ok(map.at(mu)), x0, &mut |_| ControlFlow::Continue(()))
+            .expect("the start converges")
+    }
+
+    /// The one bifurcation of `b`, of `kind`, at `p` (to twice the corrector tolerance).
+    fn one_at(b: &Branch, kind: BifurcationKind, p: f64) -> &Bifurcation {
+        assert_eq!(b.bifurcations.len(), 1, "{:?}", b.bifurcations);
+        let f = &b.bifurcations[0];
+        assert_eq!((f.kind, f.located, &f.note), (kind, true, &None), "{f:?}");
+        let tol = Continuation::new(0.0, 1.0).tol;
+        assert!((f.p - p).abs() <= 2.0 * tol, "located at {} not {p}", f.p);
+        assert!((f.bracket.0 - f.bracket.1).abs() <= 2.0 * tol, "{f:?}");
+        f
+    }
+
+    #[test]
+    fn every_point_carries_the_multipliers_of_its_map() {
+        let b = toy(LOGISTIC, &[0.6], 2.5, 3.5);
+        assert_eq!(b.stop, ContinuationStop::Reached);
+        for q in &b.points {
+            let f = q.floquet.as_ref().expect("the toy has multipliers");
+            // The logistic map's fixed point 1 − 1/μ has the multiplier 2 − μ.
+            assert!((f.multipliers[0].re - (2.0 - q.p)).abs() < 1e-9, "{q:?}");
+            assert_eq!(q.floquet_error, None);
+        }
+        // A map without multipliers: none anywhere, and no bifurcation.
+        let c = follow(Stepping::PseudoArclength);
+        assert!(c.points.iter().all(|q| q.floquet.is_none()));
+        assert!(c.bifurcations.is_empty());
+    }
+
+    #[test]
+    fn the_logistic_fixed_point_period_doubles_at_mu_3() {
+        let b = toy(LOGISTIC, &[0.6], 2.5, 3.5);
+        let f = one_at(&b, BifurcationKind::PeriodDoubling, 3.0);
+        // Its multiplier there is −1 (2 − μ), and x = 1 − 1/μ = 2/3.
+        assert!((f.floquet.multipliers[0].re + 1.0).abs() < 1e-9, "{f:?}");
+        assert!((f.x[0] - 2.0 / 3.0).abs() < 1e-9);
+        assert_eq!(f.unstable, (0, 1));
+        // Between the points it names.
+        let (a, c) = (&b.points[f.after_point], &b.points[f.after_point + 1]);
+        assert!(a.p < 3.0 && c.p > 3.0);
+        // Backwards the multiplier re-enters: the same point, the count the other way.
+        let back = toy(LOGISTIC, &[1.0 - 1.0 / 3.5], 3.5, 2.5);
+        assert_eq!(
+            one_at(&back, BifurcationKind::PeriodDoubling, 3.0).unstable,
+            (1, 0)
+        );
+    }
+
+    #[test]
+    fn a_saddle_node_is_a_fold_through_plus_one_where_the_branch_turns() {
+        let b = toy(SADDLE_NODE, &[1.0], 1.0, -1.0);
+        assert!(
+            matches!(b.stop, ContinuationStop::LeftRange { .. }),
+            "{:?}",
+            b.stop
+        );
+        let f = one_at(&b, BifurcationKind::Fold, 0.0);
+        assert!((f.floquet.multipliers[0].re - 1.0).abs() < 1e-9, "{f:?}");
+        assert!(f.x[0].abs() < 1e-9, "x = {}", f.x[0]);
+        // The multiplier's fold is the branch's fold.
+        assert_eq!(b.folds, vec![f.after_point]);
+    }
+
+    #[test]
+    fn the_normal_form_has_a_neimark_sacker_at_mu_0() {
+        let b = toy(NEIMARK_SACKER, &[-0.5, 0.125], -0.5, 0.5);
+        assert_eq!(b.stop, ContinuationStop::Reached);
+        let f = one_at(&b, BifurcationKind::NeimarkSacker, 0.0);
+        assert_eq!(f.unstable, (0, 2));
+        for m in &f.floquet.multipliers {
+            assert!((m.modulus() - 1.0).abs() < 1e-9, "{m:?}");
+            assert!((m.im.abs() - 1f64.sin()).abs() < 1e-9, "{m:?}");
+        }
     }
 }

@@ -22,6 +22,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod bifurcation;
 pub mod continuation;
 pub mod error;
 pub mod floquet;
@@ -36,7 +37,10 @@ pub mod steps;
 mod toy;
 pub mod trajectory;
 
-pub use continuation::{Branch, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping};
+pub use bifurcation::{Bifurcation, BifurcationKind};
+pub use continuation::{
+    Branch, BranchMap, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping,
+};
 pub use error::SearchError;
 pub use floquet::{Floquet, Multiplier, Stability};
 pub use halfmap::{
