@@ -1,7 +1,7 @@
 //! `gaitfind continue`: follow a solution through a parameter range.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use gaitfind_search::{Branch, ContinuationStop};
@@ -9,7 +9,7 @@ use gaitfind_search::{Branch, ContinuationStop};
 use crate::args::BranchFormat;
 use crate::config::continuation::ContinueConfig;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, SUCCESS};
-use crate::output::schema::{write_json, BranchOutput, EndPointOutput, EndPointX};
+use crate::output::schema::{write_json, BranchOutput, EndPointOutput, EndPointX, ResultFile};
 use crate::output::svg::{branch_picture, gait_pictures, BranchView};
 
 pub fn run(c: &ContinueConfig) -> Result<u8> {
@@ -49,6 +49,11 @@ pub fn run(c: &ContinueConfig) -> Result<u8> {
         points: branch.points.iter().map(Into::into).collect(),
         folds: branch.folds.clone(),
         crossings: branch.crossings.iter().map(Into::into).collect(),
+        bifurcations: branch
+            .points
+            .iter()
+            .any(|p| p.floquet.is_some() || p.floquet_error.is_some())
+            .then(|| branch.bifurcations.iter().map(Into::into).collect()),
         stop,
         wall_seconds: c.started.elapsed().as_secs_f64(),
     };
@@ -99,6 +104,40 @@ fn branch_notes(c: &ContinueConfig, branch: &Branch) {
             branch.points[f].x
         );
     }
+    for b in &branch.bifurcations {
+        let lam: Vec<String> = b
+            .floquet
+            .counted()
+            .map(|m| {
+                if m.im == 0.0 {
+                    format!("{:.6}", m.re)
+                } else {
+                    format!("{:.6}{:+.6}i", m.re, m.im)
+                }
+            })
+            .collect();
+        crate::io::note!(
+            "{} at {} = {} (x = {:?}; multipliers {}; unstable {} -> {}, between points {} and {}){}",
+            b.kind.as_str().replace('_', " "),
+            c.param,
+            b.p,
+            b.x,
+            lam.join(", "),
+            b.unstable.0,
+            b.unstable.1,
+            b.after_point,
+            b.after_point + 1,
+            b.note.as_ref().map_or(String::new(), |n| format!(": {n}"))
+        );
+    }
+    for q in branch.points.iter().filter(|q| q.floquet_error.is_some()) {
+        crate::io::note!(
+            "no multipliers at {} = {}: {}",
+            c.param,
+            q.p,
+            q.floquet_error.as_deref().unwrap_or_default()
+        );
+    }
     for x in &branch.crossings {
         if x.occurrence.0 != x.occurrence.1 {
             crate::io::note!(
@@ -109,8 +148,11 @@ fn branch_notes(c: &ContinueConfig, branch: &Branch) {
     }
 }
 
-/// The branch as CSV: the parameter, the unknowns and the corrector's figures per point.
+/// The branch as CSV: the parameter, the unknowns and the corrector's figures per point,
+/// and, for a map with multipliers, the largest counted modulus and the stability (empty
+/// where they failed).
 fn write_csv(w: &mut dyn Write, out: &BranchOutput) -> std::io::Result<()> {
+    let stab = out.bifurcations.is_some();
     let mut h = vec![out.parameter.clone()];
     h.extend(out.unknowns.iter().cloned());
     h.extend(
@@ -123,6 +165,9 @@ fn write_csv(w: &mut dyn Write, out: &BranchOutput) -> std::io::Result<()> {
         ]
         .map(String::from),
     );
+    if stab {
+        h.extend(["max_modulus", "stability"].map(String::from));
+    }
     writeln!(w, "{}", h.join(","))?;
     for p in &out.points {
         let mut row = vec![p.p.to_string()];
@@ -134,6 +179,12 @@ fn write_csv(w: &mut dyn Write, out: &BranchOutput) -> std::io::Result<()> {
             p.iterations.to_string(),
             p.tangent_p.to_string(),
         ]);
+        if stab {
+            match &p.multipliers {
+                Some(m) => row.extend([m.max_modulus.to_string(), m.stability.to_string()]),
+                None => row.extend([String::new(), String::new()]),
+            }
+        }
         writeln!(w, "{}", row.join(","))?;
     }
     Ok(())
@@ -156,6 +207,7 @@ fn write_files(c: &ContinueConfig, branch: &Branch, out: &BranchOutput) -> Resul
             },
             dir,
         )?];
+        written.extend(stability_picture(&title, out, dir)?);
         if let Some(last) = branch.points.last() {
             let map = c
                 .map
@@ -209,4 +261,11 @@ fn exit_code(stop: &ContinuationStop) -> u8 {
         ContinuationStop::Reached | ContinuationStop::LeftRange { .. } => SUCCESS,
         _ => INTEGRATION_FAILED,
     }
+}
+
+/// `bifurcation.svg` of the branch `out`, drawn from it read back as `branch.json` is, so
+/// that `render branch.json` draws the same picture.
+fn stability_picture(title: &str, out: &BranchOutput, dir: &Path) -> Result<Option<PathBuf>> {
+    let back: ResultFile = serde_json::from_str(&serde_json::to_string(out)?)?;
+    crate::commands::render::bifurcation_of(title, &out.parameter, &out.unknowns, &back, dir)
 }

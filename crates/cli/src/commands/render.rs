@@ -8,7 +8,9 @@ use crate::args::RenderOpts;
 use crate::config;
 use crate::error::{coded, INVALID_INPUT, SUCCESS};
 use crate::output::schema::{Needs, ResultFile};
-use crate::output::svg::{branch_picture, gait_pictures, gait_title, BranchView};
+use crate::output::svg::{
+    bifurcation_picture, branch_picture, gait_pictures, gait_title, BranchView, StabilityView,
+};
 
 /// The model file a result names: as written if it is absolute or exists relative to the
 /// current directory, else relative to the result's directory (a result moved together with
@@ -74,6 +76,13 @@ pub fn run(o: &RenderOpts) -> Result<u8> {
             },
             &dir,
         )?);
+        written.extend(bifurcation_of(
+            &title,
+            param,
+            map.unknown_names(),
+            &r,
+            &dir,
+        )?);
     }
     for (i, s) in r.solutions.iter().flatten().enumerate() {
         if s.x.len() != map.unknown_names().len() {
@@ -103,4 +112,45 @@ pub fn run(o: &RenderOpts) -> Result<u8> {
         crate::io::note!("wrote {}", p.display());
     }
     Ok(SUCCESS)
+}
+
+/// `bifurcation.svg` of the branch in `r` (continued in `parameter`), if its points have
+/// multipliers.
+///
+/// # Errors
+/// Writing the file.
+pub fn bifurcation_of(
+    title: &str,
+    parameter: &str,
+    unknowns: &[String],
+    r: &ResultFile,
+    dir: &Path,
+) -> Result<Option<PathBuf>> {
+    let view = StabilityView {
+        title,
+        parameter,
+        unknowns,
+        points: r
+            .points
+            .iter()
+            .map(|p| {
+                let m = p.multipliers.as_ref().map(|m| m.max_modulus);
+                (p.p, p.x.as_slice(), p.spacing, m)
+            })
+            .collect(),
+        bifurcations: r
+            .bifurcations
+            .iter()
+            .map(|b| {
+                (
+                    b.kind.as_str(),
+                    b.after_point,
+                    b.p,
+                    b.x.as_slice(),
+                    b.spacing,
+                )
+            })
+            .collect(),
+    };
+    bifurcation_picture(&view, dir)
 }

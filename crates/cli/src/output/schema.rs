@@ -10,7 +10,7 @@ use std::path::Path;
 
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::continuation::CrossingChange;
-use gaitfind_search::{BranchPoint, GaitReport, Travel};
+use gaitfind_search::{Bifurcation, BranchPoint, Floquet, GaitReport, Travel};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{coded, INVALID_INPUT};
@@ -285,6 +285,104 @@ pub struct BranchPointOut {
     pub tangent_p: f64,
     /// End time of every phase (s; the last is the section).
     pub phase_times: Vec<f64>,
+    /// The gait's Floquet multipliers (absent for a map without them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub multipliers: Option<MultipliersOut>,
+    /// Why the multipliers failed here (absent unless they did).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub floquet_error: Option<String>,
+    /// Step length or handhold spacing (m), with the multipliers, where the search has a
+    /// `spacing`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spacing: Option<f64>,
+}
+
+/// The band around |λ| = 1 that the stability verdicts of `continue` call neutral.
+pub const NEUTRAL_BAND: f64 = 1e-6;
+
+/// A gait's Floquet multipliers.
+#[derive(Debug, Serialize)]
+pub struct MultipliersOut {
+    /// The return map they belong to.
+    pub rule: String,
+    /// Largest modulus of the counted (non-trivial) multipliers.
+    pub max_modulus: f64,
+    /// `stable`, `unstable` or `neutral` (within [`NEUTRAL_BAND`] of 1).
+    pub stability: &'static str,
+    /// Every multiplier, largest modulus first.
+    pub multipliers: Vec<MultiplierOut>,
+}
+
+/// One multiplier.
+#[derive(Debug, Serialize)]
+pub struct MultiplierOut {
+    pub re: f64,
+    pub im: f64,
+    pub modulus: f64,
+    /// Why it is trivial (absent for one that counts).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trivial: Option<String>,
+}
+
+impl From<&Floquet> for MultipliersOut {
+    fn from(f: &Floquet) -> Self {
+        Self {
+            rule: f.rule.clone(),
+            max_modulus: f.max_modulus(),
+            stability: f.stability(NEUTRAL_BAND).as_str(),
+            multipliers: f
+                .multipliers
+                .iter()
+                .map(|m| MultiplierOut {
+                    re: m.re,
+                    im: m.im,
+                    modulus: m.modulus(),
+                    trivial: m.trivial.clone(),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// A bifurcation located along a branch (see `gaitfind_search::bifurcation`).
+#[derive(Debug, Serialize)]
+pub struct BifurcationOut {
+    /// `fold`, `period_doubling`, `neimark_sacker` or `ambiguous`.
+    pub kind: &'static str,
+    /// Index of the last branch point before it.
+    pub after_point: usize,
+    pub p: f64,
+    pub x: Vec<f64>,
+    /// Step length or spacing there, where the search has a `spacing`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spacing: Option<f64>,
+    /// The multipliers at the located point.
+    pub multipliers: MultipliersOut,
+    /// Counted multipliers outside the unit circle before and after.
+    pub unstable: (usize, usize),
+    /// The parameter at the ends of the last bisection bracket.
+    pub bracket: (f64, f64),
+    /// False when the bisection stopped before the tolerance (`note` says why).
+    pub located: bool,
+    /// Why the kind is ambiguous, or why the bisection stopped early.
+    pub note: Option<String>,
+}
+
+impl From<&Bifurcation> for BifurcationOut {
+    fn from(b: &Bifurcation) -> Self {
+        Self {
+            kind: b.kind.as_str(),
+            after_point: b.after_point,
+            p: b.p,
+            x: b.x.clone(),
+            spacing: b.spacing,
+            multipliers: (&b.floquet).into(),
+            unstable: b.unstable,
+            bracket: b.bracket,
+            located: b.located,
+            note: b.note.clone(),
+        }
+    }
 }
 
 impl From<&BranchPoint> for BranchPointOut {
@@ -298,6 +396,9 @@ impl From<&BranchPoint> for BranchPointOut {
             iterations: b.iterations,
             tangent_p: b.tangent_p,
             phase_times: b.phase_times.clone(),
+            multipliers: b.floquet.as_ref().map(Into::into),
+            floquet_error: b.floquet_error.clone(),
+            spacing: b.spacing,
         }
     }
 }
@@ -318,6 +419,10 @@ pub struct BranchOutput {
     pub folds: Vec<usize>,
     /// Changes of the crossing a phase ends at (see `gaitfind continue --help`).
     pub crossings: Vec<CrossingOut>,
+    /// Where a multiplier crossed the unit circle: present when some point has
+    /// multipliers (or failed to get them), absent for a map without multipliers.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bifurcations: Option<Vec<BifurcationOut>>,
     /// `reached`, `left_range …`, `min_step …`, `map_failed …`, `crossing_lost …`,
     /// `max_points`.
     pub stop: String,
@@ -390,6 +495,9 @@ pub struct ResultFile {
     pub points: Vec<BranchPointIn>,
     #[serde(default)]
     pub folds: Vec<usize>,
+    /// A branch's bifurcations.
+    #[serde(default)]
+    pub bifurcations: Vec<BifurcationIn>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -405,6 +513,27 @@ pub struct SolutionIn {
 pub struct BranchPointIn {
     pub p: f64,
     pub x: Vec<f64>,
+    #[serde(default)]
+    pub multipliers: Option<MultipliersIn>,
+    #[serde(default)]
+    pub spacing: Option<f64>,
+}
+
+/// What `render` reads of a point's multipliers.
+#[derive(Debug, Deserialize)]
+pub struct MultipliersIn {
+    pub max_modulus: f64,
+}
+
+/// What `render` reads of a bifurcation.
+#[derive(Debug, Deserialize)]
+pub struct BifurcationIn {
+    pub kind: String,
+    pub after_point: usize,
+    pub p: f64,
+    pub x: Vec<f64>,
+    #[serde(default)]
+    pub spacing: Option<f64>,
 }
 
 /// A field a [`ResultFile`] must have for its use.

@@ -78,9 +78,22 @@ fn scatter_bounds(s: &Scatter<'_>) -> [f64; 4] {
 /// joints and centres of mass, and the traced hand or foot path (grey: the whole cycle,
 /// coloured: up to the snapshot).
 ///
+/// A model on a slope γ (`slope`, rad) is written in the ground's frame (downhill +x): its
+/// picture is turned by −γ so that the world's vertical is vertical and the ground falls
+/// to the right; at γ = 0 nothing is turned.
+///
 /// # Errors
 /// Creating or writing `path`.
-pub fn filmstrip(path: &Path, tr: &Trajectory, snapshots: usize, title: &str) -> Result<()> {
+pub fn filmstrip(
+    path: &Path,
+    ground: &Trajectory,
+    snapshots: usize,
+    title: &str,
+    slope: f64,
+) -> Result<()> {
+    let turned = (slope != 0.0).then(|| to_world(ground, slope));
+    let tr = turned.as_ref().unwrap_or(ground);
+    let tilt = (slope != 0.0).then(|| (slope.cos(), slope.sin()));
     let snapshots = snapshots.max(2);
     let [x0, x1, y0, y1] = tr.bounds();
     let (w, h) = ((x1 - x0).max(1e-3), (y1 - y0).max(1e-3));
@@ -113,10 +126,14 @@ pub fn filmstrip(path: &Path, tr: &Trajectory, snapshots: usize, title: &str) ->
             &mut chart,
             tr,
             (x0 - pad * 0.5 + dx, x1 + pad * 0.5 + dx),
+            tilt.map(|(c, s)| (c, s, dx)),
             &e,
         )?;
-        // Supports: all in grey, the one holding this snapshot in red.
-        let held = tr.support_of(f);
+        // Supports: all in grey, the one holding this snapshot in red (found in the
+        // ground's frame, where the mirror line is vertical).
+        let held = ground
+            .support_of(f)
+            .map(|p| tilt.map_or(p, |(c, s)| turn(p, c, s)));
         chart
             .draw_series(tr.supports.iter().map(|s| {
                 let filled = held.is_some_and(|h| (h[0] - s[0]).abs() + (h[1] - s[1]).abs() < 1e-9);
@@ -163,11 +180,43 @@ pub fn filmstrip(path: &Path, tr: &Trajectory, snapshots: usize, title: &str) ->
 
 type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-/// The ceiling or ground from x = `a` to `b`, hatched on the side away from the model.
+/// `p` turned by −γ (`c` = cos γ, `s` = sin γ): from the ground's frame to the world's.
+fn turn(p: [f64; 2], c: f64, s: f64) -> [f64; 2] {
+    [c * p[0] + s * p[1], -s * p[0] + c * p[1]]
+}
+
+/// The trajectory `tr` (in the ground's frame of a slope γ) turned into the world's frame:
+/// every point, velocity and support turned by −γ, the ground's height kept as the height
+/// of the ground line through the world's origin column (see [`draw_surface`]).
+fn to_world(tr: &Trajectory, slope: f64) -> Trajectory {
+    let (c, s) = (slope.cos(), slope.sin());
+    let mut w = tr.clone();
+    for pose in w
+        .frames
+        .iter_mut()
+        .flat_map(|f| f.bodies.iter_mut().flatten())
+    {
+        for p in pose.points.iter_mut() {
+            *p = turn(*p, c, s);
+        }
+        for v in pose.velocities.iter_mut() {
+            *v = turn(*v, c, s);
+        }
+    }
+    for p in w.supports.iter_mut() {
+        *p = turn(*p, c, s);
+    }
+    w
+}
+
+/// The ceiling or ground from x = `a` to `b`, hatched on the side away from the model; with
+/// `tilt = (cos γ, sin γ, dx)` the ground line y = `surface_y` of the ground's frame,
+/// turned by −γ and shifted by `dx` (it falls to the right).
 fn draw_surface<E2>(
     chart: &mut Chart<'_, '_>,
     tr: &Trajectory,
     (a, b): (f64, f64),
+    tilt: Option<(f64, f64, f64)>,
     e: &E2,
 ) -> Result<()>
 where
@@ -176,9 +225,17 @@ where
     let Some(ys) = tr.surface_y else {
         return Ok(());
     };
+    // The ground line's height at world x (u: the ground's coordinate along the slope).
+    let at = |x: f64| match tilt {
+        None => ys,
+        Some((c, s, dx)) => {
+            let u = (x - dx - s * ys) / c;
+            -s * u + c * ys
+        }
+    };
     chart
         .draw_series(std::iter::once(PathElement::new(
-            vec![(a, ys), (b, ys)],
+            vec![(a, at(a)), (b, at(b))],
             BLACK.stroke_width(2),
         )))
         .map_err(e)?;
@@ -186,8 +243,9 @@ where
     let dir = if tr.hanging { 1.0 } else { -1.0 };
     let hatch = (0..24).map(|k| {
         let xa = a + step * k as f64;
+        let ya = at(xa);
         PathElement::new(
-            vec![(xa, ys), (xa + step, ys + dir * step)],
+            vec![(xa, ya), (xa + step, ya + dir * step)],
             BLACK.mix(0.5).stroke_width(1),
         )
     });
@@ -398,6 +456,36 @@ pub struct Scatter<'a> {
     pub lines: bool,
 }
 
+/// A white 900×600 plot on `root` with the caption and axis labels `(title, x, y)` over
+/// `[x0, x1, y0, y1]`.
+fn axes<'a, 'b, E2>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    (title, x_desc, y_desc): (&str, &str, &str),
+    [x0, x1, y0, y1]: [f64; 4],
+    e: &E2,
+) -> Result<Chart<'a, 'b>>
+where
+    E2: Fn(DrawingAreaErrorKind<std::io::Error>) -> anyhow::Error,
+{
+    root.fill(&WHITE).map_err(e)?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, (FONT, 16))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style((FONT, 12))
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(e)?;
+    Ok(chart)
+}
+
 /// Draws a [`Scatter`] to `path`.
 ///
 /// # Errors
@@ -407,22 +495,12 @@ pub fn scatter(path: &Path, s: &Scatter<'_>) -> Result<()> {
     let (px, py) = (((x1 - x0) * 0.03).max(1e-9), ((y1 - y0) * 0.05).max(1e-9));
     let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
     let e = wrap(path);
-    root.fill(&WHITE).map_err(&e)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(s.title, (FONT, 16))
-        .margin(10)
-        .x_label_area_size(36)
-        .y_label_area_size(60)
-        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
-        .map_err(&e)?;
-    chart
-        .configure_mesh()
-        .x_desc(s.x_desc)
-        .y_desc(s.y_desc)
-        .label_style((FONT, 12))
-        .light_line_style(BLACK.mix(0.05))
-        .draw()
-        .map_err(&e)?;
+    let mut chart = axes(
+        &root,
+        (s.title, s.x_desc, s.y_desc),
+        [x0 - px, x1 + px, y0 - py, y1 + py],
+        &e,
+    )?;
     if s.zero_line {
         chart
             .draw_series(std::iter::once(PathElement::new(
@@ -497,7 +575,8 @@ pub fn gait_pictures(
     let tr = gait_trajectory(map, x, f64::NAN)
         .map_err(|e| coded(INTEGRATION_FAILED, anyhow!("{title}: {e}")))?;
     let a = dir.join(format!("{stem}_filmstrip.svg"));
-    filmstrip(&a, &tr, SNAPSHOTS, title)?;
+    // Every model is level until the model format has a ground slope to read here.
+    filmstrip(&a, &tr, SNAPSHOTS, title, 0.0)?;
     let b = dir.join(format!("{stem}_cycle.svg"));
     cycle_plots(&b, &tr, title)?;
     Ok(vec![a, b])
@@ -735,4 +814,326 @@ pub fn branch_picture(b: &BranchView<'_>, dir: &Path) -> Result<PathBuf> {
         },
     )?;
     Ok(p)
+}
+
+/// A branch's stability for [`bifurcation_picture`].
+pub struct StabilityView<'a> {
+    /// Model and search, for the title.
+    pub title: &'a str,
+    /// The continuation parameter's name.
+    pub parameter: &'a str,
+    /// Unknown names.
+    pub unknowns: &'a [String],
+    /// `(p, x, spacing, largest counted modulus)` of every point (`None`: no spacing, no
+    /// multipliers there).
+    pub points: Vec<(f64, &'a [f64], Option<f64>, Option<f64>)>,
+    /// `(kind, after which point, p, x, spacing)` of every bifurcation.
+    pub bifurcations: Vec<(&'a str, usize, f64, &'a [f64], Option<f64>)>,
+}
+
+/// How a stretch of a branch is drawn.
+#[derive(Clone, Copy, PartialEq)]
+enum Stretch {
+    Stable,
+    Unstable,
+    Unknown,
+}
+
+/// The stretch between two vertices of the drawn branch: unstable if either end is
+/// (a bifurcation vertex takes its neighbour's verdict), unknown without multipliers.
+fn stretch(a: Option<f64>, b: Option<f64>) -> Stretch {
+    match (a, b) {
+        (None, None) => Stretch::Unknown,
+        (a, b)
+            if a.or(b)
+                .zip(b.or(a))
+                .is_some_and(|(u, v)| u >= 1.0 || v >= 1.0) =>
+        {
+            Stretch::Unstable
+        }
+        _ => Stretch::Stable,
+    }
+}
+
+/// The short label of a bifurcation kind on the picture.
+fn kind_label(kind: &str) -> &str {
+    match kind {
+        "fold" => "fold (+1)",
+        "period_doubling" => "period doubling (−1)",
+        "neimark_sacker" => "Neimark–Sacker",
+        _ => "ambiguous",
+    }
+}
+
+/// The bifurcation diagram `bifurcation.svg`: the step length (or the first unknown)
+/// against the parameter, stable stretches solid, unstable ones dashed, unknown ones grey,
+/// each bifurcation marked and named. `None` (no file) when no point has multipliers.
+///
+/// # Errors
+/// Writing the file.
+pub fn bifurcation_picture(v: &StabilityView<'_>, dir: &Path) -> Result<Option<PathBuf>> {
+    if v.points.iter().all(|p| p.3.is_none()) {
+        return Ok(None);
+    }
+    ensure_dir(dir)?;
+    let path = dir.join("bifurcation.svg");
+    // The step length where every point has one, else the first unknown.
+    let spaced = v.points.iter().all(|p| p.2.is_some());
+    let measure = if spaced {
+        "spacing (m)"
+    } else {
+        v.unknowns[0].as_str()
+    };
+    let y = |x: &[f64], sp: Option<f64>| {
+        if spaced {
+            sp.unwrap_or(f64::NAN)
+        } else {
+            x[0]
+        }
+    };
+    // The vertices in order: branch points, each bifurcation after its point (modulus
+    // `None` there: a stretch to it takes its other end's verdict).
+    let mut verts: Vec<(f64, f64, Option<f64>)> = Vec::new();
+    for (i, &(p, x, sp, m)) in v.points.iter().enumerate() {
+        verts.push((p, y(x, sp), m));
+        for b in v.bifurcations.iter().filter(|b| b.1 == i) {
+            verts.push((b.2, y(b.3, b.4), None));
+        }
+    }
+    let mut runs: Vec<(Stretch, Vec<(f64, f64)>)> = Vec::new();
+    for k in 1..verts.len() {
+        let s = stretch(verts[k - 1].2, verts[k].2);
+        let seg = [(verts[k - 1].0, verts[k - 1].1), (verts[k].0, verts[k].1)];
+        match runs.last_mut() {
+            Some((t, pts)) if *t == s => pts.push(seg[1]),
+            _ => runs.push((s, seg.to_vec())),
+        }
+    }
+    let all: Vec<(f64, f64)> = verts.iter().map(|v| (v.0, v.1)).collect();
+    let s = Scatter {
+        title: v.title,
+        x_desc: v.parameter,
+        y_desc: measure,
+        sets: vec![(String::new(), all)],
+        marks: Vec::new(),
+        zero_line: false,
+        lines: true,
+    };
+    let [x0, x1, y0, y1] = scatter_bounds(&s);
+    let (px, py) = (((x1 - x0) * 0.03).max(1e-9), ((y1 - y0) * 0.08).max(1e-9));
+    let root = SVGBackend::new(&path, (900, 600)).into_drawing_area();
+    let e = wrap(&path);
+    let title = format!("{}: stability along {}", v.title, v.parameter);
+    let mut chart = axes(
+        &root,
+        (&title, v.parameter, measure),
+        [x0 - px, x1 + px, y0 - py, y1 + py],
+        &e,
+    )?;
+    draw_stretches(&mut chart, &runs, &e)?;
+    let marks: Vec<(&str, f64, f64)> = v
+        .bifurcations
+        .iter()
+        .map(|b| (b.0, b.2, y(b.3, b.4)))
+        .collect();
+    draw_bifurcation_marks(&mut chart, &marks, &e)?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.3))
+        .label_font((FONT, 12))
+        .draw()
+        .map_err(&e)?;
+    root.present().map_err(&e)?;
+    Ok(Some(path.clone()))
+}
+
+/// The runs of a bifurcation diagram, each labelled once in the legend.
+fn draw_stretches<E2>(
+    chart: &mut Chart<'_, '_>,
+    runs: &[(Stretch, Vec<(f64, f64)>)],
+    e: &E2,
+) -> Result<()>
+where
+    E2: Fn(DrawingAreaErrorKind<std::io::Error>) -> anyhow::Error,
+{
+    let blue = body_colour(0);
+    let mut labelled = Vec::new();
+    for (s, pts) in runs {
+        let drawn = match s {
+            Stretch::Stable => chart
+                .draw_series(LineSeries::new(pts.iter().copied(), blue.stroke_width(2)))
+                .map_err(e)?,
+            Stretch::Unstable => chart
+                .draw_series(DashedLineSeries::new(
+                    pts.iter().copied(),
+                    8,
+                    6,
+                    blue.stroke_width(2),
+                ))
+                .map_err(e)?,
+            Stretch::Unknown => chart
+                .draw_series(LineSeries::new(
+                    pts.iter().copied(),
+                    BLACK.mix(0.3).stroke_width(1),
+                ))
+                .map_err(e)?,
+        };
+        if !labelled.contains(s) {
+            labelled.push(*s);
+            let (name, style) = match s {
+                Stretch::Stable => ("stable (all |λ| < 1)", blue.stroke_width(2)),
+                Stretch::Unstable => ("unstable (dashed)", blue.mix(0.6).stroke_width(2)),
+                Stretch::Unknown => ("no multipliers", BLACK.mix(0.3).stroke_width(1)),
+            };
+            let dashed = *s == Stretch::Unstable;
+            drawn.label(name).legend(move |(x, y)| {
+                if dashed {
+                    PathElement::new(vec![(x, y), (x + 6, y)], style)
+                } else {
+                    PathElement::new(vec![(x, y), (x + 16, y)], style)
+                }
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The bifurcations of a diagram: a marker each and its kind beside it.
+fn draw_bifurcation_marks<E2>(
+    chart: &mut Chart<'_, '_>,
+    marks: &[(&str, f64, f64)],
+    e: &E2,
+) -> Result<()>
+where
+    E2: Fn(DrawingAreaErrorKind<std::io::Error>) -> anyhow::Error,
+{
+    let red = body_colour(1);
+    chart
+        .draw_series(
+            marks
+                .iter()
+                .map(|(_, p, y)| Circle::new((*p, *y), 5, red.filled())),
+        )
+        .map_err(e)?;
+    chart
+        .draw_series(marks.iter().map(|(k, p, y)| {
+            Text::new(format!("  {}", kind_label(k)), (*p, *y), (FONT, 12)).into_dyn()
+        }))
+        .map_err(e)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gaitfind_search::trajectory::{BodyInfo, BodyPose};
+
+    fn temp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("gaitfind-unit-{name}-{}", std::process::id()));
+        std::fs::remove_dir_all(&d).ok();
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    /// A leg standing on its foot at the origin, upright in the ground's frame, over two
+    /// frames: the ground at y = 0.
+    fn leg() -> Trajectory {
+        let frame = |t: f64| Frame {
+            t,
+            phase: 0,
+            mirrored: false,
+            q: vec![0.0],
+            qd: vec![0.0],
+            energy: 0.0,
+            bodies: vec![Some(BodyPose {
+                points: vec![[0.0, 0.0], [0.0, 0.5], [0.0, 1.0]],
+                velocities: vec![[0.0; 2]; 3],
+            })],
+        };
+        Trajectory {
+            model: "leg".into(),
+            bodies: vec![BodyInfo {
+                name: "leg".into(),
+                points: vec!["origin".into(), "com".into(), "hip".into()],
+                mass: 1.0,
+            }],
+            coords: vec![vec!["th_leg".into()]],
+            frames: vec![frame(0.0), frame(1.0)],
+            supports: vec![[0.0, 0.0]],
+            phase_roots: vec![Some([0.0, 0.0])],
+            surface_y: Some(0.0),
+            hanging: false,
+            mirror_x: None,
+            trace: None,
+        }
+    }
+
+    /// The two-point black polylines of stroke width 2 (the ground lines), as pixel
+    /// coordinates.
+    fn ground_lines(svg: &str) -> Vec<[f64; 4]> {
+        svg.lines()
+            .filter(|l| l.contains("<polyline") && l.contains("stroke=\"#000000\""))
+            .filter(|l| l.contains("stroke-width=\"2\""))
+            .filter_map(|l| {
+                let pts = l.split("points=\"").nth(1)?.split('"').next()?;
+                let v: Vec<f64> = pts
+                    .split(|c: char| c == ' ' || c == ',')
+                    .filter(|s| !s.is_empty())
+                    .map(|s| s.parse().unwrap())
+                    .collect();
+                (v.len() == 4).then(|| [v[0], v[1], v[2], v[3]])
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_filmstrip_on_a_slope_turns_the_ground_down_to_the_right() {
+        let d = temp("slope");
+        let (level, tilted) = (d.join("level.svg"), d.join("tilted.svg"));
+        filmstrip(&level, &leg(), 2, "leg", 0.0).unwrap();
+        filmstrip(&tilted, &leg(), 2, "leg", 0.2).unwrap();
+        let lines = |p: &Path| ground_lines(&std::fs::read_to_string(p).unwrap());
+        let flat = lines(&level);
+        assert_eq!(flat.len(), 2, "one ground line per snapshot: {flat:?}");
+        assert!(flat.iter().all(|l| l[1] == l[3]), "level: {flat:?}");
+        let steep = lines(&tilted);
+        assert_eq!(steep.len(), 2, "{steep:?}");
+        for l in &steep {
+            // Pixel y grows downward: the right end is lower, at the slope's angle
+            // (the plot's x and y scales differ by the caption and margins: a loose bound).
+            let angle = ((l[3] - l[1]) / (l[2] - l[0])).atan();
+            assert!((angle - 0.2).abs() < 0.05, "ground at {angle} rad: {l:?}");
+        }
+    }
+
+    #[test]
+    fn the_bifurcation_picture_dashes_the_unstable_stretch_and_names_the_crossing() {
+        let d = temp("bif");
+        let xs: Vec<[f64; 1]> = (0..6).map(|i| [0.1 * f64::from(i)]).collect();
+        let mut view = StabilityView {
+            title: "toy",
+            parameter: "mu",
+            unknowns: &["x".to_string()],
+            points: xs
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (i as f64, x.as_slice(), None, Some(0.6 + 0.15 * i as f64)))
+                .collect(),
+            bifurcations: vec![("period_doubling", 2, 2.6, xs[2].as_slice(), None)],
+        };
+        let p = bifurcation_picture(&view, &d)
+            .unwrap()
+            .expect("multipliers: drawn");
+        let svg = std::fs::read_to_string(&p).unwrap();
+        assert!(svg.contains("period doubling (−1)"), "the kind is named");
+        assert!(svg.contains("unstable (dashed)") && svg.contains("stable (all"));
+        // The dashed stretch is many short pieces, the solid one a single polyline.
+        let blue = svg.matches("stroke=\"#1F77B4\"").count();
+        assert!(blue > 6, "{blue} blue pieces");
+        // Without multipliers there is no picture.
+        view.points.iter_mut().for_each(|p| p.3 = None);
+        assert!(bifurcation_picture(&view, &temp("none")).unwrap().is_none());
+    }
 }
