@@ -816,6 +816,12 @@ pub fn branch_picture(b: &BranchView<'_>, dir: &Path) -> Result<PathBuf> {
     Ok(p)
 }
 
+/// `(p, x, spacing, largest counted modulus)` of a branch point.
+pub type StabilityPoint<'a> = (f64, &'a [f64], Option<f64>, Option<f64>);
+
+/// `(kind, after which point, p, x, spacing)` of a bifurcation.
+pub type BifurcationMark<'a> = (&'a str, usize, f64, &'a [f64], Option<f64>);
+
 /// A branch's stability for [`bifurcation_picture`].
 pub struct StabilityView<'a> {
     /// Model and search, for the title.
@@ -826,9 +832,9 @@ pub struct StabilityView<'a> {
     pub unknowns: &'a [String],
     /// `(p, x, spacing, largest counted modulus)` of every point (`None`: no spacing, no
     /// multipliers there).
-    pub points: Vec<(f64, &'a [f64], Option<f64>, Option<f64>)>,
+    pub points: Vec<StabilityPoint<'a>>,
     /// `(kind, after which point, p, x, spacing)` of every bifurcation.
-    pub bifurcations: Vec<(&'a str, usize, f64, &'a [f64], Option<f64>)>,
+    pub bifurcations: Vec<BifurcationMark<'a>>,
 }
 
 /// How a stretch of a branch is drawn.
@@ -1079,7 +1085,7 @@ mod tests {
             .filter_map(|l| {
                 let pts = l.split("points=\"").nth(1)?.split('"').next()?;
                 let v: Vec<f64> = pts
-                    .split(|c: char| c == ' ' || c == ',')
+                    .split([' ', ','])
                     .filter(|s| !s.is_empty())
                     .map(|s| s.parse().unwrap())
                     .collect();
