@@ -685,7 +685,7 @@ pub fn solve_starts<M: HalfMap>(
             pool.install(|| {
                 starts
                     .par_iter()
-                    .map_init(|| map.workspace(), solve)
+                    .map_init(|| Box::new(map.workspace()), |ws, x| solve(ws, x))
                     .collect()
             })
         }

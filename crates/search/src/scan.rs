@@ -34,11 +34,17 @@ impl Par {
     }
 }
 
+/// Stack of a pool's worker threads (bytes). Rayon's split levels and stolen jobs nest
+/// on a worker's stack, each holding the frames of a map evaluation; the 2 MiB default
+/// overflowed on a two-link scan once the half-map grew step maps and arming rules.
+const WORKER_STACK: usize = 32 << 20;
+
 /// A local rayon pool of `threads` workers (every parallel stage of a search runs in
 /// its own pool, so `--threads` is respected whatever the global pool is).
 pub(crate) fn thread_pool(threads: NonZeroUsize) -> Result<rayon::ThreadPool, SearchError> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads.get())
+        .stack_size(WORKER_STACK)
         .build()
         .map_err(|e| SearchError::Invalid {
             place: "threads".into(),
@@ -318,7 +324,9 @@ impl GridScan {
                 pool.install(|| {
                     pairs
                         .into_par_iter()
-                        .map_init(|| map.workspace(), |ws, p| eval(ws, p))
+                        // Boxed: rayon keeps the init value in the frame of every split
+                        // level, and work stealing nests levels on one worker's stack.
+                        .map_init(|| Box::new(map.workspace()), |ws, p| eval(ws, p))
                         .flat_map_iter(|v| v)
                         .collect()
                 })
