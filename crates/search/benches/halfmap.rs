@@ -1,12 +1,16 @@
 //! Half-map throughput of the two-link model at tol 1e-10: one map at gait A, and a
-//! 40 × 40 grid (the peers' ranges) on 1 and 2 threads.
+//! 40 × 40 grid (the peers' ranges) on 1 and 2 threads; and one half-map of generated
+//! chains of 2 to 12 links (`links/N`; the table and fitted exponent come from the
+//! `cost_vs_links` example).
+
+#[path = "support/chain.rs"]
+mod chain;
 
 use std::hint::black_box;
 use std::num::NonZeroUsize;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use gaitfind_dynamics::Model;
-use gaitfind_search::{Axis, GridKind, GridScan, HalfMap, ModelHalfMap, Par, SearchSpec};
+use gaitfind_search::{Axis, GridScan, HalfMap, ModelHalfMap, Par};
 
 fn two_link() -> ModelHalfMap {
     let src = std::fs::read_to_string(format!(
@@ -14,15 +18,7 @@ fn two_link() -> ModelHalfMap {
         env!("CARGO_MANIFEST_DIR")
     ))
     .expect("model file");
-    let m = Model::from_toml_str(&src).expect("valid model");
-    let table: toml::Table = toml::from_str(&src).expect("toml");
-    let mut spec: SearchSpec = table["search"]["k1"]
-        .clone()
-        .try_into()
-        .expect("search spec");
-    spec.grid.kind = GridKind::Unknowns;
-    spec.tolerance = Some(1e-10);
-    ModelHalfMap::new(&m, "k1", &spec).expect("valid search")
+    chain::map_from_toml(&src, "k1", 1e-10)
 }
 
 fn bench(c: &mut Criterion) {
@@ -83,5 +79,20 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+fn links(c: &mut Criterion) {
+    let mut g = c.benchmark_group("links");
+    g.sample_size(20);
+    for n in [2, 3, 5, 8, 12] {
+        let map = chain::chain_map(n, 1e-10);
+        let mut ws = map.workspace();
+        let x = vec![chain::RATE; n];
+        let mut r = vec![0.0; n];
+        g.bench_function(n.to_string(), |b| {
+            b.iter(|| black_box(map.eval(black_box(&x), &mut r, &mut ws).expect("map")))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, links);
 criterion_main!(benches);
