@@ -81,13 +81,24 @@ pub fn run(o: &CheckOpts) -> Result<u8> {
             let (nu, nc, fam) = map.counting();
             writeln!(
                 out,
-                "  {name}: {nu} unknowns ({}), {nc} conditions -> {}",
+                "  {name}: {nu} {} ({}), {nc} {} -> {}",
+                plural(nu, "unknown"),
                 map.unknown_names().join(", "),
+                plural(nc, "condition"),
                 family(fam)
             )?;
         }
     }
     Ok(SUCCESS)
+}
+
+/// `word`, with an `s` unless `n` is 1.
+fn plural(n: usize, word: &str) -> String {
+    if n == 1 {
+        word.to_owned()
+    } else {
+        format!("{word}s")
+    }
 }
 
 /// Notes on stderr for force elements with a negative coefficient. They are allowed (a
