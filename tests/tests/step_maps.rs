@@ -3,7 +3,10 @@
 //! differences, and Newton's quadratic convergence on it.
 
 use gaitfind_acceptance::{half_map, model};
-use gaitfind_search::{default_grid, search, HalfMap, ModelHalfMap, Par, SearchOptions, Stability};
+use gaitfind_search::{
+    default_grid, search, BifurcationKind, Continuation, ContinuationStop, HalfMap, ModelHalfMap,
+    Par, SearchOptions, Stability,
+};
 
 fn options() -> SearchOptions {
     SearchOptions {
@@ -86,21 +89,31 @@ fn rimless_wheel_fixed_point_step_time_and_multiplier() {
     assert!(st.impact.normal_impulse() > 0.0 && st.impact.release_normal_velocity() > 0.0);
 }
 
+/// The long-period gait of the simplest walker from the file's grid: the stable one.
+fn simplest_walker_long_period_gait(map: &ModelHalfMap) -> gaitfind_search::GaitReport {
+    let sols = scan(map);
+    sols.into_iter()
+        .find(|s| {
+            s.floquet
+                .as_ref()
+                .and_then(|f| f.as_ref().ok())
+                .is_some_and(|f| f.stability(1e-6) == Stability::Stable)
+        })
+        .expect("a stable gait on the file's grid")
+}
+
 #[test]
-#[ignore = "does not converge yet: Newton from near the published point fails, and the swing-rate column of the Jacobian disagrees with central differences by 3e-4 (relative) at beta = 1e-9"]
 fn simplest_walker_reproduces_the_published_long_period_gait() {
+    // From the file's grid (21 × 21 × 5), as `gaitfind search models/simplest_walker.toml`.
     let map = step_map("simplest_walker", "gait");
-    // A start near the published values (θ, θ̇, and the swing rate θ̇ cos 2θ of the β → 0
-    // limit's impact, rounded).
-    let start = vec![0.2, -0.2, -0.18];
-    let rep = search(&map, None, &[start], &options(), &|_| {}).expect("search");
-    let g = rep.solutions.first().expect("converges");
+    let g = simplest_walker_long_period_gait(&map);
     println!(
         "simplest walker: θ = {:.14}, θ̇ = {:.14}, swing rate {:.14}, step time {:.9}",
         g.x[0], g.x[1], g.x[2], g.half_period
     );
-    print_multipliers("simplest walker", g);
-    // Tolerance 1e-6 on θ and θ̇ (β = 1e-9 in the file, the published values are β → 0).
+    print_multipliers("simplest walker", &g);
+    // Tolerance 1e-6 on θ, θ̇ and the step time (β = 1e-9 in the file moves the fixed point
+    // by about 0.15 β from the published β → 0 values; measured: 6e-11, 2e-10, 6e-8).
     assert!((g.x[0] - 0.20031090049483).abs() < 1e-6, "θ = {}", g.x[0]);
     assert!((g.x[1] + 0.19983247291764).abs() < 1e-6, "θ̇ = {}", g.x[1]);
     assert!(
@@ -108,7 +121,61 @@ fn simplest_walker_reproduces_the_published_long_period_gait() {
         "T = {}",
         g.half_period
     );
+    // The swing rate just after heel strike is the impact's: θ̇ cos 2θ in the β → 0 limit
+    // (tolerance 1e-6, as above).
+    assert!(
+        (g.x[2] - g.x[1] * (2.0 * g.x[0]).cos()).abs() < 1e-6,
+        "{:?}",
+        g.x
+    );
     assert!(g.step.as_ref().unwrap().refused.is_none());
+    // Multipliers: a complex pair of modulus 0.589 (measured −0.1901 ± 0.5576i) and one of
+    // order β (the swing rate after the impact hardly depends on the one before).
+    let f = g.floquet.as_ref().unwrap().as_ref().unwrap();
+    assert_eq!(f.multipliers.len(), 3);
+    let m = &f.multipliers;
+    assert!(
+        (m[0].modulus() - 0.5891).abs() < 1e-3 && m[0].im.abs() > 0.5,
+        "{m:?}"
+    );
+    assert!(m[2].modulus() < 1e-6, "{m:?}");
+}
+
+#[test]
+fn simplest_walker_loses_stability_by_period_doubling() {
+    // Continuation of the long-period gait in the slope from 0.009 to 0.02, as `gaitfind
+    // continue models/simplest_walker.toml --param gamma --from 0.009 --to 0.02`.
+    let map = step_map("simplest_walker", "gait");
+    let g = simplest_walker_long_period_gait(&map);
+    let branch = Continuation::new(0.009, 0.02)
+        .run(&|p| map.at_parameter("gamma", p), &g.x, &mut |_| {
+            std::ops::ControlFlow::Continue(())
+        })
+        .expect("continuation");
+    assert_eq!(branch.stop, ContinuationStop::Reached, "{:?}", branch.stop);
+    for b in &branch.bifurcations {
+        println!(
+            "simplest walker: {} at gamma = {:.12} (bracket {:?}), multipliers {:?}",
+            b.kind.as_str(),
+            b.p,
+            b.bracket,
+            b.floquet.multipliers
+        );
+    }
+    assert_eq!(branch.bifurcations.len(), 1, "{:?}", branch.bifurcations);
+    let b = &branch.bifurcations[0];
+    assert_eq!(b.kind, BifurcationKind::PeriodDoubling);
+    assert!(b.located && b.unstable == (0, 1), "{b:?}");
+    // Measured: gamma = 0.015088437629, multiplier −0.99999999991 (bracket 9e-12 wide).
+    // Tolerances: 1e-8 on gamma and 1e-6 on the multiplier (the corrector solves to
+    // ‖r‖ < 1e-10 at an integrator tolerance of 1e-10).
+    assert!((b.p - 0.015088437629).abs() < 1e-8, "gamma = {}", b.p);
+    let lam = &b.floquet.multipliers[0];
+    assert!(
+        (lam.re + 1.0).abs() < 1e-6 && lam.im == 0.0,
+        "{:?}",
+        b.floquet.multipliers
+    );
 }
 
 #[test]
@@ -164,6 +231,7 @@ fn variational_step_map_jacobian_agrees_with_central_differences() {
     for (name, search, x) in [
         ("rimless_wheel_slope", "roll", vec![1.3]),
         ("compass_gait", "gait", vec![0.27, -1.09, -0.38]),
+        ("simplest_walker", "gait", vec![0.2, -0.2, -0.184]),
     ] {
         let map = step_map(name, search).with_tolerance(1e-12);
         let n = x.len();
@@ -212,35 +280,40 @@ fn solve(mut a: Vec<f64>, mut b: Vec<f64>) -> Vec<f64> {
 
 #[test]
 fn newton_on_the_step_map_converges_quadratically() {
-    let map = step_map("compass_gait", "gait").with_tolerance(1e-13);
-    // Start from a point a little off the gait found by the scan.
-    let sols = scan(&step_map("compass_gait", "gait"));
-    let g = sols.first().expect("a gait");
-    let mut x: Vec<f64> = g.x.iter().map(|v| v + 0.002).collect();
-    let n = x.len();
-    let mut ws = map.workspace();
-    let mut norms = Vec::new();
-    for _ in 0..8 {
-        let (mut r, mut jac) = (vec![0.0; n], vec![0.0; n * n]);
-        map.eval_jacobian(&x, &mut r, &mut jac, &mut ws).unwrap();
-        let norm = r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        println!("newton: |r| = {norm:.3e}");
-        norms.push(norm);
-        if norm < 1e-12 {
-            break;
+    // Offsets: 0.002 for the compass gait, 0.001 for the simplest walker (whose fixed point
+    // is within 0.006 of the states whose stance leg falls back before the vertical).
+    for (name, off) in [("compass_gait", 0.002), ("simplest_walker", 0.001)] {
+        println!("{name}:");
+        let map = step_map(name, "gait").with_tolerance(1e-13);
+        // Start from a point a little off the first gait found by the scan.
+        let sols = scan(&step_map(name, "gait"));
+        let g = sols.first().expect("a gait");
+        let mut x: Vec<f64> = g.x.iter().map(|v| v + off).collect();
+        let n = x.len();
+        let mut ws = map.workspace();
+        let mut norms = Vec::new();
+        for _ in 0..8 {
+            let (mut r, mut jac) = (vec![0.0; n], vec![0.0; n * n]);
+            map.eval_jacobian(&x, &mut r, &mut jac, &mut ws).unwrap();
+            let norm = r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            println!("newton: |r| = {norm:.3e}");
+            norms.push(norm);
+            if norm < 1e-12 {
+                break;
+            }
+            let dx = solve(jac, r.iter().map(|v| -v).collect());
+            x.iter_mut().zip(dx).for_each(|(v, d)| *v += d);
         }
-        let dx = solve(jac, r.iter().map(|v| -v).collect());
-        x.iter_mut().zip(dx).for_each(|(v, d)| *v += d);
-    }
-    // Roughly squaring: while the residual is above rounding (1e-10), each is at most
-    // 50 × the square of the one before (and the iteration reaches 1e-10).
-    assert!(*norms.last().unwrap() < 1e-10, "{norms:?}");
-    let mut squared = 0;
-    for w in norms.windows(2) {
-        if w[1] > 1e-10 {
-            assert!(w[1] < 50.0 * w[0] * w[0], "not quadratic: {norms:?}");
-            squared += 1;
+        // Roughly squaring: while the residual is above rounding (1e-10), each is at most
+        // 50 × the square of the one before (and the iteration reaches 1e-10).
+        assert!(*norms.last().unwrap() < 1e-10, "{norms:?}");
+        let mut squared = 0;
+        for w in norms.windows(2) {
+            if w[1] > 1e-10 {
+                assert!(w[1] < 50.0 * w[0] * w[0], "not quadratic: {norms:?}");
+                squared += 1;
+            }
         }
+        assert!(squared >= 1, "at least one step measured: {norms:?}");
     }
-    assert!(squared >= 1, "at least one step measured: {norms:?}");
 }

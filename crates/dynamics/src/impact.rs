@@ -1,20 +1,25 @@
 //! Plastic impacts: a new contact point sticks, the old one lets go.
 //!
-//! The tree is treated as free (floating at its old root point) during the impact. With
-//! `J` the Jacobian of the new contact point's velocity, the impulsive equations
+//! The tree is treated as free during the impact. Held free at the new contact point, its
+//! coordinates are `[x_c, y_c, θ]` and the contact's velocity Jacobian is `[I, 0]`, so the
+//! impulsive equations `M (q̇⁺ − q̇⁻) = [Λ; 0]` with `q̇⁻ = [v⁻, θ̇⁻]` (`v⁻` the contact's
+//! velocity just before) and `q̇⁺ = [0, 0, θ̇⁺]` split into
 //!
 //! ```text
-//! [ M  −Jᵀ ] [ q̇⁺ ]   [ M q̇⁻ ]
-//! [ J   0  ] [ Λ  ] = [  0   ]
+//! M_θθ δ = M_θx v⁻,   θ̇⁺ = θ̇⁻ + δ,   Λ = −M_xx v⁻ + M_xθ δ
 //! ```
 //!
-//! conserve generalized momentum except for the impulse `Λ` at the new contact, which
-//! stops that point dead. The energy lost is `T(q̇⁻) − T(q̇⁺)`; for a collisionless
-//! arrival (`J q̇⁻ = 0`) it is zero.
+//! (generalized momentum is conserved except for the impulse `Λ` at the new contact, which
+//! stops that point dead). This is the same map as the KKT system
+//! `[M −Jᵀ; J 0] [q̇⁺; Λ] = [M q̇⁻; 0]` of the tree held free at its old root, but better
+//! conditioned: a body whose own inertia is tiny (a light foot far from a heavy hip) has a
+//! row of order its inertia in `M_θθ`, formed from products, where the KKT system of the old
+//! root would find it as the difference of two terms of order one. The energy lost is the
+//! kinetic energy of the jump `[−v⁻, δ]` (the impulse does no work after it); for a
+//! collisionless arrival (`v⁻ = 0`) it is zero.
 //!
-//! [`plastic_impact_jacobian`] differentiates the whole map exactly: with `z = [q̇⁺, Λ]`
-//! and the system written `A(q) z = b(q, q̇)`, `A dz = db − dA z` reuses the one
-//! factorisation of `A`, and `dA` (`dM/dq`, `dJ/dq`) comes from dual numbers.
+//! [`plastic_impact_jacobian`] differentiates the whole map exactly: `M`, `M_θx` and `v⁻`
+//! carry dual numbers, and `M_θθ dδ = d(M_θx v⁻) − dM_θθ δ` reuses the one factorisation.
 //!
 //! ## Reference
 //! Hurmuzlu & Marghitu, "Rigid body collisions of planar kinematic chains with multiple
@@ -62,26 +67,33 @@ pub struct ImpactDerivatives {
     pub release_velocity: Vec<f64>,
 }
 
-/// The impact system of one contact, assembled and factorised once.
-struct Kkt {
-    eom: Eom,
-    /// `[x_pin, y_pin, θ]` of the tree held free at its old pin.
-    q: Vec<f64>,
-    /// `[0, 0, θ̇⁻]`.
-    qd: Vec<f64>,
-    /// The contact body and point.
+/// The impact of one contact, solved once in the coordinates of the tree held free at the
+/// new contact.
+struct AtContact {
+    /// The tree before, pinned at its old root (for the contact point's velocity).
+    old: Eom,
+    /// The tree held free at the new contact: coordinates `[x_c, y_c, θ]`.
+    free: Model,
+    free_eom: Eom,
+    /// The contact body and point in `old`.
     body: usize,
     local: Vec2,
-    /// `M(q)`, row-major.
+    /// The angles and the rates `θ̇⁻` before.
+    theta: Vec<f64>,
+    rates: Vec<f64>,
+    /// The contact point's position and velocity `v⁻` just before.
+    pos: Vec2,
+    v: Vec2,
+    /// `M(q)` of `free`, row-major, (nb + 2)².
     mm: Vec<f64>,
+    /// The factorised angle block `M_θθ` of `mm`.
     lu: LU<f64, Dyn, Dyn>,
-    /// `[q̇⁺, Λ]`.
-    sol: DVector<f64>,
+    /// The rate jump `δ = θ̇⁺ − θ̇⁻`.
+    delta: Vec<f64>,
 }
 
-impl Kkt {
-    /// Assembles and solves the impact system of `model` (pinned) at `y` for a contact at
-    /// `body.point`.
+impl AtContact {
+    /// Solves the impact of `model` (pinned) at `y` for a contact at `body.point`.
     fn new(model: &Model, y: &[f64], body: &str, point: &str) -> Result<Self, ModelError> {
         let nb = model.bodies().len();
         if model.base_dofs() != 0 || y.len() != 2 * nb {
@@ -94,18 +106,8 @@ impl Kkt {
                 line: 0,
             });
         }
-        let at = match model.root() {
-            Root::Pinned { at } => *at,
-            Root::Floating => unreachable!("checked above"),
-        };
-        let free = model.with_root(Root::Floating);
-        let eom = Eom::new(&free);
-        let n = nb + 2;
-        let mut q = vec![at[0], at[1]];
-        q.extend_from_slice(&y[..nb]);
-        let mut qd = vec![0.0, 0.0];
-        qd.extend_from_slice(&y[nb..]);
-        let (b, local) = free
+        let old = Eom::new(model);
+        let (b, local) = model
             .find_point(body, point)
             .ok_or_else(|| ModelError::UnknownPoint {
                 body: body.into(),
@@ -114,119 +116,110 @@ impl Kkt {
                 toml_path: "impact".into(),
                 line: 0,
             })?;
+        let (theta, rates) = (y[..nb].to_vec(), y[nb..].to_vec());
+        let before = old.point(b, local, &theta, &rates, None, None);
+        let free = model.rerooted(body, point, Root::Floating, &[])?;
+        let free_eom = Eom::new(&free);
+        let n = nb + 2;
+        let mut q = vec![0.0; 2];
+        q.extend_from_slice(&theta);
         let mut mm = vec![0.0; n * n];
-        let mut ws = eom.workspace();
-        eom.mass_matrix_to(&q, &mut mm, &mut ws);
-        // J: the contact point's velocity is linear in q̇; column i is its velocity for q̇ = e_i.
-        let mut jac = vec![[0.0; 2]; n];
-        let mut e = vec![0.0; n];
-        for i in 0..n {
-            e.iter_mut().for_each(|v| *v = 0.0);
-            e[i] = 1.0;
-            jac[i] = eom.point(b, local, &q, &e, None, None).vel;
-        }
-        let mut a = DMatrix::<f64>::zeros(n + 2, n + 2);
-        let mut rhs = DVector::<f64>::zeros(n + 2);
-        for i in 0..n {
-            for j in 0..n {
-                a[(i, j)] = mm[i * n + j];
-                rhs[i] += mm[i * n + j] * qd[j];
-            }
-            for k in 0..2 {
-                a[(i, n + k)] = -jac[i][k];
-                a[(n + k, i)] = jac[i][k];
-            }
-        }
-        let lu = a.lu();
-        let sol = lu.solve(&rhs).ok_or_else(|| singular(body, point))?;
+        free_eom.mass_matrix_to(&q, &mut mm, &mut free_eom.workspace());
+        let lu = DMatrix::<f64>::from_fn(nb, nb, |i, j| mm[(2 + i) * n + 2 + j]).lu();
+        let v = before.vel;
+        let rhs = DVector::<f64>::from_fn(nb, |i, _| {
+            mm[(2 + i) * n] * v[0] + mm[(2 + i) * n + 1] * v[1]
+        });
+        let delta = lu.solve(&rhs).ok_or_else(|| singular(body, point))?;
         Ok(Self {
-            eom,
-            q,
-            qd,
+            old,
+            free,
+            free_eom,
             body: b,
             local,
+            theta,
+            rates,
+            pos: before.pos,
+            v,
             mm,
             lu,
-            sol,
+            delta: delta.iter().copied().collect(),
         })
     }
 
-    /// The report of the impact, the tree re-rooted at `body.point`.
-    fn report(
-        &self,
-        model: &Model,
-        y: &[f64],
-        body: &str,
-        point: &str,
-    ) -> Result<ImpactReport, ModelError> {
-        let (n, nb) = (self.q.len(), self.q.len() - 2);
-        let (mm, sol) = (&self.mm, &self.sol);
-        let qd_plus: Vec<f64> = (0..n).map(|i| sol[i]).collect();
-        let before = self
-            .eom
-            .point(self.body, self.local, &self.q, &self.qd, None, None);
-        let ke = |v: &[f64]| {
-            0.5 * (0..n)
-                .map(|i| (0..n).map(|j| v[i] * mm[i * n + j] * v[j]).sum::<f64>())
-                .sum::<f64>()
-        };
-        let energy_loss = ke(&self.qd) - ke(&qd_plus);
-        let pos = before.pos;
-        let pinned = model.rerooted(body, point, Root::Pinned { at: pos }, &[])?;
-        // Re-rooting keeps absolute angles and body order; the new root is at rest, so only
-        // the angle rates carry over.
-        let mut state = y[..nb].to_vec();
-        state.extend_from_slice(&qd_plus[2..]);
-        Ok(ImpactReport {
-            model: pinned,
+    /// The report of the impact, the tree re-rooted (pinned) at the contact.
+    fn report(&self) -> ImpactReport {
+        let (nb, n) = (self.theta.len(), self.theta.len() + 2);
+        let mm = &self.mm;
+        let plus: Vec<f64> = (0..nb).map(|i| self.rates[i] + self.delta[i]).collect();
+        // The velocity jump [−v⁻, δ] of the free tree: the impulse is M times it, and the
+        // energy lost is the kinetic energy of the jump (the impulse does no work after).
+        let jump: Vec<f64> = [-self.v[0], -self.v[1]]
+            .into_iter()
+            .chain(self.delta.iter().copied())
+            .collect();
+        let row = |i: usize| (0..n).map(|j| mm[i * n + j] * jump[j]).sum::<f64>();
+        let energy_loss = 0.5 * (0..n).map(|i| jump[i] * row(i)).sum::<f64>();
+        let after = self
+            .old
+            .point(self.body, self.local, &self.theta, &plus, None, None);
+        let mut state = self.theta.clone();
+        state.extend_from_slice(&plus);
+        ImpactReport {
+            model: self.free.with_root(Root::Pinned { at: self.pos }),
             state,
             energy_loss,
-            contact_speed: before.vel[0].hypot(before.vel[1]),
-            impulse: [sol[n], sol[n + 1]],
-            // The free tree's first two coordinates are the old root point's position.
-            release_velocity: [qd_plus[0], qd_plus[1]],
-        })
+            contact_speed: self.v[0].hypot(self.v[1]),
+            impulse: [row(0), row(1)],
+            // The old root point moves so that the contact stays at rest.
+            release_velocity: [-after.vel[0], -after.vel[1]],
+        }
     }
 
-    /// `dz/dy_c` for every state entry `c` (angles, then rates) with `z = [q̇⁺, Λ]`: from
-    /// `A(q) z = b(q, q̇)`, `A dz = db − dA z` with the one factorisation of `A`. An angle
-    /// moves `M` and `J` (their derivatives from dual numbers), a rate only `b = [M q̇⁻, 0]`.
-    fn tangents(&self, body: &str, point: &str) -> Result<Vec<DVector<f64>>, ModelError> {
-        let (n, nb) = (self.q.len(), self.q.len() - 2);
-        let z = &self.sol;
-        let lam = [z[n], z[n + 1]];
-        let mut ws = self.eom.workspace::<Dual>();
+    /// For every state entry `c` (angles, then rates): the derivatives of `θ̇⁺`, `Λ` and the
+    /// release velocity, from dual numbers through `M(q)` and the contact's velocity, and
+    /// `M_θθ dδ = d(M_θx v⁻) − dM_θθ δ` with the one factorisation.
+    fn tangents(
+        &self,
+        body: &str,
+        point: &str,
+    ) -> Result<Vec<(Vec<f64>, [f64; 2], [f64; 2])>, ModelError> {
+        let (nb, n) = (self.theta.len(), self.theta.len() + 2);
+        let mut ws = self.free_eom.workspace::<Dual>();
         let mut dm = vec![Dual::cst(0.0); n * n];
-        let plus: Vec<Dual> = (0..n).map(|i| Dual::cst(z[i])).collect();
-        let mut e = vec![Dual::cst(0.0); n];
         let mut out = Vec::with_capacity(2 * nb);
-        for k in 0..nb {
-            let qv: Vec<Dual> = (0..n)
-                .map(|i| Dual::new(self.q[i], if i == 2 + k { 1.0 } else { 0.0 }))
-                .collect();
-            self.eom.mass_matrix_s(&qv, &mut dm, &mut ws);
-            let mut rhs = DVector::<f64>::zeros(n + 2);
-            for i in 0..n {
-                for j in 0..n {
-                    rhs[i] += dm[i * n + j].eps * (self.qd[j] - z[j]);
+        for c in 0..2 * nb {
+            let seed = |k: usize, x: f64| Dual::new(x, if k == c { 1.0 } else { 0.0 });
+            let th: Vec<Dual> = (0..nb).map(|k| seed(k, self.theta[k])).collect();
+            let w: Vec<Dual> = (0..nb).map(|k| seed(nb + k, self.rates[k])).collect();
+            let v = self.old.point_pva(self.body, self.local, &th, &w, None)[1];
+            let mut q = vec![Dual::cst(0.0); 2];
+            q.extend_from_slice(&th);
+            self.free_eom.mass_matrix_s(&q, &mut dm, &mut ws);
+            let rhs = DVector::<f64>::from_fn(nb, |i, _| {
+                let r = 2 + i;
+                let b = dm[r * n] * v[0] + dm[r * n + 1] * v[1];
+                b.eps
+                    - (0..nb)
+                        .map(|j| dm[r * n + 2 + j].eps * self.delta[j])
+                        .sum::<f64>()
+            });
+            let dd = self.lu.solve(&rhs).ok_or_else(|| singular(body, point))?;
+            let delta: Vec<Dual> = (0..nb).map(|i| Dual::new(self.delta[i], dd[i])).collect();
+            let plus: Vec<Dual> = (0..nb).map(|i| w[i] + delta[i]).collect();
+            let imp = |k: usize| {
+                let mut s = -(dm[k * n] * v[0] + dm[k * n + 1] * v[1]);
+                for j in 0..nb {
+                    s += dm[k * n + 2 + j] * delta[j];
                 }
-                // (dJᵀ Λ)_i: the derivative of column i of J, dotted with Λ.
-                e.iter_mut().for_each(|v| *v = Dual::cst(0.0));
-                e[i] = Dual::cst(1.0);
-                let v = self.eom.point_pva(self.body, self.local, &qv, &e, None)[1];
-                rhs[i] += v[0].eps * lam[0] + v[1].eps * lam[1];
-            }
-            let v = self.eom.point_pva(self.body, self.local, &qv, &plus, None)[1];
-            rhs[n] = -v[0].eps;
-            rhs[n + 1] = -v[1].eps;
-            out.push(self.lu.solve(&rhs).ok_or_else(|| singular(body, point))?);
-        }
-        for k in 0..nb {
-            let mut rhs = DVector::<f64>::zeros(n + 2);
-            for i in 0..n {
-                rhs[i] = self.mm[i * n + 2 + k];
-            }
-            out.push(self.lu.solve(&rhs).ok_or_else(|| singular(body, point))?);
+                s.eps
+            };
+            let after = self.old.point_pva(self.body, self.local, &th, &plus, None)[1];
+            out.push((
+                plus.iter().map(|p| p.eps).collect(),
+                [imp(0), imp(1)],
+                [-after[0].eps, -after[1].eps],
+            ));
         }
         Ok(out)
     }
@@ -252,7 +245,7 @@ pub fn plastic_impact(
     body: &str,
     point: &str,
 ) -> Result<ImpactReport, ModelError> {
-    Kkt::new(model, y, body, point)?.report(model, y, body, point)
+    Ok(AtContact::new(model, y, body, point)?.report())
 }
 
 /// [`plastic_impact`] and its exact Jacobian `∂(report.state)/∂y`, 2nb × 2nb row-major.
@@ -288,21 +281,20 @@ pub fn plastic_impact_derivatives(
     body: &str,
     point: &str,
 ) -> Result<(ImpactReport, ImpactDerivatives), ModelError> {
-    let kkt = Kkt::new(model, y, body, point)?;
-    let report = kkt.report(model, y, body, point)?;
-    let dz = kkt.tangents(body, point)?;
+    let imp = AtContact::new(model, y, body, point)?;
+    let report = imp.report();
     let nb = model.bodies().len();
-    let (m, n) = (2 * nb, nb + 2);
+    let m = 2 * nb;
     let mut state = vec![0.0; m * m];
     let mut impulse = vec![0.0; 2 * m];
     let mut release_velocity = vec![0.0; 2 * m];
-    for (c, d) in dz.iter().enumerate() {
+    for (c, (plus, lam, rel)) in imp.tangents(body, point)?.into_iter().enumerate() {
         for i in 0..nb {
-            state[(nb + i) * m + c] = d[2 + i];
+            state[(nb + i) * m + c] = plus[i];
         }
         for k in 0..2 {
-            impulse[k * m + c] = d[n + k];
-            release_velocity[k * m + c] = d[k];
+            impulse[k * m + c] = lam[k];
+            release_velocity[k * m + c] = rel[k];
         }
     }
     for i in 0..nb {
@@ -415,6 +407,74 @@ points = {{ tip = 1 }}
                 let fd = (p[r] - q[r]) / (2.0 * h);
                 assert!((d.state[r * 2 + c] - fd).abs() < 1e-8, "({r}, {c}): {fd}");
             }
+        }
+    }
+
+    /// Two massless legs of length 1 with a unit hip mass and a foot mass `beta` at each
+    /// foot, pinned at foot `a.foot` (the simplest walker's mass distribution).
+    fn light_feet(beta: f64) -> String {
+        format!(
+            r#"
+name = "light_feet"
+[root]
+body = "a"
+kind = "pinned"
+point = "foot"
+[[body]]
+name = "a"
+mass = {m}
+com = {c}
+inertia = {i}
+points = {{ hip = 0, foot = 1 }}
+[[body]]
+name = "b"
+parent = "a"
+joint = "hip"
+mass = {beta}
+com = 1
+inertia = 0
+points = {{ foot = 1 }}
+"#,
+            m = 1.0 + beta,
+            c = beta / (1.0 + beta),
+            i = beta / (1.0 + beta),
+        )
+    }
+
+    #[test]
+    fn test_light_feet_impact_is_smooth_and_has_the_massless_limit() {
+        // Held free at its old root, the tree finds the light old stance foot's rate as a
+        // difference of order-one terms, with rounding that grows like 1/beta. Held free at
+        // the new contact, the map is smooth: its exact derivative agrees with central
+        // differences (h = 1e-6) to 1e-7 of the largest entry, for every beta.
+        for beta in [1e-3, 1e-6, 1e-9] {
+            let m = Model::from_toml_str(&light_feet(beta)).unwrap();
+            let y = [-0.2, 0.2, -0.2, -0.18];
+            let (r, d) = plastic_impact_derivatives(&m, &y, "b", "foot").unwrap();
+            let h = 1e-6;
+            let mut err = 0.0f64;
+            for c in 0..4 {
+                let at = |s: f64| {
+                    let mut z = y;
+                    z[c] += s * h;
+                    plastic_impact(&m, &z, "b", "foot").unwrap().state
+                };
+                let (p, q) = (at(1.0), at(-1.0));
+                for row in 0..4 {
+                    let fd = (p[row] - q[row]) / (2.0 * h);
+                    err = err.max((d.state[row * 4 + c] - fd).abs());
+                }
+            }
+            let scale = d.state.iter().fold(1.0f64, |s, v| s.max(v.abs()));
+            assert!(err < 1e-7 * scale, "beta = {beta}: |D - D_fd| = {err:e}");
+            // The β → 0 limit (physics.md §10): the new stance rate is cos 2θ times the
+            // old one, to O(β).
+            let want = (2.0 * y[0]).cos() * y[2];
+            assert!(
+                (r.state[3] - want).abs() < 10.0 * beta,
+                "beta = {beta}: {:?}",
+                r.state
+            );
         }
     }
 
