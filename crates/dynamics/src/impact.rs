@@ -67,6 +67,16 @@ pub struct ImpactDerivatives {
     pub release_velocity: Vec<f64>,
 }
 
+/// The derivatives of an impact along one state entry.
+struct Tangent {
+    /// Of `θ̇⁺`.
+    rates: Vec<f64>,
+    /// Of `Λ`.
+    impulse: [f64; 2],
+    /// Of the old contact's release velocity.
+    release: [f64; 2],
+}
+
 /// The impact of one contact, solved once in the coordinates of the tree held free at the
 /// new contact.
 struct AtContact {
@@ -179,11 +189,7 @@ impl AtContact {
     /// For every state entry `c` (angles, then rates): the derivatives of `θ̇⁺`, `Λ` and the
     /// release velocity, from dual numbers through `M(q)` and the contact's velocity, and
     /// `M_θθ dδ = d(M_θx v⁻) − dM_θθ δ` with the one factorisation.
-    fn tangents(
-        &self,
-        body: &str,
-        point: &str,
-    ) -> Result<Vec<(Vec<f64>, [f64; 2], [f64; 2])>, ModelError> {
+    fn tangents(&self, body: &str, point: &str) -> Result<Vec<Tangent>, ModelError> {
         let (nb, n) = (self.theta.len(), self.theta.len() + 2);
         let mut ws = self.free_eom.workspace::<Dual>();
         let mut dm = vec![Dual::cst(0.0); n * n];
@@ -215,11 +221,11 @@ impl AtContact {
                 s.eps
             };
             let after = self.old.point_pva(self.body, self.local, &th, &plus, None)[1];
-            out.push((
-                plus.iter().map(|p| p.eps).collect(),
-                [imp(0), imp(1)],
-                [-after[0].eps, -after[1].eps],
-            ));
+            out.push(Tangent {
+                rates: plus.iter().map(|p| p.eps).collect(),
+                impulse: [imp(0), imp(1)],
+                release: [-after[0].eps, -after[1].eps],
+            });
         }
         Ok(out)
     }
@@ -288,13 +294,13 @@ pub fn plastic_impact_derivatives(
     let mut state = vec![0.0; m * m];
     let mut impulse = vec![0.0; 2 * m];
     let mut release_velocity = vec![0.0; 2 * m];
-    for (c, (plus, lam, rel)) in imp.tangents(body, point)?.into_iter().enumerate() {
-        for i in 0..nb {
-            state[(nb + i) * m + c] = plus[i];
+    for (c, t) in imp.tangents(body, point)?.into_iter().enumerate() {
+        for (i, d) in t.rates.iter().enumerate() {
+            state[(nb + i) * m + c] = *d;
         }
         for k in 0..2 {
-            impulse[k * m + c] = lam[k];
-            release_velocity[k * m + c] = rel[k];
+            impulse[k * m + c] = t.impulse[k];
+            release_velocity[k * m + c] = t.release[k];
         }
     }
     for i in 0..nb {
