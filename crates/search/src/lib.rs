@@ -60,4 +60,7 @@ pub use spec::{
     DirectionSpec, GridKind, GridSpec, ImpactSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec,
     SearchSpec, SectionSpec, StartSpec, StepsSpec, UnknownSpec,
 };
-pub use steps::{StepReport, StepsError, Walk, WalkObserver, WalkOptions, WalkReport, WalkStop};
+pub use steps::{
+    CycleJacobian, Relabelling, StepReport, StepsError, Walk, WalkObserver, WalkOptions,
+    WalkReport, WalkStop,
+};

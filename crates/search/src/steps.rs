@@ -43,7 +43,10 @@ use gaitfind_dynamics::ode::{
 use gaitfind_dynamics::{plastic_impact, Eom, ImpactReport, Model, ModelError, MultibodySystem};
 
 use crate::quantity::{Compiled, Scope};
+
+mod cycle;
 use crate::{ModelHalfMap, PointFailure, SearchError, SectionEvent, StepsSpec};
+pub use cycle::{CycleJacobian, Relabelling};
 
 /// How a walk integrates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -201,6 +204,13 @@ pub enum StepsError {
         /// Its `t_max` (s).
         t_max: f64,
     },
+    /// The full cycle cannot be linearised (no relabelling of the re-rooted tree onto the
+    /// original one, a tangential grab, …).
+    #[error("full cycle: {reason}")]
+    Cycle {
+        /// Why.
+        reason: String,
+    },
     /// The impact of step `step` failed.
     #[error("step {step}: impact: {error}")]
     Impact {
@@ -342,6 +352,46 @@ impl<'a> Walk<'a> {
         }
     }
 
+    /// The grab event of step `step` compiled for the tree `model` (equations `eom`), and
+    /// as the integrators' event set, reading the unknowns `x`.
+    fn grab(
+        &self,
+        step: usize,
+        model: &Model,
+        eom: &Arc<Eom>,
+        x: &[f64],
+    ) -> Result<(Compiled, SectionEvent), StepsError> {
+        let compiled = Compiled::new(
+            model,
+            self.map.unknown_names(),
+            &self.grab_event(step),
+            Scope::State,
+            "steps.grab.event",
+        )
+        .map_err(StepsError::Expression)?;
+        let grab = &self.spec.grab;
+        let spec = EventSpec {
+            direction: Direction::from(grab.direction),
+            occurrence: grab.occurrence,
+        };
+        let when = grab
+            .when
+            .as_ref()
+            .map(|w| {
+                Compiled::new(
+                    model,
+                    self.map.unknown_names(),
+                    &self.fill(step, w),
+                    Scope::State,
+                    "steps.grab.when",
+                )
+            })
+            .transpose()
+            .map_err(StepsError::Expression)?;
+        let ev = SectionEvent::new(eom.clone(), compiled.clone(), spec, x).with_when(when);
+        Ok((compiled, ev))
+    }
+
     /// One step of the tree `model` from state `y` at time `t`: `Ok(Err(t))` when the
     /// observer stopped it at `t`.
     #[allow(clippy::too_many_arguments)]
@@ -356,42 +406,9 @@ impl<'a> Walk<'a> {
         obs: &mut impl WalkObserver,
     ) -> Result<Result<StepReport, f64>, StepsError> {
         let event = self.grab_event(step);
-        let compiled = Compiled::new(
-            model,
-            self.map.unknown_names(),
-            &event,
-            Scope::State,
-            "steps.grab.event",
-        )
-        .map_err(StepsError::Expression)?;
-        let when = self
-            .spec
-            .grab
-            .when
-            .as_ref()
-            .map(|w| {
-                Compiled::new(
-                    model,
-                    self.map.unknown_names(),
-                    &self.fill(step, w),
-                    Scope::State,
-                    "steps.grab.when",
-                )
-            })
-            .transpose()
-            .map_err(StepsError::Expression)?;
         let eom = Arc::new(Eom::new(model));
+        let (_, mut ev) = self.grab(step, model, &eom, x)?;
         let grab = &self.spec.grab;
-        let mut ev = SectionEvent::new(
-            eom.clone(),
-            compiled,
-            EventSpec {
-                direction: Direction::from(grab.direction),
-                occurrence: grab.occurrence,
-            },
-            x,
-        )
-        .with_when(when);
         let mut sys = MultibodySystem::new(eom.clone());
         let tol = Tolerances::scalar(opts.tolerance, opts.tolerance);
         let mut solver = Solver::new(opts.method, y.len(), tol).map_err(StepsError::Setup)?;

@@ -26,6 +26,16 @@ impl HalfMap for ModelHalfMap {
         self.new_workspace()
     }
 
+    /// The multipliers of the full cycle under the steps table's grab rule (`steps::cycle`),
+    /// for a search with a `[search.NAME.steps]` table.
+    fn floquet(
+        &self,
+        x: &[f64],
+        _ws: &mut HalfMapWorkspace,
+    ) -> Option<Result<crate::floquet::Floquet, PointFailure>> {
+        self.cycle_floquet(x)
+    }
+
     fn eval(
         &self,
         x: &[f64],

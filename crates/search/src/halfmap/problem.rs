@@ -59,6 +59,12 @@ pub enum PointFailure {
         /// Why.
         reason: String,
     },
+    /// The multipliers of the gait's cycle could not be computed.
+    #[error("Floquet multipliers: {reason}")]
+    Floquet {
+        /// Why.
+        reason: String,
+    },
     /// A slice passed to the map has the wrong length.
     #[error("`{what}` has {found} entries, expected {expected}")]
     DimensionMismatch {

@@ -57,64 +57,30 @@ pub fn run(c: &SimulateConfig, map: &ModelHalfMap, x: &[f64], steps: usize) -> R
         serde_json::to_string_pretty(&out)?
     )?;
     written.1?;
+    growth_note(&walk, x, steps, &opts);
     Ok(SUCCESS)
 }
 
-/// The progress of a walk and, for `--mcap`, its samples every `dt`, tagged with the step
-/// index (each step's tree is rooted at another contact, so its coordinates are listed per
-/// step).
-struct StepFrames<'a> {
-    infos: Vec<BodyInfo>,
-    dt: f64,
-    next: f64,
-    y: Vec<f64>,
-    record: bool,
-    bar: &'a indicatif::ProgressBar,
-    /// The current step's poser and energy scratch.
-    stance: Option<(Poser, gaitfind_dynamics::Workspace<f64>)>,
-    coords: Vec<Vec<String>>,
-    frames: Vec<Frame>,
-}
-
-impl<'a> StepFrames<'a> {
-    fn new(infos: Vec<BodyInfo>, dt: f64, record: bool, bar: &'a indicatif::ProgressBar) -> Self {
-        Self {
-            infos,
-            dt,
-            next: 0.0,
-            y: Vec::new(),
-            record,
-            bar,
-            stance: None,
-            coords: Vec::new(),
-            frames: Vec::new(),
+/// The predicted growth of a perturbation per step, the largest Floquet multiplier of the
+/// full cycle (docs/physics.md §10), next to the growth measured by walking the post-grab
+/// state and a copy perturbed by 1e-10 through `steps` cycles: `|δ_N| / |δ_{N−1}|` in the
+/// last step and `(|δ_N| / |δ_0|)^(1/N)` on average. On stderr, one line.
+fn growth_note(walk: &Walk<'_>, x: &[f64], steps: usize, opts: &WalkOptions) {
+    let predicted = walk.floquet(x, opts).map(|f| f.max_modulus());
+    let measured = (|| {
+        let (y0, r) = walk.cycle_start(x, opts)?;
+        walk.perturbation_growth(x, &y0, &r, steps, opts)
+    })();
+    match (predicted, measured) {
+        (Ok(p), Ok(g)) if steps > 0 => {
+            let last = g[steps - 1];
+            let mean = g.iter().map(|v| v.ln()).sum::<f64>() / steps as f64;
+            crate::io::note!(
+                "growth per step: predicted |λ|max = {p:.6} (Floquet multipliers of the full cycle); measured from a 1e-10 perturbation of the post-grab state: {last:.6} in step {steps}, {:.6} on average over {steps} steps",
+                mean.exp()
+            );
         }
-    }
-}
-
-impl WalkObserver for StepFrames<'_> {
-    fn on_stance(&mut self, step: usize, model: &Model, eom: &Eom) {
-        self.bar.set_position(step as u64);
-        if self.record {
-            self.coords.push(model.coord_names());
-            self.y = vec![0.0; 2 * eom.n_coords()];
-            self.stance = Some((Poser::new(model, &self.infos), eom.workspace()));
-        }
-    }
-
-    fn on_step(&mut self, step: usize, eom: &Eom, dense: &DenseStep<'_>) -> ControlFlow<()> {
-        let Some((poser, ws)) = self.stance.as_mut() else {
-            return ControlFlow::Continue(());
-        };
-        while self.next <= dense.t_end() {
-            if dense.eval_to(self.next, &mut self.y).is_ok() {
-                let (q, qd) = self.y.split_at(eom.n_coords());
-                let e = eom.energy(q, qd, ws).total();
-                self.frames
-                    .push(frame(eom, poser, step, self.next, &self.y, e));
-            }
-            self.next += self.dt;
-        }
-        ControlFlow::Continue(())
+        (Ok(p), _) => crate::io::note!("growth per step: predicted |λ|max = {p:.6}; not measured"),
+        (Err(e), _) => crate::io::note!("growth per step: not predicted: {e}"),
     }
 }
