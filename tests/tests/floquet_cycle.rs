@@ -1,5 +1,5 @@
 //! Floquet multipliers of collisionless gaits under their steps table's grab rule
-//! (docs/physics.md §10): the full-cycle Jacobian against central differences of the
+//! (docs/physics.md §10.1): the full-cycle Jacobian against central differences of the
 //! full-cycle map, and the walker's largest multiplier against a perturbed walk.
 
 use gaitfind_acceptance::{half_map, model};
@@ -22,36 +22,64 @@ fn walker_gait(map: &ModelHalfMap) -> Vec<f64> {
     r.solutions[0].x.clone()
 }
 
-/// The multipliers of the exact cycle Jacobian and of its central-difference estimate
-/// (step 1e-4 per state entry) agree to 1e-6 of the largest entry: the integration at
-/// tolerance 1e-13 puts noise ~1e-13 |DP| / h into the differences (2e-5 relative at
-/// h = 1e-6 for the walker, whose map stretches by ~75 per step), their truncation error
-/// is ~h² |P'''| ~ 1e-8.
-fn check_against_differences(file: &str, search_name: &str, x: &[f64]) -> Floquet {
-    let m = model(file);
-    let map = half_map(file, &m, search_name);
-    let walk = Walk::new(&map).unwrap();
-    let (y0, r) = walk.cycle_start(x, &OPTS).unwrap();
-    let cj = walk.cycle_jacobian(&y0, x, &r, &OPTS).unwrap();
+/// Central differences of the cycle map at the orbit's start, step `h` per state entry,
+/// and the grab times of every evaluation.
+fn central(walk: &Walk<'_>, x: &[f64], y0: &[f64], h: f64) -> (Vec<f64>, Vec<f64>) {
+    let (_, r) = walk.cycle_start(x, &OPTS).unwrap();
     let d = y0.len();
-    let h = 1e-4;
     let mut fd = vec![0.0; d * d];
+    let mut times = Vec::new();
     for c in 0..d {
-        let at = |s: f64| {
-            let mut y = y0.clone();
+        let mut at = |s: f64| {
+            let mut y = y0.to_vec();
             y[c] += s * h;
-            walk.cycle_map(&y, x, &r, &OPTS).unwrap()
+            let step = walk.cycle_step(&y, x, &OPTS).unwrap();
+            times.push(step.t_impact);
+            r.apply(&step.impact.state)
         };
         let (p, q) = (at(1.0), at(-1.0));
         for i in 0..d {
             fd[i * d + c] = (p[i] - q[i]) / (2.0 * h);
         }
     }
+    (fd, times)
+}
+
+/// The exact cycle Jacobian at the orbit's start against central differences with one
+/// Richardson extrapolation, (4 D(h/2) − D(h))/3 at h = 1e-6: entries and multipliers to
+/// 1e-6 of the largest. The walker's map is smooth only within ~1e-4 of the orbit (a
+/// perturbation of −1e-4 in the stance angle removes the touchdown crossing, see
+/// `walker_touchdown_disappears_within_1e_4`), so its third derivative is ~1e10 and a
+/// plain central difference at h = 1e-6 is off by ~4e-3 (h² P'''/6); the extrapolation
+/// removes that term, leaving ~h⁴ P⁽⁵⁾ and the integration noise ~1e-13 |P| / h. Every
+/// evaluation must grab within 1e-3 s of the orbit's grab (the same crossing).
+fn check_against_differences(file: &str, search_name: &str, x: &[f64]) -> Floquet {
+    let m = model(file);
+    let map = half_map(file, &m, search_name);
+    let walk = Walk::new(&map).unwrap();
+    let orbit = walk.cycle_orbit(x, &OPTS).unwrap();
+    let (y0, cj) = (&orbit.start, &orbit.cycle);
+    let d = y0.len();
+    let h = 1e-6;
+    let (d1, t1) = central(&walk, x, y0, h);
+    let (d2, t2) = central(&walk, x, y0, h / 2.0);
+    for t in t1.iter().chain(&t2) {
+        assert!(
+            (t - cj.period).abs() < 1e-3,
+            "{file}: a perturbed start grabs at {t} s, the orbit at {} s",
+            cj.period
+        );
+    }
+    let fd: Vec<f64> = d1
+        .iter()
+        .zip(&d2)
+        .map(|(a, b)| (4.0 * b - a) / 3.0)
+        .collect();
     let scale = cj.jacobian.iter().fold(1.0_f64, |a, v| a.max(v.abs()));
     for (i, (a, b)) in cj.jacobian.iter().zip(&fd).enumerate() {
         assert!(
             (a - b).abs() < 1e-6 * scale,
-            "{file}: entry ({}, {}): exact {a} vs central {b}",
+            "{file}: entry ({}, {}): exact {a} vs central {b} (largest entry {scale})",
             i / d,
             i % d
         );
@@ -65,14 +93,13 @@ fn check_against_differences(file: &str, search_name: &str, x: &[f64]) -> Floque
             "{file}: multiplier {a:?} vs {b:?}"
         );
     }
-    // The start lies on the orbit: the cycle maps it to itself (angles modulo 2π).
-    for i in 0..d {
-        let mut e = cj.end[i] - y0[i];
-        if i < d / 2 {
-            e -= (e / std::f64::consts::TAU).round() * std::f64::consts::TAU;
-        }
-        assert!(e.abs() < 1e-7, "{file}: the cycle moves entry {i} by {e}");
-    }
+    // The refined start lies on the orbit: the cycle maps it to itself (angles modulo 2π).
+    assert!(
+        orbit.closure_after < 1e-11,
+        "{file}: closure error {} after Newton ({} before)",
+        orbit.closure_after,
+        orbit.closure_before
+    );
     let f = walk.floquet(x, &OPTS).unwrap();
     assert_eq!(f.multipliers.len(), d);
     assert!(
@@ -97,20 +124,51 @@ fn walker_multipliers_match_central_differences_and_a_perturbed_walk() {
     let map = half_map("walker", &m, "step");
     let x = walker_gait(&map);
     let f = check_against_differences("walker", "step", &x);
-    // The hook gives the same numbers.
+    // The hook gives the same numbers (it walks at tolerance 1e-12, the test at 1e-13).
     let hook = map.floquet(&x, &mut map.workspace()).unwrap().unwrap();
     assert!((hook.max_modulus() - f.max_modulus()).abs() < 1e-6 * f.max_modulus());
-    // Growth of a 1e-10 perturbation of the post-grab state in each of the first three
-    // steps: by the third, the largest multiplier dominates it, and |δ₃|/|δ₂| is within
-    // 10 % of its modulus. (The mean over the three steps, (|δ₃|/|δ₀|)^(1/3), is not: it
-    // carries the cube root of the start's projection onto that mode.)
+    // A 1e-10 perturbation of the orbit's start along the dominant direction grows in each
+    // of the first three steps by |λ|max to 10 %, and by the linearised cycle's prediction
+    // for that perturbation, |DP^k δ| / |DP^(k−1) δ|, to 1 %.
     let walk = Walk::new(&map).unwrap();
-    let (y0, r) = walk.cycle_start(&x, &OPTS).unwrap();
-    let growth = walk.perturbation_growth(&x, &y0, &r, 3, &OPTS).unwrap();
+    let orbit = walk.cycle_orbit(&x, &OPTS).unwrap();
+    let g = walk
+        .perturbation_growth(&x, &orbit, 3, 1e-10, &OPTS)
+        .unwrap();
     let lam = f.max_modulus();
-    assert!(
-        (growth[2] - lam).abs() < 0.1 * lam,
-        "walker: measured growth per step {growth:?} vs |λ|max {lam} ({:?})",
-        f.multipliers
-    );
+    for k in 0..3 {
+        assert!(
+            (g.measured[k] - lam).abs() < 0.1 * lam,
+            "walker: measured growth per step {:?} vs |λ|max {lam} ({:?})",
+            g.measured,
+            f.multipliers
+        );
+        assert!(
+            (g.measured[k] - g.predicted[k]).abs() < 0.01 * g.predicted[k],
+            "walker: measured growth per step {:?} vs linearised {:?}",
+            g.measured,
+            g.predicted
+        );
+    }
+}
+
+/// Why the check above steps by 1e-6 and not 1e-4: the walker's touchdown (the swing
+/// foot's lowest point after 0.45 s) is a crossing that a perturbation of −1e-4 in the
+/// stance angle removes, so the walk grabs at a later lowest point, 0.4 s on: the cycle map
+/// jumps there.
+#[test]
+fn walker_touchdown_disappears_within_1e_4() {
+    let m = model("walker");
+    let map = half_map("walker", &m, "step");
+    let x = walker_gait(&map);
+    let walk = Walk::new(&map).unwrap();
+    let orbit = walk.cycle_orbit(&x, &OPTS).unwrap();
+    let t = |s: f64| {
+        let mut y = orbit.start.clone();
+        y[0] += s;
+        walk.cycle_step(&y, &x, &OPTS).unwrap().t_impact
+    };
+    let t0 = orbit.cycle.period;
+    assert!((t(-1e-6) - t0).abs() < 1e-4, "{} vs {t0}", t(-1e-6));
+    assert!(t(-1e-4) > t0 + 0.3, "{} vs {t0}", t(-1e-4));
 }

@@ -61,6 +61,6 @@ pub use spec::{
     SearchSpec, SectionSpec, StartSpec, StepsSpec, UnknownSpec,
 };
 pub use steps::{
-    CycleJacobian, Relabelling, StepReport, StepsError, Walk, WalkObserver, WalkOptions,
-    WalkReport, WalkStop,
+    CycleJacobian, CycleOrbit, Growth, Relabelling, StepReport, StepsError, Walk, WalkObserver,
+    WalkOptions, WalkReport, WalkStop,
 };

@@ -46,7 +46,7 @@ use crate::quantity::{Compiled, Scope};
 
 mod cycle;
 use crate::{ModelHalfMap, PointFailure, SearchError, SectionEvent, StepsSpec};
-pub use cycle::{CycleJacobian, Relabelling};
+pub use cycle::{CycleJacobian, CycleOrbit, Growth, Relabelling};
 
 /// How a walk integrates.
 #[derive(Debug, Clone, Copy, PartialEq)]

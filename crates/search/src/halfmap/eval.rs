@@ -26,16 +26,6 @@ impl HalfMap for ModelHalfMap {
         self.new_workspace()
     }
 
-    /// The multipliers of the full cycle under the steps table's grab rule (`steps::cycle`),
-    /// for a search with a `[search.NAME.steps]` table.
-    fn floquet(
-        &self,
-        x: &[f64],
-        _ws: &mut HalfMapWorkspace,
-    ) -> Option<Result<crate::floquet::Floquet, PointFailure>> {
-        self.cycle_floquet(x)
-    }
-
     fn eval(
         &self,
         x: &[f64],
@@ -67,6 +57,9 @@ impl HalfMap for ModelHalfMap {
         self.jacobian_to(x, r, jac, ws)
     }
 
+    /// A step map's multipliers (of `P` on the section), or for a half-map with a
+    /// `[search.NAME.steps]` table those of the full cycle under its grab rule
+    /// (`steps::cycle`); `None` otherwise.
     fn floquet(
         &self,
         x: &[f64],
@@ -75,7 +68,7 @@ impl HalfMap for ModelHalfMap {
         if let Some(st) = &self.step {
             return Some(self.step_floquet(st, x, ws));
         }
-        None
+        self.cycle_floquet(x)
     }
 
     fn grid_to_unknowns(

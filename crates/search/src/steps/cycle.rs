@@ -104,6 +104,30 @@ pub struct CycleJacobian {
     pub flow: Vec<f64>,
 }
 
+/// The full cycle's start refined onto the periodic orbit ([`Walk::cycle_orbit`]).
+#[derive(Debug, Clone)]
+pub struct CycleOrbit {
+    /// The start state, just after a grab, in the original tree's coordinates.
+    pub start: Vec<f64>,
+    /// The relabelling of the re-rooted tree onto the original one.
+    pub relabelling: Relabelling,
+    /// The linearised cycle at `start`.
+    pub cycle: CycleJacobian,
+    /// The closure error `|P(y) − y|` (max norm, angles modulo 2π) at the walk's start.
+    pub closure_before: f64,
+    /// The same at `start`.
+    pub closure_after: f64,
+}
+
+/// A perturbation's growth per cycle ([`Walk::perturbation_growth`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Growth {
+    /// `|δ_k| / |δ_{k−1}|` of the walked perturbation, per cycle.
+    pub measured: Vec<f64>,
+    /// `|DP^k δ| / |DP^(k−1) δ|` for the same δ, per cycle.
+    pub predicted: Vec<f64>,
+}
+
 fn cycle_error(reason: String) -> StepsError {
     StepsError::Cycle { reason }
 }
@@ -268,9 +292,24 @@ impl Walk<'_> {
         r: &Relabelling,
         opts: &WalkOptions,
     ) -> Result<Vec<f64>, StepsError> {
+        self.cycle_step(y0, x, opts)
+            .map(|s| r.apply(&s.impact.state))
+    }
+
+    /// One step of the original tree from `y0` at time 0 to its grab and impact, as
+    /// [`Walk::cycle_map`] takes it (the report in the re-rooted tree's coordinates).
+    ///
+    /// # Errors
+    /// As one step of [`Walk::run`].
+    pub fn cycle_step(
+        &self,
+        y0: &[f64],
+        x: &[f64],
+        opts: &WalkOptions,
+    ) -> Result<super::StepReport, StepsError> {
         let model = self.map.model();
         match self.step(0, model, 0.0, y0, x, opts, &mut ())? {
-            Ok(s) => Ok(r.apply(&s.impact.state)),
+            Ok(s) => Ok(s),
             Err(t) => Err(cycle_error(format!("stopped at t = {t}"))),
         }
     }
@@ -358,27 +397,109 @@ impl Walk<'_> {
         })
     }
 
-    /// The measured growth `|δ_k| / |δ_{k−1}|` of each of `steps` cycles of a 1e-10 perturbation of the
-    /// post-grab state `y0` (original tree's coordinates, relabelled by `r` after every step), perturbed along
-    /// (1, −0.7, 1, −0.7, …)/√d.
+    /// The start of the full cycle refined onto the periodic orbit: from
+    /// [`Walk::cycle_start`], Newton steps on P(y) − y = 0 (angles modulo 2π) with the
+    /// exact Jacobian, `(DP − I) Δ = −(P(y) − y)`, while the closure error falls (at most
+    /// four). The search's unknowns put the start ~1e-9 off the orbit; an unstable cycle
+    /// (the walker's grows ~75 per step) carries that away within a few steps, so a
+    /// measured growth needs the refined start. Returns the start, the relabelling, the
+    /// Jacobian there, and the closure error before and after (max norm).
+    ///
+    /// # Errors
+    /// As [`Walk::cycle_start`] and [`Walk::cycle_jacobian`].
+    pub fn cycle_orbit(&self, x: &[f64], opts: &WalkOptions) -> Result<CycleOrbit, StepsError> {
+        let (mut y, r) = self.cycle_start(x, opts)?;
+        let mut cj = self.cycle_jacobian(&y, x, &r, opts)?;
+        let d = y.len();
+        let closure = |cj: &CycleJacobian| -> Vec<f64> {
+            (0..d)
+                .map(|i| {
+                    let e = cj.end[i] - cj.start[i];
+                    if i < d / 2 {
+                        e - (e / std::f64::consts::TAU).round() * std::f64::consts::TAU
+                    } else {
+                        e
+                    }
+                })
+                .collect()
+        };
+        let max = |v: &[f64]| v.iter().fold(0.0_f64, |a, b| a.max(b.abs()));
+        let mut e = closure(&cj);
+        let initial = max(&e);
+        for _ in 0..4 {
+            if max(&e) < 1e-14 * (1.0 + max(&y)) {
+                break;
+            }
+            let mut a = nalgebra::DMatrix::from_row_slice(d, d, &cj.jacobian);
+            for i in 0..d {
+                a[(i, i)] -= 1.0;
+            }
+            let rhs = nalgebra::DVector::from_iterator(d, e.iter().map(|v| -v));
+            let Some(step) = a.lu().solve(&rhs) else {
+                break;
+            };
+            let next: Vec<f64> = y.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
+            let Ok(cn) = self.cycle_jacobian(&next, x, &r, opts) else {
+                break;
+            };
+            let en = closure(&cn);
+            if max(&en) >= max(&e) {
+                break;
+            }
+            (y, cj, e) = (next, cn, en);
+        }
+        Ok(CycleOrbit {
+            start: y,
+            relabelling: r,
+            cycle: cj,
+            closure_before: initial,
+            closure_after: max(&e),
+        })
+    }
+
+    /// The growth per cycle of a perturbation `scale · δ` of the orbit's start `orbit`,
+    /// measured by walking the start and the perturbed start through `steps` cycles of
+    /// [`Walk::cycle_map`] (`|δ_k| / |δ_{k−1}|`, Euclidean norm of the state), next to the
+    /// linear prediction for the same δ, `|DP^k δ| / |DP^(k−1) δ|`. δ is the direction
+    /// DP^30 (1, −0.7, 1, −0.7, …) normalised: along the dominant eigenvector when the
+    /// largest multiplier is real and separated, so that both ratios are then |λ|max.
     ///
     /// # Errors
     /// As [`Walk::cycle_map`].
     pub fn perturbation_growth(
         &self,
         x: &[f64],
-        y0: &[f64],
-        r: &Relabelling,
+        orbit: &CycleOrbit,
         steps: usize,
+        scale: f64,
         opts: &WalkOptions,
-    ) -> Result<Vec<f64>, StepsError> {
-        let d = y0.len() as f64;
-        let mut a = y0.to_vec();
-        let mut b: Vec<f64> = y0
-            .iter()
-            .enumerate()
-            .map(|(i, v)| v + 1e-10 * if i % 2 == 0 { 1.0 } else { -0.7 } / d.sqrt())
-            .collect();
+    ) -> Result<Growth, StepsError> {
+        let d = orbit.start.len();
+        let jac = &orbit.cycle.jacobian;
+        let apply = |v: &[f64]| -> Vec<f64> {
+            (0..d)
+                .map(|i| (0..d).map(|j| jac[i * d + j] * v[j]).sum())
+                .collect()
+        };
+        let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let unit = |v: Vec<f64>| {
+            let n = norm(&v);
+            v.into_iter().map(|a| a / n).collect::<Vec<f64>>()
+        };
+        let mut dir: Vec<f64> = unit(
+            (0..d)
+                .map(|i| if i % 2 == 0 { 1.0 } else { -0.7 })
+                .collect(),
+        );
+        for _ in 0..30 {
+            let next = apply(&dir);
+            if !(norm(&next) > 0.0) {
+                break;
+            }
+            dir = unit(next);
+        }
+        let mut a = orbit.start.clone();
+        let mut b: Vec<f64> = a.iter().zip(&dir).map(|(v, e)| v + scale * e).collect();
         let dist = |a: &[f64], b: &[f64]| {
             a.iter()
                 .zip(b)
@@ -387,13 +508,20 @@ impl Walk<'_> {
                 .sqrt()
         };
         let mut prev = dist(&a, &b);
-        let mut out = Vec::with_capacity(steps);
+        let mut lin = dir.clone();
+        let mut out = Growth {
+            measured: Vec::with_capacity(steps),
+            predicted: Vec::with_capacity(steps),
+        };
         for _ in 0..steps {
-            a = self.cycle_map(&a, x, r, opts)?;
-            b = self.cycle_map(&b, x, r, opts)?;
+            a = self.cycle_map(&a, x, &orbit.relabelling, opts)?;
+            b = self.cycle_map(&b, x, &orbit.relabelling, opts)?;
             let now = dist(&a, &b);
-            out.push(now / prev);
+            out.measured.push(now / prev);
             prev = now;
+            let next = apply(&lin);
+            out.predicted.push(norm(&next) / norm(&lin));
+            lin = next;
         }
         Ok(out)
     }
@@ -405,13 +533,22 @@ impl Walk<'_> {
     /// # Errors
     /// As [`Walk::cycle_start`] and [`Walk::cycle_jacobian`].
     pub fn floquet(&self, x: &[f64], opts: &WalkOptions) -> Result<Floquet, StepsError> {
-        let (y0, r) = self.cycle_start(x, opts)?;
-        let cj = self.cycle_jacobian(&y0, x, &r, opts)?;
-        let d = y0.len();
+        self.floquet_of(&self.cycle_orbit(x, opts)?.cycle)
+    }
+
+    /// The Floquet multipliers of a linearised cycle `cj` (as [`Walk::floquet`]).
+    ///
+    /// # Errors
+    /// [`StepsError::Cycle`] when the eigenvalues cannot be computed.
+    pub fn floquet_of(&self, cj: &CycleJacobian) -> Result<Floquet, StepsError> {
+        let d = cj.start.len();
         let grab = &self.spec.grab;
         let rule = format!(
-            "full cycle from just after a grab to just after the next, grab rule `{}` ({}, occurrence {}, armed {} s after each grab), re-rooted tree relabelled onto the original",
+            "full cycle from just after a grab to just after the next, grab rule `{}`{} ({}, occurrence {}, armed {} s after each grab), re-rooted tree relabelled onto the original",
             self.spec.grab.event,
+            grab.when
+                .as_ref()
+                .map_or(String::new(), |w| format!(" where `{w}` > 0")),
             match Direction::from(grab.direction) {
                 Direction::Rising => "rising",
                 Direction::Falling => "falling",

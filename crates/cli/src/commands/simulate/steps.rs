@@ -62,25 +62,39 @@ pub fn run(c: &SimulateConfig, map: &ModelHalfMap, x: &[f64], steps: usize) -> R
 }
 
 /// The predicted growth of a perturbation per step, the largest Floquet multiplier of the
-/// full cycle (docs/physics.md §10), next to the growth measured by walking the post-grab
-/// state and a copy perturbed by 1e-10 through `steps` cycles: `|δ_N| / |δ_{N−1}|` in the
-/// last step and `(|δ_N| / |δ_0|)^(1/N)` on average. On stderr, one line.
+/// full cycle (docs/physics.md §10.1), next to the growth measured by walking the gait's
+/// post-grab state (refined onto the orbit) and a copy perturbed by 1e-10 through `steps`
+/// cycles, `|δ_k| / |δ_{k−1}|` per step, and the linear prediction for the same
+/// perturbation, `|DP^k δ| / |DP^(k−1) δ|`. On stderr.
 fn growth_note(walk: &Walk<'_>, x: &[f64], steps: usize, opts: &WalkOptions) {
-    let predicted = walk.floquet(x, opts).map(|f| f.max_modulus());
-    let measured = (|| {
-        let (y0, r) = walk.cycle_start(x, opts)?;
-        walk.perturbation_growth(x, &y0, &r, steps, opts)
-    })();
+    let orbit = match walk.cycle_orbit(x, opts) {
+        Ok(o) => o,
+        Err(e) => {
+            crate::io::note!("growth per step: not predicted: {e}");
+            return;
+        }
+    };
+    let predicted = walk.floquet_of(&orbit.cycle).map(|f| f.max_modulus());
+    let measured = walk.perturbation_growth(x, &orbit, steps, 1e-10, opts);
     match (predicted, measured) {
         (Ok(p), Ok(g)) if steps > 0 => {
-            let last = g[steps - 1];
-            let mean = g.iter().map(|v| v.ln()).sum::<f64>() / steps as f64;
+            let list = |v: &[f64]| {
+                v.iter()
+                    .map(|a| format!("{a:.6}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
             crate::io::note!(
-                "growth per step: predicted |λ|max = {p:.6} (Floquet multipliers of the full cycle); measured from a 1e-10 perturbation of the post-grab state: {last:.6} in step {steps}, {:.6} on average over {steps} steps",
-                mean.exp()
+                "growth per step: predicted |λ|max = {p:.6} (largest Floquet multiplier of the full cycle); a 1e-10 perturbation of the post-grab state (on the orbit to {:.1e}) grows per step by {} (measured), {} (linearised, same perturbation)",
+                orbit.closure_after,
+                list(&g.measured),
+                list(&g.predicted)
             );
         }
-        (Ok(p), _) => crate::io::note!("growth per step: predicted |λ|max = {p:.6}; not measured"),
+        (Ok(p), Ok(_)) => crate::io::note!("growth per step: predicted |λ|max = {p:.6}"),
+        (Ok(p), Err(e)) => {
+            crate::io::note!("growth per step: predicted |λ|max = {p:.6}; not measured: {e}");
+        }
         (Err(e), _) => crate::io::note!("growth per step: not predicted: {e}"),
     }
 }
