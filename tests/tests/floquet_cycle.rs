@@ -12,14 +12,26 @@ const OPTS: WalkOptions = WalkOptions {
     tolerance: 1e-13,
 };
 
-/// The gait of the walker's search `step`, solved by the search API from a rough start.
-fn walker_gait(map: &ModelHalfMap) -> Vec<f64> {
+/// The gait of the walker's search `step`, solved by the search API from a rough start,
+/// and the largest multiplier its report carries (the search's own, at tolerance 1e-12).
+fn walker_search(map: &ModelHalfMap) -> (Vec<f64>, f64, String) {
     let opts = SearchOptions {
         par: Par::all(),
         ..SearchOptions::default()
     };
     let r = search(map, None, &[vec![1.38, -31.37]], &opts, &|_| {}).unwrap();
-    r.solutions[0].x.clone()
+    let g = &r.solutions[0];
+    let f = g
+        .floquet
+        .as_ref()
+        .expect("a search with a steps table reports multipliers")
+        .as_ref()
+        .unwrap();
+    (g.x.clone(), f.max_modulus(), f.rule.clone())
+}
+
+fn walker_gait(map: &ModelHalfMap) -> Vec<f64> {
+    walker_search(map).0
 }
 
 /// Central differences of the cycle map at the orbit's start, step `h` per state entry,
@@ -122,11 +134,17 @@ fn two_link_gait_a_multipliers_match_central_differences() {
 fn walker_multipliers_match_central_differences_and_a_perturbed_walk() {
     let m = model("walker");
     let map = half_map("walker", &m, "step");
-    let x = walker_gait(&map);
+    let (x, reported, rule) = walker_search(&map);
     let f = check_against_differences("walker", "step", &x);
-    // The hook gives the same numbers (it walks at tolerance 1e-12, the test at 1e-13).
+    // The hook and the search's report give the same numbers (they walk at tolerance
+    // 1e-12, the test at 1e-13), under the rule of the steps table.
     let hook = map.floquet(&x, &mut map.workspace()).unwrap().unwrap();
     assert!((hook.max_modulus() - f.max_modulus()).abs() < 1e-6 * f.max_modulus());
+    assert!((reported - f.max_modulus()).abs() < 1e-6 * f.max_modulus());
+    assert!(
+        rule.contains("`vy_{next}`") && rule.contains("armed 0.45 s"),
+        "{rule}"
+    );
     // A 1e-10 perturbation of the orbit's start along the dominant direction grows in each
     // of the first three steps by |λ|max to 10 %, and by the linearised cycle's prediction
     // for that perturbation, |DP^k δ| / |DP^(k−1) δ|, to 1 %.

@@ -156,6 +156,10 @@ fn step_map_details(w: &mut impl Write, s: &SolutionOut) -> std::io::Result<()> 
             "      multipliers: largest |λ| {m:.9}, {r}: {}",
             list.join(", ")
         )?;
+        // A half-map's multipliers belong to the full cycle of its steps table: say which.
+        if let (None, Some(rule)) = (&s.step_map, &s.rule) {
+            writeln!(w, "      multipliers of the {rule}")?;
+        }
     }
     Ok(())
 }

@@ -406,7 +406,9 @@ impl Walk<'_> {
     /// Jacobian there, and the closure error before and after (max norm).
     ///
     /// # Errors
-    /// As [`Walk::cycle_start`] and [`Walk::cycle_jacobian`].
+    /// As [`Walk::cycle_start`] and [`Walk::cycle_jacobian`], and [`StepsError::Cycle`]
+    /// when the walk's start is more than 1e-6 off a periodic orbit (unknowns that are not
+    /// a gait).
     pub fn cycle_orbit(&self, x: &[f64], opts: &WalkOptions) -> Result<CycleOrbit, StepsError> {
         let (mut y, r) = self.cycle_start(x, opts)?;
         let mut cj = self.cycle_jacobian(&y, x, &r, opts)?;
@@ -426,6 +428,13 @@ impl Walk<'_> {
         let max = |v: &[f64]| v.iter().fold(0.0_f64, |a, b| a.max(b.abs()));
         let mut e = closure(&cj);
         let initial = max(&e);
+        if !(initial <= 1e-6) {
+            return Err(cycle_error(format!(
+                "the walk from these unknowns is not a periodic orbit of the cycle: one cycle \
+                 moves the post-grab state by {initial:.3e} (max norm, angles modulo 2π; \
+                 more than 1e-6), so it has no multipliers"
+            )));
+        }
         for _ in 0..4 {
             if max(&e) < 1e-14 * (1.0 + max(&y)) {
                 break;

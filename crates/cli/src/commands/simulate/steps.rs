@@ -98,3 +98,62 @@ fn growth_note(walk: &Walk<'_>, x: &[f64], steps: usize, opts: &WalkOptions) {
         (Err(e), _) => crate::io::note!("growth per step: not predicted: {e}"),
     }
 }
+
+/// The progress of a walk and, for `--mcap`, its samples every `dt`, tagged with the step
+/// index (each step's tree is rooted at another contact, so its coordinates are listed per
+/// step).
+struct StepFrames<'a> {
+    infos: Vec<BodyInfo>,
+    dt: f64,
+    next: f64,
+    y: Vec<f64>,
+    record: bool,
+    bar: &'a indicatif::ProgressBar,
+    /// The current step's poser and energy scratch.
+    stance: Option<(Poser, gaitfind_dynamics::Workspace<f64>)>,
+    coords: Vec<Vec<String>>,
+    frames: Vec<Frame>,
+}
+
+impl<'a> StepFrames<'a> {
+    fn new(infos: Vec<BodyInfo>, dt: f64, record: bool, bar: &'a indicatif::ProgressBar) -> Self {
+        Self {
+            infos,
+            dt,
+            next: 0.0,
+            y: Vec::new(),
+            record,
+            bar,
+            stance: None,
+            coords: Vec::new(),
+            frames: Vec::new(),
+        }
+    }
+}
+
+impl WalkObserver for StepFrames<'_> {
+    fn on_stance(&mut self, step: usize, model: &Model, eom: &Eom) {
+        self.bar.set_position(step as u64);
+        if self.record {
+            self.coords.push(model.coord_names());
+            self.y = vec![0.0; 2 * eom.n_coords()];
+            self.stance = Some((Poser::new(model, &self.infos), eom.workspace()));
+        }
+    }
+
+    fn on_step(&mut self, step: usize, eom: &Eom, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        let Some((poser, ws)) = self.stance.as_mut() else {
+            return ControlFlow::Continue(());
+        };
+        while self.next <= dense.t_end() {
+            if dense.eval_to(self.next, &mut self.y).is_ok() {
+                let (q, qd) = self.y.split_at(eom.n_coords());
+                let e = eom.energy(q, qd, ws).total();
+                self.frames
+                    .push(frame(eom, poser, step, self.next, &self.y, e));
+            }
+            self.next += self.dt;
+        }
+        ControlFlow::Continue(())
+    }
+}
