@@ -40,7 +40,7 @@ impl ModelHalfMap {
 
 /// How the tree re-rooted at a grab plays the original tree: body `b` of the re-rooted
 /// tree takes the place of body `body[b]` of the original, its angle shifted by
-/// `offset[b]` (θ_original[body[b]] = θ_rerooted[b] + offset[b]; rates carry over). The
+/// `offset[b]` (`θ_original[body[b]] = θ_rerooted[b] + offset[b]`; rates carry over). The
 /// two contacts' bodies swap, every other body stays; the offsets align each body's frame
 /// with that of the body it plays (π where a link's axis runs the other way, as for a
 /// brachiator's arms).
