@@ -57,6 +57,9 @@ impl HalfMap for ModelHalfMap {
         self.jacobian_to(x, r, jac, ws)
     }
 
+    /// A step map's multipliers (of `P` on the section), or for a half-map with a
+    /// `[search.NAME.steps]` table those of the full cycle under its grab rule
+    /// (`steps::cycle`); `None` otherwise.
     fn floquet(
         &self,
         x: &[f64],
@@ -65,7 +68,7 @@ impl HalfMap for ModelHalfMap {
         if let Some(st) = &self.step {
             return Some(self.step_floquet(st, x, ws));
         }
-        None
+        self.cycle_floquet(x)
     }
 
     fn grid_to_unknowns(

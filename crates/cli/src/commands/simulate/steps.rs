@@ -57,7 +57,46 @@ pub fn run(c: &SimulateConfig, map: &ModelHalfMap, x: &[f64], steps: usize) -> R
         serde_json::to_string_pretty(&out)?
     )?;
     written.1?;
+    growth_note(&walk, x, steps, &opts);
     Ok(SUCCESS)
+}
+
+/// The predicted growth of a perturbation per step, the largest Floquet multiplier of the
+/// full cycle (docs/physics.md §10.1), next to the growth measured by walking the gait's
+/// post-grab state (refined onto the orbit) and a copy perturbed by 1e-10 through `steps`
+/// cycles, `|δ_k| / |δ_{k−1}|` per step, and the linear prediction for the same
+/// perturbation, `|DP^k δ| / |DP^(k−1) δ|`. On stderr.
+fn growth_note(walk: &Walk<'_>, x: &[f64], steps: usize, opts: &WalkOptions) {
+    let orbit = match walk.cycle_orbit(x, opts) {
+        Ok(o) => o,
+        Err(e) => {
+            crate::io::note!("growth per step: not predicted: {e}");
+            return;
+        }
+    };
+    let predicted = walk.floquet_of(&orbit.cycle).map(|f| f.max_modulus());
+    let measured = walk.perturbation_growth(x, &orbit, steps, 1e-10, opts);
+    match (predicted, measured) {
+        (Ok(p), Ok(g)) if steps > 0 => {
+            let list = |v: &[f64]| {
+                v.iter()
+                    .map(|a| format!("{a:.6}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            crate::io::note!(
+                "growth per step: predicted |λ|max = {p:.6} (largest Floquet multiplier of the full cycle); a 1e-10 perturbation of the post-grab state (on the orbit to {:.1e}) grows per step by {} (measured), {} (linearised, same perturbation)",
+                orbit.closure_after,
+                list(&g.measured),
+                list(&g.predicted)
+            );
+        }
+        (Ok(p), Ok(_)) => crate::io::note!("growth per step: predicted |λ|max = {p:.6}"),
+        (Ok(p), Err(e)) => {
+            crate::io::note!("growth per step: predicted |λ|max = {p:.6}; not measured: {e}");
+        }
+        (Err(e), _) => crate::io::note!("growth per step: not predicted: {e}"),
+    }
 }
 
 /// The progress of a walk and, for `--mcap`, its samples every `dt`, tagged with the step
