@@ -69,7 +69,9 @@ run bad_search search models/two_link.toml --search nope
 # compare equal.
 find "$out" -type f \( -name '*.stdout' -o -name '*.stderr' -o -name '*.json' -o -name '*.csv' \) \
   -exec sed -i "s|$out|\$OUT|g" {} +
-# Wall-clock times are the one thing that differs between two runs of the same build.
+# Wall-clock times are the one thing that differs between two runs of the same build: every
+# `*_seconds` field (`wall_seconds`, the search's `timings`, a manifest's `scan_seconds`) and a
+# manifest's rates. (The half-map counts of `timings` are the same in every run of a build.)
 find "$out" -type f \( -name '*.stdout' -o -name '*.json' \) \
-  -exec sed -i -E 's/("wall_seconds": *)[0-9.eE+-]+/\1T/g' {} +
+  -exec sed -i -E 's/("[a-z_]*_seconds": *)[0-9.eE+-]+/\1T/g; s/("(points_per_second|seconds_per_point)": *)[0-9.eE+-]+/\1T/g' {} +
 echo "outputs: $(find "$out" -type f | wc -l) files in $out"

@@ -49,13 +49,30 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// A result file with its timings (`"wall_seconds": …` lines) taken out.
-fn normalised(path: &Path) -> String {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+/// `text` without its timings: the `"wall_seconds": …` lines and the `"timings"` object
+/// (whose counts differ too: a merge counts only the half-maps it evaluated itself).
+fn untimed(text: &str) -> String {
+    let mut in_timings = false;
     text.lines()
-        .filter(|l| !l.trim_start().starts_with("\"wall_seconds\""))
+        .filter(|l| {
+            let t = l.trim_start();
+            if t.starts_with("\"timings\"") {
+                in_timings = true;
+            }
+            let keep = !in_timings && !t.starts_with("\"wall_seconds\"");
+            if in_timings && t.starts_with('}') {
+                in_timings = false;
+            }
+            keep
+        })
         .collect::<Vec<_>>()
         .join("\n")
+}
+
+/// A result file with its timings taken out ([`untimed`]).
+fn normalised(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    untimed(&text)
 }
 
 /// The result files of `a` and `b` (scan.csv, zeros_r*.csv, solutions.json) agree byte for
@@ -116,13 +133,7 @@ fn sharded_equals_whole(dir: &Path, args: &[&str], n: usize) {
     let err = String::from_utf8_lossy(&m.stderr);
     assert!(err.contains("across shard boundaries"), "{err}");
     assert_eq!(w.status.code(), m.status.code());
-    let strip = |o: &Output| {
-        String::from_utf8_lossy(&o.stdout)
-            .lines()
-            .filter(|l| !l.trim_start().starts_with("\"wall_seconds\""))
-            .collect::<Vec<_>>()
-            .join("\n")
-    };
+    let strip = |o: &Output| untimed(&String::from_utf8_lossy(&o.stdout));
     assert_eq!(strip(&w), strip(&m), "stdout of search and of merge");
     same_results(&whole, &merged);
 }

@@ -242,7 +242,8 @@ fn submit(cluster: &Cluster, args: &[&str]) -> (String, String) {
     (id("SEARCH_JOB="), id("MERGE_JOB="))
 }
 
-/// `text` with the number after every `"wall_seconds":` replaced by 0.
+/// `text` (a JSON document) with the number after every `"wall_seconds":` replaced by 0 and
+/// without its `timings`.
 fn without_timings(text: &str) -> String {
     const KEY: &str = "\"wall_seconds\":";
     let mut out = String::new();
@@ -264,7 +265,12 @@ fn without_timings(text: &str) -> String {
         out += "0";
         rest = &value[end..];
     }
-    out + rest
+    // The `timings` object goes: a merge counts only the half-maps it evaluated itself.
+    let mut doc: serde_json::Value = serde_json::from_str(&(out + rest)).expect("JSON");
+    if let Some(o) = doc.as_object_mut() {
+        o.remove("timings");
+    }
+    serde_json::to_string_pretty(&doc).expect("JSON")
 }
 
 fn read(path: &Path) -> String {

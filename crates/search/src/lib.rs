@@ -23,6 +23,7 @@
 #![deny(missing_docs)]
 
 pub mod bifurcation;
+pub mod clusters;
 pub mod continuation;
 pub mod error;
 pub mod floquet;
@@ -33,6 +34,7 @@ pub mod report;
 pub mod scan;
 pub mod spec;
 pub mod steps;
+pub mod timing;
 #[cfg(test)]
 mod toy;
 pub mod trajectory;
@@ -51,7 +53,8 @@ pub use newton::{
     Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,
 };
 pub use report::{
-    cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, solve_starts,
+    cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, solve_cells,
+    solve_starts,
     GaitReport, SearchOptions, SearchReport, StepMapReport, Touchdown, Travel, REST_RATE,
     STABILITY_TOL, TIGHTEST_TOLERANCE,
 };
@@ -60,4 +63,5 @@ pub use spec::{
     DirectionSpec, GridKind, GridSpec, ImpactSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec,
     SearchSpec, SectionSpec, StartSpec, StepsSpec, UnknownSpec,
 };
+pub use timing::{CountingMap, SearchTimings};
 pub use steps::{StepReport, StepsError, Walk, WalkObserver, WalkOptions, WalkReport, WalkStop};

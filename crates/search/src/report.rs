@@ -2,14 +2,17 @@
 //! the per-gait report.
 
 use std::ops::ControlFlow;
+use std::time::Instant;
 
 use gaitfind_dynamics::ode::{DenseStep, StepObserver};
 use rayon::prelude::*;
 
+use crate::clusters::solve_clustered;
 use crate::error::SearchError;
 use crate::halfmap::{HalfMap, ModelHalfMap};
 use crate::newton::{Newton, NewtonReport};
 use crate::scan::{thread_pool, Axis, GridScan, Par, Progress, ScanReport, SeedCell};
+use crate::timing::{CountingMap, SearchTimings};
 
 /// Which way a gait travels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -184,6 +187,8 @@ pub struct SearchReport {
     /// Distinct converged solutions: the gaits by increasing energy, then the trivial ones
     /// ([`GaitReport::trivial`]).
     pub solutions: Vec<GaitReport>,
+    /// Where the time went, and the half-maps each stage evaluated.
+    pub timings: SearchTimings,
 }
 
 impl SearchReport {
@@ -560,16 +565,39 @@ pub fn search(
             });
         }
     }
+    let started = Instant::now();
+    let mut timings = SearchTimings::default();
     let (scan, starts) = match grid {
         Some(g) if starts.is_empty() => {
-            let scan = g.run(map, opts.par, progress)?;
-            let xs = seed_starts(map, &scan);
-            (Some(scan), xs)
+            let counted = CountingMap::new(map);
+            let scan = g.run(&counted, opts.par, progress)?;
+            timings.scan_maps = counted.maps();
+            timings.scan_seconds = started.elapsed().as_secs_f64();
+            (Some(scan), Vec::new())
         }
         _ => (None, starts.to_vec()),
     };
-    let newton = solve_starts(map, &starts, &opts.newton, opts.par)?;
-    finish_search(map, scan, starts, newton, opts)
+    let t_newton = Instant::now();
+    let counted = CountingMap::new(map);
+    let (starts, newton) = match (&scan, grid) {
+        (Some(scan), Some(g)) => {
+            let cells = cell_starts(map, &scan.seed_cells());
+            solve_cells(map, g, &cells, |idx| {
+                let xs: Vec<Vec<f64>> = idx.iter().map(|&i| cells[i].1.clone()).collect();
+                solve_starts(&counted, &xs, &opts.newton, opts.par)
+            })?
+        }
+        _ => {
+            let newton = solve_starts(&counted, &starts, &opts.newton, opts.par)?;
+            (starts, newton)
+        }
+    };
+    timings.newton_maps = counted.maps();
+    timings.newton_jacobians = counted.jacobians();
+    timings.newton_seconds = t_newton.elapsed().as_secs_f64();
+    let mut report = finish_search(map, scan, starts, newton, opts, timings)?;
+    report.timings.total_seconds = started.elapsed().as_secs_f64();
+    Ok(report)
 }
 
 /// The end of a [`search`] once Newton has run from every start: de-duplication in the
@@ -577,6 +605,10 @@ pub fn search(
 /// reports, and the order of the solutions. A search assembled from parts (the shards of
 /// a scan, each with its own Newton solves) gives the same report as [`search`] when
 /// `starts` and `newton` come in the same order, that of the scan's cells.
+///
+/// `timings` are those of the stages before; the report's add this stage's
+/// [`finish_seconds`](SearchTimings::finish_seconds) (its `total_seconds` is the caller's to
+/// set).
 ///
 /// # Errors
 /// [`SearchError::Invalid`] when the thread pool cannot be built.
@@ -586,7 +618,9 @@ pub fn finish_search(
     starts: Vec<Vec<f64>>,
     newton: Vec<NewtonReport>,
     opts: &SearchOptions,
+    mut timings: SearchTimings,
 ) -> Result<SearchReport, SearchError> {
+    let started = Instant::now();
     let mirror = mirrors(map);
     let unique = distinct_solves(map, &newton, opts.dedup_tol);
     let reports = |nr: &&NewtonReport| gait_report(map, nr, opts);
@@ -610,11 +644,13 @@ pub fn finish_search(
             .then_with(|| a.energy.total_cmp(&b.energy))
             .then_with(|| a.x[0].total_cmp(&b.x[0]))
     });
+    timings.finish_seconds = started.elapsed().as_secs_f64();
     Ok(SearchReport {
         scan,
         starts,
         newton,
         solutions,
+        timings,
     })
 }
 
@@ -655,8 +691,40 @@ pub fn cell_starts<M: HalfMap>(map: &M, cells: &[SeedCell]) -> Vec<(usize, Vec<f
     xs
 }
 
+/// Newton from the sign-change cells `cells` of a scan of `grid` ([`cell_starts`], in
+/// grid order), as [`search`] runs it: for a square system (as many conditions as
+/// unknowns) on a grid of the unknowns, cluster by cluster of neighbouring cells
+/// ([`solve_clustered`]), leaving out the cells of a cluster whose root another of its
+/// cells has found; otherwise from every cell. `solve` returns the solves of the cells it
+/// is given (indices into `cells`, ascending), in that order. Returns the starts solved
+/// from and their solves, in grid order.
+///
+/// # Errors
+/// What `solve` returns.
+pub fn solve_cells<E>(
+    map: &ModelHalfMap,
+    grid: &GridScan,
+    cells: &[(usize, Vec<f64>)],
+    mut solve: impl FnMut(&[usize]) -> Result<Vec<NewtonReport>, E>,
+) -> Result<(Vec<Vec<f64>>, Vec<NewtonReport>), E> {
+    let clustered = map.n_unknowns() == map.n_conditions()
+        && map.spec().grid.kind == crate::spec::GridKind::Unknowns;
+    let solves: Vec<Option<NewtonReport>> = if clustered {
+        solve_clustered(grid, cells, solve)?
+    } else {
+        let all: Vec<usize> = (0..cells.len()).collect();
+        solve(&all)?.into_iter().map(Some).collect()
+    };
+    Ok(cells
+        .iter()
+        .zip(solves)
+        .filter_map(|((_, x), nr)| nr.map(|nr| (x.clone(), nr)))
+        .unzip())
+}
+
 /// The scan's Newton seeds ([`ScanReport::seeds`]) as unknowns, in order; seeds whose
 /// grid point has no unknowns are left out.
+#[cfg(test)]
 pub(crate) fn seed_starts<M: HalfMap>(map: &M, scan: &ScanReport) -> Vec<Vec<f64>> {
     cell_starts(map, &scan.seed_cells())
         .into_iter()

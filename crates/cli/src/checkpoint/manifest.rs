@@ -79,6 +79,9 @@ pub struct Counts {
 pub struct Timing {
     /// Points this run (this invocation, for a resumed one) computed, and in how long.
     pub points_computed: usize,
+    /// Half-maps this run evaluated for them (points without unknowns have none).
+    #[serde(skip)]
+    pub maps_computed: u64,
     pub scan_seconds: f64,
     pub points_per_second: Option<f64>,
     pub seconds_per_point: Option<f64>,

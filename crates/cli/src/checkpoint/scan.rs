@@ -7,7 +7,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
-use gaitfind_search::{Par, Progress, ScanPoint};
+use gaitfind_search::{CountingMap, Par, Progress, ScanPoint};
 
 use super::chunks::{self, Writer};
 use super::manifest::{first_difference, Manifest, IDENTITY};
@@ -102,6 +102,7 @@ pub fn scan(
         Par::Threads(t) => t.get(),
     };
     let started = Instant::now();
+    let counted = CountingMap::new(&c.map);
     let (mut computed, mut last) = (0usize, None);
     while range.start + points.len() < range.end {
         let first = range.start + points.len();
@@ -109,7 +110,7 @@ pub fn scan(
         let t0 = Instant::now();
         let before = points.len();
         let chunk = grid
-            .run_range(&c.map, c.options.par, first..end, &|p: Progress| {
+            .run_range(&counted, c.options.par, first..end, &|p: Progress| {
                 progress(Progress {
                     done: before + p.done,
                     total: range.len(),
@@ -133,6 +134,7 @@ pub fn scan(
     manifest.counts.failed_points = points.iter().filter(|p| p.outcome.is_err()).count();
     let t = &mut manifest.timing;
     t.points_computed = computed;
+    t.maps_computed = counted.maps();
     t.scan_seconds = seconds;
     if computed > 0 && seconds > 0.0 {
         t.points_per_second = Some(computed as f64 / seconds);

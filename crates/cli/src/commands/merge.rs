@@ -8,9 +8,13 @@
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{anyhow, Result};
-use gaitfind_search::{cell_starts, finish_search, solve_starts, NewtonReport, ScanReport};
+use gaitfind_search::{
+    cell_starts, finish_search, solve_cells, solve_starts, CountingMap, NewtonReport, ScanReport,
+    SearchTimings,
+};
 use serde_json::Value;
 
 use crate::args::{MergeOpts, MethodArg, SearchOpts};
@@ -189,6 +193,7 @@ fn points(parts: &[Part], ranges: &[Range<usize>]) -> Result<Vec<gaitfind_search
 }
 
 pub fn run(o: &MergeOpts) -> Result<u8> {
+    let started = Instant::now();
     let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
         (Ok(a), Ok(b)) => a == b,
         _ => a == b,
@@ -236,13 +241,8 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
     let all = cell_starts(map, &scan.seed_cells());
     let straddles =
         |base: usize| part_of(&ranges, base) != part_of(&ranges, grid.cell_last_corner(base));
-    // The straddling cells' Newton solves, computed here.
-    let across: Vec<&(usize, Vec<f64>)> = all.iter().filter(|(b, _)| straddles(*b)).collect();
-    let xs: Vec<Vec<f64>> = across.iter().map(|(_, x)| x.clone()).collect();
-    let solved = solve_starts(map, &xs, &c.options.newton, c.options.par)
-        .map_err(|e| coded(INVALID_INPUT, e))?;
-    let mut across_solves = across.iter().map(|(b, _)| *b).zip(solved);
-    // The shards' own cells, checked against the cells of the joined scan.
+    // The shards' own cells, checked against the cells of the joined scan; the straddling
+    // cells (no shard saw them whole) are solved here when the search needs them.
     let mut own = Vec::new();
     for p in &parts {
         own.extend(
@@ -252,35 +252,61 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
         );
     }
     let mut own = own.into_iter();
-    let (mut starts, mut newton): (Vec<Vec<f64>>, Vec<NewtonReport>) = (Vec::new(), Vec::new());
+    let mut known: Vec<Option<NewtonReport>> = Vec::with_capacity(all.len());
     for (base, x) in &all {
-        let nr = if straddles(*base) {
-            across_solves
-                .next()
-                .expect("one solve per straddling cell")
-                .1
+        known.push(if straddles(*base) {
+            None
         } else {
             let ((b, x0, nr), dir) = own.next().ok_or_else(|| lost(*base, None))?;
             if b != *base || x0 != *x {
                 return Err(lost(*base, Some(dir)));
             }
-            nr
-        };
-        starts.push(x.clone());
-        newton.push(nr);
+            Some(nr)
+        });
     }
     if let Some(((b, _, _), dir)) = own.next() {
         return Err(lost(b, Some(dir)));
     }
+    let t_newton = Instant::now();
+    let counted = CountingMap::new(map);
+    let mut solved_here = 0;
+    let (starts, newton) = solve_cells(map, grid, &all, |idx| {
+        let xs: Vec<Vec<f64>> = idx
+            .iter()
+            .filter(|&&i| known[i].is_none())
+            .map(|&i| all[i].1.clone())
+            .collect();
+        solved_here += xs.len();
+        let mut fresh = solve_starts(&counted, &xs, &c.options.newton, c.options.par)
+            .map_err(|e| coded(INVALID_INPUT, e))?
+            .into_iter();
+        Ok::<_, anyhow::Error>(
+            idx.iter()
+                .map(|&i| match &known[i] {
+                    Some(nr) => nr.clone(),
+                    None => fresh.next().expect("one solve per straddling cell"),
+                })
+                .collect(),
+        )
+    })?;
+    let timings = SearchTimings {
+        newton_seconds: t_newton.elapsed().as_secs_f64(),
+        newton_maps: counted.maps(),
+        newton_jacobians: counted.jacobians(),
+        ..SearchTimings::default()
+    };
     crate::io::note!(
-        "merged {n} shards: {} points, {} sign-change cells ({} across shard boundaries, solved here)",
+        "merged {n} shards: {} points, {} sign-change cells ({} across shard boundaries), {} \
+         Newton solves used ({solved_here} solved here)",
         scan.points.len(),
         all.len(),
-        xs.len()
+        all.iter().filter(|(b, _)| straddles(*b)).count(),
+        starts.len()
     );
     crate::checkpoint::clear_results(&o.out)?;
-    let report = finish_search(map, Some(scan), starts, newton, &c.options)
+    let mut report = finish_search(map, Some(scan), starts, newton, &c.options, timings)
         .map_err(|e| coded(INVALID_INPUT, e))?;
+    report.timings.total_seconds = started.elapsed().as_secs_f64();
     super::search::present(&c, &report, None)
 }
 

@@ -3,13 +3,14 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
+use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
-    cell_starts, distinct_solves, finish_search, search, solve_starts, GaitReport, GridScan,
-    ModelHalfMap, NewtonStatus, Progress, ScanReport, SearchOptions, SearchReport,
-    TIGHTEST_TOLERANCE,
+    cell_starts, distinct_solves, finish_search, search, solve_cells, solve_starts, CountingMap,
+    GaitReport, GridScan, ModelHalfMap, NewtonStatus, Progress, ScanReport, SearchOptions,
+    SearchReport, SearchTimings, TIGHTEST_TOLERANCE,
 };
 
 use crate::args::Format;
@@ -18,7 +19,7 @@ use crate::config::search::SearchConfig;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
 use crate::output::mcap::{write_mcap, McapInfo};
-use crate::output::schema::{write_json, Counting, SearchOutput, SolutionOut};
+use crate::output::schema::{write_json, Counting, SearchOutput, SolutionOut, TimingsOut};
 use crate::output::svg::{gait_pictures, gait_title, scan_pictures};
 use crate::output::table::write_table;
 
@@ -61,17 +62,29 @@ fn checkpointed(
         Some(s) => grid.part(s.index - 1, s.count),
         None => 0..grid.len(),
     };
+    let started = Instant::now();
     let mut manifest = Manifest::new(c, range.clone());
+    let mut timings = SearchTimings::default();
     let scanned = checkpoint::scan::scan(c, dir, range.clone(), &mut manifest, progress)?;
+    timings.scan_seconds = started.elapsed().as_secs_f64();
+    timings.scan_maps = manifest.timing.maps_computed;
+    let t_newton = Instant::now();
     let cells = grid.seed_cells(&scanned);
-    let (bases, starts): (Vec<usize>, Vec<Vec<f64>>) = cell_starts(map, &cells).into_iter().unzip();
-    let newton = solve_starts(map, &starts, &c.options.newton, c.options.par)
-        .map_err(|e| coded(INVALID_INPUT, e))?;
-    let converged = newton.iter().filter(|r| r.converged()).count();
-    manifest.counts.sign_change_cells = Some(cells.len());
-    manifest.counts.newton_starts = Some(starts.len());
-    manifest.counts.newton_converged = Some(converged);
+    let seeds = cell_starts(map, &cells);
+    let counted = CountingMap::new(map);
+    let solve = |xs: &[Vec<f64>]| {
+        solve_starts(&counted, xs, &c.options.newton, c.options.par)
+            .map_err(|e| coded(INVALID_INPUT, e))
+    };
     if let Some(s) = c.shard {
+        // A shard solves all its cells: which of them a whole scan solves depends on the
+        // cells of the other shards, and the merge picks those.
+        let (bases, starts): (Vec<usize>, Vec<Vec<f64>>) = seeds.into_iter().unzip();
+        let newton = solve(&starts)?;
+        let converged = newton.iter().filter(|r| r.converged()).count();
+        manifest.counts.sign_change_cells = Some(cells.len());
+        manifest.counts.newton_starts = Some(starts.len());
+        manifest.counts.newton_converged = Some(converged);
         let distinct = distinct_solves(map, &newton, c.options.dedup_tol).len();
         let solves: Vec<_> = bases
             .iter()
@@ -100,12 +113,23 @@ fn checkpointed(
         );
         return Ok(SUCCESS);
     }
+    let (starts, newton) = solve_cells(map, grid, &seeds, |idx| {
+        let xs: Vec<Vec<f64>> = idx.iter().map(|&i| seeds[i].1.clone()).collect();
+        solve(&xs)
+    })?;
+    manifest.counts.sign_change_cells = Some(cells.len());
+    manifest.counts.newton_starts = Some(starts.len());
+    manifest.counts.newton_converged = Some(newton.iter().filter(|r| r.converged()).count());
+    timings.newton_maps = counted.maps();
+    timings.newton_jacobians = counted.jacobians();
+    timings.newton_seconds = t_newton.elapsed().as_secs_f64();
     let scan = ScanReport {
         axes: grid.axes.clone(),
         points: scanned,
     };
-    let report = finish_search(map, Some(scan), starts, newton, &c.options)
+    let mut report = finish_search(map, Some(scan), starts, newton, &c.options, timings)
         .map_err(|e| coded(INVALID_INPUT, e))?;
+    report.timings.total_seconds = started.elapsed().as_secs_f64();
     manifest.counts.solutions = Some(report.solutions.len());
     manifest.status = "complete".into();
     present(c, &report, Some(manifest))
@@ -211,6 +235,7 @@ fn output(c: &SearchConfig, report: &SearchReport) -> SearchOutput {
         solutions: report.solutions.iter().map(SolutionOut::from).collect(),
         failures: report.failures(),
         wall_seconds: c.started.elapsed().as_secs_f64(),
+        timings: TimingsOut::from(&report.timings),
     }
 }
 

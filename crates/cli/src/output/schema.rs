@@ -173,6 +173,37 @@ pub struct SearchOutput {
     /// Grid points whose half-map could not be evaluated.
     pub failures: usize,
     pub wall_seconds: f64,
+    /// Where the search's time went, and the half-maps each stage evaluated.
+    pub timings: TimingsOut,
+}
+
+/// `timings` of a search: wall seconds of each stage and the half-maps it evaluated.
+#[derive(Debug, Serialize)]
+pub struct TimingsOut {
+    pub scan_seconds: f64,
+    pub newton_seconds: f64,
+    pub finish_seconds: f64,
+    pub total_seconds: f64,
+    pub scan_maps: u64,
+    pub newton_maps: u64,
+    pub newton_jacobians: u64,
+    /// `scan_maps + newton_maps + newton_jacobians`.
+    pub half_maps: u64,
+}
+
+impl From<&gaitfind_search::SearchTimings> for TimingsOut {
+    fn from(t: &gaitfind_search::SearchTimings) -> Self {
+        Self {
+            scan_seconds: t.scan_seconds,
+            newton_seconds: t.newton_seconds,
+            finish_seconds: t.finish_seconds,
+            total_seconds: t.total_seconds,
+            scan_maps: t.scan_maps,
+            newton_maps: t.newton_maps,
+            newton_jacobians: t.newton_jacobians,
+            half_maps: t.half_maps(),
+        }
+    }
 }
 
 /// One impact of `simulate --steps`.

@@ -1,0 +1,133 @@
+//! Fewer Newton solves from a scan: the sign-change cells gathered into clusters of
+//! face-neighbours, each cluster solved a few cells at a time in grid order until one of
+//! its solves converges to a root inside the cluster.
+//!
+//! Around a root of a square system (as many conditions as unknowns) the cells that change
+//! sign in every residual are a few face-neighbours, and Newton from any of them reaches
+//! that root: solving the first that does and leaving the others out loses nothing but
+//! copies. A cluster whose solves fail, or converge to roots outside it, is solved on, cell
+//! after cell, so a cluster on a discontinuity of the map costs what it did before.
+//!
+//! The choice is a function of the whole scan's cells and of the solves' results only
+//! (never of the order in which threads finish), so the shards of a scan, merged, give the
+//! solves of an unsharded run.
+
+use crate::newton::NewtonReport;
+use crate::scan::GridScan;
+
+/// The clusters of `bases` (the first corners of sign-change cells of `grid`, ascending):
+/// cells sharing a face are in one cluster. Each cluster lists indices into `bases`,
+/// ascending; clusters come in the order of their first cell.
+pub fn cell_clusters(grid: &GridScan, bases: &[usize]) -> Vec<Vec<usize>> {
+    let dim = grid.axes.len();
+    let mut strides = vec![1usize; dim];
+    for k in (0..dim.saturating_sub(1)).rev() {
+        strides[k] = strides[k + 1] * grid.axes[k + 1].points;
+    }
+    let mut parent: Vec<usize> = (0..bases.len()).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for (i, &b) in bases.iter().enumerate() {
+        for s in &strides {
+            // A cell's base plus one stride is the base of its face-neighbour along that
+            // axis (a cell's index on every axis is below the last point, so no wrap).
+            if let Ok(j) = bases.binary_search(&(b + s)) {
+                let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
+                if ri != rj {
+                    parent[ri.max(rj)] = ri.min(rj);
+                }
+            }
+        }
+    }
+    let mut slot = vec![usize::MAX; bases.len()];
+    let mut out: Vec<Vec<usize>> = Vec::new();
+    for i in 0..bases.len() {
+        let r = root(&mut parent, i);
+        if slot[r] == usize::MAX {
+            slot[r] = out.len();
+            out.push(Vec::new());
+        }
+        out[slot[r]].push(i);
+    }
+    out
+}
+
+/// Newton from the sign-change cells `cells` (`(base, start)` in grid order, the starts
+/// in grid coordinates), a cluster ([`cell_clusters`]) at a time: each round solves, in
+/// every cluster not yet settled, its next cells in grid order (one in the first two
+/// rounds, then twice as many each round), through `solve` (given indices into `cells`,
+/// it returns their solves in that order). A cluster is settled when one of its solves
+/// converged to a point within one cell spacing of the cluster's cells on every axis.
+/// Returns each cell's solve, `None` for the cells left out.
+///
+/// # Errors
+/// What `solve` returns.
+pub fn solve_clustered<E>(
+    grid: &GridScan,
+    cells: &[(usize, Vec<f64>)],
+    mut solve: impl FnMut(&[usize]) -> Result<Vec<NewtonReport>, E>,
+) -> Result<Vec<Option<NewtonReport>>, E> {
+    let bases: Vec<usize> = cells.iter().map(|c| c.0).collect();
+    let clusters = cell_clusters(grid, &bases);
+    let spacing: Vec<f64> = grid
+        .axes
+        .iter()
+        .map(|a| (a.hi - a.lo) / (a.points - 1) as f64)
+        .collect();
+    // Each cluster's box: its cells' centres, grown by one spacing.
+    let boxes: Vec<Vec<(f64, f64)>> = clusters
+        .iter()
+        .map(|members| {
+            (0..spacing.len())
+                .map(|k| {
+                    let (lo, hi) = members.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
+                        let v = cells[i].1[k];
+                        (l.min(v), h.max(v))
+                    });
+                    (lo - spacing[k].abs(), hi + spacing[k].abs())
+                })
+                .collect()
+        })
+        .collect();
+    let inside = |c: usize, x: &[f64]| {
+        x.iter()
+            .zip(&boxes[c])
+            .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+    };
+    let mut out: Vec<Option<NewtonReport>> = vec![None; cells.len()];
+    let mut next = vec![0usize; clusters.len()];
+    let mut open: Vec<usize> = (0..clusters.len()).collect();
+    let mut batch = 1usize;
+    let mut round = 0usize;
+    while !open.is_empty() {
+        let mut take: Vec<usize> = Vec::new();
+        for &c in &open {
+            let end = (next[c] + batch).min(clusters[c].len());
+            take.extend_from_slice(&clusters[c][next[c]..end]);
+            next[c] = end;
+        }
+        take.sort_unstable();
+        let solved = solve(&take)?;
+        for (i, nr) in take.into_iter().zip(solved) {
+            out[i] = Some(nr);
+        }
+        open.retain(|&c| {
+            let settled = clusters[c][..next[c]].iter().any(|&i| {
+                out[i]
+                    .as_ref()
+                    .is_some_and(|nr| nr.converged() && inside(c, &nr.x))
+            });
+            !settled && next[c] < clusters[c].len()
+        });
+        round += 1;
+        if round >= 2 {
+            batch *= 2;
+        }
+    }
+    Ok(out)
+}
