@@ -85,10 +85,13 @@ pub fn solve_clustered<E>(
         .map(|members| {
             (0..spacing.len())
                 .map(|k| {
-                    let (lo, hi) = members.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
-                        let v = cells[i].1[k];
-                        (l.min(v), h.max(v))
-                    });
+                    let (lo, hi) =
+                        members
+                            .iter()
+                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
+                                let v = cells[i].1[k];
+                                (l.min(v), h.max(v))
+                            });
                     (lo - spacing[k].abs(), hi + spacing[k].abs())
                 })
                 .collect()
@@ -130,4 +133,100 @@ pub fn solve_clustered<E>(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{cell_clusters, solve_clustered};
+    use crate::newton::{Newton, NewtonReport, NewtonStatus};
+    use crate::report::{cell_starts, distinct, solve_starts};
+    use crate::scan::{Axis, GridScan, Par};
+    use crate::toy::Squares;
+
+    fn grid(points: usize) -> GridScan {
+        let axis = Axis {
+            lo: -2.0,
+            hi: 2.0,
+            points,
+        };
+        GridScan {
+            axes: vec![axis, axis],
+        }
+    }
+
+    #[test]
+    fn the_cells_around_a_root_are_one_cluster_and_one_solve_finds_it() {
+        // On 9 points from −2 to 2 the roots (±1, ±1) of x² − 1, y² − 1 are grid points:
+        // each lies in the corner of four sign-change cells, which share faces.
+        let map = Squares::new(2, 1.0);
+        let g = grid(9);
+        let scan = g.run(&map, Par::Seq, &|_| {}).unwrap();
+        let cells = cell_starts(&map, &scan.seed_cells());
+        assert_eq!(cells.len(), 16);
+        let bases: Vec<usize> = cells.iter().map(|c| c.0).collect();
+        let clusters = cell_clusters(&g, &bases);
+        assert_eq!(clusters.len(), 4, "{clusters:?}");
+        assert!(clusters.iter().all(|c| c.len() == 4), "{clusters:?}");
+        let mut asked = Vec::new();
+        let solves = solve_clustered(&g, &cells, |idx| {
+            asked.push(idx.to_vec());
+            let xs: Vec<Vec<f64>> = idx.iter().map(|&i| cells[i].1.clone()).collect();
+            solve_starts(&map, &xs, &Newton::default(), Par::Seq)
+        })
+        .unwrap();
+        // One round: the first cell of each cluster, each converging inside its cluster.
+        assert_eq!(asked.len(), 1, "{asked:?}");
+        assert_eq!(asked[0], clusters.iter().map(|c| c[0]).collect::<Vec<_>>());
+        let kept: Vec<NewtonReport> = solves.into_iter().flatten().collect();
+        assert_eq!(kept.len(), 4);
+        let all: Vec<Vec<f64>> = cells.iter().map(|c| c.1.clone()).collect();
+        let every = solve_starts(&map, &all, &Newton::default(), Par::Seq).unwrap();
+        let (a, b) = (
+            distinct(&kept, &[None, None], &[1.0, 1.0], 1e-7),
+            distinct(&every, &[None, None], &[1.0, 1.0], 1e-7),
+        );
+        let xs = |v: &[&NewtonReport]| v.iter().map(|r| r.x.clone()).collect::<Vec<_>>();
+        assert_eq!(xs(&a), xs(&b), "the same roots, from the same cells");
+    }
+
+    fn report(x: Vec<f64>, status: NewtonStatus) -> NewtonReport {
+        NewtonReport {
+            x,
+            residual: vec![0.0; 2],
+            residual_norm: 0.0,
+            iterations: 1,
+            status,
+        }
+    }
+
+    #[test]
+    fn a_cluster_is_solved_on_until_a_solve_lands_inside_it() {
+        // A row of five neighbouring cells (one cluster) on a 9 × 9 grid: the first solve
+        // fails, the second converges far outside, the next two (the third round's two)
+        // converge inside, and the fifth is left out.
+        let g = grid(9);
+        let h = 0.5;
+        let cells: Vec<(usize, Vec<f64>)> = (0..5)
+            .map(|j| (9 + 1 + j, vec![-2.0 + 1.5 * h, -2.0 + (1.5 + j as f64) * h]))
+            .collect();
+        let mut asked = Vec::new();
+        let solves = solve_clustered(&g, &cells, |idx| {
+            asked.push(idx.to_vec());
+            Ok::<_, ()>(
+                idx.iter()
+                    .map(|&i| match i {
+                        0 => report(cells[0].1.clone(), NewtonStatus::Stalled),
+                        1 => report(vec![1.9, 1.9], NewtonStatus::Converged),
+                        _ => report(cells[i].1.clone(), NewtonStatus::Converged),
+                    })
+                    .collect(),
+            )
+        })
+        .unwrap();
+        assert_eq!(asked, vec![vec![0], vec![1], vec![2, 3]]);
+        assert_eq!(
+            solves.iter().map(Option::is_some).collect::<Vec<_>>(),
+            [true, true, true, true, false]
+        );
+    }
 }

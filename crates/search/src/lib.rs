@@ -54,14 +54,13 @@ pub use newton::{
 };
 pub use report::{
     cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, solve_cells,
-    solve_starts,
-    GaitReport, SearchOptions, SearchReport, StepMapReport, Touchdown, Travel, REST_RATE,
-    STABILITY_TOL, TIGHTEST_TOLERANCE,
+    solve_starts, GaitReport, SearchOptions, SearchReport, StepMapReport, Touchdown, Travel,
+    REST_RATE, STABILITY_TOL, TIGHTEST_TOLERANCE,
 };
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, SeedCell, ZeroPoint};
 pub use spec::{
     DirectionSpec, GridKind, GridSpec, ImpactSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec,
     SearchSpec, SectionSpec, StartSpec, StepsSpec, UnknownSpec,
 };
-pub use timing::{CountingMap, SearchTimings};
 pub use steps::{StepReport, StepsError, Walk, WalkObserver, WalkOptions, WalkReport, WalkStop};
+pub use timing::{CountingMap, SearchTimings};

@@ -1,10 +1,12 @@
 //! `gaitfind merge`: the shards of a scan joined into the results of the whole scan.
 //!
 //! The merge checks that the shards' manifests agree and that they cover the grid once,
-//! joins their points, runs Newton from the sign-change cells that straddle two shards
-//! (which no shard could see), and hands the Newton solves, in the order of the cells, to
-//! the same de-duplication and reports as an unsharded search: every Newton solve is a
-//! function of its cell alone, so the result is the unsharded one bit for bit.
+//! joins their points, and picks the Newton solves of the sign-change cells as an
+//! unsharded search does ([`solve_cells`]: the clusters of the whole grid's cells): a cell
+//! within one shard has its solve in that shard's `starts.txt`, a cell that straddles two
+//! shards (which no shard could see) is solved here. The solves, in the order of the
+//! cells, go to the same de-duplication and reports as an unsharded search: every Newton
+//! solve is a function of its cell alone, so the result is the unsharded one bit for bit.
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
