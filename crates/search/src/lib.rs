@@ -23,6 +23,7 @@
 #![deny(missing_docs)]
 
 pub mod bifurcation;
+pub mod clusters;
 pub mod continuation;
 pub mod error;
 pub mod floquet;
@@ -33,6 +34,7 @@ pub mod report;
 pub mod scan;
 pub mod spec;
 pub mod steps;
+pub mod timing;
 #[cfg(test)]
 mod toy;
 pub mod trajectory;
@@ -51,9 +53,9 @@ pub use newton::{
     Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,
 };
 pub use report::{
-    cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, solve_starts,
-    GaitReport, SearchOptions, SearchReport, StepMapReport, Touchdown, Travel, REST_RATE,
-    STABILITY_TOL, TIGHTEST_TOLERANCE,
+    cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, solve_cells,
+    solve_starts, GaitReport, SearchOptions, SearchReport, StepMapReport, Touchdown, Travel,
+    REST_RATE, STABILITY_TOL, TIGHTEST_TOLERANCE,
 };
 pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, SeedCell, ZeroPoint};
 pub use spec::{
@@ -64,3 +66,4 @@ pub use steps::{
     CycleJacobian, CycleOrbit, Growth, Relabelling, StepReport, StepsError, Walk, WalkObserver,
     WalkOptions, WalkReport, WalkStop,
 };
+pub use timing::{CountingMap, SearchTimings};
