@@ -262,7 +262,8 @@ pub fn plastic_impact(
 /// the identity: the angle rows are the identity and the rate rows are those of q̇⁺). The
 /// new pin's position depends on `y` too but is not part of the state: uniform gravity
 /// makes the dynamics the same at every support point. The derivative is that of the
-/// impact system itself, `dM/dq` and `dJ/dq` included (see [`plastic_impact_derivatives`]).
+/// impact system itself, the configuration dependence of the mass matrix included (see
+/// [`plastic_impact_derivatives`]).
 ///
 /// # Errors
 /// As [`plastic_impact`].

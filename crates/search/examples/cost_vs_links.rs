@@ -106,6 +106,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             _ => return Err(format!("unknown argument {a}").into()),
         }
     }
+    if rounds == 0 {
+        return Err("--rounds must be at least 1".into());
+    }
     let maps: Vec<_> = LINKS.iter().map(|&n| chain::chain_map(n, TOL)).collect();
     let mut rows = Vec::new();
     let mut reps = Vec::new();

@@ -425,7 +425,17 @@ impl Walk<'_> {
                 })
                 .collect()
         };
-        let max = |v: &[f64]| v.iter().fold(0.0_f64, |a, b| a.max(b.abs()));
+        // The max norm, NaN when any entry is (f64::max would skip it and call a NaN
+        // closure 0).
+        let max = |v: &[f64]| {
+            v.iter().fold(0.0_f64, |a, b| {
+                if a.is_nan() || b.is_nan() {
+                    f64::NAN
+                } else {
+                    a.max(b.abs())
+                }
+            })
+        };
         let mut e = closure(&cj);
         let initial = max(&e);
         if !(initial <= 1e-6) {
@@ -452,7 +462,7 @@ impl Walk<'_> {
                 break;
             };
             let en = closure(&cn);
-            if max(&en) >= max(&e) {
+            if !(max(&en) < max(&e)) {
                 break;
             }
             (y, cj, e) = (next, cn, en);
