@@ -8,7 +8,7 @@ usage() {
 Usage: submit.sh --model FILE --out DIR [options] [-- EXTRA SEARCH ARGS…]
 
 Submits an array job of N tasks, task I running
-  gaitfind search FILE [--search NAME] EXTRA… -o DIR/shard-I
+  gaitfind search FILE --scan uniform [--search NAME] EXTRA… -o DIR/shard-I
 (gaitfind picks shard I of N from SLURM_ARRAY_TASK_ID / _COUNT / _MIN), and a job
   gaitfind merge DIR/shard-0 … DIR/shard-(N-1) -o DIR/merged
 that starts after all of them succeeded (afterok; it is cancelled if one fails).
@@ -131,7 +131,8 @@ quoted() {
   printf '%s' "${line% }"
 }
 
-search_cmd=("$gaitfind" search "$model")
+# Shards split the uniform scan (a coarse-to-fine scan is not sharded).
+search_cmd=("$gaitfind" search "$model" --scan uniform)
 [ -z "$search" ] || search_cmd+=(--search "$search")
 [ -z "$cpus" ] || search_cmd+=(--threads "$cpus")
 search_cmd+=(${extra[@]+"${extra[@]}"})

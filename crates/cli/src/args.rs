@@ -140,6 +140,16 @@ pub enum Format {
     Json,
 }
 
+/// How `search` scans its grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ScanArg {
+    /// Coarse to fine: the grid's points evaluated only where a residual surface may cross
+    /// (grids of 3 or more axes with 17 or more points on some axis; others uniformly).
+    Refined,
+    /// Every grid point.
+    Uniform,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MethodArg {
     Dopri5,
@@ -318,4 +328,9 @@ pub struct SearchOpts {
     /// Seconds of scan work per checkpoint chunk with -o (the work a kill can lose).
     #[arg(long, value_name = "S", default_value_t = 10.0)]
     pub chunk_seconds: f64,
+    /// How the grid is scanned: refined (coarse to fine, where a residual surface may
+    /// cross; grids of 3 or more axes with 17 or more points on some axis, the others
+    /// whole) or uniform (every point; what --shard and --resume checkpoint).
+    #[arg(long, value_enum, default_value_t = ScanArg::Refined)]
+    pub scan: ScanArg,
 }

@@ -30,6 +30,7 @@ pub mod floquet;
 pub mod halfmap;
 pub mod newton;
 pub mod quantity;
+pub mod refine;
 pub mod report;
 pub mod scan;
 pub mod spec;
@@ -57,7 +58,10 @@ pub use report::{
     solve_starts, GaitReport, SearchOptions, SearchReport, StepMapReport, Touchdown, Travel,
     REST_RATE, STABILITY_TOL, TIGHTEST_TOLERANCE,
 };
-pub use scan::{Axis, GridScan, Par, Progress, ScanPoint, ScanReport, SeedCell, ZeroPoint};
+pub use scan::{
+    Axis, GridScan, Par, Progress, RefineLevel, Refinement, ScanPoint, ScanReport, SeedCell,
+    ZeroPoint,
+};
 pub use spec::{
     DirectionSpec, GridKind, GridSpec, ImpactSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec,
     SearchSpec, SectionSpec, StartSpec, StepsSpec, UnknownSpec,

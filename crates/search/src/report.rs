@@ -152,6 +152,9 @@ pub struct SearchOptions {
     /// solution is the one with the most digits so far, with the tolerance it was solved
     /// at ([`GaitReport::solve_tolerance`]). 0 (or NaN) keeps the single re-solve.
     pub target_digits: f64,
+    /// Scan a [refinable](GridScan::refinable) grid coarse to fine
+    /// ([`GridScan::run_refined`]) instead of whole (default true).
+    pub refine: bool,
 }
 
 /// The tightest integrator tolerance the convergence test tightens to (relative = absolute).
@@ -171,6 +174,7 @@ impl Default for SearchOptions {
             dedup_tol: 1e-7,
             convergence_test: true,
             target_digits: 9.0,
+            refine: true,
         }
     }
 }
@@ -570,7 +574,11 @@ pub fn search(
     let (scan, starts) = match grid {
         Some(g) if starts.is_empty() => {
             let counted = CountingMap::new(map);
-            let scan = g.run(&counted, opts.par, progress)?;
+            let scan = if opts.refine {
+                g.run_refined(&counted, opts.par, progress)?
+            } else {
+                g.run(&counted, opts.par, progress)?
+            };
             timings.scan_maps = counted.maps();
             timings.scan_seconds = started.elapsed().as_secs_f64();
             (Some(scan), Vec::new())

@@ -113,8 +113,45 @@ pub struct ZeroPoint {
 pub struct ScanReport {
     /// The axes.
     pub axes: Vec<Axis>,
-    /// Every point, in grid order.
+    /// Every point evaluated, in grid order: all of the grid's for a uniform scan, those a
+    /// [refined](GridScan::run_refined) scan evaluated for one.
     pub points: Vec<ScanPoint>,
+    /// For a refined scan, what each of its levels covered; `None` for a uniform scan.
+    pub refinement: Option<Refinement>,
+}
+
+/// One level of a refined scan ([`GridScan::run_refined`]).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct RefineLevel {
+    /// Stride of the level on each axis (grid points between the level's points).
+    pub strides: Vec<usize>,
+    /// Cells of the level examined (all of the coarsest level's; then the children of
+    /// the cells refined at the level above).
+    pub cells: usize,
+    /// Of them, the cells refined (by the rules, and as neighbours of those); 0 at the
+    /// last level.
+    pub refined: usize,
+    /// Of the cells examined, those refined because some corners failed and some did not.
+    pub at_failures: usize,
+    /// Of the cells examined, those refined because every residual component may vanish
+    /// in them.
+    pub at_residuals: usize,
+    /// Grid points evaluated for this level (corners not evaluated at a level above).
+    pub points: usize,
+}
+
+/// What a refined scan covered, level by level from the coarsest.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Refinement {
+    /// The levels, coarsest first; the last has stride 1 on every axis.
+    pub levels: Vec<RefineLevel>,
+}
+
+impl Refinement {
+    /// Grid points evaluated in all.
+    pub fn points(&self) -> usize {
+        self.levels.iter().map(|l| l.points).sum()
+    }
 }
 
 impl GridScan {
@@ -208,6 +245,7 @@ impl GridScan {
         Ok(ScanReport {
             axes: self.axes.clone(),
             points: self.run_range(map, par, 0..total, progress)?,
+            refinement: None,
         })
     }
 
@@ -258,16 +296,63 @@ impl GridScan {
             });
         }
         let (first, end) = (range.start, range.end);
-        let len = end - first;
+        let pairs = first / 2..end.div_ceil(2);
+        let pair = |p: usize| (2 * p, (2 * p + 1 < end).then_some(2 * p + 1));
+        self.run_pairs(map, par, end - first, pairs, pair, progress)
+    }
+
+    /// Evaluates the map at the grid points `indices` (ascending), paired in order:
+    /// entries 2k and 2k + 1 go to [`HalfMap::eval2`] together. Progress counts the points
+    /// of the list.
+    ///
+    /// # Errors
+    /// As [`run`](Self::run), and [`SearchError::Invalid`] for an index beyond the grid.
+    pub fn run_indices<M: HalfMap>(
+        &self,
+        map: &M,
+        par: Par,
+        indices: &[usize],
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<Vec<ScanPoint>, SearchError> {
+        let total = self.check(map)?;
+        if let Some(&bad) = indices.iter().find(|&&i| i >= total) {
+            return Err(SearchError::Invalid {
+                place: "grid indices".into(),
+                reason: format!("point {bad} of a grid of {total} points"),
+            });
+        }
+        let pair = |k: usize| (indices[2 * k], indices.get(2 * k + 1).copied());
+        self.run_pairs(
+            map,
+            par,
+            indices.len(),
+            0..indices.len().div_ceil(2),
+            pair,
+            progress,
+        )
+    }
+
+    /// Evaluates the pairs `pairs` of grid points (`pair(k)`: the first point's linear
+    /// index and the second's, if any), `len` points in all, in order.
+    fn run_pairs<M: HalfMap>(
+        &self,
+        map: &M,
+        par: Par,
+        len: usize,
+        pairs: Range<usize>,
+        pair: impl Fn(usize) -> (usize, Option<usize>) + Sync,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<Vec<ScanPoint>, SearchError> {
         let done = AtomicUsize::new(0);
         let step = (len / 200).max(1);
         let dim = self.axes.len();
         let m = map.n_conditions();
         // Points go to the map two at a time (`HalfMap::eval2`, which may integrate them side
-        // by side), always the same pairs of neighbours (2p, 2p + 1) whatever the threads.
-        let eval = |ws: &mut M::Workspace, pair: usize| -> Vec<ScanPoint> {
-            let indices = 2 * pair..(2 * pair + 2).min(end);
-            let mut pts: Vec<ScanPoint> = indices
+        // by side), always the same pairs whatever the threads.
+        let eval = |ws: &mut M::Workspace, k: usize| -> Vec<ScanPoint> {
+            let (a, b) = pair(k);
+            let mut pts: Vec<ScanPoint> = std::iter::once(a)
+                .chain(b)
                 .map(|index| {
                     let mut grid = vec![0.0; dim];
                     self.coords(index, &mut grid);
@@ -313,7 +398,6 @@ impl GridScan {
             }
             pts
         };
-        let pairs = first / 2..end.div_ceil(2);
         Ok(match par {
             Par::Seq => {
                 let mut ws = map.workspace();
@@ -342,24 +426,22 @@ impl GridScan {
         s
     }
 
-    /// The sign-change cells among `points` (a contiguous run of the grid's points, in
-    /// order): the cells whose corners all lie in the run and have values, and in which
-    /// every residual component takes both signs (for more unknowns than conditions, the
-    /// conditions there are). Each is named by its first corner's linear index, with its
+    /// The sign-change cells among `points` (the grid's points in ascending index order:
+    /// a contiguous run of them, or the sparse set a [refined](Self::run_refined) scan
+    /// evaluated): the cells whose corners all lie among `points` and have values, and in
+    /// which every residual component takes both signs (for more unknowns than conditions,
+    /// the conditions there are). Each is named by its first corner's linear index, with its
     /// centre in grid coordinates, in grid order.
     pub fn seed_cells(&self, points: &[ScanPoint]) -> Vec<SeedCell> {
         let mut out = Vec::new();
-        let Some(first) = points.first().map(|p| p.index) else {
-            return out;
-        };
         let dim = self.axes.len();
         let strides = self.strides();
-        let reach: usize = strides.iter().sum();
-        let end = first + points.len();
+        let lookup = PointLookup::new(points);
         let mut corner_idx = vec![0usize; dim];
         let mut lo: Vec<f64> = Vec::new();
         let mut hi: Vec<f64> = Vec::new();
-        for base in first..end.saturating_sub(reach) {
+        for p in points {
+            let base = p.index;
             let mut c = base;
             for k in (0..dim).rev() {
                 corner_idx[k] = c % self.axes[k].points;
@@ -382,8 +464,8 @@ impl GridScan {
                         idx += strides[k];
                     }
                 }
-                match &points[idx - first].outcome {
-                    Ok((r, _)) => {
+                match lookup.get(idx).map(|q| &q.outcome) {
+                    Some(Ok((r, _))) => {
                         if lo.is_empty() {
                             lo.extend_from_slice(r);
                             hi.extend_from_slice(r);
@@ -394,7 +476,7 @@ impl GridScan {
                             }
                         }
                     }
-                    Err(_) => {
+                    _ => {
                         ok = false;
                         break;
                     }
@@ -426,6 +508,34 @@ pub struct SeedCell {
     pub base: usize,
     /// The cell's centre in grid coordinates.
     pub centre: Vec<f64>,
+}
+
+/// The point of a given linear index among a scan's points (ascending indices): by offset
+/// when they are a contiguous run, by binary search when they are the sparse set of a
+/// refined scan.
+pub(crate) struct PointLookup<'a> {
+    points: &'a [ScanPoint],
+    contiguous: bool,
+}
+
+impl<'a> PointLookup<'a> {
+    pub(crate) fn new(points: &'a [ScanPoint]) -> Self {
+        let contiguous = match (points.first(), points.last()) {
+            (Some(a), Some(b)) => b.index - a.index + 1 == points.len(),
+            _ => true,
+        };
+        Self { points, contiguous }
+    }
+
+    pub(crate) fn get(&self, index: usize) -> Option<&'a ScanPoint> {
+        if self.contiguous {
+            let first = self.points.first()?.index;
+            self.points.get(index.checked_sub(first)?)
+        } else {
+            let k = self.points.binary_search_by_key(&index, |p| p.index).ok()?;
+            Some(&self.points[k])
+        }
+    }
 }
 
 impl ScanReport {
@@ -460,33 +570,29 @@ impl ScanReport {
             return out;
         }
         let (n0, n1) = (self.axes[0].points, self.axes[1].points);
-        let at = |i: usize, j: usize| &self.points[i * n1 + j];
-        for i in 0..n0 {
-            for j in 0..n1 {
-                let p = at(i, j);
-                for (di, dj) in [(1, 0), (0, 1)] {
-                    if i + di >= n0 || j + dj >= n1 {
-                        continue;
-                    }
-                    let q = at(i + di, j + dj);
-                    if let (Ok((ra, ta)), Ok((rb, tb))) = (&p.outcome, &q.outcome) {
-                        let (a, b) = (ra[component], rb[component]);
-                        if (a <= 0.0) != (b <= 0.0) && (ta - tb).abs() <= max_jump * ta.max(*tb) {
-                            let s = a / (a - b);
-                            out.push(ZeroPoint {
-                                grid: p
-                                    .grid
-                                    .iter()
-                                    .zip(&q.grid)
-                                    .map(|(u, v)| u + s * (v - u))
-                                    .collect(),
-                                residuals: ra
-                                    .iter()
-                                    .zip(rb)
-                                    .map(|(u, v)| u + s * (v - u))
-                                    .collect(),
-                            });
-                        }
+        let lookup = PointLookup::new(&self.points);
+        for p in &self.points {
+            let (i, j) = (p.index / n1, p.index % n1);
+            for (di, dj) in [(1, 0), (0, 1)] {
+                if i + di >= n0 || j + dj >= n1 {
+                    continue;
+                }
+                let Some(q) = lookup.get((i + di) * n1 + j + dj) else {
+                    continue;
+                };
+                if let (Ok((ra, ta)), Ok((rb, tb))) = (&p.outcome, &q.outcome) {
+                    let (a, b) = (ra[component], rb[component]);
+                    if (a <= 0.0) != (b <= 0.0) && (ta - tb).abs() <= max_jump * ta.max(*tb) {
+                        let s = a / (a - b);
+                        out.push(ZeroPoint {
+                            grid: p
+                                .grid
+                                .iter()
+                                .zip(&q.grid)
+                                .map(|(u, v)| u + s * (v - u))
+                                .collect(),
+                            residuals: ra.iter().zip(rb).map(|(u, v)| u + s * (v - u)).collect(),
+                        });
                     }
                 }
             }

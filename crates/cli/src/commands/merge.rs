@@ -19,7 +19,7 @@ use gaitfind_search::{
 };
 use serde_json::Value;
 
-use crate::args::{MergeOpts, MethodArg, SearchOpts};
+use crate::args::{MergeOpts, MethodArg, ScanArg, SearchOpts};
 use crate::checkpoint::manifest::{first_difference, Manifest, IDENTITY};
 use crate::checkpoint::{chunks, read_starts, POINTS};
 use crate::config::search::SearchConfig;
@@ -161,6 +161,8 @@ fn config(o: &MergeOpts, m: &Manifest) -> Result<SearchConfig> {
         no_shard: true,
         resume: false,
         chunk_seconds: 10.0,
+        // Shards are scanned whole (a refined scan is not sharded).
+        scan: ScanArg::Uniform,
     };
     let mut c = SearchConfig::new(&opts)?;
     c.model_file = PathBuf::from(&m.model_file);
@@ -238,6 +240,7 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
     let scan = ScanReport {
         axes: grid.axes.clone(),
         points: points(&parts, &ranges)?,
+        refinement: None,
     };
     let map = &c.map;
     let all = cell_starts(map, &scan.seed_cells());

@@ -19,7 +19,7 @@ use crate::config::search::SearchConfig;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
 use crate::output::mcap::{write_mcap, McapInfo};
-use crate::output::schema::{write_json, Counting, SearchOutput, SolutionOut, TimingsOut};
+use crate::output::schema::{write_json, Counting, ScanOut, SearchOutput, SolutionOut, TimingsOut};
 use crate::output::svg::{gait_pictures, gait_title, scan_pictures};
 use crate::output::table::write_table;
 
@@ -39,7 +39,11 @@ pub fn run(c: &SearchConfig) -> Result<u8> {
         }
     };
     if let (Some(grid), Some(dir)) = (&c.grid, &c.out) {
-        return checkpointed(c, grid, dir, &progress);
+        // A refined scan runs in memory (its points depend on the levels above them);
+        // only the uniform scan is checkpointed.
+        if !(c.options.refine && grid.refinable()) {
+            return checkpointed(c, grid, dir, &progress);
+        }
     }
     if let Some(dir) = &c.out {
         checkpoint::clear_results(dir)?;
@@ -126,6 +130,7 @@ fn checkpointed(
     let scan = ScanReport {
         axes: grid.axes.clone(),
         points: scanned,
+        refinement: None,
     };
     let mut report = finish_search(map, Some(scan), starts, newton, &c.options, timings)
         .map_err(|e| coded(INVALID_INPUT, e))?;
@@ -148,6 +153,16 @@ pub(crate) fn present(
         newton_failures(report);
     }
     let out = output(c, report);
+    if let Some(s) = out.scan.as_ref().filter(|s| !s.levels.is_empty()) {
+        crate::io::note!(
+            "refined scan: {} of {} grid points evaluated ({:.1}%) in {} levels, {} sign-change cells",
+            s.points_evaluated,
+            s.grid_points_total,
+            100.0 * s.points_evaluated as f64 / s.grid_points_total.max(1) as f64,
+            s.levels.len(),
+            s.sign_change_cells
+        );
+    }
     crate::io::note!(
         "{} Newton starts, {} converged, {} distinct solutions; {} grid points failed",
         report.starts.len(),
@@ -236,6 +251,11 @@ fn output(c: &SearchConfig, report: &SearchReport) -> SearchOutput {
         failures: report.failures(),
         wall_seconds: c.started.elapsed().as_secs_f64(),
         timings: TimingsOut::from(&report.timings),
+        scan: report
+            .scan
+            .as_ref()
+            .zip(c.grid.as_ref())
+            .map(|(s, g)| ScanOut::new(s, g.len())),
     }
 }
 

@@ -9,7 +9,7 @@ use gaitfind_search::{default_grid, GridKind, GridScan, ModelHalfMap, Newton, Se
 
 use super::shard::Shard;
 use super::{load_with_solutions, parse_list, Loaded};
-use crate::args::{Format, MethodArg, SearchOpts};
+use crate::args::{Format, MethodArg, ScanArg, SearchOpts};
 use crate::error::{coded, INVALID_INPUT};
 use crate::output::family;
 
@@ -82,6 +82,7 @@ impl SearchConfig {
             newton: Newton::default(),
             par,
             target_digits: o.digits,
+            refine: o.scan == ScanArg::Refined,
             ..SearchOptions::default()
         };
         let n = map.unknown_names().len();
@@ -97,6 +98,9 @@ impl SearchConfig {
         } else {
             None
         };
+        if let Some(g) = grid.as_ref().filter(|g| options.refine && g.refinable()) {
+            refined_args(o, shard, g)?;
+        }
         Ok(Self {
             started,
             model_file: o.model.clone(),
@@ -151,6 +155,23 @@ fn shard(o: &SearchOpts) -> Result<Option<Shard>> {
     };
     crate::io::note!("{why}");
     Ok(Some(s))
+}
+
+/// A refined scan is not checkpointed: `--shard` and `--resume` need `--scan uniform`.
+fn refined_args(o: &SearchOpts, shard: Option<Shard>, g: &GridScan) -> Result<()> {
+    let flag = match (shard, o.resume) {
+        (Some(_), _) => "--shard (or the Slurm array variables)",
+        (None, true) => "--resume",
+        (None, false) => return Ok(()),
+    };
+    Err(coded(
+        INVALID_INPUT,
+        anyhow!(
+            "{flag} works on the checkpointed uniform scan, and this grid ({} points) would be \
+             scanned coarse to fine: add --scan uniform",
+            g.len()
+        ),
+    ))
 }
 
 /// The checks of `--shard`, `--resume` and `--chunk-seconds` against the other options.
@@ -249,14 +270,21 @@ fn grid(
     let g = default_grid(map, points.as_deref())
         .map_err(|e| l.search_error(&o.model, map.name(), e))?;
     crate::limits::grid(map, &g, &grid_place(o, map), o.max_grid_points, par)?;
-    crate::io::note!(
-        "scanning {} grid points ({}) at tol {:e}",
-        g.len(),
-        g.axes
-            .iter()
-            .map(|a| a.points.to_string())
+    let join = |v: Vec<usize>| {
+        v.iter()
+            .map(|n| n.to_string())
             .collect::<Vec<_>>()
-            .join(" x "),
+            .join(" x ")
+    };
+    let how = if o.scan == ScanArg::Refined && g.refinable() {
+        format!(", coarse to fine from strides {}", join(g.coarse_strides()))
+    } else {
+        String::new()
+    };
+    crate::io::note!(
+        "scanning {} grid points ({}{how}) at tol {:e}",
+        g.len(),
+        join(g.axes.iter().map(|a| a.points).collect()),
         map.tolerance()
     );
     Ok(g)

@@ -175,6 +175,44 @@ pub struct SearchOutput {
     pub wall_seconds: f64,
     /// Where the search's time went, and the half-maps each stage evaluated.
     pub timings: TimingsOut,
+    /// What the scan covered (null without a scan).
+    pub scan: Option<ScanOut>,
+}
+
+/// `scan` of a search: how its grid was covered.
+#[derive(Debug, Serialize)]
+pub struct ScanOut {
+    /// `uniform` (every grid point) or `refined` (coarse to fine).
+    pub kind: &'static str,
+    /// Grid points evaluated.
+    pub points_evaluated: usize,
+    /// Grid points in all.
+    pub grid_points_total: usize,
+    /// Sign-change cells found (the Newton starts before clustering).
+    pub sign_change_cells: usize,
+    /// The levels of a refined scan, coarsest first (empty for a uniform one).
+    pub levels: Vec<gaitfind_search::RefineLevel>,
+}
+
+impl ScanOut {
+    /// The coverage of `scan`, a scan of a grid of `total` points.
+    pub fn new(scan: &gaitfind_search::ScanReport, total: usize) -> Self {
+        let levels = scan
+            .refinement
+            .as_ref()
+            .map_or_else(Vec::new, |r| r.levels.clone());
+        Self {
+            kind: if scan.refinement.is_some() {
+                "refined"
+            } else {
+                "uniform"
+            },
+            points_evaluated: scan.points.len(),
+            grid_points_total: total,
+            sign_change_cells: scan.seed_cells().len(),
+            levels,
+        }
+    }
 }
 
 /// `timings` of a search: wall seconds of each stage and the half-maps it evaluated.
