@@ -50,11 +50,13 @@ pub mod ode;
 pub mod scalar;
 mod trig;
 
-pub use eom::{Energy, Eom, MultibodySystem, PointKinematics, VariationalSystem, Workspace};
+pub use eom::{
+    Energy, Eom, MultibodySystem, PointKinematics, VariationalSystem, Workspace, MAX_TANGENTS,
+};
 pub use error::ModelError;
 pub use impact::{
     plastic_impact, plastic_impact_derivatives, plastic_impact_jacobian, ImpactDerivatives,
     ImpactReport,
 };
 pub use model::{Body, Force, Model, Root, Vec2, MAX_BODIES};
-pub use scalar::{Dual, Scalar};
+pub use scalar::{Dual, DualK, Scalar};

@@ -1,5 +1,5 @@
-//! The scalar type of the equations of motion: `f64`, a forward-mode dual number, or two
-//! `f64` side by side.
+//! The scalar type of the equations of motion: `f64`, a forward-mode dual number (with one
+//! tangent or `K` of them), or two `f64` side by side.
 //!
 //! The equations of motion are written once, generic over [`Scalar`]. Evaluated on
 //! [`Dual`] numbers whose tangent is a direction `δy` in state space, they return
@@ -185,28 +185,157 @@ impl MulAssign for Dual {
     }
 }
 
+/// The [`Scalar`] methods that a dual number's primal part decides alone: the lane, and the
+/// sine and cosine of the primal (computed as for `f64`) from which `with_sin_cos` forms the
+/// tangents. The same text for [`Dual`] and [`DualK`], so that both take the same primal.
+macro_rules! dual_primal_methods {
+    () => {
+        #[inline(always)]
+        fn lane(self, _j: usize) -> f64 {
+            self.re
+        }
+        #[inline(always)]
+        fn sin_cos(self) -> (Self, Self) {
+            self.with_sin_cos(libm::sincos(self.re))
+        }
+        #[inline(always)]
+        fn sin_cos2(a: Self, b: Self) -> [(Self, Self); 2] {
+            let [sca, scb] = crate::trig::sin_cos2([a.re, b.re]);
+            [a.with_sin_cos(sca), b.with_sin_cos(scb)]
+        }
+    };
+}
+
 impl Scalar for Dual {
     #[inline(always)]
     fn cst(x: f64) -> Self {
         Self::new(x, 0.0)
     }
-    #[inline(always)]
-    fn lane(self, _j: usize) -> f64 {
-        self.re
-    }
-    #[inline(always)]
-    fn sin_cos(self) -> (Self, Self) {
-        self.with_sin_cos(libm::sincos(self.re))
-    }
-    #[inline(always)]
-    fn sin_cos2(a: Self, b: Self) -> [(Self, Self); 2] {
-        let [sca, scb] = crate::trig::sin_cos2([a.re, b.re]);
-        [a.with_sin_cos(sca), b.with_sin_cos(scb)]
-    }
+    dual_primal_methods!();
     #[inline(always)]
     fn sqrt(self) -> Self {
         let r = self.re.sqrt();
         Self::new(r, self.eps / (2.0 * r))
+    }
+}
+
+/// A dual number with `K` tangents, `re + Σ_k eps[k]·ε_k` with `ε_j ε_k = 0`: `K` directions
+/// of forward-mode differentiation at once, with the primal part computed once.
+///
+/// Tangent `k` of every result is, bit for bit, the tangent of the single [`Dual`] whose
+/// tangent is `eps[k]`: every operation applies [`Dual`]'s formula, in the same order, to
+/// each tangent, with the same primal. That is what lets the variational equations
+/// ([`crate::VariationalSystem`]) evaluate all their columns in one pass without changing a
+/// bit of their result; the primal part too is what the `f64` evaluation gives (the same
+/// operations on the same values).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DualK<const K: usize> {
+    /// Primal value.
+    pub re: f64,
+    /// Tangents (directional derivatives).
+    pub eps: [f64; K],
+}
+
+impl<const K: usize> Default for DualK<K> {
+    fn default() -> Self {
+        Self::new(0.0, [0.0; K])
+    }
+}
+
+impl<const K: usize> DualK<K> {
+    /// `re + Σ_k eps[k]·ε_k`.
+    pub const fn new(re: f64, eps: [f64; K]) -> Self {
+        Self { re, eps }
+    }
+
+    /// The tangents `t(eps[k])`, primal `re`.
+    #[inline(always)]
+    fn map(re: f64, t: impl Fn(usize) -> f64) -> Self {
+        Self::new(re, std::array::from_fn(t))
+    }
+
+    /// [`Dual::with_sin_cos`] for every tangent.
+    #[inline(always)]
+    fn with_sin_cos(self, (s, c): (f64, f64)) -> (Self, Self) {
+        (
+            Self::map(s, |k| c * self.eps[k]),
+            Self::map(c, |k| -s * self.eps[k]),
+        )
+    }
+}
+
+impl<const K: usize> Add for DualK<K> {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        Self::map(self.re + o.re, |k| self.eps[k] + o.eps[k])
+    }
+}
+impl<const K: usize> Sub for DualK<K> {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        Self::map(self.re - o.re, |k| self.eps[k] - o.eps[k])
+    }
+}
+impl<const K: usize> Mul for DualK<K> {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        Self::map(self.re * o.re, |k| self.re * o.eps[k] + self.eps[k] * o.re)
+    }
+}
+impl<const K: usize> Mul<f64> for DualK<K> {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: f64) -> Self {
+        Self::map(self.re * o, |k| self.eps[k] * o)
+    }
+}
+impl<const K: usize> Div for DualK<K> {
+    type Output = Self;
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        let q = self.re / o.re;
+        Self::map(q, |k| (self.eps[k] - q * o.eps[k]) / o.re)
+    }
+}
+impl<const K: usize> Neg for DualK<K> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Self::map(-self.re, |k| -self.eps[k])
+    }
+}
+impl<const K: usize> AddAssign for DualK<K> {
+    #[inline(always)]
+    fn add_assign(&mut self, o: Self) {
+        *self = *self + o;
+    }
+}
+impl<const K: usize> SubAssign for DualK<K> {
+    #[inline(always)]
+    fn sub_assign(&mut self, o: Self) {
+        *self = *self - o;
+    }
+}
+impl<const K: usize> MulAssign for DualK<K> {
+    #[inline(always)]
+    fn mul_assign(&mut self, o: Self) {
+        *self = *self * o;
+    }
+}
+
+impl<const K: usize> Scalar for DualK<K> {
+    #[inline(always)]
+    fn cst(x: f64) -> Self {
+        Self::new(x, [0.0; K])
+    }
+    dual_primal_methods!();
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        let r = self.re.sqrt();
+        Self::map(r, |k| self.eps[k] / (2.0 * r))
     }
 }
 
@@ -246,5 +375,29 @@ mod tests {
         let xr: f64 = 0.7;
         let want = c.re * xr.sqrt() + s.re * 0.5 / xr.sqrt();
         assert!((f.eps - want).abs() < 1e-15, "{} vs {}", f.eps, want);
+    }
+
+    /// Every operation of [`DualK`] against [`Dual`] on each tangent, bit for bit, on an
+    /// expression that uses each of them (and tangents of both signs, zero and subnormal).
+    #[test]
+    fn test_dual_k_tangents_are_single_duals_bit_for_bit() {
+        fn f<S: Scalar>(x: S, y: S) -> S {
+            let (s, c) = x.sin_cos();
+            let [(s2, c2), (s3, _)] = S::sin_cos2(y, x * y);
+            let mut a = (s * y - c / x) * 1.7 + (-s2) * c2;
+            a += (x * x + y).sqrt();
+            a -= s3 / (y - S::cst(0.25));
+            a *= x;
+            a
+        }
+        let tx = [1.0, -0.5, 0.0, 3.0e-310, 7.25];
+        let ty = [0.0, 2.0, -1.0e300, 0.125, -3.5];
+        let m = f(DualK::<5>::new(0.7, tx), DualK::<5>::new(-1.3, ty));
+        for k in 0..5 {
+            let d = f(Dual::new(0.7, tx[k]), Dual::new(-1.3, ty[k]));
+            assert_eq!(m.re.to_bits(), d.re.to_bits(), "primal");
+            assert_eq!(m.eps[k].to_bits(), d.eps.to_bits(), "tangent {k}");
+        }
+        assert_eq!(m.re.to_bits(), f(0.7, -1.3).to_bits(), "primal against f64");
     }
 }

@@ -147,6 +147,32 @@ fn counter_sees_allocations() {
     drop(v);
 }
 
+/// Integrates `sys` from `y0` over `[0, t_end]` twice (the first run sizes the buffers) and
+/// returns the heap allocations of the second, after checking that it was a run of more
+/// than 20 steps that reached `t_end`.
+fn second_run_allocations(
+    s: &mut Solver,
+    sys: &mut impl OdeSystem,
+    y0: &[f64],
+    t_end: f64,
+) -> usize {
+    let mut go = |s: &mut Solver| {
+        s.reset(0.0, y0).expect("valid");
+        s.integrate(sys, &mut (), t_end, &mut ())
+            .expect("integration succeeds")
+    };
+    go(s);
+    let before = allocations();
+    let stop = go(s);
+    let n = allocations() - before;
+    assert!(
+        matches!(stop, Stop::Reached { .. }) && s.stats().n_accepted > 20,
+        "{stop:?} {:?}",
+        s.stats()
+    );
+    n
+}
+
 #[test]
 fn multibody_integration_does_not_allocate() {
     // The generated equations of motion of a model file (five links) in the step loop.
@@ -163,20 +189,7 @@ fn multibody_integration_does_not_allocate() {
     // Radau5 with the exact dual-number Jacobian of the model
     for method in [Method::Dopri5, Method::Radau5] {
         let mut s = Solver::new(method, 10, Tolerances::scalar(1e-10, 1e-10)).expect("valid");
-        let mut go = |s: &mut Solver| {
-            s.reset(0.0, &y0).expect("valid");
-            s.integrate(&mut sys, &mut (), 1.0, &mut ())
-                .expect("integration succeeds")
-        };
-        go(&mut s);
-        let before = allocations();
-        let stop = go(&mut s);
-        let n = allocations() - before;
-        assert!(
-            matches!(stop, Stop::Reached { .. }) && s.stats().n_accepted > 20,
-            "{method:?}: {stop:?} {:?}",
-            s.stats()
-        );
+        let n = second_run_allocations(&mut s, &mut sys, &y0, 1.0);
         assert_eq!(
             n, 0,
             "{method:?}: {n} heap allocations while integrating the five-link model"
@@ -217,4 +230,39 @@ fn paired_integration_does_not_allocate() {
         pair.stats(0)
     );
     assert_eq!(n, 0, "{n} heap allocations during the paired integration");
+}
+
+#[test]
+fn variational_integration_does_not_allocate() {
+    // The five-link model with 5 and with 13 sensitivity columns (one group of 5 tangents,
+    // and two groups of 7 with a padded tangent), and the single-tangent reference.
+    use gaitfind_dynamics::{Eom, Model, VariationalSystem};
+    use std::sync::Arc;
+    let src = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/five_link.toml"
+    ))
+    .expect("model file");
+    let eom = Arc::new(Eom::new(&Model::from_toml_str(&src).expect("valid model")));
+    let x0 = [0.0, 0.0, 0.0, 0.0, 0.0, 9.0, 3.0, -3.0, -9.0, -6.0];
+    for (cols, single) in [(5, false), (13, false), (5, true)] {
+        let mut sys = if single {
+            VariationalSystem::new_single_tangent(eom.clone(), cols)
+        } else {
+            VariationalSystem::new(eom.clone(), cols)
+        };
+        let dim = sys.dim();
+        let mut y0 = vec![0.0; dim];
+        y0[..10].copy_from_slice(&x0);
+        for c in 0..cols {
+            y0[10 * (c + 1) + c % 10] = 1.0;
+        }
+        let mut s =
+            Solver::new(Method::Dopri5, dim, Tolerances::scalar(1e-10, 1e-10)).expect("valid");
+        let n = second_run_allocations(&mut s, &mut sys, &y0, 0.3);
+        assert_eq!(
+            n, 0,
+            "{cols} columns (single {single}): {n} heap allocations in the variational integration"
+        );
+    }
 }

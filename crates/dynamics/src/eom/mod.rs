@@ -45,5 +45,5 @@ mod systems;
 mod tables;
 
 pub use kinematics::{Energy, PointKinematics};
-pub use systems::{MultibodySystem, VariationalSystem};
+pub use systems::{MultibodySystem, VariationalSystem, MAX_TANGENTS};
 pub use tables::{Eom, Workspace};

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use super::tables::{Eom, Workspace};
 use crate::ode::{F64x2, OdeSystem, OdeSystem2, RhsError};
-use crate::scalar::{Dual, Scalar};
+use crate::scalar::{Dual, DualK, Scalar};
 
 impl Eom {
     /// The state derivative of a small model as a plain function, chosen once in
@@ -173,6 +173,13 @@ fn state_jacobian_to(
 /// each column `Φ_i` (length 2n) evolves by `Φ̇_i = (∂f/∂y) Φ_i`. The Jacobian-vector
 /// products are exact (dual numbers), so `Φ` is the sensitivity of the flow to the
 /// initial state up to the integration error.
+///
+/// [`VariationalSystem::new`] evaluates the columns in groups of up to [`MAX_TANGENTS`] on
+/// [`DualK`] numbers: one pass computes the primal (the mass matrix, its factorisation, the
+/// forces, the trigonometry) once for the whole group, and each column's tangent gets the
+/// operations a single [`Dual`] would give it, so the right-hand side is bit for bit that of
+/// [`VariationalSystem::new_single_tangent`] (one `f64` evaluation, then one [`Dual`]
+/// evaluation per column), only cheaper.
 #[derive(Debug, Clone)]
 pub struct VariationalSystem {
     eom: Arc<Eom>,
@@ -180,11 +187,139 @@ pub struct VariationalSystem {
     wsd: Workspace<Dual>,
     cols: usize,
     buf: Vec<Dual>,
+    groups: Groups,
 }
 
+/// The most tangents evaluated together ([`DualK`] with `K ≤ MAX_TANGENTS`); more columns
+/// are split into equal groups.
+pub const MAX_TANGENTS: usize = 8;
+
+/// `groups` passes of `K` tangents each over the columns (the last pass padded with zero
+/// tangents), with their workspace and `[q, q̇, q̈]` buffer.
+#[derive(Debug, Clone)]
+struct Group<const K: usize> {
+    groups: usize,
+    ws: Workspace<DualK<K>>,
+    buf: Vec<DualK<K>>,
+}
+
+impl<const K: usize> Group<K> {
+    fn new(eom: &Eom, cols: usize) -> Self {
+        Self {
+            groups: cols.div_ceil(K),
+            ws: eom.workspace(),
+            buf: vec![DualK::default(); 3 * eom.n],
+        }
+    }
+
+    /// The state derivative and the columns' derivatives, `cols ≥ 1`: the primal of the
+    /// first pass is the state's `q̈`.
+    fn rhs(&mut self, eom: &Eom, cols: usize, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        let n = eom.n;
+        let d = 2 * n;
+        for g in 0..self.groups {
+            let c0 = g * K;
+            let (qq, rest) = self.buf.split_at_mut(n);
+            let (qv, out) = rest.split_at_mut(n);
+            let seed = |i: usize, k: usize| {
+                let c = c0 + k;
+                if c < cols {
+                    y[d * (c + 1) + i]
+                } else {
+                    0.0
+                }
+            };
+            for i in 0..n {
+                qq[i] = DualK::new(y[i], std::array::from_fn(|k| seed(i, k)));
+                qv[i] = DualK::new(y[n + i], std::array::from_fn(|k| seed(n + i, k)));
+            }
+            eom.qdd_to(qq, qv, out, &mut self.ws)?;
+            if g == 0 {
+                let (dq, dqd) = dydt[..d].split_at_mut(n);
+                dq.copy_from_slice(&y[n..d]);
+                for i in 0..n {
+                    dqd[i] = out[i].re;
+                }
+            }
+            for k in 0..K.min(cols - c0) {
+                let c = c0 + k;
+                let (phi, dphi) = (d * (c + 1), d * (c + 2));
+                dydt[phi..phi + n].copy_from_slice(&y[phi + n..dphi]);
+                for i in 0..n {
+                    dydt[phi + n + i] = out[i].eps[k];
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Generates [`Groups`] with one variant per group size `1..=MAX_TANGENTS`.
+macro_rules! groups {
+    ($($v:ident = $k:literal),*) => {
+        /// How the columns are evaluated: one [`Dual`] each, or groups of `K` on [`DualK`].
+        #[derive(Debug, Clone)]
+        enum Groups {
+            Single,
+            $($v(Box<Group<$k>>),)*
+        }
+
+        impl Groups {
+            /// Groups of equal size for `cols ≥ 1` columns: the fewest passes, then the
+            /// fewest tangents per pass.
+            fn new(eom: &Eom, cols: usize) -> Self {
+                let passes = cols.div_ceil(MAX_TANGENTS);
+                match cols.div_ceil(passes.max(1)) {
+                    $($k => Groups::$v(Box::new(Group::new(eom, cols))),)*
+                    _ => Groups::Single,
+                }
+            }
+        }
+
+        impl VariationalSystem {
+            /// [`OdeSystem::rhs`] by groups; `None` for the single-tangent path.
+            #[inline(always)]
+            fn rhs_groups(&mut self, y: &[f64], dydt: &mut [f64]) -> Option<Result<(), RhsError>> {
+                let (eom, cols) = (&*self.eom, self.cols);
+                Some(match &mut self.groups {
+                    Groups::Single => return None,
+                    $(Groups::$v(g) => g.rhs(eom, cols, y, dydt),)*
+                })
+            }
+        }
+    };
+}
+
+groups!(
+    K1 = 1,
+    K2 = 2,
+    K3 = 3,
+    K4 = 4,
+    K5 = 5,
+    K6 = 6,
+    K7 = 7,
+    K8 = 8
+);
+
 impl VariationalSystem {
-    /// `cols` sensitivity columns.
+    /// `cols` sensitivity columns, evaluated in groups on [`DualK`] numbers.
     pub fn new(eom: Arc<Eom>, cols: usize) -> Self {
+        let groups = if cols == 0 {
+            Groups::Single
+        } else {
+            Groups::new(&eom, cols)
+        };
+        Self::with_groups(eom, cols, groups)
+    }
+
+    /// `cols` sensitivity columns, each evaluated on its own [`Dual`] numbers after one
+    /// `f64` evaluation of the state: the reference that [`VariationalSystem::new`]'s
+    /// right-hand side equals bit for bit, at `1 + cols` evaluations of the primal.
+    pub fn new_single_tangent(eom: Arc<Eom>, cols: usize) -> Self {
+        Self::with_groups(eom, cols, Groups::Single)
+    }
+
+    fn with_groups(eom: Arc<Eom>, cols: usize, groups: Groups) -> Self {
         let ws = eom.workspace();
         let wsd = eom.workspace();
         let n = eom.n;
@@ -194,6 +329,7 @@ impl VariationalSystem {
             wsd,
             cols,
             buf: vec![Dual::default(); 3 * n],
+            groups,
         }
     }
     /// Number of sensitivity columns.
@@ -204,13 +340,9 @@ impl VariationalSystem {
     pub fn eom(&self) -> &Eom {
         &self.eom
     }
-}
 
-impl OdeSystem for VariationalSystem {
-    fn dim(&self) -> usize {
-        2 * self.eom.n * (1 + self.cols)
-    }
-    fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+    /// [`OdeSystem::rhs`] with one [`Dual`] evaluation per column.
+    fn rhs_single(&mut self, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
         let n = self.eom.n;
         let d = 2 * n;
         {
@@ -235,6 +367,18 @@ impl OdeSystem for VariationalSystem {
             }
         }
         Ok(())
+    }
+}
+
+impl OdeSystem for VariationalSystem {
+    fn dim(&self) -> usize {
+        2 * self.eom.n * (1 + self.cols)
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+        match self.rhs_groups(y, dydt) {
+            Some(r) => r,
+            None => self.rhs_single(y, dydt),
+        }
     }
 
     /// The block-diagonal approximation `diag(J, J, …, J)` of `∂f/∂y`, `J = ∂f/∂x` of the

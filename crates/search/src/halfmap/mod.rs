@@ -16,7 +16,8 @@
 //! - `pair`: two points integrated side by side ([`HalfMap::eval2`]);
 //! - `eval`: [`ModelHalfMap`] as a [`HalfMap`];
 //! - `stepmap`: a step map's impact at the section, its return values, their Jacobian,
-//!   the impact check and the multipliers.
+//!   the impact check and the multipliers;
+//! - `tangent_tests` (tests only): the Jacobian with grouped tangents against single ones.
 
 mod compile;
 mod eval;
@@ -27,6 +28,8 @@ mod pair;
 mod phases;
 mod problem;
 mod stepmap;
+#[cfg(test)]
+mod tangent_tests;
 mod workspace;
 
 pub use event::SectionEvent;

@@ -66,18 +66,33 @@ impl HalfMapWorkspace {
     /// method's Jacobians and factorisations), the state integration only.
     pub fn stats(&self) -> Stats {
         let reached = (self.phase_times.len() + 1).min(self.phases.len());
-        let mut s = Stats::default();
-        for p in &self.phases[..reached] {
-            let q = p.solver.stats();
-            s.n_rhs += q.n_rhs;
-            s.n_steps += q.n_steps;
-            s.n_accepted += q.n_accepted;
-            s.n_rejected += q.n_rejected;
-            s.n_jacobian += q.n_jacobian;
-            s.n_lu += q.n_lu;
-        }
-        s
+        sum_stats(self.phases[..reached].iter().map(|p| p.solver.stats()))
     }
+
+    /// Work counters of the variational integrations (state and sensitivity columns) of the
+    /// last successful [`HalfMap::eval_jacobian`], summed over the phases: how many steps the
+    /// Jacobian's integration took, against [`HalfMapWorkspace::stats`] of a plain map.
+    pub fn jacobian_stats(&self) -> Stats {
+        sum_stats(
+            self.phases
+                .iter()
+                .filter_map(|p| p.vsolver.as_ref().map(|(solver, _)| solver.stats())),
+        )
+    }
+}
+
+/// The counters of several integrations added up.
+fn sum_stats(stats: impl Iterator<Item = Stats>) -> Stats {
+    let mut s = Stats::default();
+    for q in stats {
+        s.n_rhs += q.n_rhs;
+        s.n_steps += q.n_steps;
+        s.n_accepted += q.n_accepted;
+        s.n_rejected += q.n_rejected;
+        s.n_jacobian += q.n_jacobian;
+        s.n_lu += q.n_lu;
+    }
+    s
 }
 
 impl ModelHalfMap {
