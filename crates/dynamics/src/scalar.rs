@@ -281,6 +281,7 @@ impl<const K: usize> Sub for DualK<K> {
 impl<const K: usize> Mul for DualK<K> {
     type Output = Self;
     #[inline(always)]
+    #[allow(clippy::suspicious_arithmetic_impl)] // the product rule
     fn mul(self, o: Self) -> Self {
         Self::map(self.re * o.re, |k| self.re * o.eps[k] + self.eps[k] * o.re)
     }
@@ -295,6 +296,7 @@ impl<const K: usize> Mul<f64> for DualK<K> {
 impl<const K: usize> Div for DualK<K> {
     type Output = Self;
     #[inline(always)]
+    #[allow(clippy::suspicious_arithmetic_impl)] // the quotient rule
     fn div(self, o: Self) -> Self {
         let q = self.re / o.re;
         Self::map(q, |k| (self.eps[k] - q * o.eps[k]) / o.re)
