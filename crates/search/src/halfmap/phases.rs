@@ -54,6 +54,17 @@ impl ModelHalfMap {
         self.run_observed(x, ws, &mut ())
     }
 
+    /// [`run_from`](Self::run_from) without observing it, as [`run`](Self::run) would.
+    pub(super) fn run_rest(
+        &self,
+        first: usize,
+        t: f64,
+        x: &[f64],
+        ws: &mut HalfMapWorkspace,
+    ) -> Result<Crossing, PointFailure> {
+        self.run_from(first, t, x, ws, &mut FirstPhase(&mut ()))
+    }
+
     /// The state at the start of phase `k` from the state `prev` at the end of phase
     /// `k − 1` into `out`.
     pub(super) fn transfer_to(&self, k: usize, prev: &[f64], out: &mut [f64]) {
@@ -135,10 +146,25 @@ impl ModelHalfMap {
     ) -> Result<Crossing, PointFailure> {
         self.check_tolerance()?;
         self.start_state_to(x, &mut ws.y0, None, &mut ws.buf, &mut ws.grad)?;
-        let mut t = 0.0;
-        let t_max = self.spec.section.t_max;
         ws.phase_times.clear();
-        for k in 0..self.phases.len() {
+        self.run_from(0, 0.0, x, ws, obs)
+    }
+
+    /// The phases from `first` on at `x`, from time `t`: phase 0 starts at the start state
+    /// [`HalfMapWorkspace::start_state`], a later one from the end state of the phase
+    /// before it in [`HalfMapWorkspace::end_state`] (whose end times, those of the phases
+    /// before `first`, are in [`HalfMapWorkspace::phase_times`]). With `first` the number
+    /// of phases the run is complete and the crossing is at `t`.
+    pub(super) fn run_from<O: PhaseObserver>(
+        &self,
+        first: usize,
+        mut t: f64,
+        x: &[f64],
+        ws: &mut HalfMapWorkspace,
+        obs: &mut O,
+    ) -> Result<Crossing, PointFailure> {
+        let t_max = self.spec.section.t_max;
+        for k in first..self.phases.len() {
             let d = 2 * self.phases[k].eom.n_coords();
             if k == 0 {
                 ws.cur[..d].copy_from_slice(&ws.y0);

@@ -17,18 +17,32 @@ pub(super) struct PhaseWorkspace {
     pub(super) event: SectionEvent,
 }
 
-/// The integrator and events of [`HalfMap::eval2`] on two points side by side.
+/// The integrator and events of one phase of [`HalfMap::eval2`] on two points side by
+/// side.
 #[derive(Debug)]
-pub(super) struct PairWorkspace {
+pub(super) struct PairPhase {
     pub(super) solver: DormandPrince45x2,
     pub(super) events: [SectionEvent; 2],
+}
+
+/// The paired run of [`HalfMap::eval2`]: every phase's integrator, and each lane's states
+/// and phase end times.
+#[derive(Debug)]
+pub(super) struct PairWorkspace {
+    pub(super) phases: Vec<PairPhase>,
+    /// Lane `j`'s state at the start of its current phase (the phase's coordinates).
+    pub(super) cur: [Vec<f64>; 2],
+    /// Lane `j`'s state at the end of the last phase it completed.
+    pub(super) end: [Vec<f64>; 2],
+    /// Lane `j`'s end time of every phase it completed.
+    pub(super) times: [Vec<f64>; 2],
 }
 
 /// Scratch of one thread for a [`ModelHalfMap`].
 #[derive(Debug)]
 pub struct HalfMapWorkspace {
     pub(super) phases: Vec<PhaseWorkspace>,
-    /// For single-phase DOPRI5 searches.
+    /// For DOPRI5 searches.
     pub(super) pair: Option<PairWorkspace>,
     pub(super) y0: Vec<f64>,
     pub(super) yv: Vec<f64>,
@@ -82,7 +96,7 @@ impl HalfMapWorkspace {
 
 impl ModelHalfMap {
     /// A fresh workspace: integrators for every phase (and for two points side by side in
-    /// a single-phase DOPRI5 search), buffers sized for the largest phase.
+    /// a DOPRI5 search), buffers sized for the largest phase.
     pub(super) fn new_workspace(&self) -> HalfMapWorkspace {
         let nu = self.n_unknowns();
         let tol = Tolerances::scalar(self.solver_tol(), self.solver_tol());
@@ -116,23 +130,37 @@ impl ModelHalfMap {
             .expect("invariant")
             .eom
             .clone();
-        let pair = match (self.method, &self.phases[..]) {
-            (Method::Dopri5, [p]) => {
-                let event = || {
-                    SectionEvent::new(p.qeom.clone(), p.exit.clone(), p.exit_spec, &vec![0.0; nu])
+        let pair = (self.method == Method::Dopri5).then(|| PairWorkspace {
+            phases: self
+                .phases
+                .iter()
+                .map(|p| {
+                    let event = || {
+                        SectionEvent::new(
+                            p.qeom.clone(),
+                            p.exit.clone(),
+                            p.exit_spec,
+                            &vec![0.0; nu],
+                        )
                         .with_when(p.exit_when.clone())
-                };
-                Some(PairWorkspace {
-                    solver: DormandPrince45x2::new(
-                        2 * p.eom.n_coords(),
-                        Method::Dopri5.default_options(self.solver_tol(), self.solver_tol()),
-                    )
-                    .expect("invariant: tolerance validated in new()"),
-                    events: [event(), event()],
+                    };
+                    PairPhase {
+                        solver: DormandPrince45x2::new(
+                            2 * p.eom.n_coords(),
+                            Method::Dopri5.default_options(self.solver_tol(), self.solver_tol()),
+                        )
+                        .expect("invariant: tolerance validated in new()"),
+                        events: [event(), event()],
+                    }
                 })
-            }
-            _ => None,
-        };
+                .collect(),
+            cur: [vec![0.0; dmax], vec![0.0; dmax]],
+            end: [Vec::with_capacity(dmax), Vec::with_capacity(dmax)],
+            times: [
+                Vec::with_capacity(self.phases.len()),
+                Vec::with_capacity(self.phases.len()),
+            ],
+        });
         HalfMapWorkspace {
             phases,
             pair,
