@@ -143,9 +143,10 @@ fn scan_is_bitwise_identical_for_one_and_two_threads() {
 
 #[test]
 fn scans_in_pairs_equal_single_point_evaluations() {
-    // A scan hands its points to `HalfMap::eval2` two at a time; single-phase DOPRI5
-    // searches integrate the two side by side (`DormandPrince45x2`). Every point must be
-    // bit for bit what `eval` gives it alone. Odd grids leave one point to `eval`.
+    // A scan hands its points to `HalfMap::eval2` two at a time; DOPRI5 searches
+    // integrate the two side by side (`DormandPrince45x2`; multi-phase searches in
+    // tests/tests/paired_phases.rs). Every point must be bit for bit what `eval` gives it
+    // alone. Odd grids leave one point to `eval`.
     for (file, search, dims) in [
         ("two_link", "k1", &[37, 23][..]),
         ("two_link", "k3", &[9, 8]),

@@ -13,7 +13,8 @@
 //! - `phases`: running through the phases and the transfer between them
 //!   ([`PhaseObserver`]);
 //! - `jacobian`: the variational Jacobian;
-//! - `pair`: two points integrated side by side ([`HalfMap::eval2`]);
+//! - `pair`: two points integrated side by side through every phase
+//!   ([`HalfMap::eval2`]);
 //! - `eval`: [`ModelHalfMap`] as a [`HalfMap`];
 //! - `stepmap`: a step map's impact at the section, its return values, their Jacobian,
 //!   the impact check and the multipliers.
