@@ -1,12 +1,13 @@
-//! `DormandPrince45x2` against `DormandPrince45`: every lane's result, state, interpolant and
-//! counters must be the same bits as integrating that lane alone; and `MultibodySystem`'s
-//! paired right-hand side must equal its scalar one lane by lane for every model file.
+//! `DormandPrince45x2` against `DormandPrince45` and `DormandPrince853x2` against `Dop853`:
+//! every lane's result, state, interpolant and counters must be the same bits as
+//! integrating that lane alone; and `MultibodySystem`'s paired right-hand side must equal
+//! its scalar one lane by lane for every model file.
 
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    Direction, DormandPrince45, DormandPrince45x2, EventSet, EventSpec, F64x2, IntegrateError,
-    OdeSystem, OdeSystem2, RhsError, StepOptions, Stop,
+    DenseStep, Direction, Dop853, DormandPrince45, DormandPrince45x2, DormandPrince853x2, EventSet,
+    EventSpec, F64x2, IntegrateError, OdeSystem, OdeSystem2, RhsError, Stats, StepOptions, Stop,
 };
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
 
@@ -75,7 +76,165 @@ impl EventSet for Events {
     }
 }
 
+/// The two explicit schemes with a paired solver.
+#[derive(Clone, Copy, Debug)]
+enum Scheme {
+    Dopri5,
+    Dop853,
+}
+
+const SCHEMES: [Scheme; 2] = [Scheme::Dopri5, Scheme::Dop853];
+
+/// What the checks need of a paired solver.
+trait PairSolver {
+    fn build(dim: usize, opts: StepOptions) -> Self;
+    fn reset_lane(&mut self, j: usize, t0: f64, y0: &[f64]);
+    fn run<S: OdeSystem2, E: EventSet>(
+        &mut self,
+        sys: &mut S,
+        events: [&mut E; 2],
+        t_end: f64,
+    ) -> Option<[Result<Stop, IntegrateError>; 2]>;
+    fn lane_state(&self, j: usize) -> (f64, &[f64]);
+    fn lane_stats(&self, j: usize) -> Stats;
+    fn lane_dense(&self, j: usize) -> DenseStep<'_>;
+}
+
+/// What the checks need of the scalar solver of the same scheme.
+trait AloneSolver {
+    fn build(dim: usize, opts: StepOptions) -> Self;
+    fn run<S: OdeSystem, E: EventSet>(
+        &mut self,
+        t0: f64,
+        y0: &[f64],
+        sys: &mut S,
+        events: &mut E,
+        t_end: f64,
+    ) -> Result<Stop, IntegrateError>;
+    fn state(&self) -> (f64, &[f64]);
+    fn stats(&self) -> Stats;
+    fn dense(&self) -> DenseStep<'_>;
+}
+
+macro_rules! solvers {
+    ($pair:ty, $alone:ty) => {
+        impl PairSolver for $pair {
+            fn build(dim: usize, opts: StepOptions) -> Self {
+                <$pair>::new(dim, opts).expect("valid options")
+            }
+            fn reset_lane(&mut self, j: usize, t0: f64, y0: &[f64]) {
+                self.reset(j, t0, y0).expect("valid start");
+            }
+            fn run<S: OdeSystem2, E: EventSet>(
+                &mut self,
+                sys: &mut S,
+                events: [&mut E; 2],
+                t_end: f64,
+            ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+                self.integrate(sys, events, t_end)
+            }
+            fn lane_state(&self, j: usize) -> (f64, &[f64]) {
+                self.state(j)
+            }
+            fn lane_stats(&self, j: usize) -> Stats {
+                self.stats(j)
+            }
+            fn lane_dense(&self, j: usize) -> DenseStep<'_> {
+                self.dense(j)
+            }
+        }
+        impl AloneSolver for $alone {
+            fn build(dim: usize, opts: StepOptions) -> Self {
+                <$alone>::new(dim, opts).expect("valid options")
+            }
+            fn run<S: OdeSystem, E: EventSet>(
+                &mut self,
+                t0: f64,
+                y0: &[f64],
+                sys: &mut S,
+                events: &mut E,
+                t_end: f64,
+            ) -> Result<Stop, IntegrateError> {
+                self.reset(t0, y0).expect("valid start");
+                self.integrate(sys, events, t_end, &mut ())
+            }
+            fn state(&self) -> (f64, &[f64]) {
+                <$alone>::state(self)
+            }
+            fn stats(&self) -> Stats {
+                <$alone>::stats(self)
+            }
+            fn dense(&self) -> DenseStep<'_> {
+                <$alone>::dense(self)
+            }
+        }
+    };
+}
+
+solvers!(DormandPrince45x2, DormandPrince45);
+solvers!(DormandPrince853x2, Dop853);
+
+/// Runs a pair of `P` on `sys` from `starts` with `events` and each lane alone with `A`,
+/// asserts that they agree bit for bit (result, state, counters, interpolant), and returns
+/// the lanes' results.
+fn check_pair<P: PairSolver, A: AloneSolver, S: OdeSystem2, E: EventSet + Clone>(
+    sys: &mut S,
+    opts: &StepOptions,
+    starts: [(f64, &[f64]); 2],
+    events: &[E; 2],
+    t_end: f64,
+) -> [Result<Stop, IntegrateError>; 2] {
+    let d = sys.dim();
+    let mut pair = P::build(d, opts.clone());
+    for (j, (t0, y0)) in starts.iter().enumerate() {
+        pair.reset_lane(j, *t0, y0);
+    }
+    let [mut e0, mut e1] = events.clone();
+    let got = pair
+        .run(sys, [&mut e0, &mut e1], t_end)
+        .expect("rhs2 succeeds");
+    let bits = |(t, y): (f64, &[f64])| {
+        (
+            t.to_bits(),
+            y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        )
+    };
+    for (j, (t0, y0)) in starts.iter().enumerate() {
+        let mut alone = A::build(d, opts.clone());
+        let mut ev = events[j].clone();
+        let want = alone.run(*t0, y0, sys, &mut ev, t_end);
+        assert_eq!(got[j], want, "lane {j}: result");
+        if let (Ok(Stop::Event { t: a, .. }), Ok(Stop::Event { t: b, .. })) = (&got[j], &want) {
+            assert_eq!(a.to_bits(), b.to_bits(), "lane {j}: event time");
+        }
+        assert_eq!(
+            bits(pair.lane_state(j)),
+            bits(alone.state()),
+            "lane {j}: state"
+        );
+        assert_eq!(pair.lane_stats(j), alone.stats(), "lane {j}: counters");
+        let (dp, da) = (pair.lane_dense(j), alone.dense());
+        assert_eq!(
+            (dp.t_start().to_bits(), dp.t_end().to_bits()),
+            (da.t_start().to_bits(), da.t_end().to_bits()),
+            "lane {j}: interpolant span"
+        );
+        for s in [0.0, 0.3, 0.7, 1.0] {
+            let t = da.t_start() + s * (da.t_end() - da.t_start());
+            for c in 0..d {
+                assert_eq!(
+                    dp.eval_component(t, c).to_bits(),
+                    da.eval_component(t, c).to_bits(),
+                    "lane {j}: interpolant at {t}"
+                );
+            }
+        }
+    }
+    got
+}
+
 struct Case {
+    scheme: Scheme,
     opts: StepOptions,
     starts: [(f64, [f64; 4]); 2],
     events: [Events; 2],
@@ -84,8 +243,9 @@ struct Case {
 }
 
 impl Case {
-    fn new(starts: [(f64, [f64; 4]); 2], t_end: f64) -> Self {
+    fn new(scheme: Scheme, starts: [(f64, [f64; 4]); 2], t_end: f64) -> Self {
         Self {
+            scheme,
             opts: StepOptions::new(1e-9, 1e-9),
             starts,
             events: [Events { k: 3 }, Events { k: 3 }],
@@ -98,141 +258,128 @@ impl Case {
     /// the lanes' results.
     fn check(&self) -> [Result<Stop, IntegrateError>; 2] {
         let mut sys = Pendulum { limit: self.limit };
-        let mut pair = DormandPrince45x2::new(4, self.opts.clone()).expect("valid options");
-        for (j, (t0, y0)) in self.starts.iter().enumerate() {
-            pair.reset(j, *t0, y0).expect("valid start");
-        }
-        let [mut e0, mut e1] = self.events.clone();
-        let got = pair
-            .integrate(&mut sys, [&mut e0, &mut e1], self.t_end)
-            .expect("rhs2 succeeds");
-        for (j, (t0, y0)) in self.starts.iter().enumerate() {
-            let mut alone = DormandPrince45::new(4, self.opts.clone()).expect("valid options");
-            alone.reset(*t0, y0).expect("valid start");
-            let mut ev = self.events[j].clone();
-            let want = alone.integrate(&mut sys, &mut ev, self.t_end, &mut ());
-            assert_eq!(got[j], want, "lane {j}: result");
-            let bits = |(t, y): (f64, &[f64])| {
-                (
-                    t.to_bits(),
-                    y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                )
-            };
-            assert_eq!(bits(pair.state(j)), bits(alone.state()), "lane {j}: state");
-            assert_eq!(pair.stats(j), alone.stats(), "lane {j}: counters");
-            let (dp, da) = (pair.dense(j), alone.dense());
-            assert_eq!(
-                (dp.t_start().to_bits(), dp.t_end().to_bits()),
-                (da.t_start().to_bits(), da.t_end().to_bits()),
-                "lane {j}: interpolant span"
-            );
-            for s in [0.0, 0.3, 0.7, 1.0] {
-                let t = da.t_start() + s * (da.t_end() - da.t_start());
-                for c in 0..4 {
-                    assert_eq!(
-                        dp.eval_component(t, c).to_bits(),
-                        da.eval_component(t, c).to_bits(),
-                        "lane {j}: interpolant at {t}"
-                    );
-                }
+        let [(t0, y0), (t1, y1)] = &self.starts;
+        let starts = [(*t0, &y0[..]), (*t1, &y1[..])];
+        let (o, e, t) = (&self.opts, &self.events, self.t_end);
+        match self.scheme {
+            Scheme::Dopri5 => {
+                check_pair::<DormandPrince45x2, DormandPrince45, _, _>(&mut sys, o, starts, e, t)
+            }
+            Scheme::Dop853 => {
+                check_pair::<DormandPrince853x2, Dop853, _, _>(&mut sys, o, starts, e, t)
             }
         }
-        got
     }
 }
 
 #[test]
 fn lanes_of_different_lengths_match_their_scalar_runs() {
-    // Small and large swings: different periods, so one lane stops long before the other
-    // and idles; the second pair starts at different times.
-    let got = Case::new(
-        [(0.0, [0.3, 0.0, 0.0, 0.1]), (0.0, [2.5, 0.2, 0.0, 0.0])],
-        100.0,
-    )
-    .check();
-    assert!(
-        got.iter()
-            .all(|r| matches!(r, Ok(Stop::Event { index: 1, .. }))),
-        "{got:?}"
-    );
-    let got = Case::new(
-        [(1.5, [-1.0, 0.0, 0.5, 0.0]), (-2.0, [0.1, 1.0, 0.0, 0.0])],
-        100.0,
-    )
-    .check();
-    assert!(
-        got.iter()
-            .all(|r| matches!(r, Ok(Stop::Event { index: 1, .. }))),
-        "{got:?}"
-    );
+    for scheme in SCHEMES {
+        // Small and large swings: different periods, so one lane stops long before the other
+        // and idles; the second pair starts at different times.
+        let got = Case::new(
+            scheme,
+            [(0.0, [0.3, 0.0, 0.0, 0.1]), (0.0, [2.5, 0.2, 0.0, 0.0])],
+            100.0,
+        )
+        .check();
+        assert!(
+            got.iter()
+                .all(|r| matches!(r, Ok(Stop::Event { index: 1, .. }))),
+            "{got:?}"
+        );
+        let got = Case::new(
+            scheme,
+            [(1.5, [-1.0, 0.0, 0.5, 0.0]), (-2.0, [0.1, 1.0, 0.0, 0.0])],
+            100.0,
+        )
+        .check();
+        assert!(
+            got.iter()
+                .all(|r| matches!(r, Ok(Stop::Event { index: 1, .. }))),
+            "{got:?}"
+        );
+    }
 }
 
 #[test]
 fn a_lane_reaching_the_end_time_or_starting_there_matches() {
-    // Lane 0's third falling zero (of a long period) comes after t_end = 10, lane 1's
-    // (about 6 s) before it.
-    let mut case = Case::new(
-        [(0.0, [2.8, 0.0, 0.0, 0.0]), (0.0, [0.2, 0.0, 0.0, 0.0])],
-        10.0,
-    );
-    let got = case.check();
-    assert_eq!(got[0], Ok(Stop::Reached { t: 10.0 }));
-    assert!(matches!(got[1], Ok(Stop::Event { .. })), "{got:?}");
-    // A lane that starts at t_end has nothing to do.
-    case.starts[1].0 = 10.0;
-    let got = case.check();
-    assert_eq!(got[1], Ok(Stop::Reached { t: 10.0 }));
+    for scheme in SCHEMES {
+        // Lane 0's third falling zero (of a long period) comes after t_end = 10, lane 1's
+        // (about 6 s) before it.
+        let mut case = Case::new(
+            scheme,
+            [(0.0, [2.8, 0.0, 0.0, 0.0]), (0.0, [0.2, 0.0, 0.0, 0.0])],
+            10.0,
+        );
+        let got = case.check();
+        assert_eq!(got[0], Ok(Stop::Reached { t: 10.0 }));
+        assert!(matches!(got[1], Ok(Stop::Event { .. })), "{got:?}");
+        // A lane that starts at t_end has nothing to do.
+        case.starts[1].0 = 10.0;
+        let got = case.check();
+        assert_eq!(got[1], Ok(Stop::Reached { t: 10.0 }));
+    }
 }
 
 #[test]
 fn rejected_steps_and_errors_in_one_lane_match() {
-    // A far too large first step: rejections before the first acceptance and after.
-    let mut case = Case::new(
-        [(0.0, [1.0, 0.0, 0.0, 0.0]), (0.0, [2.0, 0.5, 0.0, 0.0])],
-        50.0,
-    );
-    case.opts.initial_step = Some(2.0);
-    let got = case.check();
-    assert!(got.iter().all(Result::is_ok), "{got:?}");
-    let mut alone = DormandPrince45::new(4, case.opts.clone()).expect("valid");
-    alone.reset(0.0, &case.starts[1].1).expect("valid");
-    alone
-        .integrate(
-            &mut Pendulum {
-                limit: f64::INFINITY,
-            },
-            &mut Events { k: 3 },
+    for scheme in SCHEMES {
+        // A far too large first step: rejections before the first acceptance and after.
+        let mut case = Case::new(
+            scheme,
+            [(0.0, [1.0, 0.0, 0.0, 0.0]), (0.0, [2.0, 0.5, 0.0, 0.0])],
             50.0,
-            &mut (),
-        )
-        .expect("runs");
-    assert!(
-        alone.stats().n_steps > alone.stats().n_accepted,
-        "the case has rejections: {:?}",
-        alone.stats()
-    );
-    // Too few steps for the slow lane: it fails with MaxSteps, the fast one finishes.
-    let mut case = Case::new(
-        [(0.0, [0.3, 0.0, 0.0, 0.0]), (0.0, [0.3, 0.0, 0.0, 0.0])],
-        50.0,
-    );
-    case.events[1].k = 40;
-    case.opts.max_steps = 400;
-    let got = case.check();
-    assert!(matches!(got[0], Ok(Stop::Event { .. })), "{got:?}");
-    assert!(
-        matches!(got[1], Err(IntegrateError::MaxSteps { .. })),
-        "{got:?}"
-    );
-    // A start whose derivative cannot be formed fails at once in its lane only.
-    let mut case = Case::new(
-        [(0.0, [0.3, 0.0, 0.0, 0.0]), (0.0, [2.0, 0.0, 0.0, 0.0])],
-        50.0,
-    );
-    case.limit = 1.0;
-    let got = case.check();
-    assert!(matches!(got[0], Ok(Stop::Event { .. })), "{got:?}");
-    assert!(matches!(got[1], Err(IntegrateError::Rhs { .. })), "{got:?}");
+        );
+        case.opts.initial_step = Some(2.0);
+        let got = case.check();
+        assert!(got.iter().all(Result::is_ok), "{got:?}");
+        let mut alone = DormandPrince45::new(4, case.opts.clone()).expect("valid");
+        alone.reset(0.0, &case.starts[1].1).expect("valid");
+        alone
+            .integrate(
+                &mut Pendulum {
+                    limit: f64::INFINITY,
+                },
+                &mut Events { k: 3 },
+                50.0,
+                &mut (),
+            )
+            .expect("runs");
+        assert!(
+            alone.stats().n_steps > alone.stats().n_accepted,
+            "the case has rejections: {:?}",
+            alone.stats()
+        );
+        // Too few steps for the slow lane: it fails with MaxSteps, the fast one finishes.
+        let mut case = Case::new(
+            scheme,
+            [(0.0, [0.3, 0.0, 0.0, 0.0]), (0.0, [0.3, 0.0, 0.0, 0.0])],
+            50.0,
+        );
+        case.events[1].k = 40;
+        // DOP853 takes longer steps.
+        case.opts.max_steps = match scheme {
+            Scheme::Dopri5 => 400,
+            Scheme::Dop853 => 60,
+        };
+        let got = case.check();
+        assert!(matches!(got[0], Ok(Stop::Event { .. })), "{got:?}");
+        assert!(
+            matches!(got[1], Err(IntegrateError::MaxSteps { .. })),
+            "{got:?}"
+        );
+        // A start whose derivative cannot be formed fails at once in its lane only.
+        let mut case = Case::new(
+            scheme,
+            [(0.0, [0.3, 0.0, 0.0, 0.0]), (0.0, [2.0, 0.0, 0.0, 0.0])],
+            50.0,
+        );
+        case.limit = 1.0;
+        let got = case.check();
+        assert!(matches!(got[0], Ok(Stop::Event { .. })), "{got:?}");
+        assert!(matches!(got[1], Err(IntegrateError::Rhs { .. })), "{got:?}");
+    }
 }
 
 #[test]
@@ -250,6 +397,109 @@ fn a_failing_paired_evaluation_gives_none() {
     alone.reset(0.0, &[0.9, 0.0, 2.0, 0.0]).expect("valid");
     let r = alone.integrate(&mut sys, &mut Events { k: 3 }, 50.0, &mut ());
     assert!(matches!(r, Err(IntegrateError::Rhs { .. })), "{r:?}");
+}
+
+#[test]
+fn a_failing_paired_evaluation_gives_none_with_dop853() {
+    let mut sys = Pendulum { limit: 1.0 };
+    let mut pair = DormandPrince853x2::new(4, StepOptions::new(1e-9, 1e-9)).expect("valid");
+    pair.reset(0, 0.0, &[0.3, 0.0, 0.0, 0.0]).expect("valid");
+    pair.reset(1, 0.0, &[0.9, 0.0, 2.0, 0.0]).expect("valid");
+    let (mut e0, mut e1) = (Events { k: 3 }, Events { k: 3 });
+    assert!(pair.integrate(&mut sys, [&mut e0, &mut e1], 50.0).is_none());
+}
+
+/// A fixed pseudo-random sequence (xorshift64), uniform in `[-scale, scale]`.
+fn rng(mut seed: u64) -> impl FnMut(f64) -> f64 {
+    move |scale: f64| {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        scale * ((seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0)
+    }
+}
+
+#[test]
+fn random_starts_with_events_match_their_scalar_runs() {
+    // Many seeded start states, start times, stopping occurrences and tolerances: lanes
+    // that stop after one zero or after twelve, at very different times, some that
+    // reach t_end, and some whose large swings force rejections.
+    let mut rnd = rng(0x2545_F491_4F6C_DD1D);
+    for scheme in SCHEMES {
+        let mut stops = [0usize; 2];
+        for round in 0..150 {
+            let start = |rnd: &mut dyn FnMut(f64) -> f64| {
+                (
+                    rnd(1.0).abs() * 3.0,
+                    [rnd(2.9), rnd(1.5), rnd(2.0), rnd(1.0)],
+                )
+            };
+            let mut case = Case::new(scheme, [start(&mut rnd), start(&mut rnd)], 40.0);
+            let k = |x: f64| 1 + (x.abs() * 12.0) as usize;
+            case.events = [Events { k: k(rnd(1.0)) }, Events { k: k(rnd(1.0)) }];
+            let tol = [1e-6, 1e-9, 1e-12][round % 3];
+            case.opts = StepOptions::new(tol, tol);
+            for r in case.check() {
+                match r {
+                    Ok(Stop::Event { .. }) => stops[0] += 1,
+                    Ok(Stop::Reached { .. }) => stops[1] += 1,
+                    other => panic!("{scheme:?}: {other:?}"),
+                }
+            }
+        }
+        // Both kinds of end occur, so both paths were compared.
+        assert!(stops[0] > 50 && stops[1] > 5, "{scheme:?}: {stops:?}");
+    }
+}
+
+/// Stops at the first zero of the first rate (the search's section of the two-link
+/// model's half-map).
+#[derive(Clone)]
+struct FirstRateZero;
+
+impl EventSet for FirstRateZero {
+    fn len(&self) -> usize {
+        1
+    }
+    fn spec(&self, _i: usize) -> EventSpec {
+        EventSpec {
+            direction: Direction::Either,
+            occurrence: 0,
+        }
+    }
+    fn eval(&mut self, _t: f64, y: &[f64], g: &mut [f64]) {
+        g[0] = y[y.len() / 2];
+    }
+}
+
+#[test]
+fn random_two_link_half_maps_match_their_scalar_runs() {
+    // The two-link model's paired right-hand side (the search's), from rest angles with
+    // seeded random rates, to the first zero of the first rate or t = 5.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/two_link.toml");
+    let m = Model::from_toml_str(&std::fs::read_to_string(path).expect("readable"))
+        .expect("valid model");
+    let mut sys = MultibodySystem::new(Arc::new(Eom::new(&m)));
+    let d = sys.dim();
+    let mut rnd = rng(0x9E37_79B9_7F4A_7C15);
+    let opts = StepOptions::new(1e-10, 1e-10);
+    for _ in 0..100 {
+        let mut start = || {
+            let mut y = vec![0.0; d];
+            for v in &mut y[d / 2..] {
+                *v = rnd(12.0);
+            }
+            y
+        };
+        let (a, b) = (start(), start());
+        let starts = [(0.0, &a[..]), (0.0, &b[..])];
+        let ev = [FirstRateZero, FirstRateZero];
+        let r8 = check_pair::<DormandPrince853x2, Dop853, _, _>(&mut sys, &opts, starts, &ev, 5.0);
+        let r5 = check_pair::<DormandPrince45x2, DormandPrince45, _, _>(
+            &mut sys, &opts, starts, &ev, 5.0,
+        );
+        assert!(r8.iter().chain(&r5).all(Result::is_ok), "{r8:?} {r5:?}");
+    }
 }
 
 #[test]

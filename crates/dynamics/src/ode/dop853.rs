@@ -11,8 +11,9 @@
 use super::control::{all_finite, call_rhs, explicit_step, solver_api, stepper_impl, Core, Scheme};
 use super::dense::Interpolant;
 use super::error::{IntegrateError, RhsError};
+use super::lanes::LaneOps;
 use super::options::{DopriConfig, StepOptions};
-use super::system::OdeSystem;
+use super::system::{OdeSystem, Stats};
 
 // Coefficients of dop853.f (Hairer's decimal expansions of the Dormand–Prince tableau).
 const C2: f64 = 0.526001519587677318785587544488e-01;
@@ -299,142 +300,19 @@ impl Scheme for Dop853 {
             y_new,
             incr,
         } = &mut self.work;
-        let n = *n;
-        let t = *t;
-        let (y, k1) = (&y[..n], &k1[..n]);
-        let [k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, ..] = k;
-        let (k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12) = (
-            &mut k2[..n],
-            &mut k3[..n],
-            &mut k4[..n],
-            &mut k5[..n],
-            &mut k6[..n],
-            &mut k7[..n],
-            &mut k8[..n],
-            &mut k9[..n],
-            &mut k10[..n],
-            &mut k11[..n],
-            &mut k12[..n],
-        );
-        let (ys, yn, incr) = (&mut y_stage[..n], &mut y_new[..n], &mut incr[..n]);
-
-        for i in 0..n {
-            ys[i] = y[i] + h * A21 * k1[i];
-        }
-        call_rhs(sys, stats, t + C2 * h, ys, k2)?;
-        for i in 0..n {
-            ys[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i]);
-        }
-        call_rhs(sys, stats, t + C3 * h, ys, k3)?;
-        for i in 0..n {
-            ys[i] = y[i] + h * (A41 * k1[i] + A43 * k3[i]);
-        }
-        call_rhs(sys, stats, t + C4 * h, ys, k4)?;
-        for i in 0..n {
-            ys[i] = y[i] + h * (A51 * k1[i] + A53 * k3[i] + A54 * k4[i]);
-        }
-        call_rhs(sys, stats, t + C5 * h, ys, k5)?;
-        for i in 0..n {
-            ys[i] = y[i] + h * (A61 * k1[i] + A64 * k4[i] + A65 * k5[i]);
-        }
-        call_rhs(sys, stats, t + C6 * h, ys, k6)?;
-        for i in 0..n {
-            ys[i] = y[i] + h * (A71 * k1[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
-        }
-        call_rhs(sys, stats, t + C7 * h, ys, k7)?;
-        for i in 0..n {
-            ys[i] =
-                y[i] + h * (A81 * k1[i] + A84 * k4[i] + A85 * k5[i] + A86 * k6[i] + A87 * k7[i]);
-        }
-        call_rhs(sys, stats, t + C8 * h, ys, k8)?;
-        for i in 0..n {
-            ys[i] = y[i]
-                + h * (A91 * k1[i]
-                    + A94 * k4[i]
-                    + A95 * k5[i]
-                    + A96 * k6[i]
-                    + A97 * k7[i]
-                    + A98 * k8[i]);
-        }
-        call_rhs(sys, stats, t + C9 * h, ys, k9)?;
-        for i in 0..n {
-            ys[i] = y[i]
-                + h * (A101 * k1[i]
-                    + A104 * k4[i]
-                    + A105 * k5[i]
-                    + A106 * k6[i]
-                    + A107 * k7[i]
-                    + A108 * k8[i]
-                    + A109 * k9[i]);
-        }
-        call_rhs(sys, stats, t + C10 * h, ys, k10)?;
-        for i in 0..n {
-            ys[i] = y[i]
-                + h * (A111 * k1[i]
-                    + A114 * k4[i]
-                    + A115 * k5[i]
-                    + A116 * k6[i]
-                    + A117 * k7[i]
-                    + A118 * k8[i]
-                    + A119 * k9[i]
-                    + A1110 * k10[i]);
-        }
-        call_rhs(sys, stats, t + C11 * h, ys, k11)?;
-        let tph = t + h;
-        for i in 0..n {
-            ys[i] = y[i]
-                + h * (A121 * k1[i]
-                    + A124 * k4[i]
-                    + A125 * k5[i]
-                    + A126 * k6[i]
-                    + A127 * k7[i]
-                    + A128 * k8[i]
-                    + A129 * k9[i]
-                    + A1210 * k10[i]
-                    + A1211 * k11[i]);
-        }
-        call_rhs(sys, stats, tph, ys, k12)?;
-        for i in 0..n {
-            incr[i] = B1 * k1[i]
-                + B6 * k6[i]
-                + B7 * k7[i]
-                + B8 * k8[i]
-                + B9 * k9[i]
-                + B10 * k10[i]
-                + B11 * k11[i]
-                + B12 * k12[i];
-            yn[i] = y[i] + h * incr[i];
-        }
-
-        let rtol = opts.tol.rel_tol;
-        let atol = &atol[..n];
-        let mut err5 = 0.0;
-        let mut err3 = 0.0;
-        for i in 0..n {
-            let sk = atol[i] + rtol * y[i].abs().max(yn[i].abs());
-            let e3 = incr[i] - BHH1 * k1[i] - BHH2 * k9[i] - BHH3 * k12[i];
-            let r3 = e3 / sk;
-            err3 += r3 * r3;
-            let e5 = ER1 * k1[i]
-                + ER6 * k6[i]
-                + ER7 * k7[i]
-                + ER8 * k8[i]
-                + ER9 * k9[i]
-                + ER10 * k10[i]
-                + ER11 * k11[i]
-                + ER12 * k12[i];
-            let r5 = e5 / sk;
-            err5 += r5 * r5;
-        }
-        if n == 0 {
-            return Ok(0.0);
-        }
-        let mut deno = err5 + 0.01 * err3;
-        if deno <= 0.0 {
-            deno = 1.0;
-        }
-        // err² (see `Scheme::attempt`)
-        Ok(h * h * err5 * err5 / (n as f64 * deno))
+        let (n, t) = (*n, *t);
+        let v = StageVectors {
+            y,
+            k1,
+            k,
+            y_stage,
+            y_new,
+            incr,
+        };
+        let (err5, err3) = attempt_stages(v, n, h, atol, opts.tol.rel_tol, |c, ys, k| {
+            call_rhs(sys, stats, t + c * h, ys, k)
+        })?;
+        Ok(error_sq(h, n, err5, err3))
     }
 
     fn accept<S: OdeSystem>(
@@ -455,121 +333,365 @@ impl Scheme for Dop853 {
         let Work {
             k, y_stage, y_new, ..
         } = &mut self.work;
-        let n = *n;
-        let t = *t;
-        let tph = t + h;
+        let (n, t) = (*n, *t);
         if !all_finite(y_new) {
-            return Err(IntegrateError::NonFiniteState { t: tph });
+            return Err(IntegrateError::NonFiniteState { t: t + h });
         }
-        let (y, k1) = (&y[..n], &k1[..n]);
-        let [_, _, _, _, k6, k7, k8, k9, k10, k11, k12, k13, k14, k15, k16] = k;
-        let (yn, ys) = (&y_new[..n], &mut y_stage[..n]);
-        call_rhs(sys, stats, tph, yn, k13)?;
-        if !all_finite(k13) {
-            return Err(IntegrateError::Rhs {
-                t: tph,
-                source: RhsError::NonFinite,
-            });
-        }
-        let (k6, k7, k8, k9, k10, k11, k12, k13) = (
-            &k6[..n],
-            &k7[..n],
-            &k8[..n],
-            &k9[..n],
-            &k10[..n],
-            &k11[..n],
-            &k12[..n],
-            &k13[..n],
-        );
-        for i in 0..n {
-            ys[i] = y[i]
-                + h * (A141 * k1[i]
-                    + A147 * k7[i]
-                    + A148 * k8[i]
-                    + A149 * k9[i]
-                    + A1410 * k10[i]
-                    + A1411 * k11[i]
-                    + A1412 * k12[i]
-                    + A1413 * k13[i]);
-        }
-        call_rhs(sys, stats, t + C14 * h, ys, k14)?;
-        let k14 = &k14[..n];
-        for i in 0..n {
-            ys[i] = y[i]
-                + h * (A151 * k1[i]
-                    + A156 * k6[i]
-                    + A157 * k7[i]
-                    + A158 * k8[i]
-                    + A1511 * k11[i]
-                    + A1512 * k12[i]
-                    + A1513 * k13[i]
-                    + A1514 * k14[i]);
-        }
-        call_rhs(sys, stats, t + C15 * h, ys, k15)?;
-        let k15 = &k15[..n];
-        for i in 0..n {
-            ys[i] = y[i]
-                + h * (A161 * k1[i]
-                    + A166 * k6[i]
-                    + A167 * k7[i]
-                    + A168 * k8[i]
-                    + A169 * k9[i]
-                    + A1613 * k13[i]
-                    + A1614 * k14[i]
-                    + A1615 * k15[i]);
-        }
-        call_rhs(sys, stats, t + C16 * h, ys, k16)?;
-        let k16 = &k16[..n];
-        // All stages succeeded: only now overwrite the previous step's dense output. The
-        // sums are grouped as in dop853.f (stages 1–12 first, then 13–16), so the bits match.
-        for (i, cc) in cont.chunks_exact_mut(8).enumerate().take(n) {
-            let ydiff = yn[i] - y[i];
-            let bspl = h * k1[i] - ydiff;
-            cc[0] = y[i];
-            cc[1] = ydiff;
-            cc[2] = bspl;
-            cc[3] = ydiff - h * k13[i] - bspl;
-            let p4 = D41 * k1[i]
-                + D46 * k6[i]
-                + D47 * k7[i]
-                + D48 * k8[i]
-                + D49 * k9[i]
-                + D410 * k10[i]
-                + D411 * k11[i]
-                + D412 * k12[i];
-            let p5 = D51 * k1[i]
-                + D56 * k6[i]
-                + D57 * k7[i]
-                + D58 * k8[i]
-                + D59 * k9[i]
-                + D510 * k10[i]
-                + D511 * k11[i]
-                + D512 * k12[i];
-            let p6 = D61 * k1[i]
-                + D66 * k6[i]
-                + D67 * k7[i]
-                + D68 * k8[i]
-                + D69 * k9[i]
-                + D610 * k10[i]
-                + D611 * k11[i]
-                + D612 * k12[i];
-            let p7 = D71 * k1[i]
-                + D76 * k6[i]
-                + D77 * k7[i]
-                + D78 * k8[i]
-                + D79 * k9[i]
-                + D710 * k10[i]
-                + D711 * k11[i]
-                + D712 * k12[i];
-            cc[4] = h * (p4 + D413 * k13[i] + D414 * k14[i] + D415 * k15[i] + D416 * k16[i]);
-            cc[5] = h * (p5 + D513 * k13[i] + D514 * k14[i] + D515 * k15[i] + D516 * k16[i]);
-            cc[6] = h * (p6 + D613 * k13[i] + D614 * k14[i] + D615 * k15[i] + D616 * k16[i]);
-            cc[7] = h * (p7 + D713 * k13[i] + D714 * k14[i] + D715 * k15[i] + D716 * k16[i]);
-        }
+        let mut hooks = ScalarAccept {
+            sys,
+            stats,
+            t,
+            h,
+            cont,
+        };
+        let v = StageVectors {
+            y,
+            k1,
+            k,
+            y_stage,
+            y_new,
+            incr: &mut [],
+        };
+        accept_stages(v, n, h, &mut hooks)?;
         let c = &mut self.core;
         std::mem::swap(&mut c.k1, &mut self.work.k[11]);
         std::mem::swap(&mut c.y, &mut self.work.y_new);
         c.advance(h, t_new);
         Ok(())
     }
+}
+
+/// `err²` of an attempt of size `h` from the sums `err5` and `err3` of [`attempt_stages`]
+/// (`dop853.f`'s blend; see [`Dop853`]).
+#[inline(always)]
+pub(super) fn error_sq(h: f64, n: usize, err5: f64, err3: f64) -> f64 {
+    if n == 0 {
+        return 0.0;
+    }
+    let mut deno = err5 + 0.01 * err3;
+    if deno <= 0.0 {
+        deno = 1.0;
+    }
+    // err² (see `Scheme::attempt`)
+    h * h * err5 * err5 / (n as f64 * deno)
+}
+
+/// The vectors of one step, of one trajectory (`E = f64`) or two side by side
+/// (`E = F64x2`): the start `y` with its derivative `k1`, the stages (`k[j]` is stage
+/// `j + 2`), the stage state, the candidate new state and the increment `Σ b_j k_j`.
+pub(super) struct StageVectors<'a, E> {
+    pub(super) y: &'a [E],
+    pub(super) k1: &'a [E],
+    pub(super) k: &'a mut [Vec<E>; 15],
+    pub(super) y_stage: &'a mut [E],
+    pub(super) y_new: &'a mut [E],
+    pub(super) incr: &'a mut [E],
+}
+
+/// The stages 2–12 of an attempt of size `h` (per trajectory) and the error sums
+/// `(E5, E3)` (per trajectory; [`error_sq`] blends them), for [`Dop853`] and, lane by
+/// lane, `DormandPrince853x2`: the one copy of `dop853.f`'s stage sums and error norm, so
+/// that both give each trajectory the same bits. `rhs(c, y, dydt)` evaluates the
+/// derivative at the node `c` of the step (the time `t + c·h` of each trajectory).
+#[inline(always)]
+pub(super) fn attempt_stages<E: LaneOps, Er>(
+    v: StageVectors<'_, E>,
+    n: usize,
+    h: E,
+    atol: &[f64],
+    rtol: f64,
+    mut rhs: impl FnMut(f64, &[E], &mut [E]) -> Result<(), Er>,
+) -> Result<(E, E), Er> {
+    let c = E::c;
+    let (y, k1) = (&v.y[..n], &v.k1[..n]);
+    let [k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, ..] = v.k;
+    let (k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12) = (
+        &mut k2[..n],
+        &mut k3[..n],
+        &mut k4[..n],
+        &mut k5[..n],
+        &mut k6[..n],
+        &mut k7[..n],
+        &mut k8[..n],
+        &mut k9[..n],
+        &mut k10[..n],
+        &mut k11[..n],
+        &mut k12[..n],
+    );
+    let (ys, yn, incr) = (&mut v.y_stage[..n], &mut v.y_new[..n], &mut v.incr[..n]);
+    for i in 0..n {
+        ys[i] = y[i] + h * c(A21) * k1[i];
+    }
+    rhs(C2, ys, k2)?;
+    for i in 0..n {
+        ys[i] = y[i] + h * (c(A31) * k1[i] + c(A32) * k2[i]);
+    }
+    rhs(C3, ys, k3)?;
+    for i in 0..n {
+        ys[i] = y[i] + h * (c(A41) * k1[i] + c(A43) * k3[i]);
+    }
+    rhs(C4, ys, k4)?;
+    for i in 0..n {
+        ys[i] = y[i] + h * (c(A51) * k1[i] + c(A53) * k3[i] + c(A54) * k4[i]);
+    }
+    rhs(C5, ys, k5)?;
+    for i in 0..n {
+        ys[i] = y[i] + h * (c(A61) * k1[i] + c(A64) * k4[i] + c(A65) * k5[i]);
+    }
+    rhs(C6, ys, k6)?;
+    for i in 0..n {
+        ys[i] = y[i] + h * (c(A71) * k1[i] + c(A74) * k4[i] + c(A75) * k5[i] + c(A76) * k6[i]);
+    }
+    rhs(C7, ys, k7)?;
+    for i in 0..n {
+        ys[i] = y[i]
+            + h * (c(A81) * k1[i]
+                + c(A84) * k4[i]
+                + c(A85) * k5[i]
+                + c(A86) * k6[i]
+                + c(A87) * k7[i]);
+    }
+    rhs(C8, ys, k8)?;
+    for i in 0..n {
+        ys[i] = y[i]
+            + h * (c(A91) * k1[i]
+                + c(A94) * k4[i]
+                + c(A95) * k5[i]
+                + c(A96) * k6[i]
+                + c(A97) * k7[i]
+                + c(A98) * k8[i]);
+    }
+    rhs(C9, ys, k9)?;
+    for i in 0..n {
+        ys[i] = y[i]
+            + h * (c(A101) * k1[i]
+                + c(A104) * k4[i]
+                + c(A105) * k5[i]
+                + c(A106) * k6[i]
+                + c(A107) * k7[i]
+                + c(A108) * k8[i]
+                + c(A109) * k9[i]);
+    }
+    rhs(C10, ys, k10)?;
+    for i in 0..n {
+        ys[i] = y[i]
+            + h * (c(A111) * k1[i]
+                + c(A114) * k4[i]
+                + c(A115) * k5[i]
+                + c(A116) * k6[i]
+                + c(A117) * k7[i]
+                + c(A118) * k8[i]
+                + c(A119) * k9[i]
+                + c(A1110) * k10[i]);
+    }
+    rhs(C11, ys, k11)?;
+    for i in 0..n {
+        ys[i] = y[i]
+            + h * (c(A121) * k1[i]
+                + c(A124) * k4[i]
+                + c(A125) * k5[i]
+                + c(A126) * k6[i]
+                + c(A127) * k7[i]
+                + c(A128) * k8[i]
+                + c(A129) * k9[i]
+                + c(A1210) * k10[i]
+                + c(A1211) * k11[i]);
+    }
+    rhs(1.0, ys, k12)?;
+    for i in 0..n {
+        incr[i] = c(B1) * k1[i]
+            + c(B6) * k6[i]
+            + c(B7) * k7[i]
+            + c(B8) * k8[i]
+            + c(B9) * k9[i]
+            + c(B10) * k10[i]
+            + c(B11) * k11[i]
+            + c(B12) * k12[i];
+        yn[i] = y[i] + h * incr[i];
+    }
+
+    let atol = &atol[..n];
+    let mut err5 = c(0.0);
+    let mut err3 = c(0.0);
+    for i in 0..n {
+        let sk = c(atol[i]) + c(rtol) * y[i].abs().max_num(yn[i].abs());
+        let e3 = incr[i] - c(BHH1) * k1[i] - c(BHH2) * k9[i] - c(BHH3) * k12[i];
+        let r3 = e3 / sk;
+        err3 = err3 + r3 * r3;
+        let e5 = c(ER1) * k1[i]
+            + c(ER6) * k6[i]
+            + c(ER7) * k7[i]
+            + c(ER8) * k8[i]
+            + c(ER9) * k9[i]
+            + c(ER10) * k10[i]
+            + c(ER11) * k11[i]
+            + c(ER12) * k12[i];
+        let r5 = e5 / sk;
+        err5 = err5 + r5 * r5;
+    }
+    Ok((err5, err3))
+}
+
+/// What the stages of an accepted step's dense output need from their caller: the
+/// derivative, the check of the first-same-as-last stage, and where the coefficients go.
+pub(super) trait AcceptHooks<E> {
+    /// The failure of a stage.
+    type Err;
+    /// `dydt = f(t + c·h, y)` for each trajectory (`y` may be changed, see
+    /// `DormandPrince853x2`).
+    fn rhs(&mut self, c: f64, y: &mut [E], dydt: &mut [E]) -> Result<(), Self::Err>;
+    /// Checks `k13 = f(t + h, y_new)` before it is used.
+    fn check_fsal(&mut self, k13: &[E]) -> Result<(), Self::Err>;
+    /// Stores the eight dense-output coefficients of component `i`.
+    fn dense(&mut self, i: usize, cc: [E; 8]);
+}
+
+/// [`Dop853`]'s hooks: counted calls, errors with their times, coefficients into `cont`.
+struct ScalarAccept<'a, S> {
+    sys: &'a mut S,
+    stats: &'a mut Stats,
+    t: f64,
+    h: f64,
+    cont: &'a mut [f64],
+}
+
+impl<S: OdeSystem> AcceptHooks<f64> for ScalarAccept<'_, S> {
+    type Err = IntegrateError;
+    #[inline(always)]
+    fn rhs(&mut self, c: f64, y: &mut [f64], dydt: &mut [f64]) -> Result<(), IntegrateError> {
+        call_rhs(self.sys, self.stats, self.t + c * self.h, y, dydt)
+    }
+    #[inline(always)]
+    fn check_fsal(&mut self, k13: &[f64]) -> Result<(), IntegrateError> {
+        if all_finite(k13) {
+            Ok(())
+        } else {
+            Err(IntegrateError::Rhs {
+                t: self.t + self.h,
+                source: RhsError::NonFinite,
+            })
+        }
+    }
+    #[inline(always)]
+    fn dense(&mut self, i: usize, cc: [f64; 8]) {
+        self.cont[8 * i..8 * i + 8].copy_from_slice(&cc);
+    }
+}
+
+/// The stages 13–16 of an accepted step of size `h` (per trajectory) and its dense
+/// output (`CONTD8`), for [`Dop853`] and `DormandPrince853x2`: `k[11]` receives
+/// `f(t + h, y_new)`, the first stage of the next step.
+#[inline(always)]
+pub(super) fn accept_stages<E: LaneOps, H: AcceptHooks<E>>(
+    v: StageVectors<'_, E>,
+    n: usize,
+    h: E,
+    hooks: &mut H,
+) -> Result<(), H::Err> {
+    let c = E::c;
+    let (y, k1) = (&v.y[..n], &v.k1[..n]);
+    let [_, _, _, _, k6, k7, k8, k9, k10, k11, k12, k13, k14, k15, k16] = v.k;
+    let (yn, ys) = (&mut v.y_new[..n], &mut v.y_stage[..n]);
+    hooks.rhs(1.0, yn, &mut k13[..n])?;
+    hooks.check_fsal(&k13[..n])?;
+    let yn = &yn[..n];
+    let (k6, k7, k8, k9, k10, k11, k12, k13) = (
+        &k6[..n],
+        &k7[..n],
+        &k8[..n],
+        &k9[..n],
+        &k10[..n],
+        &k11[..n],
+        &k12[..n],
+        &k13[..n],
+    );
+    for i in 0..n {
+        ys[i] = y[i]
+            + h * (c(A141) * k1[i]
+                + c(A147) * k7[i]
+                + c(A148) * k8[i]
+                + c(A149) * k9[i]
+                + c(A1410) * k10[i]
+                + c(A1411) * k11[i]
+                + c(A1412) * k12[i]
+                + c(A1413) * k13[i]);
+    }
+    hooks.rhs(C14, ys, k14)?;
+    let k14 = &k14[..n];
+    for i in 0..n {
+        ys[i] = y[i]
+            + h * (c(A151) * k1[i]
+                + c(A156) * k6[i]
+                + c(A157) * k7[i]
+                + c(A158) * k8[i]
+                + c(A1511) * k11[i]
+                + c(A1512) * k12[i]
+                + c(A1513) * k13[i]
+                + c(A1514) * k14[i]);
+    }
+    hooks.rhs(C15, ys, k15)?;
+    let k15 = &k15[..n];
+    for i in 0..n {
+        ys[i] = y[i]
+            + h * (c(A161) * k1[i]
+                + c(A166) * k6[i]
+                + c(A167) * k7[i]
+                + c(A168) * k8[i]
+                + c(A169) * k9[i]
+                + c(A1613) * k13[i]
+                + c(A1614) * k14[i]
+                + c(A1615) * k15[i]);
+    }
+    hooks.rhs(C16, ys, k16)?;
+    let k16 = &k16[..n];
+    // All stages succeeded: only now overwrite the previous step's dense output. The
+    // sums are grouped as in dop853.f (stages 1–12 first, then 13–16), so the bits match.
+    for i in 0..n {
+        let ydiff = yn[i] - y[i];
+        let bspl = h * k1[i] - ydiff;
+        let p4 = c(D41) * k1[i]
+            + c(D46) * k6[i]
+            + c(D47) * k7[i]
+            + c(D48) * k8[i]
+            + c(D49) * k9[i]
+            + c(D410) * k10[i]
+            + c(D411) * k11[i]
+            + c(D412) * k12[i];
+        let p5 = c(D51) * k1[i]
+            + c(D56) * k6[i]
+            + c(D57) * k7[i]
+            + c(D58) * k8[i]
+            + c(D59) * k9[i]
+            + c(D510) * k10[i]
+            + c(D511) * k11[i]
+            + c(D512) * k12[i];
+        let p6 = c(D61) * k1[i]
+            + c(D66) * k6[i]
+            + c(D67) * k7[i]
+            + c(D68) * k8[i]
+            + c(D69) * k9[i]
+            + c(D610) * k10[i]
+            + c(D611) * k11[i]
+            + c(D612) * k12[i];
+        let p7 = c(D71) * k1[i]
+            + c(D76) * k6[i]
+            + c(D77) * k7[i]
+            + c(D78) * k8[i]
+            + c(D79) * k9[i]
+            + c(D710) * k10[i]
+            + c(D711) * k11[i]
+            + c(D712) * k12[i];
+        let cc = [
+            y[i],
+            ydiff,
+            bspl,
+            ydiff - h * k13[i] - bspl,
+            h * (p4 + c(D413) * k13[i] + c(D414) * k14[i] + c(D415) * k15[i] + c(D416) * k16[i]),
+            h * (p5 + c(D513) * k13[i] + c(D514) * k14[i] + c(D515) * k15[i] + c(D516) * k16[i]),
+            h * (p6 + c(D613) * k13[i] + c(D614) * k14[i] + c(D615) * k15[i] + c(D616) * k16[i]),
+            h * (p7 + c(D713) * k13[i] + c(D714) * k14[i] + c(D715) * k15[i] + c(D716) * k16[i]),
+        ];
+        hooks.dense(i, cc);
+    }
+    Ok(())
 }

@@ -125,6 +125,8 @@ pub(crate) trait LaneOps:
     fn abs(self) -> Self;
     /// `if self > o { self } else { o }` per lane (`o` where either is NaN).
     fn max_or_second(self, o: Self) -> Self;
+    /// `f64::max` per lane: the larger, or the one that is not NaN.
+    fn max_num(self, o: Self) -> Self;
 }
 
 /// The element of a state-sized vector: one component of one trajectory (`f64`) or of two
@@ -176,6 +178,10 @@ impl LaneOps for f64 {
             o
         }
     }
+    #[inline(always)]
+    fn max_num(self, o: Self) -> Self {
+        self.max(o)
+    }
 }
 
 impl LaneOps for f64x2 {
@@ -190,6 +196,11 @@ impl LaneOps for f64x2 {
     #[inline(always)]
     fn max_or_second(self, o: Self) -> Self {
         self.simd_gt(o).bitselect(self, o)
+    }
+    #[inline(always)]
+    fn max_num(self, o: Self) -> Self {
+        // `self` where it is larger or `o` is NaN, else `o`.
+        (self.simd_gt(o) | o.simd_ne(o)).bitselect(self, o)
     }
 }
 
@@ -225,6 +236,10 @@ impl LaneOps for F64x2 {
     #[inline(always)]
     fn max_or_second(self, o: Self) -> Self {
         Self(self.0.max_or_second(o.0))
+    }
+    #[inline(always)]
+    fn max_num(self, o: Self) -> Self {
+        Self(self.0.max_num(o.0))
     }
 }
 

@@ -19,9 +19,9 @@
 //! pairs, so events and observers work the same way.
 //!
 //! [`Solver`] wraps any of them behind one type when the method is chosen at run time, and
-//! [`DormandPrince45x2`] integrates two trajectories of one system side by side in the two
-//! lanes of SIMD registers (an [`OdeSystem2`]), each with the bits it would get alone, for
-//! grid scans.
+//! [`DormandPrince45x2`] and [`DormandPrince853x2`] integrate two trajectories of one system
+//! side by side in the two lanes of SIMD registers (an [`OdeSystem2`]), each with the bits
+//! it would get alone, for grid scans.
 //!
 //! The driver [`DormandPrince45::integrate`] advances until a target time, an event or an
 //! observer's request, and reports which as a [`Stop`]. Events are located on the dense output
@@ -66,6 +66,7 @@
 mod control;
 mod dense;
 mod dop853;
+mod dop853x2;
 mod dopri5;
 mod error;
 mod events;
@@ -80,6 +81,7 @@ mod system;
 
 pub use dense::{DenseStep, InterpolationError};
 pub use dop853::Dop853;
+pub use dop853x2::DormandPrince853x2;
 pub use dopri5::DormandPrince45;
 pub use error::{IntegrateError, RhsError};
 pub use events::{Direction, EventSet, EventSpec};

@@ -29,29 +29,67 @@ pub trait OdeSystem2: OdeSystem {
     fn rhs2(&mut self, t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError>;
 }
 
-/// One lane's state: everything a [`DormandPrince45`] holds but its stages.
+/// One lane's state: everything a scalar solver holds but its stages.
 #[derive(Debug, Clone)]
-struct LaneState {
-    core: Core,
+pub(super) struct LaneState {
+    pub(super) core: Core,
     /// `HINIT`'s scratch.
     y1: Vec<f64>,
     f1: Vec<f64>,
 }
 
-/// The stages of both lanes, lane `j` of each entry belonging to lane `j`. `y` and `k1`
-/// mirror the lanes' `Core::y` and `Core::k1`.
+/// The stages of an explicit scheme for two lanes, lane `j` of each vector belonging to
+/// lane `j`: what [`Pair`] needs of `DOPRI5` ([`Work2`]) and `DOP853`
+/// (`dop853x2::Work853`).
+pub(super) trait PairStages: Sized {
+    /// `HINIT`'s order.
+    const HINIT_ORDER: f64;
+    /// The dense output's form.
+    const INTERPOLANT: Interpolant;
+    /// Right-hand-side calls of one attempt.
+    const ATTEMPT_RHS: usize;
+    /// The step controller's defaults.
+    fn default_config() -> DopriConfig;
+    /// `EXPO1` of the controller, as [`Scheme::expo1`].
+    fn expo1(beta: f64) -> f64;
+    /// Storage for systems of dimension `dim`.
+    fn new(dim: usize) -> Self;
+    /// The start of the step and its derivative, both lanes.
+    fn y_k1(&mut self) -> (&mut [F64x2], &mut [F64x2]);
+    /// The stages of an attempt of size `h[j]` in each lane `j` from times `t` (the scalar
+    /// scheme's expressions, lane by lane); the squared error norm of each lane.
+    ///
+    /// # Errors
+    ///
+    /// When a paired evaluation fails.
+    fn attempt<S: OdeSystem2>(
+        &mut self,
+        sys: &mut S,
+        t: [f64; 2],
+        h: [f64; 2],
+        atol: &[f64],
+        rtol: f64,
+    ) -> Result<[f64; 2], RhsError>;
+    /// Completes the accepted steps `acc[j] = Some((h, t_new))` of the lanes `cores` (a
+    /// lane without one was rejected or is idle; `t` are the times of the attempt) as the
+    /// scalar scheme's accept: checks, dense output, the next `k1`, advance. Lane `j`'s
+    /// result, or `None` if a paired evaluation failed.
+    fn accept<S: OdeSystem2>(
+        &mut self,
+        sys: &mut S,
+        cores: [&mut Core; 2],
+        acc: [Option<(f64, f64)>; 2],
+        t: [f64; 2],
+    ) -> Option<[Result<(), IntegrateError>; 2]>;
+}
+
+/// Two integrations of one system by the scheme of `W`, in lockstep (see
+/// [`DormandPrince45x2`]).
 #[derive(Debug, Clone)]
-struct Work2 {
-    y: Vec<F64x2>,
-    k1: Vec<F64x2>,
-    k2: Vec<F64x2>,
-    k3: Vec<F64x2>,
-    k4: Vec<F64x2>,
-    k5: Vec<F64x2>,
-    k6: Vec<F64x2>,
-    k7: Vec<F64x2>,
-    y_stage: Vec<F64x2>,
-    y_new: Vec<F64x2>,
+pub(super) struct Pair<W> {
+    pub(super) lanes: [LaneState; 2],
+    config: DopriConfig,
+    work: W,
 }
 
 /// Two [`DormandPrince45`] integrations of the same system advanced together in the two
@@ -118,134 +156,157 @@ struct Work2 {
 /// # Ok::<(), gaitfind_dynamics::ode::IntegrateError>(())
 /// ```
 #[derive(Debug, Clone)]
-pub struct DormandPrince45x2 {
-    lanes: [LaneState; 2],
-    config: DopriConfig,
-    work: Work2,
+pub struct DormandPrince45x2(Pair<Work2>);
+
+/// The public methods of a paired solver `$name` wrapping a [`Pair`], the scalar solver
+/// `$scalar` and its `DopriConfig` constructor `$config` named in the documentation.
+macro_rules! pair_api {
+    ($name:ident, $scalar:ident, $config:literal) => {
+        impl $name {
+            #[doc = concat!("A pair of solvers for systems of dimension `dim` with the shared ",
+                "options `opts` (the same for both lanes) and the defaults of [`DopriConfig::",
+                $config, "`] for the rest, with all storage allocated here. Reset both lanes ",
+                "before the first call (until then each state is `t = 0`, `y = 0`).")]
+            ///
+            /// # Errors
+            ///
+            /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
+            /// [`StepOptions`]).
+            pub fn new(dim: usize, opts: StepOptions) -> Result<Self, IntegrateError> {
+                Pair::with_config(dim, opts, None).map(Self)
+            }
+
+            #[doc = concat!("[`new`](Self::new) with the step-size controller `config` (of ",
+                "both lanes) instead of the default, as [`", stringify!($scalar),
+                "::with_config`].")]
+            ///
+            /// # Errors
+            ///
+            /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
+            /// [`StepOptions`] and [`DopriConfig`]).
+            pub fn with_config(
+                dim: usize,
+                opts: StepOptions,
+                config: DopriConfig,
+            ) -> Result<Self, IntegrateError> {
+                Pair::with_config(dim, opts, Some(config)).map(Self)
+            }
+
+            #[doc = concat!("Starts a new trajectory in lane `lane` (0 or 1) at time `t0` ",
+                "(s) and state `y0`, as [`", stringify!($scalar), "::reset`].")]
+            ///
+            /// # Errors
+            ///
+            #[doc = concat!("As [`", stringify!($scalar), "::reset`].")]
+            ///
+            /// # Panics
+            ///
+            /// If `lane > 1`.
+            pub fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
+                self.0.lanes[lane].core.reset(t0, y0)
+            }
+
+            #[doc = concat!("Time (s) and state of lane `lane`, as [`", stringify!($scalar),
+                "::state`].")]
+            ///
+            /// # Panics
+            ///
+            /// If `lane > 1`.
+            #[must_use]
+            pub fn state(&self, lane: usize) -> (f64, &[f64]) {
+                let c = &self.0.lanes[lane].core;
+                (c.t, &c.y)
+            }
+
+            /// Counters of lane `lane` since its last reset.
+            ///
+            /// # Panics
+            ///
+            /// If `lane > 1`.
+            #[must_use]
+            pub fn stats(&self, lane: usize) -> Stats {
+                self.0.lanes[lane].core.stats
+            }
+
+            #[doc = concat!("The interpolant of lane `lane`'s last accepted step, as [`",
+                stringify!($scalar), "::dense`].")]
+            ///
+            /// # Panics
+            ///
+            /// If `lane > 1`.
+            #[must_use]
+            pub fn dense(&self, lane: usize) -> DenseStep<'_> {
+                self.0.lanes[lane].core.dense()
+            }
+
+            /// Integrates both lanes from their current states towards `t_end` (s), lane `j`
+            /// with the events `events[j]`, until each has stopped. Lane `j`'s result, state,
+            #[doc = concat!("interpolant and counters are then bit for bit those of [`",
+                stringify!($scalar), "::integrate`] from the same state with the same ",
+                "options, events and no observer.")]
+            ///
+            /// Returns `None`, with both lanes in an unspecified state, if a paired
+            /// evaluation [`OdeSystem2::rhs2`] fails: it does not say which lane failed, so
+            /// integrate both alone to learn what happens to each.
+            pub fn integrate<S: OdeSystem2, E: EventSet>(
+                &mut self,
+                sys: &mut S,
+                events: [&mut E; 2],
+                t_end: f64,
+            ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+                self.0.integrate(sys, events, t_end)
+            }
+        }
+    };
 }
 
-impl DormandPrince45x2 {
-    /// A pair of solvers for systems of dimension `dim` with the shared options `opts` (the
-    /// same for both lanes) and `dopri5.f`'s defaults for the rest
-    /// ([`DopriConfig::dopri5`]), with all storage allocated here. Reset both lanes before
-    /// the first call (until then each state is `t = 0`, `y = 0`).
-    ///
-    /// # Errors
-    ///
-    /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
-    /// [`StepOptions`]).
-    pub fn new(dim: usize, opts: StepOptions) -> Result<Self, IntegrateError> {
-        Self::with_config(dim, opts, DopriConfig::dopri5())
-    }
+pub(super) use pair_api;
 
-    /// [`new`](Self::new) with the step-size controller `config` (of both lanes) instead of
-    /// `dopri5.f`'s, as [`DormandPrince45::with_config`].
-    ///
-    /// # Errors
-    ///
-    /// [`IntegrateError::InvalidTolerance`] if an option is out of range (see
-    /// [`StepOptions`] and [`DopriConfig`]).
-    pub fn with_config(
+pair_api!(DormandPrince45x2, DormandPrince45, "dopri5");
+
+impl<W: PairStages> Pair<W> {
+    /// Both lanes' storage, with `config` or the scheme's default controller.
+    pub(super) fn with_config(
         dim: usize,
         opts: StepOptions,
-        config: DopriConfig,
+        config: Option<DopriConfig>,
     ) -> Result<Self, IntegrateError> {
+        let config = config.unwrap_or_else(W::default_config);
         config.validate()?;
         let lane = LaneState {
-            core: Core::new(dim, opts, Interpolant::Dopri5)?,
+            core: Core::new(dim, opts, W::INTERPOLANT)?,
             y1: vec![0.0; dim],
             f1: vec![0.0; dim],
         };
-        let v = || vec![F64x2::splat(0.0); dim];
         Ok(Self {
             lanes: [lane.clone(), lane],
             config,
-            work: Work2 {
-                y: v(),
-                k1: v(),
-                k2: v(),
-                k3: v(),
-                k4: v(),
-                k5: v(),
-                k6: v(),
-                k7: v(),
-                y_stage: v(),
-                y_new: v(),
-            },
+            work: W::new(dim),
         })
     }
 
-    /// Starts a new trajectory in lane `lane` (0 or 1) at time `t0` (s) and state `y0`, as
-    /// [`DormandPrince45::reset`].
-    ///
-    /// # Errors
-    ///
-    /// As [`DormandPrince45::reset`].
-    ///
-    /// # Panics
-    ///
-    /// If `lane > 1`.
-    pub fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
-        self.lanes[lane].core.reset(t0, y0)
-    }
-
-    /// Time (s) and state of lane `lane`, as [`DormandPrince45::state`].
-    ///
-    /// # Panics
-    ///
-    /// If `lane > 1`.
-    #[must_use]
-    pub fn state(&self, lane: usize) -> (f64, &[f64]) {
-        let c = &self.lanes[lane].core;
-        (c.t, &c.y)
-    }
-
-    /// Counters of lane `lane` since its last reset.
-    ///
-    /// # Panics
-    ///
-    /// If `lane > 1`.
-    #[must_use]
-    pub fn stats(&self, lane: usize) -> Stats {
-        self.lanes[lane].core.stats
-    }
-
-    /// The interpolant of lane `lane`'s last accepted step, as [`DormandPrince45::dense`].
-    ///
-    /// # Panics
-    ///
-    /// If `lane > 1`.
-    #[must_use]
-    pub fn dense(&self, lane: usize) -> DenseStep<'_> {
-        self.lanes[lane].core.dense()
-    }
-
-    /// Integrates both lanes from their current states towards `t_end` (s), lane `j` with the
-    /// events `events[j]`, until each has stopped. Lane `j`'s result, state, interpolant and
-    /// counters are then bit for bit those of [`DormandPrince45::integrate`] from the same
-    /// state with the same options, events and no observer.
-    ///
-    /// Returns `None`, with both lanes in an unspecified state, if a paired evaluation
-    /// [`OdeSystem2::rhs2`] fails: it does not say which lane failed, so integrate both
-    /// alone to learn what happens to each.
-    pub fn integrate<S: OdeSystem2, E: EventSet>(
+    /// Readies each lane for a call towards `t_end`: the lanes that stop before their
+    /// first step (an error, or `t_end` already reached) in `done`, the others' start in
+    /// the stage vectors. Returns the time each lane idles at once stopped.
+    fn prepare<S: OdeSystem2, E: EventSet>(
         &mut self,
         sys: &mut S,
-        events: [&mut E; 2],
+        events: &mut [&mut E; 2],
         t_end: f64,
-    ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+        done: &mut [Option<Result<Stop, IntegrateError>>; 2],
+    ) -> [f64; 2] {
         let n = self.lanes[0].core.n;
-        let mut done: [Option<Result<Stop, IntegrateError>>; 2] = [None, None];
         for (j, lane) in self.lanes.iter_mut().enumerate() {
             let LaneState { core: c, y1, f1 } = lane;
-            match prepare_core(c, sys, t_end, 5.0, y1, f1) {
+            match prepare_core(c, sys, t_end, W::HINIT_ORDER, y1, f1) {
                 Err(e) => done[j] = Some(Err(e)),
                 Ok(false) => done[j] = Some(Ok(Stop::Reached { t: t_end })),
                 Ok(true) => {
                     c.tracker.begin(&mut *events[j], c.t, &c.y);
+                    let (y, k1) = self.work.y_k1();
                     for i in 0..n {
-                        set_lane(&mut self.work.y[i], j, c.y[i]);
-                        set_lane(&mut self.work.k1[i], j, c.k1[i]);
+                        set_lane(&mut y[i], j, c.y[i]);
+                        set_lane(&mut k1[i], j, c.k1[i]);
                     }
                 }
             }
@@ -256,23 +317,28 @@ impl DormandPrince45x2 {
         let mut t_idle = [self.lanes[0].core.t, self.lanes[1].core.t];
         for j in 0..2 {
             if done[j].is_some() && done[1 - j].is_none() {
-                let w = &mut self.work;
+                let (y, k1) = self.work.y_k1();
                 for i in 0..n {
-                    let (y, k1) = (w.y[i].to_array()[1 - j], w.k1[i].to_array()[1 - j]);
-                    set_lane(&mut w.y[i], j, y);
-                    set_lane(&mut w.k1[i], j, k1);
+                    let (yo, k1o) = (y[i].to_array()[1 - j], k1[i].to_array()[1 - j]);
+                    set_lane(&mut y[i], j, yo);
+                    set_lane(&mut k1[i], j, k1o);
                 }
                 t_idle[j] = self.lanes[1 - j].core.t;
             }
         }
-        let ctl = [0, 1].map(|j| {
-            Control::new(
-                &self.lanes[j].core,
-                &self.config,
-                t_end,
-                DormandPrince45::expo1,
-            )
-        });
+        t_idle
+    }
+
+    /// The paired solver's `integrate` (see [`DormandPrince45x2::integrate`]).
+    pub(super) fn integrate<S: OdeSystem2, E: EventSet>(
+        &mut self,
+        sys: &mut S,
+        mut events: [&mut E; 2],
+        t_end: f64,
+    ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+        let mut done: [Option<Result<Stop, IntegrateError>>; 2] = [None, None];
+        let mut t_idle = self.prepare(sys, &mut events, t_end, &mut done);
+        let ctl = [0, 1].map(|j| Control::new(&self.lanes[j].core, &self.config, t_end, W::expo1));
         let mut h = [0, 1].map(|j| self.lanes[j].core.h.min(ctl[j].hmax));
         loop {
             let mut planned = [None; 2];
@@ -301,18 +367,18 @@ impl DormandPrince45x2 {
                 &self.lanes[0].core.atol,
                 self.lanes[0].core.opts.tol.rel_tol,
             );
-            let err_sq =
-                with_small_dim!(n, m => self.work.attempt(sys, t, hv, atol, rtol, m)).ok()?;
+            let err_sq = self.work.attempt(sys, t, hv, atol, rtol).ok()?;
             // The controller's logarithm and exponential for both lanes at once (an idle
             // lane's are not used: it takes err = 1, which needs no fallback to `libm`).
             let err_in = [0, 1].map(|j| if planned[j].is_some() { err_sq[j] } else { 1.0 });
             let ln_err = (f64x2::splat(0.5) * ln_x2(f64x2::new(err_in))).to_array();
             let arg = [0, 1].map(|j| ctl[j].exponent(&self.lanes[j].core, ln_err[j]));
             let fac = exp_x2(f64x2::new(arg)).to_array();
+            let mut judged = [None; 2];
             for j in 0..2 {
                 let Some(p) = planned[j] else { continue };
                 let c = &mut self.lanes[j].core;
-                c.stats.n_rhs += 6;
+                c.stats.n_rhs += W::ATTEMPT_RHS;
                 let inv = ctl[j].safety() * fac[j];
                 match judge_with(c, &ctl[j], &p, err_sq[j], ln_err[j], inv, t_end) {
                     Judged::Reject { h: h_next } => h[j] = h_next,
@@ -320,24 +386,37 @@ impl DormandPrince45x2 {
                         t_new,
                         hnew,
                         reject,
-                    } => {
-                        if let Err(e) = self.work.accept(c, j, p.h, t_new) {
-                            done[j] = Some(Err(e));
-                            t_idle[j] = c.t;
-                            continue;
-                        }
-                        finish_accept(c, &ctl[j], &p, hnew, reject);
-                        // The stage vectors now hold the step's end, also after an event
-                        // rewinds the lane's state.
-                        t_idle[j] = c.t;
-                        if let Some((index, te)) = locate_event(c, &mut *events[j]) {
-                            done[j] = Some(Ok(Stop::Event { index, t: te }));
-                        } else if c.t == t_end {
-                            done[j] = Some(Ok(Stop::Reached { t: t_end }));
-                        } else {
-                            h[j] = c.h.min(ctl[j].hmax);
-                        }
-                    }
+                    } => judged[j] = Some((p, t_new, hnew, reject)),
+                }
+            }
+            if judged.iter().all(Option::is_none) {
+                continue;
+            }
+            let acc = judged.map(|a| a.map(|(p, t_new, ..)| (p.h, t_new)));
+            let [l0, l1] = &mut self.lanes;
+            let accepted = self
+                .work
+                .accept(sys, [&mut l0.core, &mut l1.core], acc, t)?;
+            for (j, res) in accepted.into_iter().enumerate() {
+                let Some((p, _, hnew, reject)) = judged[j] else {
+                    continue;
+                };
+                let c = &mut self.lanes[j].core;
+                if let Err(e) = res {
+                    done[j] = Some(Err(e));
+                    t_idle[j] = c.t;
+                    continue;
+                }
+                finish_accept(c, &ctl[j], &p, hnew, reject);
+                // The stage vectors now hold the step's end, also after an event
+                // rewinds the lane's state.
+                t_idle[j] = c.t;
+                if let Some((index, te)) = locate_event(c, &mut *events[j]) {
+                    done[j] = Some(Ok(Stop::Event { index, t: te }));
+                } else if c.t == t_end {
+                    done[j] = Some(Ok(Stop::Reached { t: t_end }));
+                } else {
+                    h[j] = c.h.min(ctl[j].hmax);
                 }
             }
         }
@@ -351,19 +430,96 @@ impl DormandPrince45x2 {
 
 /// Sets lane `j` of `v` to `x`.
 #[inline(always)]
-fn set_lane(v: &mut F64x2, j: usize, x: f64) {
+pub(super) fn set_lane(v: &mut F64x2, j: usize, x: f64) {
     let mut a = v.to_array();
     a[j] = x;
     *v = F64x2::new(a);
 }
 
-impl Work2 {
-    /// The stages of an attempt of size `h[j]` in each lane `j` from times `t`, for
-    /// `n == dim`: [`DormandPrince45`]'s stage sums and error norm (the same function),
-    /// lane by lane (`atol` and `rtol` are both lanes' tolerances). Returns the squared
-    /// error norm of each lane.
+/// The stages of both lanes' `DOPRI5` attempts, lane `j` of each entry belonging to lane
+/// `j`. `y` and `k1` mirror the lanes' `Core::y` and `Core::k1`.
+#[derive(Debug, Clone)]
+pub(super) struct Work2 {
+    y: Vec<F64x2>,
+    k1: Vec<F64x2>,
+    k2: Vec<F64x2>,
+    k3: Vec<F64x2>,
+    k4: Vec<F64x2>,
+    k5: Vec<F64x2>,
+    k6: Vec<F64x2>,
+    k7: Vec<F64x2>,
+    y_stage: Vec<F64x2>,
+    y_new: Vec<F64x2>,
+}
+
+impl PairStages for Work2 {
+    const HINIT_ORDER: f64 = 5.0;
+    const INTERPOLANT: Interpolant = Interpolant::Dopri5;
+    const ATTEMPT_RHS: usize = 6;
+
+    fn default_config() -> DopriConfig {
+        DopriConfig::dopri5()
+    }
+
+    #[inline(always)]
+    fn expo1(beta: f64) -> f64 {
+        DormandPrince45::expo1(beta)
+    }
+
+    fn new(dim: usize) -> Self {
+        let v = || vec![F64x2::splat(0.0); dim];
+        Self {
+            y: v(),
+            k1: v(),
+            k2: v(),
+            k3: v(),
+            k4: v(),
+            k5: v(),
+            k6: v(),
+            k7: v(),
+            y_stage: v(),
+            y_new: v(),
+        }
+    }
+
+    fn y_k1(&mut self) -> (&mut [F64x2], &mut [F64x2]) {
+        (&mut self.y, &mut self.k1)
+    }
+
+    /// [`DormandPrince45`]'s stage sums and error norm (the same function), lane by lane.
     #[inline(always)]
     fn attempt<S: OdeSystem2>(
+        &mut self,
+        sys: &mut S,
+        t: [f64; 2],
+        h: [f64; 2],
+        atol: &[f64],
+        rtol: f64,
+    ) -> Result<[f64; 2], RhsError> {
+        with_small_dim!(self.y.len(), n => self.attempt_n(sys, t, h, atol, rtol, n))
+    }
+
+    /// As [`DormandPrince45`]'s accept, lane by lane (no right-hand side to evaluate).
+    fn accept<S: OdeSystem2>(
+        &mut self,
+        _sys: &mut S,
+        cores: [&mut Core; 2],
+        acc: [Option<(f64, f64)>; 2],
+        _t: [f64; 2],
+    ) -> Option<[Result<(), IntegrateError>; 2]> {
+        let [c0, c1] = cores;
+        let [a0, a1] = acc;
+        Some([
+            a0.map_or(Ok(()), |(h, t_new)| self.accept_lane(c0, 0, h, t_new)),
+            a1.map_or(Ok(()), |(h, t_new)| self.accept_lane(c1, 1, h, t_new)),
+        ])
+    }
+}
+
+impl Work2 {
+    /// [`PairStages::attempt`] for `n == dim`.
+    #[inline(always)]
+    fn attempt_n<S: OdeSystem2>(
         &mut self,
         sys: &mut S,
         t: [f64; 2],
@@ -400,7 +556,13 @@ impl Work2 {
     /// Completes lane `j`'s accepted step of size `h` to `t_new` in its state `c`, as
     /// [`DormandPrince45`]'s accept: checks the new state, forms the dense output, takes
     /// the FSAL derivative as the next `k1` and advances.
-    fn accept(&mut self, c: &mut Core, j: usize, h: f64, t_new: f64) -> Result<(), IntegrateError> {
+    fn accept_lane(
+        &mut self,
+        c: &mut Core,
+        j: usize,
+        h: f64,
+        t_new: f64,
+    ) -> Result<(), IntegrateError> {
         with_small_dim!(c.n, n => if j == 0 {
             self.accept_n::<0>(c, h, t_new, n)
         } else {
@@ -408,7 +570,7 @@ impl Work2 {
         })
     }
 
-    /// [`Work2::accept`] for lane `J` and `n == c.n`. The dense output is formed in both
+    /// [`Work2::accept_lane`] for lane `J` and `n == c.n`. The dense output is formed in both
     /// lanes (the same expressions as the scalar code's) and lane `J` kept.
     #[inline(always)]
     fn accept_n<const J: usize>(
