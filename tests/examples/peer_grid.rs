@@ -1,21 +1,34 @@
 //! The benchmark peers' workload (the same problem run by boost::odeint, Rust ODE crates and
 //! scipy; see docs/performance.md): the two-link half-map on the 200 × 200 grid
 //! w1 ∈ [−8, 8], w2 ∈ [−16, 16], section at the first zero of θ̇₁, t ≤ 5 s, DOPRI5 at
-//! rtol = atol = TOL, one thread. Prints the peers' `RESULT` line so the run can
+//! rtol = atol = TOL, one thread (DOP853 with `--method dop853`). Prints the peers' `RESULT` line so the run can
 //! be appended to their results.log and tabulated side by side; with OUT, also writes the
 //! peers' per-map file (`i j event t* thd2 y_hand`).
 //!
-//! `cargo run --release -p gaitfind-acceptance --example peer_grid -- 1e-10 [threads] [points per axis] [OUT]`
+//! `cargo run --release -p gaitfind-acceptance --example peer_grid -- [--method M] 1e-10 [threads] [points per axis] [OUT]`
+//!
+//! `--method` (anywhere among the arguments) is the search's `method`: `dopri5` (default),
+//! `dop853` or `radau5`; it names the peer `gaitfind-M-tTHREADS`.
 
 use std::io::Write;
 use std::num::NonZeroUsize;
 use std::time::Instant;
 
 use gaitfind_acceptance::{model, search_spec};
+use gaitfind_dynamics::ode::Method;
 use gaitfind_search::{Axis, GridKind, GridScan, HalfMap, ModelHalfMap, Par};
 
 fn main() {
-    let mut args = std::env::args().skip(1);
+    let mut all: Vec<String> = std::env::args().skip(1).collect();
+    let method = match all.iter().position(|a| a == "--method") {
+        Some(i) => {
+            let name = all.get(i + 1).expect("--method needs a value").clone();
+            all.drain(i..i + 2);
+            name
+        }
+        None => "dopri5".to_string(),
+    };
+    let mut args = all.into_iter();
     let tol: f64 = args.next().map_or(1e-10, |s| s.parse().expect("tolerance"));
     let threads: usize = args.next().map_or(1, |s| s.parse().expect("threads"));
     let n: usize = args
@@ -26,6 +39,12 @@ fn main() {
     let mut spec = search_spec("two_link", "k1");
     spec.grid.kind = GridKind::Unknowns;
     spec.tolerance = Some(tol);
+    spec.method = Some(match method.as_str() {
+        "dopri5" => Method::Dopri5,
+        "dop853" => Method::Dop853,
+        "radau5" => Method::Radau5,
+        other => panic!("--method {other}: expected dopri5, dop853 or radau5"),
+    });
     let map = ModelHalfMap::new(&m, "peer", &spec).expect("valid search");
     let grid = GridScan {
         axes: vec![
@@ -79,7 +98,7 @@ fn main() {
         }
     }
     println!(
-        "RESULT peer=gaitfind-dopri5-t{threads} tol={tol} mode=grid maps={maps} events={events} wall_s={wall:.6} maps_per_s={:.3} rhs_per_map={:.3} sum_t={st:.12} sum_abs_thd2={sd:.12} sum_yhand={sy:.12}",
+        "RESULT peer=gaitfind-{method}-t{threads} tol={tol} mode=grid maps={maps} events={events} wall_s={wall:.6} maps_per_s={:.3} rhs_per_map={:.3} sum_t={st:.12} sum_abs_thd2={sd:.12} sum_yhand={sy:.12}",
         maps as f64 / wall,
         n_rhs as f64 / maps as f64
     );

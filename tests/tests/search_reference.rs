@@ -3,6 +3,7 @@
 use std::num::NonZeroUsize;
 
 use gaitfind_acceptance::{half_map, model, model_with};
+use gaitfind_dynamics::ode::Method;
 use gaitfind_search::{
     default_grid, search, HalfMap, Newton, Par, PointFailure, SearchOptions, Travel,
 };
@@ -143,19 +144,24 @@ fn scan_is_bitwise_identical_for_one_and_two_threads() {
 
 #[test]
 fn scans_in_pairs_equal_single_point_evaluations() {
-    // A scan hands its points to `HalfMap::eval2` two at a time; single-phase DOPRI5
-    // searches integrate the two side by side (`DormandPrince45x2`). Every point must be
-    // bit for bit what `eval` gives it alone. Odd grids leave one point to `eval`.
-    for (file, search, dims) in [
-        ("two_link", "k1", &[37, 23][..]),
-        ("two_link", "k3", &[9, 8]),
-        ("rigid_body_arm", "continuous", &[7, 9]),
-        ("walker", "step", &[6, 7]),
-        ("rimless_wheel", "transfer", &[5]),
-        ("three_link", "ricochet", &[3, 3, 3]),
+    // A scan hands its points to `HalfMap::eval2` two at a time; single-phase DOPRI5 and
+    // DOP853 searches integrate the two side by side (`DormandPrince45x2`,
+    // `DormandPrince853x2`). Every point must be bit for bit what `eval` gives it alone.
+    // Odd grids leave one point to `eval`.
+    for (file, search, dims, method) in [
+        ("two_link", "k1", &[37, 23][..], Method::Dopri5),
+        ("two_link", "k3", &[9, 8], Method::Dopri5),
+        ("rigid_body_arm", "continuous", &[7, 9], Method::Dopri5),
+        ("walker", "step", &[6, 7], Method::Dopri5),
+        ("rimless_wheel", "transfer", &[5], Method::Dopri5),
+        ("three_link", "ricochet", &[3, 3, 3], Method::Dopri5),
+        ("two_link", "k1", &[37, 23], Method::Dop853),
+        ("two_link", "k3", &[9, 8], Method::Dop853),
+        ("walker", "step", &[6, 7], Method::Dop853),
+        ("three_link", "ricochet", &[3, 3, 3], Method::Dop853),
     ] {
         let m = model(file);
-        let map = half_map(file, &m, search);
+        let map = half_map(file, &m, search).with_method(method);
         let mut dims = dims.to_vec();
         dims.resize(map.n_unknowns(), 4);
         let grid = default_grid(&map, Some(&dims)).unwrap();
@@ -189,6 +195,31 @@ fn scans_in_pairs_equal_single_point_evaluations() {
             "{file}.{search}: most points have values ({ok})"
         );
     }
+}
+
+#[test]
+fn a_dop853_search_gives_the_same_scan_and_solutions_paired_as_unpaired() {
+    // The two-link search at DOP853, its scan integrated in SIMD pairs and one point at a
+    // time: the same scan (every residual and section time to the bit), the same Newton
+    // runs and the same solutions.
+    let m = model("two_link");
+    let paired = half_map("two_link", &m, "k1").with_method(Method::Dop853);
+    let unpaired = paired.unpaired();
+    let grid = default_grid(&paired, Some(&[41, 33])).unwrap();
+    let run = |map| search(map, Some(&grid), &[], &opts(Par::Seq), &|_| {}).unwrap();
+    let (a, b) = (run(&paired), run(&unpaired));
+    let (sa, sb) = (a.scan.as_ref().unwrap(), b.scan.as_ref().unwrap());
+    assert_eq!(sa.points.len(), 41 * 33);
+    for (p, q) in sa.points.iter().zip(&sb.points) {
+        assert_eq!(format!("{p:?}"), format!("{q:?}"), "point {}", p.index);
+        if let (Ok((r1, t1)), Ok((r2, t2))) = (&p.outcome, &q.outcome) {
+            assert_eq!(t1.to_bits(), t2.to_bits());
+            assert!(r1.iter().zip(r2).all(|(u, v)| u.to_bits() == v.to_bits()));
+        }
+    }
+    assert_eq!(format!("{:?}", a.newton), format!("{:?}", b.newton));
+    assert!(!a.solutions.is_empty(), "the scan finds gaits");
+    assert_eq!(format!("{:?}", a.solutions), format!("{:?}", b.solutions));
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! deterministic: every point is computed independently from a reset integrator, and
 //! results are collected in grid order, so the output is bitwise identical for any
 //! thread count. Points go to the map two at a time ([`HalfMap::eval2`]), always the same
-//! pairs of grid neighbours; a [`ModelHalfMap`](crate::ModelHalfMap) of one DOPRI5 phase
+//! pairs of grid neighbours; a [`ModelHalfMap`](crate::ModelHalfMap) of one DOPRI5 or DOP853 phase
 //! integrates the two side by side in SIMD lanes, each with the bits it gets alone.
 //!
 //! From a scan come Newton seeds (cells in which every residual component changes sign)

@@ -119,6 +119,7 @@ impl ModelHalfMap {
             tol,
             method: spec.method.unwrap_or(Method::Dopri5),
             max_vars,
+            paired: true,
         })
     }
 

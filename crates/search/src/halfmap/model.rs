@@ -81,6 +81,9 @@ pub struct ModelHalfMap {
     pub(super) tol: f64,
     pub(super) method: Method,
     pub(super) max_vars: usize,
+    /// Whether single-phase DOPRI5 and DOP853 searches integrate two points side by side
+    /// ([`HalfMap::eval2`]); see [`unpaired`](Self::unpaired).
+    pub(super) paired: bool,
 }
 
 impl ModelHalfMap {
@@ -130,6 +133,15 @@ impl ModelHalfMap {
                 },
             ))
         }
+    }
+
+    /// The same half-map integrating the two points of [`HalfMap::eval2`] one after the
+    /// other instead of side by side: the same results bit for bit, more slowly (for
+    /// tests and timings of the pairing).
+    pub fn unpaired(&self) -> Self {
+        let mut s = self.clone();
+        s.paired = false;
+        s
     }
 
     /// The same half-map with another integration method.

@@ -1,4 +1,4 @@
-//! Two points of a single-phase DOPRI5 search integrated side by side
+//! Two points of a single-phase DOPRI5 or DOP853 search integrated side by side
 //! ([`HalfMap::eval2`]): the paired integrator takes both points' steps in one pass, and
 //! each lane's result is bit for bit that of its own run.
 

@@ -1,7 +1,10 @@
 //! The scratch of one thread ([`HalfMapWorkspace`]): the integrators of every phase and
 //! of the paired run, and the buffers of start states, derivatives and results.
 
-use gaitfind_dynamics::ode::{DormandPrince45x2, Method, Solver, Stats, Tolerances};
+use gaitfind_dynamics::ode::{
+    DormandPrince45x2, DormandPrince853x2, EventSet, IntegrateError, Method, OdeSystem2, Solver,
+    Stats, Stop, Tolerances,
+};
 use gaitfind_dynamics::{Dual, MultibodySystem, VariationalSystem, Workspace};
 
 use super::event::SectionEvent;
@@ -17,10 +20,64 @@ pub(super) struct PhaseWorkspace {
     pub(super) event: SectionEvent,
 }
 
+/// The paired integrator of the search's method.
+#[derive(Debug)]
+pub(super) enum PairSolver {
+    Dopri5(DormandPrince45x2),
+    Dop853(DormandPrince853x2),
+}
+
+impl PairSolver {
+    /// The pair for `method` (DOPRI5 or DOP853) for systems of dimension `dim` at
+    /// tolerance `tol`; `None` for a method without one.
+    fn new(method: Method, dim: usize, tol: f64) -> Option<Self> {
+        let opts = method.default_options(tol, tol);
+        let valid = "invariant: tolerance validated in new()";
+        match method {
+            Method::Dopri5 => Some(Self::Dopri5(
+                DormandPrince45x2::new(dim, opts).expect(valid),
+            )),
+            Method::Dop853 => Some(Self::Dop853(
+                DormandPrince853x2::new(dim, opts).expect(valid),
+            )),
+            Method::Radau5 => None,
+        }
+    }
+
+    /// `reset` of the pair.
+    pub(super) fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
+        match self {
+            Self::Dopri5(p) => p.reset(lane, t0, y0),
+            Self::Dop853(p) => p.reset(lane, t0, y0),
+        }
+    }
+
+    /// `state` of the pair.
+    pub(super) fn state(&self, lane: usize) -> (f64, &[f64]) {
+        match self {
+            Self::Dopri5(p) => p.state(lane),
+            Self::Dop853(p) => p.state(lane),
+        }
+    }
+
+    /// `integrate` of the pair.
+    pub(super) fn integrate<S: OdeSystem2, E: EventSet>(
+        &mut self,
+        sys: &mut S,
+        events: [&mut E; 2],
+        t_end: f64,
+    ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+        match self {
+            Self::Dopri5(p) => p.integrate(sys, events, t_end),
+            Self::Dop853(p) => p.integrate(sys, events, t_end),
+        }
+    }
+}
+
 /// The integrator and events of [`HalfMap::eval2`] on two points side by side.
 #[derive(Debug)]
 pub(super) struct PairWorkspace {
-    pub(super) solver: DormandPrince45x2,
+    pub(super) solver: PairSolver,
     pub(super) events: [SectionEvent; 2],
 }
 
@@ -28,7 +85,7 @@ pub(super) struct PairWorkspace {
 #[derive(Debug)]
 pub struct HalfMapWorkspace {
     pub(super) phases: Vec<PhaseWorkspace>,
-    /// For single-phase DOPRI5 searches.
+    /// For single-phase DOPRI5 and DOP853 searches.
     pub(super) pair: Option<PairWorkspace>,
     pub(super) y0: Vec<f64>,
     pub(super) yv: Vec<f64>,
@@ -82,7 +139,7 @@ impl HalfMapWorkspace {
 
 impl ModelHalfMap {
     /// A fresh workspace: integrators for every phase (and for two points side by side in
-    /// a single-phase DOPRI5 search), buffers sized for the largest phase.
+    /// a single-phase DOPRI5 or DOP853 search), buffers sized for the largest phase.
     pub(super) fn new_workspace(&self) -> HalfMapWorkspace {
         let nu = self.n_unknowns();
         let tol = Tolerances::scalar(self.solver_tol(), self.solver_tol());
@@ -116,20 +173,18 @@ impl ModelHalfMap {
             .expect("invariant")
             .eom
             .clone();
-        let pair = match (self.method, &self.phases[..]) {
-            (Method::Dopri5, [p]) => {
+        let pair = match &self.phases[..] {
+            [p] if self.paired => {
                 let event = || {
                     SectionEvent::new(p.qeom.clone(), p.exit.clone(), p.exit_spec, &vec![0.0; nu])
                         .with_when(p.exit_when.clone())
                 };
-                Some(PairWorkspace {
-                    solver: DormandPrince45x2::new(
-                        2 * p.eom.n_coords(),
-                        Method::Dopri5.default_options(self.solver_tol(), self.solver_tol()),
-                    )
-                    .expect("invariant: tolerance validated in new()"),
-                    events: [event(), event()],
-                })
+                PairSolver::new(self.method, 2 * p.eom.n_coords(), self.solver_tol()).map(
+                    |solver| PairWorkspace {
+                        solver,
+                        events: [event(), event()],
+                    },
+                )
             }
             _ => None,
         };
