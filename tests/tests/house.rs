@@ -35,10 +35,7 @@ const MAX_FN_LINES: usize = 150;
 /// The functions allowed to be longer: line-by-line transcriptions of Hairer's Fortran step
 /// functions, kept in the shape of the original so they can be compared with it. Each entry
 /// is (file under the repository root, function name).
-const LONG_FN_ALLOWED: &[(&str, &str)] = &[
-    // DOP853's twelve stages, error estimate and step proposal (Hairer's `dp86co` core).
-    ("crates/dynamics/src/ode/dop853.rs", "attempt"),
-];
+const LONG_FN_ALLOWED: &[(&str, &str)] = &[];
 
 fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

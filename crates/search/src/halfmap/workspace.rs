@@ -23,8 +23,10 @@ pub(super) struct PhaseWorkspace {
 /// The paired integrator of the search's method.
 #[derive(Debug)]
 pub(super) enum PairSolver {
-    Dopri5(DormandPrince45x2),
-    Dop853(DormandPrince853x2),
+    // Boxed: the two pairs' inline state differs by a few hundred bytes, and a pair is
+    // built once per workspace, so the indirection costs nothing per step.
+    Dopri5(Box<DormandPrince45x2>),
+    Dop853(Box<DormandPrince853x2>),
 }
 
 impl PairSolver {
@@ -34,12 +36,12 @@ impl PairSolver {
         let opts = method.default_options(tol, tol);
         let valid = "invariant: tolerance validated in new()";
         match method {
-            Method::Dopri5 => Some(Self::Dopri5(
+            Method::Dopri5 => Some(Self::Dopri5(Box::new(
                 DormandPrince45x2::new(dim, opts).expect(valid),
-            )),
-            Method::Dop853 => Some(Self::Dop853(
+            ))),
+            Method::Dop853 => Some(Self::Dop853(Box::new(
                 DormandPrince853x2::new(dim, opts).expect(valid),
-            )),
+            ))),
             Method::Radau5 => None,
         }
     }
