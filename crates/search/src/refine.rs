@@ -367,10 +367,10 @@ mod tests {
 
     #[test]
     fn a_refined_scan_finds_the_uniform_scans_cells_with_fewer_points() {
-        // x² − 0.8, y² − 0.8, z² − 0.8 on 41³ points: eight roots (±0.894…, …), none on a
+        // x² − 0.8, y² − 0.8, z² − 0.8 on 65³ points: eight roots (±0.894…, …), none on a
         // grid plane, so each lies in one cell.
         let map = Squares::new(3, 0.8);
-        let grid = cube(41);
+        let grid = cube(65);
         let uniform = grid.run(&map, Par::Seq, &|_| {}).unwrap();
         let refined = grid.run_refined(&map, Par::Seq, &|_| {}).unwrap();
         assert_eq!(refined.seed_cells(), uniform.seed_cells());
@@ -378,7 +378,7 @@ mod tests {
         let r = refined.refinement.as_ref().unwrap();
         assert_eq!(r.points(), refined.points.len());
         assert!(refined.points.len() * 4 < uniform.points.len(), "{r:?}");
-        assert_eq!(r.levels.first().unwrap().strides, vec![4, 4, 4]);
+        assert_eq!(r.levels.first().unwrap().strides, vec![8, 8, 8]);
         assert_eq!(r.levels.last().unwrap().strides, vec![1, 1, 1]);
         // Every evaluated point has the uniform scan's value.
         for p in &refined.points {
