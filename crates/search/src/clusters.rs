@@ -12,8 +12,11 @@
 //! (never of the order in which threads finish), so the shards of a scan, merged, give the
 //! solves of an unsharded run.
 
+use rayon::prelude::*;
+
+use crate::error::SearchError;
 use crate::newton::NewtonReport;
-use crate::scan::GridScan;
+use crate::scan::{thread_pool, GridScan, Par};
 
 /// The clusters of `bases` (the first corners of sign-change cells of `grid`, ascending):
 /// cells sharing a face are in one cluster. Each cluster lists indices into `bases`,
@@ -58,20 +61,29 @@ pub fn cell_clusters(grid: &GridScan, bases: &[usize]) -> Vec<Vec<usize>> {
 }
 
 /// Newton from the sign-change cells `cells` (`(base, start)` in grid order, the starts
-/// in grid coordinates), a cluster ([`cell_clusters`]) at a time: each round solves, in
-/// every cluster not yet settled, its next cells in grid order (one in the first two
-/// rounds, then twice as many each round), through `solve` (given indices into `cells`,
-/// it returns their solves in that order). A cluster is settled when one of its solves
-/// converged to a point within one cell spacing of the cluster's cells on every axis.
-/// Returns each cell's solve, `None` for the cells left out.
+/// in grid coordinates), a cluster ([`cell_clusters`]) at a time: each cluster solves its
+/// cells in grid order in batches (one cell in each of the first two, then twice as many
+/// each time), through `solve` (which solves cell `i`, an index into `cells`, with one
+/// thread's `workspace`), until it is settled: one of its solves converged to a point
+/// within one cell spacing of the cluster's cells on every axis. Returns each cell's solve,
+/// `None` for the cells left out.
+///
+/// A cluster's batches depend on its own solves only, so clusters run side by side with
+/// `par` (the cells of a batch too) and the cells solved do not depend on the thread count
+/// or on which solve finishes first.
 ///
 /// # Errors
-/// What `solve` returns.
-pub fn solve_clustered<E>(
+/// What `solve` returns, or [`SearchError::Invalid`] when the thread pool cannot be built.
+pub fn solve_clustered<W, E>(
     grid: &GridScan,
     cells: &[(usize, Vec<f64>)],
-    mut solve: impl FnMut(&[usize]) -> Result<Vec<NewtonReport>, E>,
-) -> Result<Vec<Option<NewtonReport>>, E> {
+    par: Par,
+    workspace: impl Fn() -> W + Sync + Send,
+    solve: impl Fn(usize, &mut W) -> Result<NewtonReport, E> + Sync + Send,
+) -> Result<Vec<Option<NewtonReport>>, E>
+where
+    E: Send + From<SearchError>,
+{
     let bases: Vec<usize> = cells.iter().map(|c| c.0).collect();
     let clusters = cell_clusters(grid, &bases);
     let spacing: Vec<f64> = grid
@@ -79,65 +91,120 @@ pub fn solve_clustered<E>(
         .iter()
         .map(|a| (a.hi - a.lo) / (a.points - 1) as f64)
         .collect();
-    // Each cluster's box: its cells' centres, grown by one spacing.
-    let boxes: Vec<Vec<(f64, f64)>> = clusters
-        .iter()
-        .map(|members| {
-            (0..spacing.len())
-                .map(|k| {
-                    let (lo, hi) =
-                        members
-                            .iter()
-                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
-                                let v = cells[i].1[k];
-                                (l.min(v), h.max(v))
-                            });
-                    (lo - spacing[k].abs(), hi + spacing[k].abs())
-                })
-                .collect()
-        })
-        .collect();
-    let inside = |c: usize, x: &[f64]| {
-        x.iter()
-            .zip(&boxes[c])
-            .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+    let batch = Batch {
+        parallel: par != Par::Seq,
+        workspace: &workspace,
+        solve: &solve,
+    };
+    let settle = |members: &Vec<usize>| {
+        let cluster_box = cluster_box(cells, members, &spacing);
+        let inside = |x: &[f64]| {
+            x.iter()
+                .zip(&cluster_box)
+                .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+        };
+        let mut solved: Vec<(usize, NewtonReport)> = Vec::new();
+        let (mut next, mut size, mut round) = (0usize, 1usize, 0usize);
+        while next < members.len() {
+            let end = (next + size).min(members.len());
+            let take = &members[next..end];
+            solved.extend(take.iter().copied().zip(batch.run(take)?));
+            next = end;
+            if solved.iter().any(|(_, nr)| nr.converged() && inside(&nr.x)) {
+                break;
+            }
+            round += 1;
+            if round >= 2 {
+                size *= 2;
+            }
+        }
+        Ok::<_, E>(solved)
+    };
+    let per_cluster: Vec<Vec<(usize, NewtonReport)>> = match par {
+        Par::Seq => clusters.iter().map(settle).collect::<Result<_, E>>()?,
+        Par::Threads(t) => {
+            thread_pool(t)?.install(|| clusters.par_iter().map(settle).collect::<Result<_, E>>())?
+        }
     };
     let mut out: Vec<Option<NewtonReport>> = vec![None; cells.len()];
-    let mut next = vec![0usize; clusters.len()];
-    let mut open: Vec<usize> = (0..clusters.len()).collect();
-    let mut batch = 1usize;
-    let mut round = 0usize;
-    while !open.is_empty() {
-        let mut take: Vec<usize> = Vec::new();
-        for &c in &open {
-            let end = (next[c] + batch).min(clusters[c].len());
-            take.extend_from_slice(&clusters[c][next[c]..end]);
-            next[c] = end;
-        }
-        take.sort_unstable();
-        let solved = solve(&take)?;
-        for (i, nr) in take.into_iter().zip(solved) {
-            out[i] = Some(nr);
-        }
-        open.retain(|&c| {
-            let settled = clusters[c][..next[c]].iter().any(|&i| {
-                out[i]
-                    .as_ref()
-                    .is_some_and(|nr| nr.converged() && inside(c, &nr.x))
-            });
-            !settled && next[c] < clusters[c].len()
-        });
-        round += 1;
-        if round >= 2 {
-            batch *= 2;
-        }
+    for (i, nr) in per_cluster.into_iter().flatten() {
+        out[i] = Some(nr);
     }
     Ok(out)
 }
 
+/// Newton from every cell of `cells` with `par`, the solves in the order of the cells.
+///
+/// # Errors
+/// What `solve` returns, or [`SearchError::Invalid`] when the thread pool cannot be built.
+pub(crate) fn solve_every<W, E>(
+    n: usize,
+    par: Par,
+    workspace: impl Fn() -> W + Sync + Send,
+    solve: impl Fn(usize, &mut W) -> Result<NewtonReport, E> + Sync + Send,
+) -> Result<Vec<NewtonReport>, E>
+where
+    E: Send + From<SearchError>,
+{
+    let all: Vec<usize> = (0..n).collect();
+    let batch = Batch {
+        parallel: par != Par::Seq,
+        workspace: &workspace,
+        solve: &solve,
+    };
+    match par {
+        Par::Seq => batch.run(&all),
+        Par::Threads(t) => thread_pool(t)?.install(|| batch.run(&all)),
+    }
+}
+
+/// A cluster's box: its cells' starts, grown by one spacing on each axis.
+fn cluster_box(cells: &[(usize, Vec<f64>)], members: &[usize], spacing: &[f64]) -> Vec<(f64, f64)> {
+    (0..spacing.len())
+        .map(|k| {
+            let (lo, hi) = members
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
+                    let v = cells[i].1[k];
+                    (l.min(v), h.max(v))
+                });
+            (lo - spacing[k].abs(), hi + spacing[k].abs())
+        })
+        .collect()
+}
+
+/// Solves batches of cells, in the current thread pool when `parallel`.
+struct Batch<'a, WF, SF> {
+    parallel: bool,
+    workspace: &'a WF,
+    solve: &'a SF,
+}
+
+impl<WF, SF> Batch<'_, WF, SF> {
+    /// The solves of `take`, in its order.
+    fn run<W, E>(&self, take: &[usize]) -> Result<Vec<NewtonReport>, E>
+    where
+        WF: Fn() -> W + Sync,
+        SF: Fn(usize, &mut W) -> Result<NewtonReport, E> + Sync,
+        E: Send,
+    {
+        if self.parallel {
+            take.par_iter()
+                .map_init(self.workspace, |ws, &i| (self.solve)(i, ws))
+                .collect()
+        } else {
+            let mut ws = (self.workspace)();
+            take.iter().map(|&i| (self.solve)(i, &mut ws)).collect()
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use std::sync::Mutex;
+
     use super::{cell_clusters, solve_clustered};
+    use crate::error::SearchError;
     use crate::newton::{Newton, NewtonReport, NewtonStatus};
     use crate::report::{cell_starts, distinct, solve_starts};
     use crate::scan::{Axis, GridScan, Par};
@@ -167,16 +234,21 @@ mod tests {
         let clusters = cell_clusters(&g, &bases);
         assert_eq!(clusters.len(), 4, "{clusters:?}");
         assert!(clusters.iter().all(|c| c.len() == 4), "{clusters:?}");
-        let mut asked = Vec::new();
-        let solves = solve_clustered(&g, &cells, |idx| {
-            asked.push(idx.to_vec());
-            let xs: Vec<Vec<f64>> = idx.iter().map(|&i| cells[i].1.clone()).collect();
-            solve_starts(&map, &xs, &Newton::default(), Par::Seq)
-        })
+        let asked = Mutex::new(Vec::new());
+        let solves = solve_clustered(
+            &g,
+            &cells,
+            Par::Seq,
+            || (),
+            |i, ws| {
+                asked.lock().unwrap().push(i);
+                Ok::<_, SearchError>(Newton::default().solve(&map, &cells[i].1, ws))
+            },
+        )
         .unwrap();
-        // One round: the first cell of each cluster, each converging inside its cluster.
-        assert_eq!(asked.len(), 1, "{asked:?}");
-        assert_eq!(asked[0], clusters.iter().map(|c| c[0]).collect::<Vec<_>>());
+        // The first cell of each cluster, each converging inside its cluster.
+        let asked = asked.into_inner().unwrap();
+        assert_eq!(asked, clusters.iter().map(|c| c[0]).collect::<Vec<_>>());
         let kept: Vec<NewtonReport> = solves.into_iter().flatten().collect();
         assert_eq!(kept.len(), 4);
         let all: Vec<Vec<f64>> = cells.iter().map(|c| c.1.clone()).collect();
@@ -209,21 +281,35 @@ mod tests {
         let cells: Vec<(usize, Vec<f64>)> = (0..5)
             .map(|j| (9 + 1 + j, vec![-2.0 + 1.5 * h, -2.0 + (1.5 + j as f64) * h]))
             .collect();
-        let mut asked = Vec::new();
-        let solves = solve_clustered(&g, &cells, |idx| {
-            asked.push(idx.to_vec());
-            Ok::<_, ()>(
-                idx.iter()
-                    .map(|&i| match i {
-                        0 => report(cells[0].1.clone(), NewtonStatus::Stalled),
-                        1 => report(vec![1.9, 1.9], NewtonStatus::Converged),
-                        _ => report(cells[i].1.clone(), NewtonStatus::Converged),
-                    })
-                    .collect(),
-            )
-        })
+        let answer = |i: usize| match i {
+            0 => report(cells[0].1.clone(), NewtonStatus::Stalled),
+            1 => report(vec![1.9, 1.9], NewtonStatus::Converged),
+            _ => report(cells[i].1.clone(), NewtonStatus::Converged),
+        };
+        let asked = Mutex::new(Vec::new());
+        let solves = solve_clustered(
+            &g,
+            &cells,
+            Par::Seq,
+            || (),
+            |i, _: &mut ()| {
+                asked.lock().unwrap().push(i);
+                Ok::<_, SearchError>(answer(i))
+            },
+        )
         .unwrap();
-        assert_eq!(asked, vec![vec![0], vec![1], vec![2, 3]]);
+        // Batches [0], [1], [2, 3]: the third settles the cluster.
+        assert_eq!(asked.into_inner().unwrap(), vec![0, 1, 2, 3]);
+        // On two threads, the same cells (their order of solving is the pool's).
+        let two = solve_clustered(
+            &g,
+            &cells,
+            Par::Threads(std::num::NonZeroUsize::new(2).unwrap()),
+            || (),
+            |i, _: &mut ()| Ok::<_, SearchError>(answer(i)),
+        )
+        .unwrap();
+        assert_eq!(two, solves);
         assert_eq!(
             solves.iter().map(Option::is_some).collect::<Vec<_>>(),
             [true, true, true, true, false]

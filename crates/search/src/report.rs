@@ -7,7 +7,7 @@ use std::time::Instant;
 use gaitfind_dynamics::ode::{DenseStep, StepObserver};
 use rayon::prelude::*;
 
-use crate::clusters::solve_clustered;
+use crate::clusters::{solve_clustered, solve_every};
 use crate::error::SearchError;
 use crate::halfmap::{HalfMap, ModelHalfMap};
 use crate::newton::{Newton, NewtonReport};
@@ -590,10 +590,14 @@ pub fn search(
     let (starts, newton) = match (&scan, grid) {
         (Some(scan), Some(g)) => {
             let cells = cell_starts(map, &scan.seed_cells());
-            solve_cells(map, g, &cells, |idx| {
-                let xs: Vec<Vec<f64>> = idx.iter().map(|&i| cells[i].1.clone()).collect();
-                solve_starts(&counted, &xs, &opts.newton, opts.par)
-            })?
+            solve_cells(
+                map,
+                g,
+                &cells,
+                opts.par,
+                || Box::new(counted.workspace()),
+                |i, ws| Ok::<_, SearchError>(opts.newton.solve(&counted, &cells[i].1, ws)),
+            )?
         }
         _ => {
             let newton = solve_starts(&counted, &starts, &opts.newton, opts.par)?;
@@ -702,26 +706,34 @@ pub fn cell_starts<M: HalfMap>(map: &M, cells: &[SeedCell]) -> Vec<(usize, Vec<f
 /// Newton from the sign-change cells `cells` of a scan of `grid` ([`cell_starts`], in
 /// grid order), as [`search`] runs it: for a square system (as many conditions as
 /// unknowns) on a grid of the unknowns, cluster by cluster of neighbouring cells
-/// ([`solve_clustered`]), leaving out the cells of a cluster whose root another of its
-/// cells has found; otherwise from every cell. `solve` returns the solves of the cells it
-/// is given (indices into `cells`, ascending), in that order. Returns the starts solved
-/// from and their solves, in grid order.
+/// ([`solve_clustered`], the clusters side by side), leaving out the cells of a cluster
+/// whose root another of its cells has found; otherwise from every cell. `solve` solves
+/// cell `i` (an index into `cells`) with one thread's `workspace`; `par` says how many
+/// threads. Returns the starts solved from and their solves, in grid order; which cells are
+/// solved does not depend on `par`.
 ///
 /// # Errors
-/// What `solve` returns.
-pub fn solve_cells<E>(
+/// What `solve` returns, or [`SearchError::Invalid`] when the thread pool cannot be built.
+pub fn solve_cells<W, E>(
     map: &ModelHalfMap,
     grid: &GridScan,
     cells: &[(usize, Vec<f64>)],
-    mut solve: impl FnMut(&[usize]) -> Result<Vec<NewtonReport>, E>,
-) -> Result<(Vec<Vec<f64>>, Vec<NewtonReport>), E> {
+    par: Par,
+    workspace: impl Fn() -> W + Sync + Send,
+    solve: impl Fn(usize, &mut W) -> Result<NewtonReport, E> + Sync + Send,
+) -> Result<(Vec<Vec<f64>>, Vec<NewtonReport>), E>
+where
+    E: Send + From<SearchError>,
+{
     let clustered = map.n_unknowns() == map.n_conditions()
         && map.spec().grid.kind == crate::spec::GridKind::Unknowns;
     let solves: Vec<Option<NewtonReport>> = if clustered {
-        solve_clustered(grid, cells, solve)?
+        solve_clustered(grid, cells, par, workspace, solve)?
     } else {
-        let all: Vec<usize> = (0..cells.len()).collect();
-        solve(&all)?.into_iter().map(Some).collect()
+        solve_every(cells.len(), par, workspace, solve)?
+            .into_iter()
+            .map(Some)
+            .collect()
     };
     Ok(cells
         .iter()

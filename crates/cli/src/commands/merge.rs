@@ -10,11 +10,12 @@
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
 use gaitfind_search::{
-    cell_starts, finish_search, solve_cells, solve_starts, CountingMap, NewtonReport, ScanReport,
+    cell_starts, finish_search, solve_cells, CountingMap, HalfMap, NewtonReport, ScanReport,
     SearchTimings,
 };
 use serde_json::Value;
@@ -274,26 +275,25 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
     }
     let t_newton = Instant::now();
     let counted = CountingMap::new(map);
-    let mut solved_here = 0;
-    let (starts, newton) = solve_cells(map, grid, &all, |idx| {
-        let xs: Vec<Vec<f64>> = idx
-            .iter()
-            .filter(|&&i| known[i].is_none())
-            .map(|&i| all[i].1.clone())
-            .collect();
-        solved_here += xs.len();
-        let mut fresh = solve_starts(&counted, &xs, &c.options.newton, c.options.par)
-            .map_err(|e| coded(INVALID_INPUT, e))?
-            .into_iter();
-        Ok::<_, anyhow::Error>(
-            idx.iter()
-                .map(|&i| match &known[i] {
-                    Some(nr) => nr.clone(),
-                    None => fresh.next().expect("one solve per straddling cell"),
-                })
-                .collect(),
-        )
-    })?;
+    let solved_here = AtomicUsize::new(0);
+    let (starts, newton) = solve_cells(
+        map,
+        grid,
+        &all,
+        c.options.par,
+        || Box::new(counted.workspace()),
+        |i, ws| {
+            Ok::<_, anyhow::Error>(match &known[i] {
+                Some(nr) => nr.clone(),
+                None => {
+                    solved_here.fetch_add(1, Ordering::Relaxed);
+                    c.options.newton.solve(&counted, &all[i].1, ws)
+                }
+            })
+        },
+    )
+    .map_err(|e| coded(INVALID_INPUT, e))?;
+    let solved_here = solved_here.into_inner();
     let timings = SearchTimings {
         newton_seconds: t_newton.elapsed().as_secs_f64(),
         newton_maps: counted.maps(),

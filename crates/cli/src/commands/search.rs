@@ -9,7 +9,7 @@ use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
     cell_starts, distinct_solves, finish_search, search, solve_cells, solve_starts, CountingMap,
-    GaitReport, GridScan, ModelHalfMap, NewtonStatus, Progress, ScanReport, SearchOptions,
+    GaitReport, GridScan, HalfMap, ModelHalfMap, NewtonStatus, Progress, ScanReport, SearchOptions,
     SearchReport, SearchTimings, TIGHTEST_TOLERANCE,
 };
 
@@ -117,10 +117,15 @@ fn checkpointed(
         );
         return Ok(SUCCESS);
     }
-    let (starts, newton) = solve_cells(map, grid, &seeds, |idx| {
-        let xs: Vec<Vec<f64>> = idx.iter().map(|&i| seeds[i].1.clone()).collect();
-        solve(&xs)
-    })?;
+    let (starts, newton) = solve_cells(
+        map,
+        grid,
+        &seeds,
+        c.options.par,
+        || Box::new(counted.workspace()),
+        |i, ws| Ok::<_, anyhow::Error>(c.options.newton.solve(&counted, &seeds[i].1, ws)),
+    )
+    .map_err(|e| coded(INVALID_INPUT, e))?;
     manifest.counts.sign_change_cells = Some(cells.len());
     manifest.counts.newton_starts = Some(starts.len());
     manifest.counts.newton_converged = Some(newton.iter().filter(|r| r.converged()).count());
