@@ -507,6 +507,7 @@ impl Continuation {
         Newton {
             tol: self.tol,
             max_iter: self.max_iter,
+            ..Newton::default()
         }
     }
 

@@ -3,8 +3,12 @@
 //! Square systems take the Newton step `J dx = −r` (LU with partial pivoting); systems
 //! with more unknowns than conditions (families) take the minimum-norm step
 //! `dx = −Jᵀ (J Jᵀ)⁻¹ r`, which moves to the nearest point of the solution set. The step
-//! is damped by backtracking on ‖r‖ (halving up to 8 times), which also retreats from
-//! points where the half-map fails.
+//! is damped by backtracking on ‖r‖ (halving down to 1/128 of the Newton step), which also
+//! retreats from points where the half-map fails. The first step tries the full Newton
+//! step; each later one starts at most [`Newton::damping_growth`] times longer than the
+//! step before was accepted with. A start that creeps along a discontinuity of the map
+//! with steps of 1/128 would otherwise evaluate, at every iteration, the seven longer
+//! trials first, far from the seed, where integrations run to the section's time limit.
 //!
 //! [`Newton::correct`] is the plain (undamped) corrector of continuation on r(x; p) = 0:
 //! at fixed p, or on the system bordered by the pseudo-arclength row
@@ -47,6 +51,11 @@ pub struct Newton {
     /// Maximum iterations (default 20: from a scan seed Newton converges in well under
     /// ten; seeds on discontinuities of the map never do and should not cost more).
     pub max_iter: usize,
+    /// How much longer than the last accepted step the first trial of the next one may be
+    /// (default 4): the damping of a step starts at `min(1, growth · λ_prev)` (the first
+    /// step at 1) and halves down to 1/128. `f64::INFINITY` starts every step at the full
+    /// Newton step. See [`solve`](Self::solve).
+    pub damping_growth: f64,
 }
 
 impl Default for Newton {
@@ -54,6 +63,7 @@ impl Default for Newton {
         Self {
             tol: 1e-12,
             max_iter: 20,
+            damping_growth: 4.0,
         }
     }
 }
@@ -79,6 +89,9 @@ impl NewtonReport {
         self.status == NewtonStatus::Converged
     }
 }
+
+/// The shortest damped step tried, as a fraction of the Newton step.
+const MIN_DAMPING: f64 = 1.0 / 128.0;
 
 fn norm(r: &[f64]) -> f64 {
     r.iter().fold(0.0f64, |a, v| a.max(v.abs()))
@@ -286,6 +299,7 @@ impl Newton {
         let mut trial = vec![0.0; n];
         let mut rt = vec![0.0; m];
         let mut iterations = 0;
+        let mut last_lambda = 1.0;
         let report = |x: Vec<f64>, r: Vec<f64>, it, status| NewtonReport {
             residual_norm: norm(&r),
             x,
@@ -322,9 +336,9 @@ impl Newton {
             let Some(dx) = dx.filter(|d| d.iter().all(|v| v.is_finite())) else {
                 return report(x, r, iterations, NewtonStatus::SingularJacobian);
             };
-            let mut lambda = 1.0;
+            let mut lambda = (self.damping_growth * last_lambda).min(1.0);
             let mut accepted = false;
-            for _ in 0..8 {
+            while lambda >= MIN_DAMPING {
                 for i in 0..n {
                     trial[i] = x[i] + lambda * dx[i];
                 }
@@ -342,6 +356,7 @@ impl Newton {
             if !accepted {
                 return report(x, r, iterations, NewtonStatus::Stalled);
             }
+            last_lambda = lambda;
             x.copy_from_slice(&trial);
             r.copy_from_slice(&rt);
         }
@@ -351,6 +366,7 @@ impl Newton {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::timing::CountingMap;
     use crate::toy::Scalar;
 
     /// r(x) = x − 3e-13: a root below the Newton tolerance from 0.
@@ -458,6 +474,7 @@ mod tests {
         let newton = Newton {
             tol: 1e-10,
             max_iter: 8,
+            ..Newton::default()
         };
         let e = newton.correct(&[1.0, 2.0], None, circle).unwrap_err();
         assert_eq!(e, CorrectorError::NotConverged { iterations: 8 });
@@ -619,6 +636,36 @@ mod tests {
                 NewtonStatus::PointFailed(PointFailure::TangentialCrossing { rate: 0.0 }),
                 0
             )
+        );
+    }
+
+    #[test]
+    fn a_damped_step_starts_from_the_last_damping_times_the_growth() {
+        // r = atan x from 10: the full Newton step overshoots far (|x| grows), and every
+        // step is accepted at λ = 1/8 until the iterate is near 0. With growth 4 a step
+        // after one at 1/8 tries 1/2, 1/4, 1/8, not 1 first: one map fewer each time, and
+        // the same iterates, since no longer step was acceptable.
+        const ATAN: Scalar = Scalar {
+            r: f64::atan,
+            dr: |x| 1.0 / (1.0 + x * x),
+        };
+        let run = |growth: f64| {
+            let map = CountingMap::new(&ATAN);
+            let newton = Newton {
+                damping_growth: growth,
+                ..Newton::default()
+            };
+            let nr = newton.solve(&map, &[10.0], &mut ());
+            (nr, map.maps())
+        };
+        let (full, full_maps) = run(f64::INFINITY);
+        let (grown, grown_maps) = run(4.0);
+        assert!(full.converged() && grown.converged(), "{full:?} {grown:?}");
+        assert_eq!(full.x, grown.x);
+        assert_eq!(full.iterations, grown.iterations);
+        assert!(
+            grown_maps < full_maps,
+            "{grown_maps} maps, against {full_maps}"
         );
     }
 
