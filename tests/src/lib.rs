@@ -1,6 +1,8 @@
 //! Helpers of the acceptance suite: load the model files in `models/` and their searches
 //! exactly as the CLI does (through the public API).
 
+pub mod enumerate;
+
 use std::path::PathBuf;
 
 use gaitfind_dynamics::Model;

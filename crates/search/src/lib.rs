@@ -23,6 +23,7 @@
 #![deny(missing_docs)]
 
 pub mod bifurcation;
+pub mod bracket;
 pub mod clusters;
 pub mod continuation;
 pub mod error;
@@ -41,6 +42,7 @@ mod toy;
 pub mod trajectory;
 
 pub use bifurcation::{Bifurcation, BifurcationKind};
+pub use bracket::{bracket_roots, BracketCell, BracketReport, CellOutcome};
 pub use continuation::{
     Branch, BranchMap, BranchPoint, Continuation, ContinuationStop, MapAt, Stepping,
 };
