@@ -226,3 +226,91 @@ fn narrow<M: HalfMap>(
     };
     BracketCell { cell, outcome }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scan::Axis;
+    use crate::toy::{Scalar, SINE};
+
+    fn grid(lo: f64, hi: f64, points: usize) -> GridScan {
+        GridScan {
+            axes: vec![Axis { lo, hi, points }],
+        }
+    }
+
+    #[test]
+    fn test_every_root_of_the_sine_is_bracketed_including_one_on_a_grid_point() {
+        // 41 points on [-10, 10]: x = 0 is a grid point, the other multiples of π are not.
+        let rep = bracket_roots(
+            &SINE,
+            &grid(-10.0, 10.0, 41),
+            &Newton::default(),
+            1e-8,
+            Par::Seq,
+        )
+        .expect("one unknown");
+        let roots: Vec<f64> = rep.roots().map(|nr| nr.x[0]).collect();
+        assert_eq!(roots.len(), 7, "{:?}", rep.cells);
+        for (k, x) in (-3..=3).zip(&roots) {
+            assert!(
+                (x - k as f64 * std::f64::consts::PI).abs() < 1e-12,
+                "{roots:?}"
+            );
+        }
+        assert_eq!(
+            rep.cells[3].cell,
+            [0.0, 0.0],
+            "the zero at a grid point is its own cell"
+        );
+        assert_eq!((rep.jumps(), rep.failed_cells()), (0, 0));
+    }
+
+    #[test]
+    fn test_a_pole_is_a_jump_not_a_root() {
+        // tan changes sign across π/2 without a root there, and has one at π.
+        let tan = Scalar {
+            r: f64::tan,
+            dr: |x| 1.0 / (x.cos() * x.cos()),
+        };
+        let rep = bracket_roots(
+            &tan,
+            &grid(1.0, 3.5, 11),
+            &Newton::default(),
+            1e-8,
+            Par::Seq,
+        )
+        .expect("one unknown");
+        assert_eq!(rep.cells.len(), 2, "{:?}", rep.cells);
+        assert!(matches!(rep.cells[0].outcome, CellOutcome::Jump { .. }));
+        let roots: Vec<f64> = rep.roots().map(|nr| nr.x[0]).collect();
+        assert_eq!(roots.len(), 1);
+        assert!((roots[0] - std::f64::consts::PI).abs() < 1e-12, "{roots:?}");
+    }
+
+    #[test]
+    fn test_two_roots_in_one_cell_give_no_sign_change() {
+        // (x − 1)(x − 1.01) on a spacing of 0.1: the pair is invisible, as documented; on a
+        // spacing of 0.002 both are found.
+        let pair = Scalar {
+            r: |x| (x - 1.0) * (x - 1.01),
+            dr: |x| 2.0 * x - 2.01,
+        };
+        let coarse = bracket_roots(
+            &pair,
+            &grid(0.55, 1.55, 11),
+            &Newton::default(),
+            1e-8,
+            Par::Seq,
+        );
+        assert_eq!(coarse.expect("one unknown").roots().count(), 0);
+        let fine = bracket_roots(
+            &pair,
+            &grid(0.551, 1.551, 501),
+            &Newton::default(),
+            1e-8,
+            Par::Seq,
+        );
+        assert_eq!(fine.expect("one unknown").roots().count(), 2);
+    }
+}
