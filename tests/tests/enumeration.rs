@@ -1,7 +1,8 @@
 //! The two-link brachiator's gaits of k = 2 enumerated from their end at rest
 //! (docs/physics.md §4.3), against the default search `k2`: every gait the search reports is
 //! one of the enumeration's, and the ones it misses are gaits of its map all the same.
-//! The k = 3 study (not converged on any affordable grid) is the example `enumerate_rest`.
+//! The k = 3 study (not converged on any affordable grid) is the example `enumerate_rest`;
+//! here its roots are checked to be gaits of the `k3` map.
 
 use gaitfind_acceptance::enumerate::{close, enumerate, k_map_at, occurrences};
 use gaitfind_acceptance::{half_map, model};
@@ -83,4 +84,41 @@ fn k2_enumeration_converges_and_holds_every_gait_of_the_default_search() {
             nr.residual_norm
         );
     }
+}
+
+#[test]
+fn k3_enumeration_roots_are_gaits_of_the_k3_map_and_keep_multiplying_under_refinement() {
+    // The k = 3 count does not converge on any affordable grid (docs/physics.md §4.3: 121,
+    // 135, 151, 167, 189 mirror pairs from 6401 to 102401 points, the example
+    // `enumerate_rest`), so this checks what holds on every grid: each root is a gait of the
+    // k3 map with its mirror image, and a finer grid finds more of them.
+    let m = model("two_link");
+    let occ = occurrences(3);
+    let coarse = enumerate(&m, 801, &occ, Par::all());
+    let fine = enumerate(&m, 1601, &occ, Par::all());
+    let k3 = half_map("two_link", &m, "k3");
+    for e in [&coarse, &fine] {
+        assert!(e.unpaired(3).is_empty(), "{:?}", e.unpaired(3));
+        let mut ws = k3.workspace();
+        for g in e.of_k(3) {
+            let (r, t) = k_map_at(&k3, &g.rates).unwrap_or_else(|| panic!("k3 fails at {g:?}"));
+            // The most sensitive k = 3 gaits meet the conditions only to about 5e-5 from
+            // rates obtained at the other end (a rate that is no gait leaves residuals of
+            // order 1); Newton on the k3 map then stays within 1e-7 of them, converged or
+            // stalled at the integration's floor.
+            assert!(
+                r < 1e-3 && (t - g.half_period).abs() < 1e-6,
+                "{g:?}: |r| {r:e}, T {t}"
+            );
+            let nr = Newton::default().solve(&k3, &g.rates, &mut ws);
+            let near = (0..2).all(|i| close(nr.x[i], g.rates[i], 1e-7));
+            assert!(near && nr.residual_norm < 1e-7, "{g:?}: Newton {nr:?}");
+        }
+    }
+    assert!(
+        fine.pairs(3).len() > coarse.pairs(3).len(),
+        "{} pairs on 801 points, {} on 1601: converged here?",
+        coarse.pairs(3).len(),
+        fine.pairs(3).len()
+    );
 }
