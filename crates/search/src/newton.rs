@@ -4,11 +4,12 @@
 //! with more unknowns than conditions (families) take the minimum-norm step
 //! `dx = −Jᵀ (J Jᵀ)⁻¹ r`, which moves to the nearest point of the solution set. The step
 //! is damped by backtracking on ‖r‖ (halving down to 1/128 of the Newton step), which also
-//! retreats from points where the half-map fails. The first step tries the full Newton
-//! step; each later one starts at most [`Newton::damping_growth`] times longer than the
-//! step before was accepted with. A start that creeps along a discontinuity of the map
-//! with steps of 1/128 would otherwise evaluate, at every iteration, the seven longer
-//! trials first, far from the seed, where integrations run to the section's time limit.
+//! retreats from points where the half-map fails. Each step tries the full Newton step
+//! first, except in a start that creeps (two steps in a row damped to 1/32 or less, as
+//! along a discontinuity of the map): its next step starts at most
+//! [`Newton::damping_growth`] times longer than the step before. Such a start would
+//! otherwise evaluate, at every iteration, the longer trials first, far from the seed,
+//! where integrations run to the section's time limit.
 //!
 //! [`Newton::correct`] is the plain (undamped) corrector of continuation on r(x; p) = 0:
 //! at fixed p, or on the system bordered by the pseudo-arclength row
@@ -51,10 +52,12 @@ pub struct Newton {
     /// Maximum iterations (default 20: from a scan seed Newton converges in well under
     /// ten; seeds on discontinuities of the map never do and should not cost more).
     pub max_iter: usize,
-    /// How much longer than the last accepted step the first trial of the next one may be
-    /// (default 4): the damping of a step starts at `min(1, growth · λ_prev)` (the first
-    /// step at 1) and halves down to 1/128. `f64::INFINITY` starts every step at the full
-    /// Newton step. See [`solve`](Self::solve).
+    /// How much longer than the last accepted step the first trial of a creeping start's
+    /// next step may be (default 4). A step's damping halves from 1 down to 1/128; once
+    /// two steps in a row were accepted at 1/32 or less (a start creeping along a
+    /// discontinuity of the map), the next starts at `min(1, growth · λ_prev)` instead,
+    /// until a step is accepted at more than 1/32. `f64::INFINITY` starts every step at
+    /// the full Newton step.
     pub damping_growth: f64,
 }
 
@@ -92,6 +95,13 @@ impl NewtonReport {
 
 /// The shortest damped step tried, as a fraction of the Newton step.
 const MIN_DAMPING: f64 = 1.0 / 128.0;
+
+/// A step accepted at this damping or less is a creeping one.
+const CREEP_DAMPING: f64 = 1.0 / 32.0;
+
+/// After this many creeping steps in a row, a step starts from the last damping grown by
+/// [`Newton::damping_growth`].
+const CREEP_RUN: usize = 2;
 
 fn norm(r: &[f64]) -> f64 {
     r.iter().fold(0.0f64, |a, v| a.max(v.abs()))
@@ -300,6 +310,7 @@ impl Newton {
         let mut rt = vec![0.0; m];
         let mut iterations = 0;
         let mut last_lambda = 1.0;
+        let mut creep = 0usize;
         let report = |x: Vec<f64>, r: Vec<f64>, it, status| NewtonReport {
             residual_norm: norm(&r),
             x,
@@ -336,7 +347,15 @@ impl Newton {
             let Some(dx) = dx.filter(|d| d.iter().all(|v| v.is_finite())) else {
                 return report(x, r, iterations, NewtonStatus::SingularJacobian);
             };
-            let mut lambda = (self.damping_growth * last_lambda).min(1.0);
+            // A start creeping along a discontinuity (its last CREEP_RUN steps accepted
+            // at CREEP_DAMPING or less) starts at `damping_growth` times its last damping;
+            // any other starts at the full step.
+            let creeping = creep >= CREEP_RUN;
+            let mut lambda = if creeping {
+                (self.damping_growth * last_lambda).min(1.0)
+            } else {
+                1.0
+            };
             let mut accepted = false;
             while lambda >= MIN_DAMPING {
                 for i in 0..n {
@@ -357,6 +376,11 @@ impl Newton {
                 return report(x, r, iterations, NewtonStatus::Stalled);
             }
             last_lambda = lambda;
+            creep = if lambda <= CREEP_DAMPING {
+                creep + 1
+            } else {
+                0
+            };
             x.copy_from_slice(&trial);
             r.copy_from_slice(&rt);
         }
@@ -640,33 +664,52 @@ mod tests {
     }
 
     #[test]
-    fn a_damped_step_starts_from_the_last_damping_times_the_growth() {
-        // r = atan x from 10: the full Newton step overshoots far (|x| grows), and every
-        // step is accepted at λ = 1/8 until the iterate is near 0. With growth 4 a step
-        // after one at 1/8 tries 1/2, 1/4, 1/8, not 1 first: one map fewer each time, and
-        // the same iterates, since no longer step was acceptable.
+    fn a_creeping_start_tries_at_most_the_grown_damping_first() {
+        // r = sign(x)·|x|^0.01: the Newton step −100 x overshoots, and only dampings below
+        // 1/50 reduce |r|, so every step is accepted at 1/64 (the start creeps and ends at
+        // the iteration limit). From the third step on, after two creeping steps, the
+        // backtracking starts at 4 × 1/64 instead of 1: fewer maps, the same iterates,
+        // since no longer step was acceptable.
+        const CREEP: Scalar = Scalar {
+            r: |x| x.signum() * x.abs().powf(0.01),
+            dr: |x| 0.01 * x.abs().powf(-0.99),
+        };
+        let run = |growth: f64| {
+            let map = CountingMap::new(&CREEP);
+            let newton = Newton {
+                damping_growth: growth,
+                ..Newton::default()
+            };
+            let nr = newton.solve(&map, &[1.0], &mut ());
+            (nr, map.maps())
+        };
+        let (full, full_maps) = run(f64::INFINITY);
+        let (grown, grown_maps) = run(4.0);
+        assert_eq!(full.status, NewtonStatus::MaxIterations, "{full:?}");
+        assert_eq!(full, grown);
+        // 1 + 20 × 7 trials (1 to 1/64) against 1 + 2 × 7 + 18 × 3 (1/16 to 1/64).
+        assert_eq!((full_maps, grown_maps), (141, 69));
+    }
+
+    #[test]
+    fn a_start_that_does_not_creep_tries_the_full_step_every_time() {
+        // r = atan x from 10: every step is accepted at 1/8 (not creeping), so each
+        // starts at the full step whatever the growth.
         const ATAN: Scalar = Scalar {
             r: f64::atan,
             dr: |x| 1.0 / (1.0 + x * x),
         };
-        let run = |growth: f64| {
+        let maps = |growth: f64| {
             let map = CountingMap::new(&ATAN);
             let newton = Newton {
                 damping_growth: growth,
                 ..Newton::default()
             };
             let nr = newton.solve(&map, &[10.0], &mut ());
-            (nr, map.maps())
+            assert!(nr.converged(), "{nr:?}");
+            (nr.x, map.maps())
         };
-        let (full, full_maps) = run(f64::INFINITY);
-        let (grown, grown_maps) = run(4.0);
-        assert!(full.converged() && grown.converged(), "{full:?} {grown:?}");
-        assert_eq!(full.x, grown.x);
-        assert_eq!(full.iterations, grown.iterations);
-        assert!(
-            grown_maps < full_maps,
-            "{grown_maps} maps, against {full_maps}"
-        );
+        assert_eq!(maps(f64::INFINITY), maps(4.0));
     }
 
     #[test]
