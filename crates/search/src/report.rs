@@ -762,22 +762,12 @@ pub fn solve_starts<M: HalfMap>(
     newton: &Newton,
     par: Par,
 ) -> Result<Vec<NewtonReport>, SearchError> {
-    let solve = |ws: &mut _, x: &Vec<f64>| newton.solve(map, x, ws);
-    Ok(match par {
-        Par::Seq => {
-            let mut ws = map.workspace();
-            starts.iter().map(|x| solve(&mut ws, x)).collect()
-        }
-        Par::Threads(t) => {
-            let pool = thread_pool(t)?;
-            pool.install(|| {
-                starts
-                    .par_iter()
-                    .map_init(|| Box::new(map.workspace()), |ws, x| solve(ws, x))
-                    .collect()
-            })
-        }
-    })
+    solve_every(
+        starts.len(),
+        par,
+        || Box::new(map.workspace()),
+        |i, ws| Ok(newton.solve(map, &starts[i], ws)),
+    )
 }
 
 /// The distinct converged solves of `newton`, in order: a solution within `tol` (relative,
