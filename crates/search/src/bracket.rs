@@ -10,12 +10,11 @@
 //! map fails. Two roots closer than the grid spacing give no sign change; refining the
 //! grid until the count of roots stops changing is the caller's convergence test.
 
-use rayon::prelude::*;
-
+use crate::clusters::solve_every;
 use crate::error::SearchError;
 use crate::halfmap::{HalfMap, PointFailure};
 use crate::newton::{Newton, NewtonReport};
-use crate::scan::{thread_pool, GridScan, Par, ScanReport};
+use crate::scan::{GridScan, Par, ScanReport};
 
 /// Bisection steps at most per cell: a cell of any width of doubles is narrowed to
 /// adjacent doubles well within this.
@@ -145,19 +144,12 @@ pub fn bracket_roots<M: HalfMap>(
             _ => {}
         }
     }
-    let solve = |ws: &mut M::Workspace, b: &[(f64, f64); 2]| narrow(map, newton, floor, *b, ws);
-    let cells = match par {
-        Par::Seq => {
-            let mut ws = map.workspace();
-            brackets.iter().map(|b| solve(&mut ws, b)).collect()
-        }
-        Par::Threads(t) => thread_pool(t)?.install(|| {
-            brackets
-                .par_iter()
-                .map_init(|| Box::new(map.workspace()), |ws, b| solve(ws, b))
-                .collect()
-        }),
-    };
+    let cells = solve_every(
+        brackets.len(),
+        par,
+        || Box::new(map.workspace()),
+        |i, ws| Ok::<_, SearchError>(narrow(map, newton, floor, brackets[i], ws)),
+    )?;
     Ok(BracketReport { scan, cells })
 }
 

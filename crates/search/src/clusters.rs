@@ -133,17 +133,19 @@ where
     Ok(out)
 }
 
-/// Newton from every cell of `cells` with `par`, the solves in the order of the cells.
+/// `solve` of every index `0..n` with `par` (one `workspace` per thread), the results in
+/// the order of the indices.
 ///
 /// # Errors
 /// What `solve` returns, or [`SearchError::Invalid`] when the thread pool cannot be built.
-pub(crate) fn solve_every<W, E>(
+pub(crate) fn solve_every<W, T, E>(
     n: usize,
     par: Par,
     workspace: impl Fn() -> W + Sync + Send,
-    solve: impl Fn(usize, &mut W) -> Result<NewtonReport, E> + Sync + Send,
-) -> Result<Vec<NewtonReport>, E>
+    solve: impl Fn(usize, &mut W) -> Result<T, E> + Sync + Send,
+) -> Result<Vec<T>, E>
 where
+    T: Send,
     E: Send + From<SearchError>,
 {
     let all: Vec<usize> = (0..n).collect();
@@ -182,10 +184,11 @@ struct Batch<'a, WF, SF> {
 
 impl<WF, SF> Batch<'_, WF, SF> {
     /// The solves of `take`, in its order.
-    fn run<W, E>(&self, take: &[usize]) -> Result<Vec<NewtonReport>, E>
+    fn run<W, T, E>(&self, take: &[usize]) -> Result<Vec<T>, E>
     where
         WF: Fn() -> W + Sync,
-        SF: Fn(usize, &mut W) -> Result<NewtonReport, E> + Sync,
+        SF: Fn(usize, &mut W) -> Result<T, E> + Sync,
+        T: Send,
         E: Send,
     {
         if self.parallel {
