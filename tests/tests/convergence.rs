@@ -4,14 +4,29 @@
 //! gait, and is labelled and listed last.
 
 use gaitfind_acceptance::{half_map, model};
+use gaitfind_dynamics::ode::Method;
 use gaitfind_search::{search, GaitReport, SearchOptions, Travel, TIGHTEST_TOLERANCE};
 
 /// The gallery's start of the five-link ricochetal gait at 22.3° (locked-elbow rates).
 const FIVE_LINK_START: [f64; 5] = [10.10, 10.10, 1.82, 1.82, -8.63];
 
 fn solve(file: &str, search_name: &str, starts: &[&[f64]], target_digits: f64) -> Vec<GaitReport> {
+    solve_with(file, search_name, None, starts, target_digits)
+}
+
+/// [`solve`] with the integrator `method` instead of the search's default.
+fn solve_with(
+    file: &str,
+    search_name: &str,
+    method: Option<Method>,
+    starts: &[&[f64]],
+    target_digits: f64,
+) -> Vec<GaitReport> {
     let m = model(file);
-    let map = half_map(file, &m, search_name);
+    let mut map = half_map(file, &m, search_name);
+    if let Some(method) = method {
+        map = map.with_method(method);
+    }
     let opts = SearchOptions {
         target_digits,
         ..SearchOptions::default()
@@ -31,7 +46,11 @@ fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn five_link_gait_is_re_solved_until_nine_digits_agree() {
-    // At the search's tolerance (1e-10) one re-solve agrees in fewer than 9 digits.
+    // With DOPRI5 at the search's tolerance (1e-10) one re-solve agrees in fewer than 9
+    // digits (DOP853, the default at 1e-10, reaches 9 at once: the last assertion).
+    let dopri5 = Some(Method::Dopri5);
+    let solve =
+        |file, name, starts: &[&[f64]], digits| solve_with(file, name, dopri5, starts, digits);
     let once = solve("five_link", "ricochet", &[&FIVE_LINK_START], 0.0);
     assert_eq!(once.len(), 1);
     let once = &once[0];
@@ -70,6 +89,16 @@ fn five_link_gait_is_re_solved_until_nine_digits_agree() {
         all.digits,
         all.solve_tolerance
     );
+    let default = &solve_with("five_link", "ricochet", None, &[&FIVE_LINK_START], 9.0)[0];
+    assert!(
+        default.digits >= 9.0 && default.solve_tolerance == 1e-10,
+        "DOP853: {} digits at tol {:e}",
+        default.digits,
+        default.solve_tolerance
+    );
+    // Two solutions of 9 digits each: the same gait to about 1e-9.
+    let d = relative_difference(&default.x, &nine.x);
+    assert!(d < 1e-8, "DOP853 and DOPRI5 differ by {d:e}");
 }
 
 #[test]
@@ -113,11 +142,18 @@ fn no_gallery_gait_is_trivial() {
 
 #[test]
 fn a_re_solved_gait_is_still_reported_travelling_forward() {
-    // Newton from this start reaches the backward image of a k = 5 gait with 8.9 digits at
-    // 1e-10; the convergence test re-solves it at 1e-11 (10 digits). Its mirror image must
-    // then be solved at 1e-11 too: at 1e-10 Newton stalls at |r| = 1.1e-12 from there, and
-    // the backward image would be reported.
-    let sols = solve("two_link", "k5", &[&[-7.43, 2.46]], 9.0);
+    // With DOPRI5, Newton from this start reaches the backward image of a k = 5 gait with
+    // 8.9 digits at 1e-10; the convergence test re-solves it at 1e-11 (10 digits). Its
+    // mirror image must then be solved at 1e-11 too: at 1e-10 Newton stalls at
+    // |r| = 1.1e-12 from there, and the backward image would be reported. (DOP853, the
+    // default at 1e-10, has 9 digits at once, so the test names DOPRI5.)
+    let sols = solve_with(
+        "two_link",
+        "k5",
+        Some(Method::Dopri5),
+        &[&[-7.43, 2.46]],
+        9.0,
+    );
     assert_eq!(sols.len(), 1, "{sols:?}");
     let s = &sols[0];
     assert_eq!(s.travel, Some(Travel::Forward), "{s:?}");

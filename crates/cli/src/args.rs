@@ -97,7 +97,8 @@ pub struct ContinueOpts {
     /// name wins).
     #[arg(long, value_name = "FILE")]
     pub from_solution: Option<PathBuf>,
-    /// Integration method (default: the search's `method`, else dopri5).
+    /// Integration method (default: the search's `method`, else dop853 at tolerances of
+    /// 1e-7 and below and dopri5 above).
     #[arg(long, value_enum)]
     pub method: Option<MethodArg>,
     /// Integrator tolerance (default: the search's, else 1e-10; at least 2.2e-14). The
@@ -213,9 +214,9 @@ pub struct SimulateOpts {
     /// double-precision epsilon).
     #[arg(long, default_value_t = 1e-10)]
     pub tol: f64,
-    /// Integration method.
-    #[arg(long, value_enum, default_value_t = MethodArg::Dopri5)]
-    pub method: MethodArg,
+    /// Integration method (default: dop853 at --tol 1e-7 and below, dopri5 above).
+    #[arg(long, value_enum)]
+    pub method: Option<MethodArg>,
     /// With --search: run this many steps of the gait cycle ([search.NAME.steps]), applying
     /// a plastic impact at every grab and reporting the energy each one loses.
     #[arg(long)]
@@ -290,7 +291,8 @@ pub struct SearchOpts {
         allow_hyphen_values = true
     )]
     pub digits: f64,
-    /// Integration method (default: the search's `method`, else dopri5).
+    /// Integration method (default: the search's `method`, else dop853 at tolerances of
+    /// 1e-7 and below and dopri5 above).
     #[arg(long, value_enum)]
     pub method: Option<MethodArg>,
     /// Output format on stdout.

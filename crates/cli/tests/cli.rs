@@ -799,11 +799,19 @@ fn search_from(file: &str, start: &str, extra: &[&str]) -> (Option<i32>, String,
 
 #[test]
 fn search_tightens_the_tolerance_until_the_digits_agree() {
+    // With DOPRI5 this gait has fewer than 9 digits at the search's tolerance, 1e-10; the
+    // default there, DOP853, reaches 9 at once.
     let start = "10.10,10.10,1.82,1.82,-8.63";
-    let (code, json, stderr) = search_from("five_link.toml", start, &["--format", "json"]);
+    let dopri5 = ["--method", "dopri5"];
+    let (code, json, stderr) = search_from(
+        "five_link.toml",
+        start,
+        &["--format", "json", "--method", "dopri5"],
+    );
     assert_eq!(code, Some(0), "{stderr}");
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     assert_eq!(v["digits_target"], 9.0);
+    assert_eq!(v["method"], "dopri5");
     let s = &v["solutions"][0];
     let (digits, tol) = (s["digits"].as_f64().unwrap(), &s["solve_tolerance"]);
     assert!(digits >= 9.0, "{digits}");
@@ -817,16 +825,23 @@ fn search_tightens_the_tolerance_until_the_digits_agree() {
     let (_, json, _) = search_from(
         "five_link.toml",
         start,
-        &["--format", "json", "--digits", "0"],
+        &["--format", "json", "--digits", "0", dopri5[0], dopri5[1]],
     );
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     assert_eq!(v["solutions"][0]["solve_tolerance"], 1e-10);
     assert!(v["solutions"][0]["digits"].as_f64().unwrap() < 9.0);
     // The table's tol column.
-    let (_, table, _) = search_from("five_link.toml", start, &[]);
+    let (_, table, _) = search_from("five_link.toml", start, &dopri5);
     let mut lines = table.lines();
     assert!(lines.next().unwrap().contains("  digits  tol  T/2 (s)"));
     assert!(lines.next().unwrap().contains("  1.0e-11  "), "{table}");
+    // Without --method: DOP853 at 1e-10, 9 digits without tightening.
+    let (_, json, _) = search_from("five_link.toml", start, &["--format", "json"]);
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["method"], "dop853");
+    let s = &v["solutions"][0];
+    assert_eq!(s["solve_tolerance"], 1e-10);
+    assert!(s["digits"].as_f64().unwrap() >= 9.0, "{s}");
 }
 
 #[test]

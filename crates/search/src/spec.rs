@@ -261,8 +261,10 @@ pub struct SearchSpec {
     /// Integrator tolerance, relative and absolute (default 1e-10).
     #[serde(default)]
     pub tolerance: Option<f64>,
-    /// Integration method, `"dopri5"` (default), `"dop853"` or `"radau5"` (implicit, for
-    /// stiff couplings).
+    /// Integration method, `"dopri5"`, `"dop853"` or `"radau5"` (implicit, for stiff
+    /// couplings); default: the cheaper explicit one at the tolerance,
+    /// [`Method::for_tolerance`](gaitfind_dynamics::ode::Method::for_tolerance) (DOP853 at
+    /// 1e-7 and below, DOPRI5 above).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<gaitfind_dynamics::ode::Method>,
     /// The point (`body.point`, named in the last phase) that grabs or touches down at the

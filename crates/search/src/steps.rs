@@ -51,7 +51,8 @@ pub use cycle::{CycleJacobian, CycleOrbit, Growth, Relabelling};
 /// How a walk integrates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WalkOptions {
-    /// Integration method (default [`Method::Dopri5`]).
+    /// Integration method (default [`Method::for_tolerance`] of the default tolerance:
+    /// DOP853).
     pub method: Method,
     /// Integrator tolerance, relative = absolute (default 1e-10).
     pub tolerance: f64,
@@ -60,7 +61,7 @@ pub struct WalkOptions {
 impl Default for WalkOptions {
     fn default() -> Self {
         Self {
-            method: Method::Dopri5,
+            method: Method::for_tolerance(1e-10),
             tolerance: 1e-10,
         }
     }

@@ -245,6 +245,7 @@ fn output(c: &SearchConfig, report: &SearchReport) -> SearchOutput {
         },
         parameters_set: c.loaded.sets.clone(),
         tolerance: map.tolerance(),
+        method: format!("{:?}", map.method()).to_lowercase(),
         digits_target: c.options.target_digits,
         grid_points: c
             .grid

@@ -221,12 +221,14 @@ fn compile(o: &SearchOpts, l: &Loaded) -> Result<ModelHalfMap> {
     }
     let (n, m, fam) = map.counting();
     crate::io::note!(
-        "search `{}` of `{}`: {n} unknowns ({}), {m} conditions ({}) -> expect {}",
+        "search `{}` of `{}`: {n} unknowns ({}), {m} conditions ({}) -> expect {}; {} at tol {:e}",
         map.name(),
         l.model.name(),
         map.unknown_names().join(", "),
         map.condition_texts().join(", "),
-        family(fam)
+        family(fam),
+        format!("{:?}", map.method()).to_lowercase(),
+        map.tolerance()
     );
     Ok(map)
 }

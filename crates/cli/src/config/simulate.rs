@@ -135,7 +135,9 @@ impl SimulateConfig {
             dt: o.dt,
             t_end: o.t_end,
             tol: o.tol,
-            method: o.method.into(),
+            method: o
+                .method
+                .map_or_else(|| Method::for_tolerance(o.tol), Into::into),
             until: o.until.clone(),
             quiet: o.quiet,
             csv: o.csv.clone(),

@@ -164,6 +164,9 @@ pub struct SearchOutput {
     pub counting: Counting,
     pub parameters_set: Vec<(String, f64)>,
     pub tolerance: f64,
+    /// The integrator (`dopri5`, `dop853` or `radau5`): `--method`, the search's `method`,
+    /// or the cheaper explicit one at `tolerance`.
+    pub method: String,
     /// Digits the convergence test asked for (`--digits`).
     pub digits_target: f64,
     pub grid_points: Option<Vec<usize>>,

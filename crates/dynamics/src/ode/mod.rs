@@ -90,5 +90,5 @@ pub use options::{AbsTol, DopriConfig, Radau5Config, StepOptions, Tolerances};
 pub use pair::{DormandPrince45x2, OdeSystem2};
 pub use radau::Radau5;
 pub use root::find_root;
-pub use solver::{Method, Solver};
+pub use solver::{Method, Solver, DOP853_AT_OR_BELOW};
 pub use system::{OdeSystem, Stats, StepObserver, Stop};

@@ -18,11 +18,11 @@ use super::system::{OdeSystem, Stats, StepObserver, Stop};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// [`DormandPrince45`]: 5(4) pair, 4th-order dense output; the default choice for
-    /// moderate tolerances.
+    /// [`DormandPrince45`]: 5(4) pair, 4th-order dense output; the cheaper one at loose
+    /// tolerances (above [`DOP853_AT_OR_BELOW`]).
     Dopri5,
-    /// [`Dop853`]: 8(5,3) pair, 7th-order dense output; cheaper at tight tolerances
-    /// (below about 1e-8).
+    /// [`Dop853`]: 8(5,3) pair, 7th-order dense output; the cheaper one at tight tolerances
+    /// (at or below [`DOP853_AT_OR_BELOW`]).
     Dop853,
     /// [`Radau5`]: implicit Radau IIA of order 5 with Jacobian and LU reuse; for stiff
     /// systems (stiff spring couplings), where the explicit pairs' steps are bounded by
@@ -30,7 +30,25 @@ pub enum Method {
     Radau5,
 }
 
+/// The tolerance at and below which [`Method::for_tolerance`] picks DOP853. On the two-link
+/// half-map, DOP853 integrates fewer maps per second than DOPRI5 at 1e-6 (0.95 times as
+/// many) and more at 1e-7 (1.09 times), 1e-8 (1.19) and 1e-10 (1.6); the figures are in the
+/// project's docs/performance.md.
+pub const DOP853_AT_OR_BELOW: f64 = 1e-7;
+
 impl Method {
+    /// The explicit method that costs less at integrator tolerance `tol`:
+    /// [`Dop853`](Self::Dop853) when `tol` ≤ [`DOP853_AT_OR_BELOW`], else
+    /// [`Dopri5`](Self::Dopri5). A search that names no `method` integrates with it.
+    #[must_use]
+    pub fn for_tolerance(tol: f64) -> Self {
+        if tol <= DOP853_AT_OR_BELOW {
+            Self::Dop853
+        } else {
+            Self::Dopri5
+        }
+    }
+
     /// The default shared options with scalar tolerances: [`StepOptions::new`], the same for
     /// every method (Hairer's codes share them; what differs between the methods is in their
     /// configurations, [`DopriConfig`](super::DopriConfig) and

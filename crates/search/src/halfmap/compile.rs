@@ -6,7 +6,7 @@
 
 use std::sync::Arc;
 
-use gaitfind_dynamics::ode::{Direction, EventSpec, Method};
+use gaitfind_dynamics::ode::{Direction, EventSpec};
 use gaitfind_dynamics::{Eom, Model, Root, Vec2};
 
 use super::model::{ModelHalfMap, Phase, Transfer};
@@ -117,7 +117,7 @@ impl ModelHalfMap {
             spacing,
             energy_ref,
             tol,
-            method: spec.method.unwrap_or(Method::Dopri5),
+            method_given: spec.method,
             max_vars,
             paired: true,
         })
@@ -143,7 +143,7 @@ impl ModelHalfMap {
             })?;
         let mut map = Self::new(&model, &self.name, &self.spec)?;
         map.tol = self.tol;
-        map.method = self.method;
+        map.method_given = self.method_given;
         for k in 0..self.phases.len() {
             let o = self.exit_occurrence(k);
             if map.exit_occurrence(k) != o {
@@ -581,6 +581,8 @@ fn grid_and_tolerance(
 
 #[cfg(test)]
 mod tests {
+    use gaitfind_dynamics::ode::Method;
+
     use super::super::problem::{HalfMap, PointFailure};
     use super::*;
 
@@ -632,6 +634,27 @@ mod tests {
         assert_eq!(
             (at.tolerance(), at.method(), at.exit_occurrence(0)),
             (1e-12, Method::Radau5, 3)
+        );
+    }
+
+    #[test]
+    fn a_map_without_a_method_takes_the_cheaper_one_at_its_tolerance() {
+        let (src, mut spec) = two_link();
+        let model = Model::from_toml_str(&src).unwrap();
+        assert_eq!(spec.method, None, "search.k1 names no method");
+        let map = ModelHalfMap::new(&model, "k1", &spec).unwrap();
+        assert_eq!(map.method(), Method::Dop853, "tolerance 1e-10");
+        assert_eq!(map.with_tolerance(1e-6).method(), Method::Dopri5);
+        assert_eq!(map.with_tolerance(1e-7).method(), Method::Dop853);
+        // A method asked for stays at every tolerance, also in the file.
+        let dopri = map.with_method(Method::Dopri5);
+        assert_eq!(dopri.with_tolerance(1e-12).method(), Method::Dopri5);
+        spec.method = Some(Method::Dopri5);
+        let given = ModelHalfMap::new(&model, "k1", &spec).unwrap();
+        assert_eq!(given.method(), Method::Dopri5);
+        assert_eq!(
+            given.at_parameter("l_fore", 0.3).unwrap().method(),
+            Method::Dopri5
         );
     }
 

@@ -46,7 +46,7 @@ impl ModelHalfMap {
             if ws.phases[k].vsolver.is_none() {
                 let vs = VariationalSystem::new(eom.clone(), nu);
                 let tol = Tolerances::scalar(self.tol, self.tol);
-                let sv = Solver::new(self.method, vs.dim(), tol)?;
+                let sv = Solver::new(self.method(), vs.dim(), tol)?;
                 ws.phases[k].vsolver = Some((sv, vs));
             }
             // Initial state and sensitivity columns of this phase.

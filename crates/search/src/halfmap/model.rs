@@ -79,7 +79,9 @@ pub struct ModelHalfMap {
     pub(super) spacing: Option<Compiled>,
     pub(super) energy_ref: Option<f64>,
     pub(super) tol: f64,
-    pub(super) method: Method,
+    /// The method asked for (the search's `method`, or [`with_method`](Self::with_method));
+    /// `None`: the cheaper one at the tolerance, [`Method::for_tolerance`].
+    pub(super) method_given: Option<Method>,
     pub(super) max_vars: usize,
     /// Whether DOPRI5 and DOP853 searches integrate two points side by side
     /// ([`HalfMap::eval2`]); see [`unpaired`](Self::unpaired).
@@ -147,7 +149,7 @@ impl ModelHalfMap {
     /// The same half-map with another integration method.
     pub fn with_method(&self, method: Method) -> Self {
         let mut s = self.clone();
-        s.method = method;
+        s.method_given = Some(method);
         s
     }
 
@@ -185,10 +187,13 @@ impl ModelHalfMap {
         s
     }
 
-    /// The integration method (the search's `method`, default DOPRI5, unless changed by
-    /// [`with_method`](Self::with_method)).
+    /// The integration method: the search's `method` or the one set by
+    /// [`with_method`](Self::with_method); when neither names one,
+    /// [`Method::for_tolerance`] of the map's tolerance (DOP853 at 1e-7 and below, DOPRI5
+    /// above), so [`with_tolerance`](Self::with_tolerance) can change it.
     pub fn method(&self) -> Method {
-        self.method
+        self.method_given
+            .unwrap_or_else(|| Method::for_tolerance(self.tol))
     }
 
     /// The integrator tolerance.

@@ -34,7 +34,7 @@ fn single_tangent_workspace(map: &ModelHalfMap) -> HalfMapWorkspace {
     for (k, phase) in map.phases.iter().enumerate() {
         let vs = VariationalSystem::new_single_tangent(phase.eom.clone(), nu);
         let tol = Tolerances::scalar(map.tol, map.tol);
-        let sv = Solver::new(map.method, vs.dim(), tol).expect("valid solver");
+        let sv = Solver::new(map.method(), vs.dim(), tol).expect("valid solver");
         ws.phases[k].vsolver = Some((sv, vs));
     }
     ws

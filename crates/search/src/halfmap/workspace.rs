@@ -184,7 +184,7 @@ impl ModelHalfMap {
             .phases
             .iter()
             .map(|p| PhaseWorkspace {
-                solver: Solver::new(self.method, 2 * p.eom.n_coords(), tol.clone())
+                solver: Solver::new(self.method(), 2 * p.eom.n_coords(), tol.clone())
                     .expect("invariant: tolerance validated in new()"),
                 sys: MultibodySystem::new(p.eom.clone()),
                 vsolver: None,
@@ -204,7 +204,7 @@ impl ModelHalfMap {
             .expect("invariant")
             .eom
             .clone();
-        let pairable = matches!(self.method, Method::Dopri5 | Method::Dop853);
+        let pairable = matches!(self.method(), Method::Dopri5 | Method::Dop853);
         let pair = (self.paired && pairable).then(|| PairWorkspace {
             phases: self
                 .phases
@@ -221,7 +221,7 @@ impl ModelHalfMap {
                     };
                     PairPhase {
                         solver: PairSolver::new(
-                            self.method,
+                            self.method(),
                             2 * p.eom.n_coords(),
                             self.solver_tol(),
                         )
