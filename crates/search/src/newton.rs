@@ -9,7 +9,10 @@
 //! along a discontinuity of the map): its next step starts at most
 //! [`Newton::damping_growth`] times longer than the step before. Such a start would
 //! otherwise evaluate, at every iteration, the longer trials first, far from the seed,
-//! where integrations run to the section's time limit.
+//! where integrations run to the section's time limit. For the same reason a trial whose
+//! section would come more than [`Newton::trial_time_factor`] times later than the
+//! iterate's is rejected as soon as its integration passes that time
+//! ([`HalfMap::eval_until`]).
 //!
 //! [`Newton::correct`] is the plain (undamped) corrector of continuation on r(x; p) = 0:
 //! at fixed p, or on the system bordered by the pseudo-arclength row
@@ -59,6 +62,13 @@ pub struct Newton {
     /// until a step is accepted at more than 1/32. `f64::INFINITY` starts every step at
     /// the full Newton step.
     pub damping_growth: f64,
+    /// A trial step is rejected once its section would come more than this many times
+    /// later than the current iterate's (default [`TRIAL_TIME_FACTOR_DEFAULT`]): its integration
+    /// stops there ([`HalfMap::eval_until`]). Trials that end in time are evaluated bit for
+    /// bit as before, so the rule changes a solve only where it would have accepted a step
+    /// that lengthens the half period that much. `f64::INFINITY` evaluates every trial to
+    /// the end.
+    pub trial_time_factor: f64,
 }
 
 impl Default for Newton {
@@ -67,6 +77,7 @@ impl Default for Newton {
             tol: 1e-12,
             max_iter: 20,
             damping_growth: 4.0,
+            trial_time_factor: TRIAL_TIME_FACTOR_DEFAULT,
         }
     }
 }
@@ -102,6 +113,9 @@ const CREEP_DAMPING: f64 = 1.0 / 32.0;
 /// After this many creeping steps in a row, a step starts from the last damping grown by
 /// [`Newton::damping_growth`].
 const CREEP_RUN: usize = 2;
+
+/// The default [`Newton::trial_time_factor`].
+pub const TRIAL_TIME_FACTOR_DEFAULT: f64 = 4.0;
 
 fn norm(r: &[f64]) -> f64 {
     r.iter().fold(0.0f64, |a, v| a.max(v.abs()))
@@ -320,9 +334,11 @@ impl Newton {
         };
         // Residuals come from the plain map (the scan's numbers); the variational run, whose
         // step sequence differs slightly, supplies only the Jacobian.
-        if let Err(e) = map.eval(&x, &mut r, ws) {
-            return report(x, r, 0, NewtonStatus::PointFailed(e));
-        }
+        // The section time of the iterate, which bounds its trials'.
+        let mut t_x = match map.eval(&x, &mut r, ws) {
+            Ok(c) => c.t,
+            Err(e) => return report(x, r, 0, NewtonStatus::PointFailed(e)),
+        };
         loop {
             let rn = norm(&r);
             let forced = iterations < min_iter;
@@ -366,9 +382,18 @@ impl Newton {
                 } else {
                     (1.0 - 1e-4 * lambda) * rn
                 };
-                if map.eval(&trial, &mut rt, ws).is_ok() && norm(&rt) < bound {
-                    accepted = true;
-                    break;
+                let t_limit = self.trial_time_factor * t_x;
+                let ev = if t_limit.is_finite() {
+                    map.eval_until(&trial, &mut rt, ws, t_limit)
+                } else {
+                    map.eval(&trial, &mut rt, ws)
+                };
+                if let Ok(c) = ev {
+                    if norm(&rt) < bound {
+                        t_x = c.t;
+                        accepted = true;
+                        break;
+                    }
                 }
                 lambda *= 0.5;
             }
@@ -390,6 +415,7 @@ impl Newton {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::halfmap::Crossing;
     use crate::timing::CountingMap;
     use crate::toy::Scalar;
 
@@ -695,10 +721,6 @@ mod tests {
     fn a_start_that_does_not_creep_tries_the_full_step_every_time() {
         // r = atan x from 10: every step is accepted at 1/8 (not creeping), so each
         // starts at the full step whatever the growth.
-        const ATAN: Scalar = Scalar {
-            r: f64::atan,
-            dr: |x| 1.0 / (1.0 + x * x),
-        };
         let maps = |growth: f64| {
             let map = CountingMap::new(&ATAN);
             let newton = Newton {
@@ -724,5 +746,79 @@ mod tests {
         let nr = Newton::default().solve(&map, &[0.3], &mut ());
         assert!(nr.converged(), "{nr:?}");
         assert!((nr.x[0] - 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    /// atan x, whose section comes at t = 1 + |x|; [`eval_until`](HalfMap::eval_until)
+    /// gives up beyond its limit and counts the evaluations it gave up.
+    struct Timed(std::sync::atomic::AtomicUsize);
+
+    const ATAN: Scalar = Scalar {
+        r: f64::atan,
+        dr: |x| 1.0 / (1.0 + x * x),
+    };
+
+    impl HalfMap for Timed {
+        type Workspace = ();
+        fn n_unknowns(&self) -> usize {
+            1
+        }
+        fn n_conditions(&self) -> usize {
+            1
+        }
+        fn workspace(&self) {}
+        fn eval(&self, x: &[f64], r: &mut [f64], ws: &mut ()) -> Result<Crossing, PointFailure> {
+            ATAN.eval(x, r, ws).map(|_| Crossing {
+                t: 1.0 + x[0].abs(),
+            })
+        }
+        fn eval_until(
+            &self,
+            x: &[f64],
+            r: &mut [f64],
+            ws: &mut (),
+            t_limit: f64,
+        ) -> Result<Crossing, PointFailure> {
+            if 1.0 + x[0].abs() > t_limit {
+                self.0.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                return Err(PointFailure::TooLate { t_limit });
+            }
+            self.eval(x, r, ws)
+        }
+        fn eval_jacobian(
+            &self,
+            x: &[f64],
+            r: &mut [f64],
+            jac: &mut [f64],
+            ws: &mut (),
+        ) -> Result<Crossing, PointFailure> {
+            ATAN.eval_jacobian(x, r, jac, ws)?;
+            self.eval(x, r, ws)
+        }
+    }
+
+    #[test]
+    fn trials_whose_section_comes_too_late_are_given_up_without_changing_the_solve() {
+        // From x = 10 (t = 11) the first step's full trial lands at x ≈ −139 and its
+        // half at x ≈ −64: beyond 4 × 11, so both are given up, and so are three long
+        // trials of later steps; every step is accepted at the damping it has when every
+        // trial is evaluated, so the solve is the same.
+        let solve = |factor: f64| {
+            let map = Timed(std::sync::atomic::AtomicUsize::new(0));
+            let newton = Newton {
+                trial_time_factor: factor,
+                ..Newton::default()
+            };
+            let nr = newton.solve(&map, &[10.0], &mut ());
+            assert!(nr.converged(), "{nr:?}");
+            (nr, map.0.into_inner())
+        };
+        let (all, none_given_up) = solve(f64::INFINITY);
+        let (limited, given_up) = solve(4.0);
+        assert_eq!(none_given_up, 0);
+        assert_eq!(all, limited);
+        assert_eq!(given_up, 5);
+        // A tighter factor gives up more trials.
+        let (_, tight_given_up) = solve(1.05);
+        assert!(tight_given_up > given_up, "{tight_given_up}");
     }
 }

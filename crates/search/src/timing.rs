@@ -94,6 +94,16 @@ impl<M: HalfMap> HalfMap for CountingMap<'_, M> {
         self.maps.fetch_add(2, Ordering::Relaxed);
         self.map.eval2(x, r, ws)
     }
+    fn eval_until(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut Self::Workspace,
+        t_limit: f64,
+    ) -> Result<Crossing, PointFailure> {
+        self.maps.fetch_add(1, Ordering::Relaxed);
+        self.map.eval_until(x, r, ws, t_limit)
+    }
     fn eval_jacobian(
         &self,
         x: &[f64],

@@ -638,6 +638,47 @@ mod tests {
     }
 
     #[test]
+    fn eval_until_gives_up_only_a_section_after_its_limit_and_is_eval_otherwise() {
+        // One phase (two-link) and several (three-link ricochet: flight phases).
+        for (file, name, x) in [
+            ("two_link", "k1", &[1.55, 11.7][..]),
+            ("three_link", "ricochet", &[9.99, 3.50, -6.92]),
+        ] {
+            let path = format!("{}/../../models/{file}.toml", env!("CARGO_MANIFEST_DIR"));
+            let src = std::fs::read_to_string(path).unwrap();
+            let table: toml::Table = toml::from_str(&src).unwrap();
+            let spec: SearchSpec = table["search"][name].clone().try_into().unwrap();
+            let map = ModelHalfMap::new(&Model::from_toml_str(&src).unwrap(), name, &spec).unwrap();
+            let mut ws = map.workspace();
+            let bits = |r: &[f64]| r.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let mut r = vec![0.0; map.n_conditions()];
+            let t = map.eval(x, &mut r, &mut ws).unwrap().t;
+            let mut r2 = vec![0.0; map.n_conditions()];
+            for limit in [t * (1.0 + 1e-9), 2.0 * t, f64::INFINITY] {
+                let c = map.eval_until(x, &mut r2, &mut ws, limit).unwrap();
+                assert_eq!(
+                    (c.t.to_bits(), bits(&r2)),
+                    (t.to_bits(), bits(&r)),
+                    "{file}"
+                );
+            }
+            // Below t: given up, or (the section in the step that crosses the limit) eval.
+            let mut given_up = Vec::new();
+            for limit in [0.1 * t, 0.5 * t, 0.9 * t] {
+                match map.eval_until(x, &mut r2, &mut ws, limit) {
+                    Err(e) => assert_eq!(e, PointFailure::TooLate { t_limit: limit }),
+                    Ok(c) => assert_eq!((c.t.to_bits(), bits(&r2)), (t.to_bits(), bits(&r))),
+                }
+                given_up.push(map.eval_until(x, &mut r2, &mut ws, limit).is_err());
+            }
+            assert_eq!(given_up[..2], [true, true], "{file}: {given_up:?}");
+            // The workspace is left fit for the next evaluation.
+            map.eval(x, &mut r2, &mut ws).unwrap();
+            assert_eq!(bits(&r2), bits(&r), "{file}");
+        }
+    }
+
+    #[test]
     fn a_map_without_a_method_takes_the_cheaper_one_at_its_tolerance() {
         let (src, mut spec) = two_link();
         let model = Model::from_toml_str(&src).unwrap();

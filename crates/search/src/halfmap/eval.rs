@@ -1,13 +1,34 @@
 //! [`ModelHalfMap`] as a [`HalfMap`]: residuals at the section, and the grid's
 //! coordinates (the unknowns, or a phase and an energy) mapped to unknowns.
 
-use gaitfind_dynamics::ode::IntegrateError;
+use std::ops::ControlFlow;
+
+use gaitfind_dynamics::ode::{DenseStep, IntegrateError};
 
 use super::model::ModelHalfMap;
+use super::phases::PhaseObserver;
 use super::problem::{check_len, Crossing, HalfMap, PointFailure};
 use super::workspace::HalfMapWorkspace;
 use crate::quantity::{Compiled, Inputs};
 use crate::spec::GridKind;
+
+/// Stops a run after the first accepted step that ends beyond `t_limit` without the
+/// phase's exit (an exit inside the step ends the run first, the integrator's rule).
+struct TimeLimit {
+    t_limit: f64,
+    passed: bool,
+}
+
+impl PhaseObserver for TimeLimit {
+    fn on_phase_step(&mut self, _phase: usize, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        if dense.t_end() > self.t_limit {
+            self.passed = true;
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+}
 
 impl HalfMap for ModelHalfMap {
     type Workspace = HalfMapWorkspace;
@@ -34,6 +55,29 @@ impl HalfMap for ModelHalfMap {
     ) -> Result<Crossing, PointFailure> {
         check_len("r", self.n_conditions(), r.len())?;
         let c = self.run(x, ws)?;
+        self.residuals(c.t, x, r, ws)?;
+        Ok(c)
+    }
+
+    fn eval_until(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut HalfMapWorkspace,
+        t_limit: f64,
+    ) -> Result<Crossing, PointFailure> {
+        check_len("r", self.n_conditions(), r.len())?;
+        let mut limit = TimeLimit {
+            t_limit,
+            passed: false,
+        };
+        // The observer only reads the steps, so a run it lets finish is `run`'s.
+        let c = match self.run_traced(x, ws, &mut limit) {
+            Err(PointFailure::EventNotFound { .. }) if limit.passed => {
+                return Err(PointFailure::TooLate { t_limit })
+            }
+            c => c?,
+        };
         self.residuals(c.t, x, r, ws)?;
         Ok(c)
     }

@@ -21,6 +21,13 @@ pub enum PointFailure {
         /// The time limit (s).
         t_max: f64,
     },
+    /// [`HalfMap::eval_until`] gave up: the integration passed `t_limit` without reaching
+    /// the section, so the section (if any) comes later.
+    #[error("section not reached by t = {t_limit} s, the time limit of this evaluation")]
+    TooLate {
+        /// The evaluation's time limit (s).
+        t_limit: f64,
+    },
     /// The integrator failed.
     #[error("integration failed: {0}")]
     Integration(#[from] IntegrateError),
@@ -156,6 +163,25 @@ pub trait HalfMap: Sync {
     ) -> [Result<Crossing, PointFailure>; 2] {
         let [r0, r1] = r;
         [self.eval(x[0], r0, ws), self.eval(x[1], r1, ws)]
+    }
+    /// [`eval`](HalfMap::eval) that may give up with [`PointFailure::TooLate`] once its
+    /// integration has passed `t_limit` (s) without reaching the section, i.e. only when the
+    /// section time would exceed `t_limit`. An evaluation it does not give up is `eval`'s,
+    /// bit for bit. Newton's trial steps call it ([`Newton::trial_time_factor`](crate::Newton::trial_time_factor)) so that
+    /// a trial far from the iterate, which would mostly integrate to the section's `t_max`
+    /// and be rejected, costs less. The default never gives up.
+    ///
+    /// # Errors
+    /// As [`HalfMap::eval`], and [`PointFailure::TooLate`].
+    fn eval_until(
+        &self,
+        x: &[f64],
+        r: &mut [f64],
+        ws: &mut Self::Workspace,
+        t_limit: f64,
+    ) -> Result<Crossing, PointFailure> {
+        let _ = t_limit;
+        self.eval(x, r, ws)
     }
     /// Residuals and Jacobian `jac` (m×n, row-major).
     ///
