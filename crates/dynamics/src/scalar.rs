@@ -1,5 +1,5 @@
 //! The scalar type of the equations of motion: `f64`, a forward-mode dual number (with one
-//! tangent or `K` of them), or two `f64` side by side.
+//! tangent or `K` of them), or two or four `f64` side by side.
 //!
 //! The equations of motion are written once, generic over [`Scalar`]. Evaluated on
 //! [`Dual`] numbers whose tangent is a direction `δy` in state space, they return
@@ -11,14 +11,15 @@
 //! evaluation computes two right-hand sides in the two lanes of SSE2 registers, each bit
 //! for bit what the `f64` evaluation of its lane gives (IEEE operations are exact per lane,
 //! and the trigonometry is `trig::sin_cos2`, which equals `libm`). That is what
-//! [`crate::ode::DormandPrince45x2`] integrates.
+//! [`crate::ode::DormandPrince45x2`] integrates; [`F64x4`] does the same with four
+//! (for [`crate::ode::DormandPrince853x4`]).
 //!
 //! ## Reference
 //! Griewank & Walther, *Evaluating Derivatives*, 2nd ed., SIAM 2008, ch. 3 (tangent mode).
 
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
-use crate::ode::F64x2;
+use crate::ode::{F64x2, F64x4};
 
 /// Arithmetic the equations of motion need.
 pub trait Scalar:
@@ -34,7 +35,7 @@ pub trait Scalar:
     + MulAssign
     + Mul<f64, Output = Self>
 {
-    /// Independent values held side by side (1, or 2 for [`F64x2`]).
+    /// Independent values held side by side (1, or 2 for [`F64x2`], 4 for [`F64x4`]).
     const LANES: usize = 1;
     /// A constant (in every lane).
     fn cst(x: f64) -> Self;
@@ -341,28 +342,47 @@ impl<const K: usize> Scalar for DualK<K> {
     }
 }
 
-/// Two independent values per variable: lane `j` of every result is what the `f64`
-/// operations on lane `j` give, bit for bit (`Neg` flips the sign bit, as `f64`'s does).
-impl Scalar for F64x2 {
-    const LANES: usize = 2;
-    #[inline(always)]
-    fn cst(x: f64) -> Self {
-        F64x2::splat(x)
-    }
-    #[inline(always)]
-    fn lane(self, j: usize) -> f64 {
-        self.to_array()[j]
-    }
-    #[inline(always)]
-    fn sin_cos(self) -> (Self, Self) {
-        let (s, c) = crate::trig::sin_cos_x2(self.0);
-        (F64x2(s), F64x2(c))
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        F64x2::sqrt(self)
-    }
+/// `Scalar for $t` of `$n` lanes with the trigonometry `$sc`.
+macro_rules! lanes_scalar {
+    ($(#[$doc:meta])* $t:ident, $n:literal, $sc:ident) => {
+        $(#[$doc])*
+        impl Scalar for $t {
+            const LANES: usize = $n;
+            #[inline(always)]
+            fn cst(x: f64) -> Self {
+                $t::splat(x)
+            }
+            #[inline(always)]
+            fn lane(self, j: usize) -> f64 {
+                self.to_array()[j]
+            }
+            #[inline(always)]
+            fn sin_cos(self) -> (Self, Self) {
+                let (s, c) = crate::trig::$sc(self.0);
+                ($t(s), $t(c))
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                $t::sqrt(self)
+            }
+        }
+    };
 }
+
+lanes_scalar!(
+    /// Two independent values per variable: lane `j` of every result is what the `f64`
+    /// operations on lane `j` give, bit for bit (`Neg` flips the sign bit, as `f64`'s does).
+    F64x2,
+    2,
+    sin_cos_x2
+);
+
+lanes_scalar!(
+    /// Four independent values per variable, as [`F64x2`]'s two.
+    F64x4,
+    4,
+    sin_cos_x4
+);
 
 #[cfg(test)]
 mod tests {

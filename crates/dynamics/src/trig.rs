@@ -23,7 +23,7 @@
 use std::f64::consts::FRAC_PI_4;
 
 use wide::bytemuck::cast;
-use wide::{f64x2, i64x2};
+use wide::{f64x2, f64x4, i64x2, i64x4};
 
 /// `2/π`.
 const INV_PIO2: f64 = f64::from_bits(0x3FE4_5F30_6DC9_C883);
@@ -58,68 +58,90 @@ pub fn sin_cos2(x: [f64; 2]) -> [(f64, f64); 2] {
     [(sin[0], cos[0]), (sin[1], cos[1])]
 }
 
-/// [`sin_cos2`] lane by lane on a vector: `(sin x, cos x)`, each lane bit for bit
-/// [`libm::sincos`].
-#[inline(always)]
-pub fn sin_cos_x2(xv: f64x2) -> (f64x2, f64x2) {
-    // k = rint(x·2/π), round to nearest: the integer lands in the low bits of `tmp`.
-    let tmp = xv * f64x2::splat(INV_PIO2) + f64x2::splat(TO_INT);
-    let k = tmp - f64x2::splat(TO_INT);
-    // Reduction: x = k·π/2 + y0 + y1, |y0| ≲ π/4 (for k = 0, y0 = x and y1 = 0).
-    let r = xv - k * f64x2::splat(PIO2_1);
-    let w = k * f64x2::splat(PIO2_1T);
-    let y0 = r - w;
-    let y1 = (r - y0) - w;
-    // Where this could differ from libm, libm itself:
-    // - near an odd multiple of π/4 (|y0| ≈ π/4), where fdlibm chooses k by the high word
-    //   of x, which may differ from rint by one;
-    // - where the reduction cancelled more than about 15 bits (fdlibm takes a second round
-    //   when it cancelled 16). This also covers every |x| > 2¹⁵·π/4, beyond which |y0| is
-    //   always that small relative to x, and so every x for which k·PIO2_1 is inexact;
-    // - below 2⁻²⁶, where libm returns (x, 1) (for −0 the polynomial would give +0).
-    // ±∞ and NaN come out as NaN either way.
-    let (ax, ay0) = (xv.abs(), y0.abs());
-    let fallback = ay0.simd_gt(f64x2::splat(FRAC_PI_4 - 1e-5))
-        | ay0.simd_lt(ax * f64x2::splat(1.0 / 32768.0))
-        | ax.simd_lt(f64x2::splat(1.0 / 67_108_864.0));
+/// `$name(x)`: [`sin_cos2`] lane by lane on a vector `$f` (with the integer vector `$i`
+/// and `$n` lanes): `(sin x, cos x)`, each lane bit for bit [`libm::sincos`].
+macro_rules! sin_cos_lanes {
+    ($(#[$doc:meta])* $name:ident, $f:ident, $i:ident, $n:literal) => {
+        $(#[$doc])*
+        #[inline(always)]
+        pub fn $name(xv: $f) -> ($f, $f) {
+            // k = rint(x·2/π), round to nearest: the integer lands in the low bits of `tmp`.
+            let tmp = xv * $f::splat(INV_PIO2) + $f::splat(TO_INT);
+            let k = tmp - $f::splat(TO_INT);
+            // Reduction: x = k·π/2 + y0 + y1, |y0| ≲ π/4 (for k = 0, y0 = x and y1 = 0).
+            let r = xv - k * $f::splat(PIO2_1);
+            let w = k * $f::splat(PIO2_1T);
+            let y0 = r - w;
+            let y1 = (r - y0) - w;
+            // Where this could differ from libm, libm itself:
+            // - near an odd multiple of π/4 (|y0| ≈ π/4), where fdlibm chooses k by the high word
+            //   of x, which may differ from rint by one;
+            // - where the reduction cancelled more than about 15 bits (fdlibm takes a second round
+            //   when it cancelled 16). This also covers every |x| > 2¹⁵·π/4, beyond which |y0| is
+            //   always that small relative to x, and so every x for which k·PIO2_1 is inexact;
+            // - below 2⁻²⁶, where libm returns (x, 1) (for −0 the polynomial would give +0).
+            // ±∞ and NaN come out as NaN either way.
+            let (ax, ay0) = (xv.abs(), y0.abs());
+            let fallback = ay0.simd_gt($f::splat(FRAC_PI_4 - 1e-5))
+                | ay0.simd_lt(ax * $f::splat(1.0 / 32768.0))
+                | ax.simd_lt($f::splat(1.0 / 67_108_864.0));
 
-    let z = y0 * y0;
-    let w = z * z;
-    let rs = f64x2::splat(S2)
-        + z * (f64x2::splat(S3) + z * f64x2::splat(S4))
-        + z * w * (f64x2::splat(S5) + z * f64x2::splat(S6));
-    let v = z * y0;
-    // `__kernel_sin` with a tail after a reduction (iy = 1), without one when there was
-    // none (iy = 0): the two round differently, so take the one libm takes.
-    let s_tail = y0 - ((z * (f64x2::splat(0.5) * y1 - v * rs) - y1) - v * f64x2::splat(S1));
-    let s_plain = y0 + v * (f64x2::splat(S1) + z * rs);
-    let s = k.simd_eq(f64x2::ZERO).bitselect(s_plain, s_tail);
-    let rc = z * (f64x2::splat(C1) + z * (f64x2::splat(C2) + z * f64x2::splat(C3)))
-        + w * w * (f64x2::splat(C4) + z * (f64x2::splat(C5) + z * f64x2::splat(C6)));
-    let hz = f64x2::splat(0.5) * z;
-    let wc = f64x2::ONE - hz;
-    let c = wc + (((f64x2::ONE - wc) - hz) + (z * rc - y0 * y1));
-    // Quadrant q = k mod 4, the low bits of `tmp`: (s, c), (c, −s), (−s, −c), (−c, s).
-    let q: i64x2 = cast(tmp);
-    let one = i64x2::splat(1);
-    let two = i64x2::splat(2);
-    let odd: f64x2 = cast(i64x2::ZERO - (q & one));
-    let neg_s: f64x2 = cast((q & two) << 62);
-    let neg_c: f64x2 = cast(((q + one) & two) << 62);
-    let sin = odd.bitselect(c, s) ^ neg_s;
-    let cos = odd.bitselect(s, c) ^ neg_c;
-    let fallback = fallback.to_bitmask();
-    if fallback == 0 {
-        return (sin, cos);
-    }
-    let (x, mut sin, mut cos) = (xv.to_array(), sin.to_array(), cos.to_array());
-    for l in 0..2 {
-        if fallback & (1 << l) != 0 {
-            (sin[l], cos[l]) = libm::sincos(x[l]);
+            let z = y0 * y0;
+            let w = z * z;
+            let rs = $f::splat(S2)
+                + z * ($f::splat(S3) + z * $f::splat(S4))
+                + z * w * ($f::splat(S5) + z * $f::splat(S6));
+            let v = z * y0;
+            // `__kernel_sin` with a tail after a reduction (iy = 1), without one when there was
+            // none (iy = 0): the two round differently, so take the one libm takes.
+            let s_tail = y0 - ((z * ($f::splat(0.5) * y1 - v * rs) - y1) - v * $f::splat(S1));
+            let s_plain = y0 + v * ($f::splat(S1) + z * rs);
+            let s = k.simd_eq($f::ZERO).bitselect(s_plain, s_tail);
+            let rc = z * ($f::splat(C1) + z * ($f::splat(C2) + z * $f::splat(C3)))
+                + w * w * ($f::splat(C4) + z * ($f::splat(C5) + z * $f::splat(C6)));
+            let hz = $f::splat(0.5) * z;
+            let wc = $f::ONE - hz;
+            let c = wc + ((($f::ONE - wc) - hz) + (z * rc - y0 * y1));
+            // Quadrant q = k mod 4, the low bits of `tmp`: (s, c), (c, −s), (−s, −c), (−c, s).
+            let q: $i = cast(tmp);
+            let one = $i::splat(1);
+            let two = $i::splat(2);
+            let odd: $f = cast($i::ZERO - (q & one));
+            let neg_s: $f = cast((q & two) << 62);
+            let neg_c: $f = cast(((q + one) & two) << 62);
+            let sin = odd.bitselect(c, s) ^ neg_s;
+            let cos = odd.bitselect(s, c) ^ neg_c;
+            let fallback = fallback.to_bitmask();
+            if fallback == 0 {
+                return (sin, cos);
+            }
+            let (x, mut sin, mut cos) = (xv.to_array(), sin.to_array(), cos.to_array());
+            for l in 0..$n {
+                if fallback & (1 << l) != 0 {
+                    (sin[l], cos[l]) = libm::sincos(x[l]);
+                }
+            }
+            ($f::new(sin), $f::new(cos))
         }
-    }
-    (f64x2::new(sin), f64x2::new(cos))
+    };
 }
+
+sin_cos_lanes!(
+    /// [`sin_cos2`] lane by lane on a vector: `(sin x, cos x)`, each lane bit for bit
+    /// [`libm::sincos`].
+    sin_cos_x2,
+    f64x2,
+    i64x2,
+    2
+);
+
+sin_cos_lanes!(
+    /// [`sin_cos_x2`] on four lanes.
+    sin_cos_x4,
+    f64x4,
+    i64x4,
+    4
+);
 
 #[cfg(test)]
 mod tests {
@@ -165,6 +187,57 @@ mod tests {
                 (2.0 * rng.unit() - 1.0) * span,
                 (2.0 * rng.unit() - 1.0) * span,
             ]);
+        }
+    }
+
+    #[test]
+    fn test_four_lanes_match_libm() {
+        // Gait angles, every magnitude, the branch points' neighbourhoods and the specials,
+        // four at a time, each lane against `libm` bit for bit.
+        let mut rng = Rng(0x5851_f42d_4c95_7f2d);
+        let mut xs: Vec<f64> = (0..400_000)
+            .map(|k| {
+                let m = if k % 2 == 0 {
+                    (2.0 * rng.unit() - 1.0) * 8.0 * std::f64::consts::PI
+                } else {
+                    (2.0f64).powf(80.0 * rng.unit() - 40.0)
+                };
+                if rng.next() & 1 == 0 {
+                    m
+                } else {
+                    -m
+                }
+            })
+            .collect();
+        for j in 0..=32 {
+            let p = j as f64 * std::f64::consts::FRAC_PI_4;
+            xs.extend(
+                (-2000i64..=2000).map(|d| f64::from_bits((p.to_bits() as i64 + d).max(0) as u64)),
+            );
+        }
+        xs.extend([
+            0.0,
+            -0.0,
+            5e-324,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MAX,
+            1e22,
+        ]);
+        let eq = |u: f64, v: f64| u.to_bits() == v.to_bits() || (u.is_nan() && v.is_nan());
+        for x in xs.chunks(4) {
+            let x4: [f64; 4] = std::array::from_fn(|l| x[l % x.len()]);
+            let (s, c) = sin_cos_x4(f64x4::new(x4));
+            for l in 0..4 {
+                let (ws, wc) = libm::sincos(x4[l]);
+                assert!(
+                    eq(s.to_array()[l], ws) && eq(c.to_array()[l], wc),
+                    "x = {:e} ({:#x})",
+                    x4[l],
+                    x4[l].to_bits()
+                );
+            }
         }
     }
 

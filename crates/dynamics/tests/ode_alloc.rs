@@ -197,20 +197,23 @@ fn multibody_integration_does_not_allocate() {
     }
 }
 
-#[test]
-fn paired_integration_does_not_allocate() {
-    // Two trajectories of the two-link model side by side (`DormandPrince45x2`), each
-    // stopping at its third falling zero of the first rate.
-    use gaitfind_dynamics::ode::{DormandPrince45x2, StepOptions};
-    use std::sync::Arc;
+/// The two-link model's equations of motion.
+fn two_link() -> gaitfind_dynamics::MultibodySystem {
     let src = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../models/two_link.toml"
     ))
     .expect("model file");
     let m = gaitfind_dynamics::Model::from_toml_str(&src).expect("valid model");
-    let mut sys =
-        gaitfind_dynamics::MultibodySystem::new(Arc::new(gaitfind_dynamics::Eom::new(&m)));
+    gaitfind_dynamics::MultibodySystem::new(std::sync::Arc::new(gaitfind_dynamics::Eom::new(&m)))
+}
+
+#[test]
+fn paired_integration_does_not_allocate() {
+    // Two trajectories of the two-link model side by side (`DormandPrince45x2`), each
+    // stopping at its third falling zero of the first rate.
+    use gaitfind_dynamics::ode::{DormandPrince45x2, StepOptions};
+    let mut sys = two_link();
     let mut pair = DormandPrince45x2::new(4, StepOptions::new(1e-10, 1e-10)).expect("valid");
     let (mut e0, mut e1) = (Events, Events);
     let mut go = |pair: &mut DormandPrince45x2| {
@@ -230,6 +233,39 @@ fn paired_integration_does_not_allocate() {
         pair.stats(0)
     );
     assert_eq!(n, 0, "{n} heap allocations during the paired integration");
+}
+
+#[test]
+fn four_lane_integration_does_not_allocate() {
+    // Four trajectories of the two-link model side by side (`DormandPrince853x4`), each
+    // stopping at its third falling zero of the first rate.
+    use gaitfind_dynamics::ode::{DormandPrince853x4, StepOptions};
+    let mut sys = two_link();
+    let mut four = DormandPrince853x4::new(4, StepOptions::new(1e-10, 1e-10)).expect("valid");
+    let mut ev = [Events, Events, Events, Events];
+    let starts = [[4.0, 9.0], [-3.0, 12.0], [1.0, -5.0], [6.0, 2.0]];
+    let mut go = |four: &mut DormandPrince853x4| {
+        for (j, [a, b]) in starts.iter().enumerate() {
+            four.reset(j, 0.0, &[0.0, 0.0, *a, *b]).expect("valid");
+        }
+        let [e0, e1, e2, e3] = &mut ev;
+        four.integrate(&mut sys, [e0, e1, e2, e3], 20.0)
+            .expect("four-lane right-hand side succeeds")
+    };
+    let warm = go(&mut four); // sizes the event buffers
+    let before = allocations();
+    let stops = go(&mut four);
+    assert_eq!(warm, stops, "reset makes runs identical");
+    let n = allocations() - before;
+    assert!(
+        stops.iter().all(Result::is_ok) && four.stats(0).n_accepted > 20,
+        "{stops:?} {:?}",
+        four.stats(0)
+    );
+    assert_eq!(
+        n, 0,
+        "{n} heap allocations during the four-lane integration"
+    );
 }
 
 #[test]

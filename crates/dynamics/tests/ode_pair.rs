@@ -1,13 +1,15 @@
-//! `DormandPrince45x2` against `DormandPrince45` and `DormandPrince853x2` against `Dop853`:
-//! every lane's result, state, interpolant and counters must be the same bits as
-//! integrating that lane alone; and `MultibodySystem`'s paired right-hand side must equal
-//! its scalar one lane by lane for every model file.
+//! `DormandPrince45x2` against `DormandPrince45`, `DormandPrince853x2` and
+//! `DormandPrince853x4` against `Dop853`: every lane's result, state, interpolant and
+//! counters must be the same bits as integrating that lane alone; and `MultibodySystem`'s
+//! two- and four-lane right-hand sides must equal its scalar one lane by lane for every
+//! model file.
 
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    DenseStep, Direction, Dop853, DormandPrince45, DormandPrince45x2, DormandPrince853x2, EventSet,
-    EventSpec, F64x2, IntegrateError, OdeSystem, OdeSystem2, RhsError, Stats, StepOptions, Stop,
+    DenseStep, Direction, Dop853, DormandPrince45, DormandPrince45x2, DormandPrince853x2,
+    DormandPrince853x4, EventSet, EventSpec, F64x2, F64x4, IntegrateError, OdeSystem, OdeSystem2,
+    OdeSystem4, RhsError, Stats, StepOptions, Stop,
 };
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
 
@@ -33,18 +35,39 @@ impl OdeSystem for Pendulum {
     }
 }
 
+impl Pendulum {
+    /// The derivatives of the `N` states `y[j]` at the times `t[j]` by the scalar
+    /// right-hand side, component `i` of every lane in `out(i, lanes)`.
+    fn by_lanes<const N: usize>(
+        &mut self,
+        t: [f64; N],
+        y: [Vec<f64>; N],
+        mut out: impl FnMut(usize, [f64; N]),
+    ) -> Result<(), RhsError> {
+        let mut d = [[0.0; 4]; N];
+        for j in 0..N {
+            self.rhs(t[j], &y[j], &mut d[j])?;
+        }
+        for i in 0..4 {
+            out(i, std::array::from_fn(|j| d[j][i]));
+        }
+        Ok(())
+    }
+}
+
 /// Lane by lane through the scalar right-hand side, which is what `rhs2` must equal.
 impl OdeSystem2 for Pendulum {
     fn rhs2(&mut self, t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
-        let mut out = [[0.0; 4]; 2];
-        for (j, o) in out.iter_mut().enumerate() {
-            let yj: Vec<f64> = y.iter().map(|v| v.to_array()[j]).collect();
-            self.rhs(t[j], &yj, o)?;
-        }
-        for (i, d) in dydt.iter_mut().enumerate() {
-            *d = F64x2::new([out[0][i], out[1][i]]);
-        }
-        Ok(())
+        let y = std::array::from_fn(|j| y.iter().map(|v| v.to_array()[j]).collect());
+        self.by_lanes(t, y, |i, v| dydt[i] = F64x2::new(v))
+    }
+}
+
+/// The same for `rhs4`.
+impl OdeSystem4 for Pendulum {
+    fn rhs4(&mut self, t: [f64; 4], y: &[F64x4], dydt: &mut [F64x4]) -> Result<(), RhsError> {
+        let y = std::array::from_fn(|j| y.iter().map(|v| v.to_array()[j]).collect());
+        self.by_lanes(t, y, |i, v| dydt[i] = F64x4::new(v))
     }
 }
 
@@ -193,44 +216,54 @@ fn check_pair<P: PairSolver, A: AloneSolver, S: OdeSystem2, E: EventSet + Clone>
     let got = pair
         .run(sys, [&mut e0, &mut e1], t_end)
         .expect("rhs2 succeeds");
+    for (j, (t0, y0)) in starts.iter().enumerate() {
+        let mut alone = A::build(d, opts.clone());
+        let mut ev = events[j].clone();
+        let want = alone.run(*t0, y0, sys, &mut ev, t_end);
+        let lane = (pair.lane_state(j), pair.lane_stats(j), pair.lane_dense(j));
+        assert_same_lane(j, (&got[j], lane), (&want, &alone));
+    }
+    got
+}
+
+/// A lane's state, counters and interpolant.
+type Lane<'a> = ((f64, &'a [f64]), Stats, DenseStep<'a>);
+
+/// Asserts that lane `j`'s result, state, counters and interpolant are bit for bit those of
+/// the run alone, `want` and `alone`.
+fn assert_same_lane<A: AloneSolver>(
+    j: usize,
+    (got, (state, stats, dp)): (&Result<Stop, IntegrateError>, Lane<'_>),
+    (want, alone): (&Result<Stop, IntegrateError>, &A),
+) {
     let bits = |(t, y): (f64, &[f64])| {
         (
             t.to_bits(),
             y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
         )
     };
-    for (j, (t0, y0)) in starts.iter().enumerate() {
-        let mut alone = A::build(d, opts.clone());
-        let mut ev = events[j].clone();
-        let want = alone.run(*t0, y0, sys, &mut ev, t_end);
-        assert_eq!(got[j], want, "lane {j}: result");
-        if let (Ok(Stop::Event { t: a, .. }), Ok(Stop::Event { t: b, .. })) = (&got[j], &want) {
-            assert_eq!(a.to_bits(), b.to_bits(), "lane {j}: event time");
-        }
-        assert_eq!(
-            bits(pair.lane_state(j)),
-            bits(alone.state()),
-            "lane {j}: state"
-        );
-        assert_eq!(pair.lane_stats(j), alone.stats(), "lane {j}: counters");
-        let (dp, da) = (pair.lane_dense(j), alone.dense());
-        assert_eq!(
-            (dp.t_start().to_bits(), dp.t_end().to_bits()),
-            (da.t_start().to_bits(), da.t_end().to_bits()),
-            "lane {j}: interpolant span"
-        );
-        for s in [0.0, 0.3, 0.7, 1.0] {
-            let t = da.t_start() + s * (da.t_end() - da.t_start());
-            for c in 0..d {
-                assert_eq!(
-                    dp.eval_component(t, c).to_bits(),
-                    da.eval_component(t, c).to_bits(),
-                    "lane {j}: interpolant at {t}"
-                );
-            }
+    assert_eq!(got, want, "lane {j}: result");
+    if let (Ok(Stop::Event { t: a, .. }), Ok(Stop::Event { t: b, .. })) = (got, want) {
+        assert_eq!(a.to_bits(), b.to_bits(), "lane {j}: event time");
+    }
+    assert_eq!(bits(state), bits(alone.state()), "lane {j}: state");
+    assert_eq!(stats, alone.stats(), "lane {j}: counters");
+    let da = alone.dense();
+    assert_eq!(
+        (dp.t_start().to_bits(), dp.t_end().to_bits()),
+        (da.t_start().to_bits(), da.t_end().to_bits()),
+        "lane {j}: interpolant span"
+    );
+    for s in [0.0, 0.3, 0.7, 1.0] {
+        let t = da.t_start() + s * (da.t_end() - da.t_start());
+        for c in 0..state.1.len() {
+            assert_eq!(
+                dp.eval_component(t, c).to_bits(),
+                da.eval_component(t, c).to_bits(),
+                "lane {j}: interpolant at {t}"
+            );
         }
     }
-    got
 }
 
 struct Case {
@@ -473,7 +506,7 @@ impl EventSet for FirstRateZero {
 }
 
 #[test]
-fn random_two_link_half_maps_match_their_scalar_runs() {
+fn random_two_link_half_maps_match_their_scalar_runs_on_two_and_four_lanes() {
     // The two-link model's paired right-hand side (the search's), from rest angles with
     // seeded random rates, to the first zero of the first rate or t = 5.
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/two_link.toml");
@@ -499,11 +532,16 @@ fn random_two_link_half_maps_match_their_scalar_runs() {
             &mut sys, &opts, starts, &ev, 5.0,
         );
         assert!(r8.iter().chain(&r5).all(Result::is_ok), "{r8:?} {r5:?}");
+        // And four lanes: these two and two more.
+        let four = [a, b, start(), start()].map(|y| (0.0, y));
+        let ev = [FirstRateZero, FirstRateZero, FirstRateZero, FirstRateZero];
+        let r4 = check4(&mut sys, &opts, &four, &ev, 5.0);
+        assert!(r4.iter().all(Result::is_ok), "{r4:?}");
     }
 }
 
 #[test]
-fn multibody_rhs2_equals_rhs_lane_by_lane_for_every_model() {
+fn multibody_rhs2_and_rhs4_equal_rhs_lane_by_lane_for_every_model() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models");
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .expect("models directory")
@@ -527,11 +565,13 @@ fn multibody_rhs2_equals_rhs_lane_by_lane_for_every_model() {
         let d = sys.dim();
         let n = d / 2;
         for _ in 0..200 {
-            let lanes: [Vec<f64>; 2] = [0, 1].map(|_| {
+            let lanes: [Vec<f64>; 4] = std::array::from_fn(|_| {
                 (0..d)
                     .map(|i| rnd(if i < n { 8.0 } else { 12.0 }))
                     .collect()
             });
+            check_rhs4(&mut sys, &lanes, &f);
+            let lanes = [lanes[0].clone(), lanes[1].clone()];
             let y2: Vec<F64x2> = (0..d)
                 .map(|i| F64x2::new([lanes[0][i], lanes[1][i]]))
                 .collect();
@@ -564,4 +604,207 @@ fn multibody_rhs2_equals_rhs_lane_by_lane_for_every_model() {
             );
         }
     }
+}
+
+/// Runs the four lanes on `sys` from `starts` with `events` and each lane alone with
+/// `Dop853`, asserts that they agree bit for bit (result, event time, state, counters,
+/// interpolant), and returns the lanes' results.
+fn check4<S: OdeSystem4, E: EventSet + Clone>(
+    sys: &mut S,
+    opts: &StepOptions,
+    starts: &[(f64, Vec<f64>); 4],
+    events: &[E; 4],
+    t_end: f64,
+) -> [Result<Stop, IntegrateError>; 4] {
+    let d = sys.dim();
+    let mut four = DormandPrince853x4::new(d, opts.clone()).expect("valid options");
+    for (j, (t0, y0)) in starts.iter().enumerate() {
+        four.reset(j, *t0, y0).expect("valid start");
+    }
+    let mut ev = events.clone();
+    let [e0, e1, e2, e3] = &mut ev;
+    let got = four
+        .integrate(sys, [e0, e1, e2, e3], t_end)
+        .expect("rhs4 succeeds");
+    for (j, (t0, y0)) in starts.iter().enumerate() {
+        let mut alone = <Dop853 as AloneSolver>::build(d, opts.clone());
+        let want = alone.run(*t0, y0, sys, &mut events[j].clone(), t_end);
+        let lane = (four.state(j), four.stats(j), four.dense(j));
+        assert_same_lane(j, (&got[j], lane), (&want, &alone));
+    }
+    got
+}
+
+/// Four pendulum starts `(t0, [θ, φ, θ̇, φ̇])`.
+fn starts(s: [(f64, [f64; 4]); 4]) -> [(f64, Vec<f64>); 4] {
+    s.map(|(t, y)| (t, y.to_vec()))
+}
+
+fn free() -> Pendulum {
+    Pendulum {
+        limit: f64::INFINITY,
+    }
+}
+
+#[test]
+fn four_lanes_of_different_lengths_and_ends_match_their_scalar_runs() {
+    let opts = StepOptions::new(1e-9, 1e-9);
+    // Small and large swings (different periods: lanes stop far apart and idle), start
+    // times that differ, a lane whose third falling zero comes after t_end = 10 and one
+    // that starts at t_end.
+    let s = starts([
+        (0.0, [0.3, 0.0, 0.0, 0.1]),
+        (1.5, [-1.0, 0.0, 0.5, 0.0]),
+        (0.0, [2.8, 0.0, 0.0, 0.0]),
+        (10.0, [0.2, 0.0, 0.0, 0.0]),
+    ]);
+    let got = check4(
+        &mut free(),
+        &opts,
+        &s,
+        &[0; 4].map(|_| Events { k: 3 }),
+        10.0,
+    );
+    assert!(
+        matches!(got[0], Ok(Stop::Event { index: 1, .. })),
+        "{got:?}"
+    );
+    assert!(
+        matches!(got[1], Ok(Stop::Event { index: 1, .. })),
+        "{got:?}"
+    );
+    assert_eq!(got[2], Ok(Stop::Reached { t: 10.0 }));
+    assert_eq!(got[3], Ok(Stop::Reached { t: 10.0 }));
+}
+
+#[test]
+fn rejections_and_failing_lanes_match_their_scalar_runs() {
+    // A far too large first step (rejections) and a lane that runs out of steps.
+    let mut opts = StepOptions::new(1e-9, 1e-9);
+    opts.initial_step = Some(2.0);
+    opts.max_steps = 120;
+    let s = starts([
+        (0.0, [1.0, 0.0, 0.0, 0.0]),
+        (0.0, [0.3, 0.0, 0.0, 0.0]),
+        (0.0, [2.0, 0.5, 0.0, 0.0]),
+        (0.0, [0.5, 0.5, 0.0, 0.0]),
+    ]);
+    let ev = [3, 40, 3, 3].map(|k| Events { k });
+    let got = check4(&mut free(), &opts, &s, &ev, 50.0);
+    assert!(matches!(got[0], Ok(Stop::Event { .. })), "{got:?}");
+    assert!(
+        matches!(got[1], Err(IntegrateError::MaxSteps { .. })),
+        "{got:?}"
+    );
+    let mut alone = Dop853::new(4, opts.clone()).expect("valid");
+    alone.reset(0.0, &s[0].1).expect("valid");
+    alone
+        .integrate(&mut free(), &mut Events { k: 3 }, 50.0, &mut ())
+        .expect("runs");
+    assert!(
+        alone.stats().n_steps > alone.stats().n_accepted,
+        "the case has rejections: {:?}",
+        alone.stats()
+    );
+    // A start whose derivative cannot be formed fails at once in its lane only; the lane
+    // that fails first idles at another's state.
+    let s = starts([
+        (0.0, [2.0, 0.0, 0.0, 0.0]),
+        (0.0, [0.3, 0.0, 0.0, 0.0]),
+        (0.5, [0.2, 0.1, 0.0, 0.0]),
+        (0.0, [0.5, 0.5, 0.0, 0.0]),
+    ]);
+    let ev = [0; 4].map(|_| Events { k: 3 });
+    let opts = StepOptions::new(1e-9, 1e-9);
+    let got = check4(&mut Pendulum { limit: 1.0 }, &opts, &s, &ev, 50.0);
+    assert!(matches!(got[0], Err(IntegrateError::Rhs { .. })), "{got:?}");
+    assert!(
+        got[1..].iter().all(|r| matches!(r, Ok(Stop::Event { .. }))),
+        "{got:?}"
+    );
+}
+
+#[test]
+fn a_failing_four_lane_evaluation_gives_none() {
+    // Lane 2 starts inside the limit but swings out of it during the run.
+    let mut four = DormandPrince853x4::new(4, StepOptions::new(1e-9, 1e-9)).expect("valid");
+    for (j, y) in [
+        [0.3, 0.0, 0.0, 0.0],
+        [0.1, 0.0, 0.0, 0.0],
+        [0.9, 0.0, 2.0, 0.0],
+        [0.2; 4],
+    ]
+    .iter()
+    .enumerate()
+    {
+        four.reset(j, 0.0, y).expect("valid");
+    }
+    let mut ev = [0; 4].map(|_| Events { k: 3 });
+    let [e0, e1, e2, e3] = &mut ev;
+    let r = four.integrate(&mut Pendulum { limit: 1.0 }, [e0, e1, e2, e3], 50.0);
+    assert!(r.is_none());
+}
+
+#[test]
+fn random_four_lane_starts_with_events_match_their_scalar_runs() {
+    // Seeded start states, start times, stopping occurrences and tolerances: lanes that
+    // stop after one zero or after twelve, some that reach t_end.
+    let mut rnd = rng(0x2545_F491_4F6C_DD1D);
+    let mut stops = [0usize; 2];
+    for round in 0..100 {
+        let s: [(f64, Vec<f64>); 4] = std::array::from_fn(|_| {
+            (
+                rnd(1.0).abs() * 3.0,
+                vec![rnd(2.9), rnd(1.5), rnd(2.0), rnd(1.0)],
+            )
+        });
+        let ev: [Events; 4] = std::array::from_fn(|_| Events {
+            k: 1 + (rnd(1.0).abs() * 12.0) as usize,
+        });
+        let tol = [1e-6, 1e-9, 1e-12][round % 3];
+        for r in check4(&mut free(), &StepOptions::new(tol, tol), &s, &ev, 40.0) {
+            match r {
+                Ok(Stop::Event { .. }) => stops[0] += 1,
+                Ok(Stop::Reached { .. }) => stops[1] += 1,
+                other => panic!("{other:?}"),
+            }
+        }
+    }
+    // Both kinds of end occur, so both paths were compared.
+    assert!(stops[0] > 50 && stops[1] > 5, "{stops:?}");
+}
+
+/// `rhs4` of the four states `lanes` against `rhs` of each: the same bits in every lane,
+/// and a failure exactly when some lane alone fails.
+fn check_rhs4(sys: &mut MultibodySystem, lanes: &[Vec<f64>; 4], f: &std::path::Path) {
+    let d = sys.dim();
+    let y4: Vec<F64x4> = (0..d)
+        .map(|i| F64x4::new(std::array::from_fn(|j| lanes[j][i])))
+        .collect();
+    let mut d4 = vec![F64x4::splat(0.0); d];
+    let four = sys.rhs4([0.0; 4], &y4, &mut d4);
+    let mut ok = true;
+    for (j, y) in lanes.iter().enumerate() {
+        let mut dy = vec![0.0; d];
+        match sys.rhs(0.0, y, &mut dy) {
+            Ok(()) if four.is_ok() => {
+                for i in 0..d {
+                    assert_eq!(
+                        d4[i].to_array()[j].to_bits(),
+                        dy[i].to_bits(),
+                        "{}: lane {j}, component {i} at {y:?}",
+                        f.display()
+                    );
+                }
+            }
+            Ok(()) => {}
+            Err(_) => ok = false,
+        }
+    }
+    assert_eq!(
+        four.is_ok(),
+        ok,
+        "{}: four lanes and scalar agree on failure",
+        f.display()
+    );
 }

@@ -1,11 +1,11 @@
 //! The equations of motion as ODEs: [`MultibodySystem`] (state `[q, q̇]`, with a kernel
-//! per size for small models, one or two states at a time) and [`VariationalSystem`] (the
+//! per size for small models, one, two or four states at a time) and [`VariationalSystem`] (the
 //! state with its sensitivity columns).
 
 use std::sync::Arc;
 
 use super::tables::{Eom, Workspace};
-use crate::ode::{F64x2, OdeSystem, OdeSystem2, RhsError};
+use crate::ode::{F64x2, F64x4, OdeSystem, OdeSystem2, OdeSystem4, RhsError};
 use crate::scalar::{Dual, DualK, Scalar};
 
 impl Eom {
@@ -53,6 +53,9 @@ pub struct MultibodySystem {
     /// The same for two states at once, and the workspace of larger models.
     small2: Option<SmallRhs<F64x2>>,
     ws2: Workspace<F64x2>,
+    /// The same for four states at once.
+    small4: Option<SmallRhs<F64x4>>,
+    ws4: Workspace<F64x4>,
 }
 
 impl MultibodySystem {
@@ -64,6 +67,8 @@ impl MultibodySystem {
         let small = eom.small_rhs();
         let small2 = eom.small_rhs();
         let ws2 = eom.workspace();
+        let small4 = eom.small_rhs();
+        let ws4 = eom.workspace();
         Self {
             eom,
             ws,
@@ -72,6 +77,8 @@ impl MultibodySystem {
             small,
             small2,
             ws2,
+            small4,
+            ws4,
         }
     }
     /// The equations of motion.
@@ -89,28 +96,46 @@ impl MultibodySystem {
     }
 }
 
-/// Two states at once, evaluated on [`F64x2`]: each lane bit for bit [`OdeSystem::rhs`] of
-/// its state (see [`crate::scalar`]).
-impl OdeSystem2 for MultibodySystem {
-    #[inline(always)]
-    fn rhs2(&mut self, _t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
-        if let Some(f) = self.small2 {
-            return f(&self.eom, y, dydt);
+/// `$tr for MultibodySystem` (`$rhs` on `$n` lanes of `$v`, through the small kernel
+/// `$small` or the general path `$general` with the workspace `$ws`).
+macro_rules! lanes_system {
+    ($(#[$doc:meta])* $tr:ident, $rhs:ident, $v:ident, $n:literal, $small:ident, $general:ident, $ws:ident) => {
+        $(#[$doc])*
+        impl $tr for MultibodySystem {
+            #[inline(always)]
+            fn $rhs(&mut self, _t: [f64; $n], y: &[$v], dydt: &mut [$v]) -> Result<(), RhsError> {
+                if let Some(f) = self.$small {
+                    return f(&self.eom, y, dydt);
+                }
+                self.$general(y, dydt)
+            }
         }
-        self.rhs2_general(y, dydt)
-    }
+
+        impl MultibodySystem {
+            #[doc = concat!("[`", stringify!($tr), "::", stringify!($rhs),
+                "`] for models without a small kernel.")]
+            #[inline(never)]
+            fn $general(&mut self, y: &[$v], dydt: &mut [$v]) -> Result<(), RhsError> {
+                let n = self.eom.n;
+                let (q, qd) = y.split_at(n);
+                let (dq, dqd) = dydt.split_at_mut(n);
+                self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.$ws)
+            }
+        }
+    };
 }
 
-impl MultibodySystem {
-    /// [`OdeSystem2::rhs2`] for models without a small kernel.
-    #[inline(never)]
-    fn rhs2_general(&mut self, y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
-        let n = self.eom.n;
-        let (q, qd) = y.split_at(n);
-        let (dq, dqd) = dydt.split_at_mut(n);
-        self.eom.derivative_to(q, qd, Some(dq), dqd, &mut self.ws2)
-    }
-}
+lanes_system!(
+    /// Two states at once, evaluated on [`F64x2`]: each lane bit for bit [`OdeSystem::rhs`]
+    /// of its state (see [`crate::scalar`]).
+    OdeSystem2, rhs2, F64x2, 2, small2, rhs2_general, ws2
+);
+
+lanes_system!(
+    /// Four states at once, evaluated on [`F64x4`]: each lane bit for bit
+    /// [`OdeSystem::rhs`] of its state.
+    OdeSystem4, rhs4, F64x4, 4, small4, rhs4_general, ws4
+);
 
 impl OdeSystem for MultibodySystem {
     fn dim(&self) -> usize {

@@ -1,14 +1,14 @@
-//! Two `DOP853` trajectories of one system integrated side by side:
-//! [`DormandPrince853x2`].
+//! Two or four `DOP853` trajectories of one system integrated side by side:
+//! [`DormandPrince853x2`] and [`DormandPrince853x4`].
 
 use super::control::{Core, Scheme};
 use super::dense::{DenseStep, Interpolant};
 use super::dop853::{accept_stages, attempt_stages, error_sq, AcceptHooks, Dop853, StageVectors};
 use super::error::{IntegrateError, RhsError};
 use super::events::EventSet;
-use super::lanes::F64x2;
+use super::lanes::{F64x2, F64x4, Lanes};
 use super::options::{DopriConfig, StepOptions};
-use super::pair::{pair_api, set_lane, OdeSystem2, Pair, PairStages};
+use super::pair::{pair_api, OdeSystem2, OdeSystem4, Pair, PairStages, RhsLanes};
 use super::system::{Stats, Stop};
 
 /// Two [`Dop853`] integrations of the same system advanced together in the two lanes of
@@ -64,23 +64,89 @@ use super::system::{Stats, Stop};
 /// # Ok::<(), gaitfind_dynamics::ode::IntegrateError>(())
 /// ```
 #[derive(Debug, Clone)]
-pub struct DormandPrince853x2(Pair<Work853>);
+pub struct DormandPrince853x2(Pair<Work853<F64x2>, 2>);
 
-pair_api!(DormandPrince853x2, Dop853, "dop853");
+pair_api!(
+    DormandPrince853x2,
+    Dop853,
+    "dop853",
+    2,
+    OdeSystem2,
+    "OdeSystem2::rhs2"
+);
 
-/// The stages of both lanes' `DOP853` steps, lane `j` of each entry belonging to lane `j`.
-/// `y` and `k1` mirror the lanes' `Core::y` and `Core::k1`; `k[j]` is stage `j + 2`.
+/// Four [`Dop853`] integrations of the same system advanced together in the four lanes of
+/// [`F64x4`] vectors (one AVX register each when the build targets AVX2, two SSE2 ones
+/// otherwise), each lane with the result it would have alone: [`DormandPrince853x2`]'s
+/// driver and stages on four lanes instead of two. A lane that has stopped idles (steps
+/// with `h = 0` at its last state) until every lane has stopped.
+///
+/// ```
+/// use gaitfind_dynamics::ode::{
+///     Dop853, DormandPrince853x4, F64x4, OdeSystem, OdeSystem4, RhsError, StepOptions,
+/// };
+///
+/// /// The pendulum θ'' = −sin θ.
+/// struct Pendulum;
+/// impl OdeSystem for Pendulum {
+///     fn dim(&self) -> usize { 2 }
+///     fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+///         dydt[0] = y[1];
+///         dydt[1] = -y[0].sin();
+///         Ok(())
+///     }
+/// }
+/// impl OdeSystem4 for Pendulum {
+///     fn rhs4(&mut self, _t: [f64; 4], y: &[F64x4], dydt: &mut [F64x4]) -> Result<(), RhsError> {
+///         dydt[0] = y[1];
+///         dydt[1] = F64x4::new(y[0].to_array().map(|a| -a.sin()));
+///         Ok(())
+///     }
+/// }
+///
+/// let opts = StepOptions::new(1e-10, 1e-10);
+/// let mut lanes = DormandPrince853x4::new(2, opts.clone())?;
+/// for (j, a) in [0.5, 2.5, 1.0, 3.0].into_iter().enumerate() {
+///     lanes.reset(j, 0.0, &[a, 0.0])?;
+/// }
+/// let mut ev = [(), (), (), ()];
+/// let [e0, e1, e2, e3] = &mut ev;
+/// let stops = lanes.integrate(&mut Pendulum, [e0, e1, e2, e3], 10.0).expect("rhs is fine");
+///
+/// let mut alone = Dop853::new(2, opts)?;
+/// alone.reset(0.0, &[3.0, 0.0])?;
+/// let stop = alone.integrate(&mut Pendulum, &mut (), 10.0, &mut ())?;
+/// assert_eq!(stops[3], Ok(stop));
+/// assert_eq!(lanes.state(3), alone.state()); // the same bits
+/// assert_eq!(lanes.stats(3), alone.stats());
+/// # Ok::<(), gaitfind_dynamics::ode::IntegrateError>(())
+/// ```
 #[derive(Debug, Clone)]
-pub(super) struct Work853 {
-    y: Vec<F64x2>,
-    k1: Vec<F64x2>,
-    k: [Vec<F64x2>; 15],
-    y_stage: Vec<F64x2>,
-    y_new: Vec<F64x2>,
-    incr: Vec<F64x2>,
+pub struct DormandPrince853x4(Pair<Work853<F64x4>, 4>);
+
+pair_api!(
+    DormandPrince853x4,
+    Dop853,
+    "dop853",
+    4,
+    OdeSystem4,
+    "OdeSystem4::rhs4"
+);
+
+/// The stages of every lane's `DOP853` steps, lane `j` of each entry belonging to lane
+/// `j`. `y` and `k1` mirror the lanes' `Core::y` and `Core::k1`; `k[j]` is stage `j + 2`.
+#[derive(Debug, Clone)]
+pub(super) struct Work853<V> {
+    y: Vec<V>,
+    k1: Vec<V>,
+    k: [Vec<V>; 15],
+    y_stage: Vec<V>,
+    y_new: Vec<V>,
+    incr: Vec<V>,
 }
 
-impl PairStages for Work853 {
+impl<V: Lanes<N>, const N: usize> PairStages<N> for Work853<V> {
+    type V = V;
     const HINIT_ORDER: f64 = 8.0;
     const INTERPOLANT: Interpolant = Interpolant::Dop853;
     const ATTEMPT_RHS: usize = 11;
@@ -95,7 +161,7 @@ impl PairStages for Work853 {
     }
 
     fn new(dim: usize) -> Self {
-        let v = || vec![F64x2::splat(0.0); dim];
+        let v = || vec![V::c(0.0); dim];
         Self {
             y: v(),
             k1: v(),
@@ -106,20 +172,20 @@ impl PairStages for Work853 {
         }
     }
 
-    fn y_k1(&mut self) -> (&mut [F64x2], &mut [F64x2]) {
+    fn y_k1(&mut self) -> (&mut [V], &mut [V]) {
         (&mut self.y, &mut self.k1)
     }
 
     /// [`Dop853`]'s stage sums and error norm (the same functions), lane by lane.
     #[inline(always)]
-    fn attempt<S: OdeSystem2>(
+    fn attempt<S: RhsLanes<V, N>>(
         &mut self,
         sys: &mut S,
-        t: [f64; 2],
-        h: [f64; 2],
+        t: [f64; N],
+        h: [f64; N],
         atol: &[f64],
         rtol: f64,
-    ) -> Result<[f64; 2], RhsError> {
+    ) -> Result<[f64; N], RhsError> {
         let n = self.y.len();
         let v = StageVectors {
             y: &self.y,
@@ -129,26 +195,26 @@ impl PairStages for Work853 {
             y_new: &mut self.y_new,
             incr: &mut self.incr,
         };
-        let (e5, e3) = attempt_stages(v, n, F64x2::new(h), atol, rtol, |c, ys, k| {
-            sys.rhs2([t[0] + c * h[0], t[1] + c * h[1]], ys, k)
+        let (e5, e3) = attempt_stages(v, n, V::from_array(h), atol, rtol, |c, ys, k| {
+            sys.rhs_lanes(std::array::from_fn(|j| t[j] + c * h[j]), ys, k)
         })?;
         let (e5, e3) = (e5.to_array(), e3.to_array());
-        Ok([0, 1].map(|j| error_sq(h[j], n, e5[j], e3[j])))
+        Ok(std::array::from_fn(|j| error_sq(h[j], n, e5[j], e3[j])))
     }
 
     /// As [`Dop853`]'s accept for each lane that accepted, with the four stages of the
     /// lanes that did evaluated together.
-    fn accept<S: OdeSystem2>(
+    fn accept<S: RhsLanes<V, N>>(
         &mut self,
         sys: &mut S,
-        cores: [&mut Core; 2],
-        acc: [Option<(f64, f64)>; 2],
-        t: [f64; 2],
-    ) -> Option<[Result<(), IntegrateError>; 2]> {
+        mut cores: [&mut Core; N],
+        acc: [Option<(f64, f64)>; N],
+        t: [f64; N],
+    ) -> Option<[Result<(), IntegrateError>; N]> {
         let n = self.y.len();
-        let mut res = [Ok(()), Ok(())];
-        let mut on = [false; 2];
-        for j in 0..2 {
+        let mut res: [Result<(), IntegrateError>; N] = std::array::from_fn(|_| Ok(()));
+        let mut on = [false; N];
+        for j in 0..N {
             let Some((h, _)) = acc[j] else { continue };
             if self.y_new.iter().all(|v| v.to_array()[j].is_finite()) {
                 on[j] = true;
@@ -156,17 +222,16 @@ impl PairStages for Work853 {
                 res[j] = Err(IntegrateError::NonFiniteState { t: cores[j].t + h });
             }
         }
-        if on == [false; 2] {
+        if !on.contains(&true) {
             return Some(res);
         }
-        let h = [0, 1].map(|j| match acc[j] {
+        let h: [f64; N] = std::array::from_fn(|j| match acc[j] {
             Some((h, _)) if on[j] => h,
             _ => 0.0,
         });
-        let [c0, c1] = cores;
         let mut hooks = PairAccept {
             sys,
-            cores: [&mut *c0, &mut *c1],
+            cores: cores.each_mut().map(|c| &mut **c),
             y: &self.y,
             t,
             h,
@@ -181,13 +246,13 @@ impl PairStages for Work853 {
             y_new: &mut self.y_new,
             incr: &mut [],
         };
-        match accept_stages(v, n, F64x2::new(h), &mut hooks) {
+        match accept_stages(v, n, V::from_array(h), &mut hooks) {
             Ok(()) => {}
             Err(Failed::Rhs2) => return None,
             Err(Failed::AllLanes) => return Some(res),
         }
         let on = hooks.on;
-        for (j, c) in [c0, c1].into_iter().enumerate() {
+        for (j, c) in cores.into_iter().enumerate() {
             let Some((h, t_new)) = acc[j].filter(|_| on[j]) else {
                 continue;
             };
@@ -195,8 +260,8 @@ impl PairStages for Work853 {
             for i in 0..n {
                 c.y[i] = self.y_new[i].to_array()[j];
                 c.k1[i] = k13[i].to_array()[j];
-                set_lane(&mut self.y[i], j, c.y[i]);
-                set_lane(&mut self.k1[i], j, c.k1[i]);
+                self.y[i].set_lane(j, c.y[i]);
+                self.k1[i].set_lane(j, c.k1[i]);
             }
             c.advance(h, t_new);
         }
@@ -214,38 +279,38 @@ enum Failed {
 
 /// [`DormandPrince853x2`]'s hooks of [`accept_stages`]: lanes `on` are completing a step
 /// of size `h` from `t`, the others evaluate at their start `y` and are left alone.
-struct PairAccept<'a, S> {
+struct PairAccept<'a, S, V, const N: usize> {
     sys: &'a mut S,
-    cores: [&'a mut Core; 2],
-    y: &'a [F64x2],
-    t: [f64; 2],
-    h: [f64; 2],
-    on: [bool; 2],
-    res: &'a mut [Result<(), IntegrateError>; 2],
+    cores: [&'a mut Core; N],
+    y: &'a [V],
+    t: [f64; N],
+    h: [f64; N],
+    on: [bool; N],
+    res: &'a mut [Result<(), IntegrateError>; N],
 }
 
-impl<S: OdeSystem2> AcceptHooks<F64x2> for PairAccept<'_, S> {
+impl<S: RhsLanes<V, N>, V: Lanes<N>, const N: usize> AcceptHooks<V> for PairAccept<'_, S, V, N> {
     type Err = Failed;
 
     #[inline(always)]
-    fn rhs(&mut self, c: f64, y: &mut [F64x2], dydt: &mut [F64x2]) -> Result<(), Failed> {
-        for j in 0..2 {
+    fn rhs(&mut self, c: f64, y: &mut [V], dydt: &mut [V]) -> Result<(), Failed> {
+        for j in 0..N {
             if self.on[j] {
                 self.cores[j].stats.n_rhs += 1;
             } else {
                 for (v, y0) in y.iter_mut().zip(self.y) {
-                    set_lane(v, j, y0.to_array()[j]);
+                    v.set_lane(j, y0.to_array()[j]);
                 }
             }
         }
         let (t, h) = (self.t, self.h);
         self.sys
-            .rhs2([t[0] + c * h[0], t[1] + c * h[1]], y, dydt)
+            .rhs_lanes(std::array::from_fn(|j| t[j] + c * h[j]), y, dydt)
             .map_err(|_| Failed::Rhs2)
     }
 
-    fn check_fsal(&mut self, k13: &[F64x2]) -> Result<(), Failed> {
-        for j in 0..2 {
+    fn check_fsal(&mut self, k13: &[V]) -> Result<(), Failed> {
+        for j in 0..N {
             if self.on[j] && !k13.iter().all(|v| v.to_array()[j].is_finite()) {
                 self.on[j] = false;
                 self.res[j] = Err(IntegrateError::Rhs {
@@ -254,7 +319,7 @@ impl<S: OdeSystem2> AcceptHooks<F64x2> for PairAccept<'_, S> {
                 });
             }
         }
-        if self.on == [false; 2] {
+        if !self.on.contains(&true) {
             Err(Failed::AllLanes)
         } else {
             Ok(())
@@ -262,8 +327,8 @@ impl<S: OdeSystem2> AcceptHooks<F64x2> for PairAccept<'_, S> {
     }
 
     #[inline(always)]
-    fn dense(&mut self, i: usize, cc: [F64x2; 8]) {
-        for j in 0..2 {
+    fn dense(&mut self, i: usize, cc: [V; 8]) {
+        for j in 0..N {
             if self.on[j] {
                 let out = &mut self.cores[j].cont[8 * i..8 * i + 8];
                 for (o, v) in out.iter_mut().zip(cc) {

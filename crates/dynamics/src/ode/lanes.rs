@@ -9,82 +9,173 @@
 //! the scalar code and therefore the same bits.
 //!
 //! A state-sized vector is stored as [`Elem`]s: `f64` for one trajectory, or [`F64x2`]
-//! with lane `j` belonging to trajectory `j` (`DormandPrince45x2`). A loop body is a [`Kernel`],
+//! (or [`F64x4`]) with lane `j` belonging to trajectory `j` (`DormandPrince45x2`,
+//! `DormandPrince853x4`). A loop body is a [`Kernel`],
 //! generic over the [`Lane`] type it computes with, and [`Elem::for_each`] runs it: on pairs
 //! of components and then the odd one left over for `f64` storage, on every component for
-//! [`F64x2`] storage. The same kernel therefore gives each trajectory the same operations in
+//! [`F64x2`] and [`F64x4`] storage. The same kernel therefore gives each trajectory the same operations in
 //! both layouts.
 
 use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
-use wide::f64x2;
+use wide::{f64x2, f64x4};
 
-/// Two `f64` side by side, one per trajectory, in the two lanes of one SIMD register (SSE2
-/// on x86-64): the element of the state vectors of [`OdeSystem2`](crate::ode::OdeSystem2).
-///
-/// Every operation acts on each lane alone with IEEE arithmetic, so lane `j` of a result is
-/// bit for bit the `f64` operation on the lanes `j` of the operands. The crate's own type, so
-/// that the SIMD library it is built on stays out of the public API.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[repr(transparent)]
-pub struct F64x2(pub(crate) f64x2);
+/// A crate-owned SIMD type `$name` over `wide::$w` with `$n` lanes: the constructors,
+/// the lane-wise square root and absolute value, and the binary operators (with another
+/// `$name`, and with an `f64` in every lane for `Mul`), their assigning forms and `Neg`,
+/// each acting on every lane alone with IEEE arithmetic.
+macro_rules! lanes_type {
+    ($(#[$doc:meta])* $name:ident, $w:ident, $n:literal) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Copy, Default, PartialEq)]
+        #[repr(transparent)]
+        pub struct $name(pub(crate) $w);
 
-impl F64x2 {
-    /// The lanes `[a, b]`.
-    #[inline(always)]
-    #[must_use]
-    pub fn new(lanes: [f64; 2]) -> Self {
-        Self(f64x2::new(lanes))
-    }
+        impl $name {
+            /// The lanes, lane `j` from `lanes[j]`.
+            #[inline(always)]
+            #[must_use]
+            pub fn new(lanes: [f64; $n]) -> Self {
+                Self($w::new(lanes))
+            }
 
-    /// `x` in both lanes.
-    #[inline(always)]
-    #[must_use]
-    pub fn splat(x: f64) -> Self {
-        Self(f64x2::splat(x))
-    }
+            /// `x` in every lane.
+            #[inline(always)]
+            #[must_use]
+            pub fn splat(x: f64) -> Self {
+                Self($w::splat(x))
+            }
 
-    /// The lanes as an array.
-    #[inline(always)]
-    #[must_use]
-    pub fn to_array(self) -> [f64; 2] {
-        self.0.to_array()
-    }
+            /// The lanes as an array.
+            #[inline(always)]
+            #[must_use]
+            pub fn to_array(self) -> [f64; $n] {
+                self.0.to_array()
+            }
 
-    /// Square root of each lane.
-    #[inline(always)]
-    #[must_use]
-    pub fn sqrt(self) -> Self {
-        Self(self.0.sqrt())
-    }
+            /// Square root of each lane.
+            #[inline(always)]
+            #[must_use]
+            pub fn sqrt(self) -> Self {
+                Self(self.0.sqrt())
+            }
 
-    /// Absolute value of each lane.
-    #[inline(always)]
-    #[must_use]
-    pub fn abs(self) -> Self {
-        Self(self.0.abs())
-    }
-}
+            /// Absolute value of each lane.
+            #[inline(always)]
+            #[must_use]
+            pub fn abs(self) -> Self {
+                Self(self.0.abs())
+            }
+        }
 
-impl From<[f64; 2]> for F64x2 {
-    #[inline(always)]
-    fn from(lanes: [f64; 2]) -> Self {
-        Self::new(lanes)
-    }
-}
+        impl From<[f64; $n]> for $name {
+            #[inline(always)]
+            fn from(lanes: [f64; $n]) -> Self {
+                Self::new(lanes)
+            }
+        }
 
-/// The binary operators of [`F64x2`] (with another `F64x2`, and with an `f64` in both lanes
-/// for `Mul`) and their assigning forms, lane by lane.
-macro_rules! f64x2_ops {
-    ($($op:ident $f:ident $opa:ident $fa:ident),*) => {$(
-        impl $op for F64x2 {
+        lanes_type!(@ops $name,
+            Add add AddAssign add_assign,
+            Sub sub SubAssign sub_assign,
+            Mul mul MulAssign mul_assign,
+            Div div DivAssign div_assign
+        );
+
+        impl Mul<f64> for $name {
+            type Output = Self;
+            #[inline(always)]
+            fn mul(self, o: f64) -> Self {
+                Self(self.0 * o)
+            }
+        }
+
+        impl Neg for $name {
+            type Output = Self;
+            #[inline(always)]
+            fn neg(self) -> Self {
+                Self(-self.0)
+            }
+        }
+
+        impl LaneOps for $name {
+            #[inline(always)]
+            fn c(x: f64) -> Self {
+                $name::splat(x)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                $name::abs(self)
+            }
+            #[inline(always)]
+            fn max_or_second(self, o: Self) -> Self {
+                Self(self.0.simd_gt(o.0).bitselect(self.0, o.0))
+            }
+            #[inline(always)]
+            fn max_num(self, o: Self) -> Self {
+                // `self` where it is larger or `o` is NaN, else `o`.
+                Self((self.0.simd_gt(o.0) | o.0.simd_ne(o.0)).bitselect(self.0, o.0))
+            }
+        }
+
+        impl Elem for $name {
+            type PerTrajectory = $name;
+            #[inline(always)]
+            fn per_trajectory(x: f64) -> $name {
+                $name::splat(x)
+            }
+            #[inline(always)]
+            fn for_each<K: Kernel<$name>>(n: usize, k: &mut K) {
+                for i in 0..n {
+                    k.run::<$name>(i);
+                }
+            }
+        }
+
+        /// One component of every trajectory.
+        impl Lane<$name> for $name {
+            #[inline(always)]
+            fn of(p: $name) -> Self {
+                p
+            }
+            #[inline(always)]
+            fn at(v: &[$name], i: usize) -> Self {
+                v[i]
+            }
+            #[inline(always)]
+            fn put(self, v: &mut [$name], i: usize) {
+                v[i] = self;
+            }
+            #[inline(always)]
+            fn shared(v: &[f64], i: usize) -> Self {
+                $name::splat(v[i])
+            }
+            #[inline(always)]
+            fn add_to(self, acc: &mut $name) {
+                *acc += self;
+            }
+        }
+
+        impl Lanes<$n> for $name {
+            #[inline(always)]
+            fn from_array(a: [f64; $n]) -> Self {
+                Self::new(a)
+            }
+            #[inline(always)]
+            fn to_array(self) -> [f64; $n] {
+                self.0.to_array()
+            }
+        }
+    };
+    (@ops $name:ident, $($op:ident $f:ident $opa:ident $fa:ident),*) => {$(
+        impl $op for $name {
             type Output = Self;
             #[inline(always)]
             fn $f(self, o: Self) -> Self {
                 Self(self.0.$f(o.0))
             }
         }
-        impl $opa for F64x2 {
+        impl $opa for $name {
             #[inline(always)]
             fn $fa(&mut self, o: Self) {
                 self.0.$fa(o.0);
@@ -92,26 +183,47 @@ macro_rules! f64x2_ops {
         }
     )*};
 }
-f64x2_ops!(
-    Add add AddAssign add_assign,
-    Sub sub SubAssign sub_assign,
-    Mul mul MulAssign mul_assign,
-    Div div DivAssign div_assign
+
+lanes_type!(
+    /// Two `f64` side by side, one per trajectory, in the two lanes of one SIMD register
+    /// (SSE2 on x86-64): the element of the state vectors of
+    /// [`OdeSystem2`](crate::ode::OdeSystem2).
+    ///
+    /// Every operation acts on each lane alone with IEEE arithmetic, so lane `j` of a result
+    /// is bit for bit the `f64` operation on the lanes `j` of the operands. The crate's own
+    /// type, so that the SIMD library it is built on stays out of the public API.
+    F64x2,
+    f64x2,
+    2
 );
 
-impl Mul<f64> for F64x2 {
-    type Output = Self;
-    #[inline(always)]
-    fn mul(self, o: f64) -> Self {
-        Self(self.0 * o)
-    }
-}
+lanes_type!(
+    /// Four `f64` side by side, one per trajectory: the element of the state vectors of
+    /// [`OdeSystem4`](crate::ode::OdeSystem4). One AVX register when the build targets AVX
+    /// (`-C target-feature=+avx2`, see docs/performance.md), two SSE2 registers otherwise.
+    ///
+    /// Every operation acts on each lane alone with IEEE arithmetic (no fused multiply-add),
+    /// so lane `j` of a result is bit for bit the `f64` operation on the lanes `j` of the
+    /// operands, whatever the build targets.
+    F64x4,
+    f64x4,
+    4
+);
 
-impl Neg for F64x2 {
-    type Output = Self;
+/// A SIMD element of `N` lanes, one trajectory per lane: [`F64x2`] or [`F64x4`].
+pub(crate) trait Lanes<const N: usize>:
+    Elem<PerTrajectory = Self> + Lane<Self> + LaneOps + Neg<Output = Self> + std::fmt::Debug
+{
+    /// Lane `j` from `a[j]`.
+    fn from_array(a: [f64; N]) -> Self;
+    /// The lanes.
+    fn to_array(self) -> [f64; N];
+    /// Sets lane `j` to `x`.
     #[inline(always)]
-    fn neg(self) -> Self {
-        Self(-self.0)
+    fn set_lane(&mut self, j: usize, x: f64) {
+        let mut a = self.to_array();
+        a[j] = x;
+        *self = Self::from_array(a);
     }
 }
 
@@ -224,39 +336,6 @@ impl Elem for f64 {
     }
 }
 
-impl LaneOps for F64x2 {
-    #[inline(always)]
-    fn c(x: f64) -> Self {
-        F64x2::splat(x)
-    }
-    #[inline(always)]
-    fn abs(self) -> Self {
-        F64x2::abs(self)
-    }
-    #[inline(always)]
-    fn max_or_second(self, o: Self) -> Self {
-        Self(self.0.max_or_second(o.0))
-    }
-    #[inline(always)]
-    fn max_num(self, o: Self) -> Self {
-        Self(self.0.max_num(o.0))
-    }
-}
-
-impl Elem for F64x2 {
-    type PerTrajectory = F64x2;
-    #[inline(always)]
-    fn per_trajectory(x: f64) -> F64x2 {
-        F64x2::splat(x)
-    }
-    #[inline(always)]
-    fn for_each<K: Kernel<F64x2>>(n: usize, k: &mut K) {
-        for i in 0..n {
-            k.run::<F64x2>(i);
-        }
-    }
-}
-
 impl Lane<f64> for f64 {
     #[inline(always)]
     fn of(p: f64) -> Self {
@@ -304,29 +383,5 @@ impl Lane<f64> for f64x2 {
         let [a, b] = self.to_array();
         *acc += a;
         *acc += b;
-    }
-}
-
-/// One component of two trajectories.
-impl Lane<F64x2> for F64x2 {
-    #[inline(always)]
-    fn of(p: F64x2) -> Self {
-        p
-    }
-    #[inline(always)]
-    fn at(v: &[F64x2], i: usize) -> Self {
-        v[i]
-    }
-    #[inline(always)]
-    fn put(self, v: &mut [F64x2], i: usize) {
-        v[i] = self;
-    }
-    #[inline(always)]
-    fn shared(v: &[f64], i: usize) -> Self {
-        F64x2::splat(v[i])
-    }
-    #[inline(always)]
-    fn add_to(self, acc: &mut F64x2) {
-        *acc += self;
     }
 }

@@ -13,7 +13,7 @@ use super::dopri5::{attempt_stages, dense_coefficients, with_small_dim, StageVec
 use super::error::{IntegrateError, RhsError};
 use super::events::EventSet;
 use super::expln::{exp_x2, ln_x2};
-use super::lanes::F64x2;
+use super::lanes::{F64x2, F64x4, Lanes};
 use super::options::{DopriConfig, StepOptions};
 use super::system::{OdeSystem, Stats, Stop};
 
@@ -29,6 +29,39 @@ pub trait OdeSystem2: OdeSystem {
     fn rhs2(&mut self, t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError>;
 }
 
+/// A system whose right-hand side can be evaluated for four states at once.
+pub trait OdeSystem4: OdeSystem {
+    /// [`OdeSystem::rhs`] of four states: lane `j` of `y` (length [`dim`](OdeSystem::dim))
+    /// is a state at time `t[j]`, and lane `j` of `dydt` must receive bit for bit what
+    /// `rhs(t[j], y_j, …)` writes. It must not allocate.
+    ///
+    /// # Errors
+    ///
+    /// A [`RhsError`] when the derivative of any lane cannot be formed.
+    fn rhs4(&mut self, t: [f64; 4], y: &[F64x4], dydt: &mut [F64x4]) -> Result<(), RhsError>;
+}
+
+/// The right-hand side of `N` states at once on the `N`-lane element `V`: what the driver
+/// of [`Pair`] calls, [`OdeSystem2::rhs2`] or [`OdeSystem4::rhs4`].
+pub(super) trait RhsLanes<V, const N: usize>: OdeSystem {
+    /// The derivatives of the `N` states of `y` at the times `t`.
+    fn rhs_lanes(&mut self, t: [f64; N], y: &[V], dydt: &mut [V]) -> Result<(), RhsError>;
+}
+
+impl<S: OdeSystem2> RhsLanes<F64x2, 2> for S {
+    #[inline(always)]
+    fn rhs_lanes(&mut self, t: [f64; 2], y: &[F64x2], dydt: &mut [F64x2]) -> Result<(), RhsError> {
+        self.rhs2(t, y, dydt)
+    }
+}
+
+impl<S: OdeSystem4> RhsLanes<F64x4, 4> for S {
+    #[inline(always)]
+    fn rhs_lanes(&mut self, t: [f64; 4], y: &[F64x4], dydt: &mut [F64x4]) -> Result<(), RhsError> {
+        self.rhs4(t, y, dydt)
+    }
+}
+
 /// One lane's state: everything a scalar solver holds but its stages.
 #[derive(Debug, Clone)]
 pub(super) struct LaneState {
@@ -38,10 +71,12 @@ pub(super) struct LaneState {
     f1: Vec<f64>,
 }
 
-/// The stages of an explicit scheme for two lanes, lane `j` of each vector belonging to
+/// The stages of an explicit scheme for `N` lanes, lane `j` of each vector belonging to
 /// lane `j`: what [`Pair`] needs of `DOPRI5` ([`Work2`]) and `DOP853`
 /// (`dop853x2::Work853`).
-pub(super) trait PairStages: Sized {
+pub(super) trait PairStages<const N: usize>: Sized {
+    /// The element of the stage vectors.
+    type V: Lanes<N>;
     /// `HINIT`'s order.
     const HINIT_ORDER: f64;
     /// The dense output's form.
@@ -54,40 +89,40 @@ pub(super) trait PairStages: Sized {
     fn expo1(beta: f64) -> f64;
     /// Storage for systems of dimension `dim`.
     fn new(dim: usize) -> Self;
-    /// The start of the step and its derivative, both lanes.
-    fn y_k1(&mut self) -> (&mut [F64x2], &mut [F64x2]);
+    /// The start of the step and its derivative, every lane.
+    fn y_k1(&mut self) -> (&mut [Self::V], &mut [Self::V]);
     /// The stages of an attempt of size `h[j]` in each lane `j` from times `t` (the scalar
     /// scheme's expressions, lane by lane); the squared error norm of each lane.
     ///
     /// # Errors
     ///
     /// When a paired evaluation fails.
-    fn attempt<S: OdeSystem2>(
+    fn attempt<S: RhsLanes<Self::V, N>>(
         &mut self,
         sys: &mut S,
-        t: [f64; 2],
-        h: [f64; 2],
+        t: [f64; N],
+        h: [f64; N],
         atol: &[f64],
         rtol: f64,
-    ) -> Result<[f64; 2], RhsError>;
+    ) -> Result<[f64; N], RhsError>;
     /// Completes the accepted steps `acc[j] = Some((h, t_new))` of the lanes `cores` (a
     /// lane without one was rejected or is idle; `t` are the times of the attempt) as the
     /// scalar scheme's accept: checks, dense output, the next `k1`, advance. Lane `j`'s
     /// result, or `None` if a paired evaluation failed.
-    fn accept<S: OdeSystem2>(
+    fn accept<S: RhsLanes<Self::V, N>>(
         &mut self,
         sys: &mut S,
-        cores: [&mut Core; 2],
-        acc: [Option<(f64, f64)>; 2],
-        t: [f64; 2],
-    ) -> Option<[Result<(), IntegrateError>; 2]>;
+        cores: [&mut Core; N],
+        acc: [Option<(f64, f64)>; N],
+        t: [f64; N],
+    ) -> Option<[Result<(), IntegrateError>; N]>;
 }
 
-/// Two integrations of one system by the scheme of `W`, in lockstep (see
+/// `N` integrations of one system by the scheme of `W`, in lockstep (see
 /// [`DormandPrince45x2`]).
 #[derive(Debug, Clone)]
-pub(super) struct Pair<W> {
-    pub(super) lanes: [LaneState; 2],
+pub(super) struct Pair<W, const N: usize> {
+    pub(super) lanes: [LaneState; N],
     config: DopriConfig,
     work: W,
 }
@@ -156,17 +191,19 @@ pub(super) struct Pair<W> {
 /// # Ok::<(), gaitfind_dynamics::ode::IntegrateError>(())
 /// ```
 #[derive(Debug, Clone)]
-pub struct DormandPrince45x2(Pair<Work2>);
+pub struct DormandPrince45x2(Pair<Work2, 2>);
 
-/// The public methods of a paired solver `$name` wrapping a [`Pair`], the scalar solver
-/// `$scalar` and its `DopriConfig` constructor `$config` named in the documentation.
+/// The public methods of a paired solver `$name` of `$n` lanes wrapping a [`Pair`], the
+/// scalar solver `$scalar` and its `DopriConfig` constructor `$config` named in the
+/// documentation, and the system trait `$sys` (with its method `$rhs`) it integrates.
 macro_rules! pair_api {
-    ($name:ident, $scalar:ident, $config:literal) => {
+    ($name:ident, $scalar:ident, $config:literal, $n:literal, $sys:ident, $rhs:literal) => {
         impl $name {
-            #[doc = concat!("A pair of solvers for systems of dimension `dim` with the shared ",
-                "options `opts` (the same for both lanes) and the defaults of [`DopriConfig::",
-                $config, "`] for the rest, with all storage allocated here. Reset both lanes ",
-                "before the first call (until then each state is `t = 0`, `y = 0`).")]
+            #[doc = concat!("A solver of ", stringify!($n), " lanes for systems of dimension ",
+                "`dim` with the shared options `opts` (the same for every lane) and the ",
+                "defaults of [`DopriConfig::", $config, "`] for the rest, with all storage ",
+                "allocated here. Reset every lane before the first call (until then each ",
+                "state is `t = 0`, `y = 0`).")]
             ///
             /// # Errors
             ///
@@ -177,7 +214,7 @@ macro_rules! pair_api {
             }
 
             #[doc = concat!("[`new`](Self::new) with the step-size controller `config` (of ",
-                "both lanes) instead of the default, as [`", stringify!($scalar),
+                "every lane) instead of the default, as [`", stringify!($scalar),
                 "::with_config`].")]
             ///
             /// # Errors
@@ -192,8 +229,9 @@ macro_rules! pair_api {
                 Pair::with_config(dim, opts, Some(config)).map(Self)
             }
 
-            #[doc = concat!("Starts a new trajectory in lane `lane` (0 or 1) at time `t0` ",
-                "(s) and state `y0`, as [`", stringify!($scalar), "::reset`].")]
+            #[doc = concat!("Starts a new trajectory in lane `lane` (0 to ", stringify!($n),
+                " − 1) at time `t0` (s) and state `y0`, as [`", stringify!($scalar),
+                "::reset`].")]
             ///
             /// # Errors
             ///
@@ -201,7 +239,7 @@ macro_rules! pair_api {
             ///
             /// # Panics
             ///
-            /// If `lane > 1`.
+            #[doc = concat!("If `lane >= ", stringify!($n), "`.")]
             pub fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
                 self.0.lanes[lane].core.reset(t0, y0)
             }
@@ -211,7 +249,7 @@ macro_rules! pair_api {
             ///
             /// # Panics
             ///
-            /// If `lane > 1`.
+            #[doc = concat!("If `lane >= ", stringify!($n), "`.")]
             #[must_use]
             pub fn state(&self, lane: usize) -> (f64, &[f64]) {
                 let c = &self.0.lanes[lane].core;
@@ -222,7 +260,7 @@ macro_rules! pair_api {
             ///
             /// # Panics
             ///
-            /// If `lane > 1`.
+            #[doc = concat!("If `lane >= ", stringify!($n), "`.")]
             #[must_use]
             pub fn stats(&self, lane: usize) -> Stats {
                 self.0.lanes[lane].core.stats
@@ -233,27 +271,27 @@ macro_rules! pair_api {
             ///
             /// # Panics
             ///
-            /// If `lane > 1`.
+            #[doc = concat!("If `lane >= ", stringify!($n), "`.")]
             #[must_use]
             pub fn dense(&self, lane: usize) -> DenseStep<'_> {
                 self.0.lanes[lane].core.dense()
             }
 
-            /// Integrates both lanes from their current states towards `t_end` (s), lane `j`
+            /// Integrates every lane from its current state towards `t_end` (s), lane `j`
             /// with the events `events[j]`, until each has stopped. Lane `j`'s result, state,
             #[doc = concat!("interpolant and counters are then bit for bit those of [`",
                 stringify!($scalar), "::integrate`] from the same state with the same ",
                 "options, events and no observer.")]
             ///
-            /// Returns `None`, with both lanes in an unspecified state, if a paired
-            /// evaluation [`OdeSystem2::rhs2`] fails: it does not say which lane failed, so
-            /// integrate both alone to learn what happens to each.
-            pub fn integrate<S: OdeSystem2, E: EventSet>(
+            /// Returns `None`, with the lanes in an unspecified state, if an evaluation
+            #[doc = concat!("of all lanes at once [`", $rhs, "`] fails: it does not say ",
+                "which lane failed, so integrate each alone to learn what happens to it.")]
+            pub fn integrate<S: $sys, E: EventSet>(
                 &mut self,
                 sys: &mut S,
-                events: [&mut E; 2],
+                events: [&mut E; $n],
                 t_end: f64,
-            ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+            ) -> Option<[Result<Stop, IntegrateError>; $n]> {
                 self.0.integrate(sys, events, t_end)
             }
         }
@@ -262,10 +300,28 @@ macro_rules! pair_api {
 
 pub(super) use pair_api;
 
-pair_api!(DormandPrince45x2, DormandPrince45, "dopri5");
+pair_api!(
+    DormandPrince45x2,
+    DormandPrince45,
+    "dopri5",
+    2,
+    OdeSystem2,
+    "OdeSystem2::rhs2"
+);
 
-impl<W: PairStages> Pair<W> {
-    /// Both lanes' storage, with `config` or the scheme's default controller.
+/// `f` on the lanes of `x` two at a time (`N` even), as the controller's `ln` and `exp`
+/// of every lane.
+#[inline(always)]
+fn by_pairs<const N: usize>(x: [f64; N], f: impl Fn(f64x2) -> f64x2) -> [f64; N] {
+    let mut out = [0.0; N];
+    for (o, v) in out.chunks_exact_mut(2).zip(x.chunks_exact(2)) {
+        o.copy_from_slice(&f(f64x2::new([v[0], v[1]])).to_array());
+    }
+    out
+}
+
+impl<W: PairStages<N>, const N: usize> Pair<W, N> {
+    /// Every lane's storage, with `config` or the scheme's default controller.
     pub(super) fn with_config(
         dim: usize,
         opts: StepOptions,
@@ -279,7 +335,7 @@ impl<W: PairStages> Pair<W> {
             f1: vec![0.0; dim],
         };
         Ok(Self {
-            lanes: [lane.clone(), lane],
+            lanes: std::array::from_fn(|_| lane.clone()),
             config,
             work: W::new(dim),
         })
@@ -288,13 +344,13 @@ impl<W: PairStages> Pair<W> {
     /// Readies each lane for a call towards `t_end`: the lanes that stop before their
     /// first step (an error, or `t_end` already reached) in `done`, the others' start in
     /// the stage vectors. Returns the time each lane idles at once stopped.
-    fn prepare<S: OdeSystem2, E: EventSet>(
+    fn prepare<S: RhsLanes<W::V, N>, E: EventSet>(
         &mut self,
         sys: &mut S,
-        events: &mut [&mut E; 2],
+        events: &mut [&mut E; N],
         t_end: f64,
-        done: &mut [Option<Result<Stop, IntegrateError>>; 2],
-    ) -> [f64; 2] {
+        done: &mut [Option<Result<Stop, IntegrateError>>; N],
+    ) -> [f64; N] {
         let n = self.lanes[0].core.n;
         for (j, lane) in self.lanes.iter_mut().enumerate() {
             let LaneState { core: c, y1, f1 } = lane;
@@ -305,44 +361,48 @@ impl<W: PairStages> Pair<W> {
                     c.tracker.begin(&mut *events[j], c.t, &c.y);
                     let (y, k1) = self.work.y_k1();
                     for i in 0..n {
-                        set_lane(&mut y[i], j, c.y[i]);
-                        set_lane(&mut k1[i], j, c.k1[i]);
+                        y[i].set_lane(j, c.y[i]);
+                        k1[i].set_lane(j, c.k1[i]);
                     }
                 }
             }
         }
         // An idle lane steps with h = 0 at the state its stage vectors hold, where the
         // right-hand side is known to be fine, and at that state's time `t_idle`. A lane that
-        // stops before its first step idles at the other lane's start.
-        let mut t_idle = [self.lanes[0].core.t, self.lanes[1].core.t];
-        for j in 0..2 {
-            if done[j].is_some() && done[1 - j].is_none() {
-                let (y, k1) = self.work.y_k1();
-                for i in 0..n {
-                    let (yo, k1o) = (y[i].to_array()[1 - j], k1[i].to_array()[1 - j]);
-                    set_lane(&mut y[i], j, yo);
-                    set_lane(&mut k1[i], j, k1o);
+        // stops before its first step idles at the start of the first lane that goes on.
+        let mut t_idle: [f64; N] = std::array::from_fn(|j| self.lanes[j].core.t);
+        if let Some(live) = done.iter().position(Option::is_none) {
+            for j in 0..N {
+                if done[j].is_some() {
+                    let (y, k1) = self.work.y_k1();
+                    for i in 0..n {
+                        let (yo, k1o) = (y[i].to_array()[live], k1[i].to_array()[live]);
+                        y[i].set_lane(j, yo);
+                        k1[i].set_lane(j, k1o);
+                    }
+                    t_idle[j] = self.lanes[live].core.t;
                 }
-                t_idle[j] = self.lanes[1 - j].core.t;
             }
         }
         t_idle
     }
 
     /// The paired solver's `integrate` (see [`DormandPrince45x2::integrate`]).
-    pub(super) fn integrate<S: OdeSystem2, E: EventSet>(
+    pub(super) fn integrate<S: RhsLanes<W::V, N>, E: EventSet>(
         &mut self,
         sys: &mut S,
-        mut events: [&mut E; 2],
+        mut events: [&mut E; N],
         t_end: f64,
-    ) -> Option<[Result<Stop, IntegrateError>; 2]> {
-        let mut done: [Option<Result<Stop, IntegrateError>>; 2] = [None, None];
+    ) -> Option<[Result<Stop, IntegrateError>; N]> {
+        let mut done: [Option<Result<Stop, IntegrateError>>; N] = std::array::from_fn(|_| None);
         let mut t_idle = self.prepare(sys, &mut events, t_end, &mut done);
-        let ctl = [0, 1].map(|j| Control::new(&self.lanes[j].core, &self.config, t_end, W::expo1));
-        let mut h = [0, 1].map(|j| self.lanes[j].core.h.min(ctl[j].hmax));
+        let ctl: [Control; N] = std::array::from_fn(|j| {
+            Control::new(&self.lanes[j].core, &self.config, t_end, W::expo1)
+        });
+        let mut h: [f64; N] = std::array::from_fn(|j| self.lanes[j].core.h.min(ctl[j].hmax));
         loop {
-            let mut planned = [None; 2];
-            for j in 0..2 {
+            let mut planned = [None; N];
+            for j in 0..N {
                 if done[j].is_none() {
                     let c = &mut self.lanes[j].core;
                     match plan_attempt(c, &ctl[j], h[j], t_end) {
@@ -358,24 +418,26 @@ impl<W: PairStages> Pair<W> {
                 break;
             }
             let hv = planned.map(|p| p.map_or(0.0, |p| p.h));
-            let t = [0, 1].map(|j| match planned[j] {
+            let t: [f64; N] = std::array::from_fn(|j| match planned[j] {
                 Some(_) => self.lanes[j].core.t,
                 None => t_idle[j],
             });
-            // Both lanes were built with the same options (there is no per-lane setter).
+            // Every lane was built with the same options (there is no per-lane setter).
             let (atol, rtol) = (
                 &self.lanes[0].core.atol,
                 self.lanes[0].core.opts.tol.rel_tol,
             );
             let err_sq = self.work.attempt(sys, t, hv, atol, rtol).ok()?;
-            // The controller's logarithm and exponential for both lanes at once (an idle
+            // The controller's logarithm and exponential for two lanes at once (an idle
             // lane's are not used: it takes err = 1, which needs no fallback to `libm`).
-            let err_in = [0, 1].map(|j| if planned[j].is_some() { err_sq[j] } else { 1.0 });
-            let ln_err = (f64x2::splat(0.5) * ln_x2(f64x2::new(err_in))).to_array();
-            let arg = [0, 1].map(|j| ctl[j].exponent(&self.lanes[j].core, ln_err[j]));
-            let fac = exp_x2(f64x2::new(arg)).to_array();
-            let mut judged = [None; 2];
-            for j in 0..2 {
+            let err_in: [f64; N] =
+                std::array::from_fn(|j| if planned[j].is_some() { err_sq[j] } else { 1.0 });
+            let ln_err = by_pairs(err_in, |x| f64x2::splat(0.5) * ln_x2(x));
+            let arg: [f64; N] =
+                std::array::from_fn(|j| ctl[j].exponent(&self.lanes[j].core, ln_err[j]));
+            let fac = by_pairs(arg, exp_x2);
+            let mut judged = [None; N];
+            for j in 0..N {
                 let Some(p) = planned[j] else { continue };
                 let c = &mut self.lanes[j].core;
                 c.stats.n_rhs += W::ATTEMPT_RHS;
@@ -393,10 +455,8 @@ impl<W: PairStages> Pair<W> {
                 continue;
             }
             let acc = judged.map(|a| a.map(|(p, t_new, ..)| (p.h, t_new)));
-            let [l0, l1] = &mut self.lanes;
-            let accepted = self
-                .work
-                .accept(sys, [&mut l0.core, &mut l1.core], acc, t)?;
+            let cores = self.lanes.each_mut().map(|l| &mut l.core);
+            let accepted = self.work.accept(sys, cores, acc, t)?;
             for (j, res) in accepted.into_iter().enumerate() {
                 let Some((p, _, hnew, reject)) = judged[j] else {
                     continue;
@@ -420,20 +480,8 @@ impl<W: PairStages> Pair<W> {
                 }
             }
         }
-        let [a, b] = done;
-        Some([
-            a.expect("invariant: lane 0 stopped"),
-            b.expect("invariant: lane 1 stopped"),
-        ])
+        Some(done.map(|d| d.expect("invariant: every lane stopped")))
     }
-}
-
-/// Sets lane `j` of `v` to `x`.
-#[inline(always)]
-pub(super) fn set_lane(v: &mut F64x2, j: usize, x: f64) {
-    let mut a = v.to_array();
-    a[j] = x;
-    *v = F64x2::new(a);
 }
 
 /// The stages of both lanes' `DOPRI5` attempts, lane `j` of each entry belonging to lane
@@ -452,7 +500,8 @@ pub(super) struct Work2 {
     y_new: Vec<F64x2>,
 }
 
-impl PairStages for Work2 {
+impl PairStages<2> for Work2 {
+    type V = F64x2;
     const HINIT_ORDER: f64 = 5.0;
     const INTERPOLANT: Interpolant = Interpolant::Dopri5;
     const ATTEMPT_RHS: usize = 6;
@@ -488,7 +537,7 @@ impl PairStages for Work2 {
 
     /// [`DormandPrince45`]'s stage sums and error norm (the same function), lane by lane.
     #[inline(always)]
-    fn attempt<S: OdeSystem2>(
+    fn attempt<S: RhsLanes<F64x2, 2>>(
         &mut self,
         sys: &mut S,
         t: [f64; 2],
@@ -500,7 +549,7 @@ impl PairStages for Work2 {
     }
 
     /// As [`DormandPrince45`]'s accept, lane by lane (no right-hand side to evaluate).
-    fn accept<S: OdeSystem2>(
+    fn accept<S: RhsLanes<F64x2, 2>>(
         &mut self,
         _sys: &mut S,
         cores: [&mut Core; 2],
@@ -519,7 +568,7 @@ impl PairStages for Work2 {
 impl Work2 {
     /// [`PairStages::attempt`] for `n == dim`.
     #[inline(always)]
-    fn attempt_n<S: OdeSystem2>(
+    fn attempt_n<S: RhsLanes<F64x2, 2>>(
         &mut self,
         sys: &mut S,
         t: [f64; 2],
@@ -548,7 +597,7 @@ impl Work2 {
             y_new,
         };
         let err = attempt_stages(v, n, F64x2::new(h), atol, rtol, |c, ys, k| {
-            sys.rhs2([t[0] + c * h[0], t[1] + c * h[1]], ys, k)
+            sys.rhs_lanes([t[0] + c * h[0], t[1] + c * h[1]], ys, k)
         })?;
         Ok(err.to_array())
     }
