@@ -8,7 +8,9 @@
 //! `cargo run --release -p gaitfind-acceptance --example peer_grid -- [--method M] 1e-10 [threads] [points per axis] [OUT]`
 //!
 //! `--method` (anywhere among the arguments) is the search's `method`: `dopri5` (default),
-//! `dop853` or `radau5`; it names the peer `gaitfind-M-tTHREADS`.
+//! `dop853` or `radau5`; it names the peer `gaitfind-M-tTHREADS`. `--lanes 2` or `--lanes 4`
+//! sets how many points a DOP853 scan integrates side by side (default: 4 in a build for
+//! AVX2, 2 otherwise); four lanes add `-x4` to the name.
 
 use std::io::Write;
 use std::num::NonZeroUsize;
@@ -28,6 +30,17 @@ fn main() {
         }
         None => "dopri5".to_string(),
     };
+    let lanes = match all.iter().position(|a| a == "--lanes") {
+        Some(i) => {
+            let n: usize = all
+                .get(i + 1)
+                .and_then(|s| s.parse().ok())
+                .expect("--lanes needs 2 or 4");
+            all.drain(i..i + 2);
+            Some(n)
+        }
+        None => None,
+    };
     let mut args = all.into_iter();
     let tol: f64 = args.next().map_or(1e-10, |s| s.parse().expect("tolerance"));
     let threads: usize = args.next().map_or(1, |s| s.parse().expect("threads"));
@@ -45,7 +58,14 @@ fn main() {
         "radau5" => Method::Radau5,
         other => panic!("--method {other}: expected dopri5, dop853 or radau5"),
     });
-    let map = ModelHalfMap::new(&m, "peer", &spec).expect("valid search");
+    let mut map = ModelHalfMap::new(&m, "peer", &spec).expect("valid search");
+    match lanes {
+        Some(2) => map = map.with_four_lanes(false),
+        Some(4) => map = map.with_four_lanes(true),
+        Some(n) => panic!("--lanes {n}: expected 2 or 4"),
+        None => {}
+    }
+    let lanes = map.lanes();
     let grid = GridScan {
         axes: vec![
             Axis {
@@ -98,7 +118,8 @@ fn main() {
         }
     }
     println!(
-        "RESULT peer=gaitfind-{method}-t{threads} tol={tol} mode=grid maps={maps} events={events} wall_s={wall:.6} maps_per_s={:.3} rhs_per_map={:.3} sum_t={st:.12} sum_abs_thd2={sd:.12} sum_yhand={sy:.12}",
+        "RESULT peer=gaitfind-{method}-t{threads}{} tol={tol} mode=grid maps={maps} events={events} wall_s={wall:.6} maps_per_s={:.3} rhs_per_map={:.3} sum_t={st:.12} sum_abs_thd2={sd:.12} sum_yhand={sy:.12}",
+        if lanes == 4 { "-x4" } else { "" },
         maps as f64 / wall,
         n_rhs as f64 / maps as f64
     );

@@ -147,8 +147,11 @@ fn scans_in_pairs_equal_single_point_evaluations() {
     // A scan hands its points to `HalfMap::eval2` two at a time; DOPRI5 and DOP853
     // searches integrate the two side by side (`DormandPrince45x2`, `DormandPrince853x2`;
     // multi-phase searches also in tests/tests/paired_phases.rs). Every point must be bit
-    // for bit what `eval` gives it alone. Odd grids leave one point to `eval`.
-    for (file, search, dims, method) in [
+    // for bit what `eval` gives it alone. Odd grids leave one point to `eval`. Single-phase
+    // DOP853 searches with four lanes hand them four at a time to `HalfMap::eval4`
+    // (`DormandPrince853x4`); grids whose size is not a multiple of 4 leave a pair or a
+    // point.
+    for ((file, search, dims, method), four) in [
         ("two_link", "k1", &[37, 23][..], Method::Dopri5),
         ("two_link", "k3", &[9, 8], Method::Dopri5),
         ("rigid_body_arm", "continuous", &[7, 9], Method::Dopri5),
@@ -159,9 +162,21 @@ fn scans_in_pairs_equal_single_point_evaluations() {
         ("two_link", "k3", &[9, 8], Method::Dop853),
         ("walker", "step", &[6, 7], Method::Dop853),
         ("three_link", "ricochet", &[3, 3, 3], Method::Dop853),
-    ] {
+    ]
+    .into_iter()
+    .flat_map(|c| [(c, false), (c, true)])
+    {
         let m = model(file);
-        let map = half_map(file, &m, search).with_method(method);
+        // Four lanes where the search has them (single-phase DOP853), forced on so that
+        // the default build tests them too.
+        let map = half_map(file, &m, search)
+            .with_method(method)
+            .with_four_lanes(four);
+        if four && method == Method::Dop853 && map.n_phases() == 1 {
+            assert_eq!(map.lanes(), 4, "{file}.{search}");
+        } else {
+            assert_eq!(map.lanes(), 2, "{file}.{search}");
+        }
         let mut dims = dims.to_vec();
         dims.resize(map.n_unknowns(), 4);
         let grid = default_grid(&map, Some(&dims)).unwrap();
@@ -198,7 +213,7 @@ fn scans_in_pairs_equal_single_point_evaluations() {
 }
 
 #[test]
-fn a_dop853_search_gives_the_same_scan_and_solutions_paired_as_unpaired() {
+fn a_dop853_search_gives_the_same_scan_and_solutions_paired_four_lanes_and_unpaired() {
     // The two-link search at DOP853, its scan integrated in SIMD pairs and one point at a
     // time: the same scan (every residual and section time to the bit), the same Newton
     // runs and the same solutions.
@@ -208,6 +223,13 @@ fn a_dop853_search_gives_the_same_scan_and_solutions_paired_as_unpaired() {
     let grid = default_grid(&paired, Some(&[41, 33])).unwrap();
     let run = |map| search(map, Some(&grid), &[], &opts(Par::Seq), &|_| {}).unwrap();
     let (a, b) = (run(&paired), run(&unpaired));
+    // And on four lanes (the same scan, Newton runs and solutions again).
+    let four = paired.with_four_lanes(true);
+    assert_eq!(four.lanes(), 4);
+    let c = run(&four);
+    assert_eq!(format!("{:?}", a.scan), format!("{:?}", c.scan));
+    assert_eq!(format!("{:?}", a.newton), format!("{:?}", c.newton));
+    assert_eq!(format!("{:?}", a.solutions), format!("{:?}", c.solutions));
     let (sa, sb) = (a.scan.as_ref().unwrap(), b.scan.as_ref().unwrap());
     assert_eq!(sa.points.len(), 41 * 33);
     for (p, q) in sa.points.iter().zip(&sb.points) {

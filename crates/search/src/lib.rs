@@ -50,7 +50,7 @@ pub use error::SearchError;
 pub use floquet::{Floquet, Multiplier, Stability};
 pub use halfmap::{
     tolerance_problem, Crossing, HalfMap, HalfMapWorkspace, ImpactCheck, ModelHalfMap,
-    PhaseObserver, PointFailure, SectionEvent, MIN_TOLERANCE,
+    PhaseObserver, PointFailure, SectionEvent, FOUR_LANES_BY_DEFAULT, MIN_TOLERANCE,
 };
 pub use newton::{
     Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,

@@ -2,9 +2,10 @@
 //! deterministic: every point is computed independently from a reset integrator, and
 //! results are collected in grid order, so the output is bitwise identical for any
 //! thread count. Points go to the map two at a time ([`HalfMap::eval2`]), always the same
-//! pairs of grid neighbours; a [`ModelHalfMap`](crate::ModelHalfMap) of a DOPRI5 or DOP853
-//! search integrates the two side by side in SIMD lanes, phase by phase, each with the bits
-//! it gets alone.
+//! pairs of grid neighbours, or four at a time ([`HalfMap::eval4`]) for a map whose
+//! [`HalfMap::lanes`] is 4; a [`ModelHalfMap`](crate::ModelHalfMap) of a DOPRI5 or DOP853
+//! search integrates them side by side in SIMD lanes, phase by phase, each with the bits
+//! it gets alone (so how the points are grouped changes no result).
 //!
 //! From a scan come Newton seeds (cells in which every residual component changes sign)
 //! and, for two-dimensional grids, the zero sets of each residual component (points on
@@ -17,7 +18,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use crate::error::SearchError;
-use crate::halfmap::{HalfMap, PointFailure};
+use crate::halfmap::{Crossing, HalfMap, PointFailure};
 
 /// Parallelism of a scan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -252,7 +253,9 @@ impl GridScan {
 
     /// The `part`-th (0-based) of `parts` contiguous ranges of the linear point index,
     /// as even as possible in pairs of points: every range starts at an even index, so
-    /// each point is evaluated in the same pair ([`HalfMap::eval2`]) as in a whole scan.
+    /// each point is evaluated in the same pair ([`HalfMap::eval2`]) as in a whole scan
+    /// (for a map of four lanes, a range may start in the middle of a group of four; the
+    /// results are the same either way).
     /// Ranges may be empty when there are more parts than pairs.
     ///
     /// # Panics
@@ -271,7 +274,8 @@ impl GridScan {
 
     /// Evaluates the map at the grid points `range` (of the linear index), in order.
     /// `range.start` must be even (or the end of the grid), so that the points pair as
-    /// in a whole scan. Progress counts the points of the range.
+    /// in a whole scan (groups of [`HalfMap::lanes`] points, aligned on multiples of it).
+    /// Progress counts the points of the range.
     ///
     /// # Errors
     /// As [`run`](Self::run), and [`SearchError::Invalid`] for a range beyond the grid or
@@ -297,13 +301,16 @@ impl GridScan {
             });
         }
         let (first, end) = (range.start, range.end);
-        let pairs = first / 2..end.div_ceil(2);
-        let pair = |p: usize| (2 * p, (2 * p + 1 < end).then_some(2 * p + 1));
-        self.run_pairs(map, par, end - first, pairs, pair, progress)
+        // Groups of `lanes` consecutive points, aligned on multiples of `lanes`.
+        let lanes = map.lanes();
+        let groups = first / lanes..end.div_ceil(lanes);
+        let group = |g: usize| (lanes * g).max(first)..(lanes * g + lanes).min(end);
+        self.run_groups(map, par, end - first, groups, group, progress)
     }
 
     /// Evaluates the map at the grid points `indices` (ascending), paired in order:
-    /// entries 2k and 2k + 1 go to [`HalfMap::eval2`] together. Progress counts the points
+    /// entries 2k and 2k + 1 go to [`HalfMap::eval2`] together (entries 4k to 4k + 3 to
+    /// [`HalfMap::eval4`] for a map of four lanes). Progress counts the points
     /// of the list.
     ///
     /// # Errors
@@ -322,38 +329,38 @@ impl GridScan {
                 reason: format!("point {bad} of a grid of {total} points"),
             });
         }
-        let pair = |k: usize| (indices[2 * k], indices.get(2 * k + 1).copied());
-        self.run_pairs(
+        let lanes = map.lanes();
+        let group = |k: usize| lanes * k..(lanes * k + lanes).min(indices.len());
+        self.run_groups(
             map,
             par,
             indices.len(),
-            0..indices.len().div_ceil(2),
-            pair,
+            0..indices.len().div_ceil(lanes),
+            |k| group(k).map(|i| indices[i]),
             progress,
         )
     }
 
-    /// Evaluates the pairs `pairs` of grid points (`pair(k)`: the first point's linear
-    /// index and the second's, if any), `len` points in all, in order.
-    fn run_pairs<M: HalfMap>(
+    /// Evaluates the groups `groups` of grid points (`group(k)`: the linear indices of the
+    /// points of group `k`, at most four, consecutive in `len` points in all), in order.
+    fn run_groups<M: HalfMap, G: Iterator<Item = usize>>(
         &self,
         map: &M,
         par: Par,
         len: usize,
-        pairs: Range<usize>,
-        pair: impl Fn(usize) -> (usize, Option<usize>) + Sync,
+        groups: Range<usize>,
+        group: impl Fn(usize) -> G + Sync,
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Result<Vec<ScanPoint>, SearchError> {
         let done = AtomicUsize::new(0);
         let step = (len / 200).max(1);
         let dim = self.axes.len();
         let m = map.n_conditions();
-        // Points go to the map two at a time (`HalfMap::eval2`, which may integrate them side
-        // by side), always the same pairs whatever the threads.
+        // Points go to the map four at a time (`HalfMap::eval4`) or two at a time
+        // (`HalfMap::eval2`), which may integrate them side by side; every point gets the
+        // bits of its own `HalfMap::eval` either way.
         let eval = |ws: &mut M::Workspace, k: usize| -> Vec<ScanPoint> {
-            let (a, b) = pair(k);
-            let mut pts: Vec<ScanPoint> = std::iter::once(a)
-                .chain(b)
+            let mut pts: Vec<ScanPoint> = group(k)
                 .map(|index| {
                     let mut grid = vec![0.0; dim];
                     self.coords(index, &mut grid);
@@ -373,22 +380,7 @@ impl GridScan {
                     }
                 })
                 .collect();
-            let eval_one = |p: &mut ScanPoint, ws: &mut M::Workspace| {
-                if let Ok((r, _)) = &mut p.outcome {
-                    p.outcome = map.eval(&p.x, r, ws).map(|c| (std::mem::take(r), c.t));
-                }
-            };
-            match &mut pts[..] {
-                [a, b] if a.outcome.is_ok() && b.outcome.is_ok() => {
-                    let (Ok((ra, _)), Ok((rb, _))) = (&mut a.outcome, &mut b.outcome) else {
-                        unreachable!("both checked above")
-                    };
-                    let [ca, cb] = map.eval2([&a.x, &b.x], [ra, rb], ws);
-                    a.outcome = ca.map(|c| (std::mem::take(ra), c.t));
-                    b.outcome = cb.map(|c| (std::mem::take(rb), c.t));
-                }
-                pts => pts.iter_mut().for_each(|p| eval_one(p, ws)),
-            }
+            eval_group(map, &mut pts, ws);
             let k = pts.len();
             let d = done.fetch_add(k, Ordering::Relaxed) + k;
             if d / step != (d - k) / step || d == len {
@@ -402,12 +394,12 @@ impl GridScan {
         Ok(match par {
             Par::Seq => {
                 let mut ws = map.workspace();
-                pairs.flat_map(|p| eval(&mut ws, p)).collect()
+                groups.flat_map(|p| eval(&mut ws, p)).collect()
             }
             Par::Threads(t) => {
                 let pool = thread_pool(t)?;
                 pool.install(|| {
-                    pairs
+                    groups
                         .into_par_iter()
                         // Boxed: rayon keeps the init value in the frame of every split
                         // level, and work stealing nests levels on one worker's stack.
@@ -599,6 +591,53 @@ impl ScanReport {
             }
         }
         out
+    }
+}
+
+/// The residuals of the points `pts` of a group whose start is `Ok` (the others keep their
+/// failure): all four by [`HalfMap::eval4`] when there are four and every one is ready,
+/// else two by two by [`HalfMap::eval2`] (one by [`HalfMap::eval`] where a pair lacks a
+/// point).
+fn eval_group<M: HalfMap>(map: &M, pts: &mut [ScanPoint], ws: &mut M::Workspace) {
+    let take = |p: &mut ScanPoint, c: Result<Crossing, PointFailure>| {
+        if let Ok((r, _)) = &mut p.outcome {
+            let r = std::mem::take(r);
+            p.outcome = c.map(|c| (r, c.t));
+        }
+    };
+    let ready = |p: &ScanPoint| p.outcome.is_ok();
+    if pts.len() == 4 && pts.iter().all(ready) {
+        let mut rs: [Vec<f64>; 4] = std::array::from_fn(|j| match &mut pts[j].outcome {
+            Ok((r, _)) => std::mem::take(r),
+            Err(_) => unreachable!("all checked above"),
+        });
+        let [r0, r1, r2, r3] = &mut rs;
+        let x = [&pts[0].x[..], &pts[1].x[..], &pts[2].x[..], &pts[3].x[..]];
+        let c = map.eval4(x, [r0, r1, r2, r3], ws);
+        for ((p, c), r) in pts.iter_mut().zip(c).zip(rs) {
+            p.outcome = c.map(|c| (r, c.t));
+        }
+        return;
+    }
+    for pair in pts.chunks_mut(2) {
+        match pair {
+            [a, b] if ready(a) && ready(b) => {
+                let (Ok((ra, _)), Ok((rb, _))) = (&mut a.outcome, &mut b.outcome) else {
+                    unreachable!("both checked above")
+                };
+                let [ca, cb] = map.eval2([&a.x, &b.x], [ra, rb], ws);
+                take(a, ca);
+                take(b, cb);
+            }
+            pts => {
+                for p in pts.iter_mut() {
+                    if let Ok((r, _)) = &mut p.outcome {
+                        let c = map.eval(&p.x, r, ws);
+                        take(p, c);
+                    }
+                }
+            }
+        }
     }
 }
 

@@ -55,7 +55,8 @@ impl<'a, M: HalfMap> CountingMap<'a, M> {
             jacobians: AtomicU64::new(0),
         }
     }
-    /// Residual evaluations so far ([`HalfMap::eval`], two per [`HalfMap::eval2`]).
+    /// Residual evaluations so far ([`HalfMap::eval`], two per [`HalfMap::eval2`], four per
+    /// [`HalfMap::eval4`]).
     pub fn maps(&self) -> u64 {
         self.maps.load(Ordering::Relaxed)
     }
@@ -93,6 +94,18 @@ impl<M: HalfMap> HalfMap for CountingMap<'_, M> {
     ) -> [Result<Crossing, PointFailure>; 2] {
         self.maps.fetch_add(2, Ordering::Relaxed);
         self.map.eval2(x, r, ws)
+    }
+    fn lanes(&self) -> usize {
+        self.map.lanes()
+    }
+    fn eval4(
+        &self,
+        x: [&[f64]; 4],
+        r: [&mut [f64]; 4],
+        ws: &mut Self::Workspace,
+    ) -> [Result<Crossing, PointFailure>; 4] {
+        self.maps.fetch_add(4, Ordering::Relaxed);
+        self.map.eval4(x, r, ws)
     }
     fn eval_jacobian(
         &self,

@@ -120,6 +120,7 @@ impl ModelHalfMap {
             method: spec.method.unwrap_or(Method::Dopri5),
             max_vars,
             paired: true,
+            four_lanes: None,
         })
     }
 

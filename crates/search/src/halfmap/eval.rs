@@ -47,6 +47,19 @@ impl HalfMap for ModelHalfMap {
         self.eval_pair(x, r, ws)
     }
 
+    fn lanes(&self) -> usize {
+        ModelHalfMap::lanes(self)
+    }
+
+    fn eval4(
+        &self,
+        x: [&[f64]; 4],
+        r: [&mut [f64]; 4],
+        ws: &mut HalfMapWorkspace,
+    ) -> [Result<Crossing, PointFailure>; 4] {
+        self.eval_quad(x, r, ws)
+    }
+
     fn eval_jacobian(
         &self,
         x: &[f64],

@@ -34,7 +34,7 @@ mod tangent_tests;
 mod workspace;
 
 pub use event::SectionEvent;
-pub use model::ModelHalfMap;
+pub use model::{ModelHalfMap, FOUR_LANES_BY_DEFAULT};
 pub use phases::PhaseObserver;
 pub use problem::{tolerance_problem, Crossing, HalfMap, PointFailure, MIN_TOLERANCE};
 pub use stepmap::ImpactCheck;

@@ -84,7 +84,15 @@ pub struct ModelHalfMap {
     /// Whether DOPRI5 and DOP853 searches integrate two points side by side
     /// ([`HalfMap::eval2`]); see [`unpaired`](Self::unpaired).
     pub(super) paired: bool,
+    /// Four lanes or two for a single-phase DOP853 search, when set by
+    /// [`with_four_lanes`](Self::with_four_lanes); the build's default otherwise.
+    pub(super) four_lanes: Option<bool>,
 }
+
+/// Whether a single-phase DOP853 search integrates four points side by side by default:
+/// when the build targets AVX2 (`RUSTFLAGS="-C target-feature=+avx2"`), where an
+/// [`F64x4`](gaitfind_dynamics::ode::F64x4) is one register (see docs/performance.md).
+pub const FOUR_LANES_BY_DEFAULT: bool = cfg!(target_feature = "avx2");
 
 impl ModelHalfMap {
     /// The same half-map at another integrator tolerance (relative = absolute), not
@@ -142,6 +150,27 @@ impl ModelHalfMap {
         let mut s = self.clone();
         s.paired = false;
         s
+    }
+
+    /// The same half-map with four lanes (`true`) or two for a single-phase DOP853 search,
+    /// instead of the build's default [`FOUR_LANES_BY_DEFAULT`]: the same results bit for
+    /// bit, at another speed.
+    pub fn with_four_lanes(&self, four: bool) -> Self {
+        let mut s = self.clone();
+        s.four_lanes = Some(four);
+        s
+    }
+
+    /// How many points a scan hands to the map at once ([`HalfMap::lanes`]): 4 for a
+    /// paired single-phase DOP853 search with four lanes (see
+    /// [`with_four_lanes`](Self::with_four_lanes)), else 2.
+    pub fn lanes(&self) -> usize {
+        let four = self.four_lanes.unwrap_or(FOUR_LANES_BY_DEFAULT);
+        if four && self.paired && self.method == Method::Dop853 && self.phases.len() == 1 {
+            4
+        } else {
+            2
+        }
     }
 
     /// The same half-map with another integration method.

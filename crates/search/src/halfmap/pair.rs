@@ -1,24 +1,39 @@
-//! Two points of a DOPRI5 or DOP853 search integrated side by side ([`HalfMap::eval2`]): the paired
-//! integrator takes both points' steps in one pass, phase by phase, and each lane's result
-//! is bit for bit that of its own run.
+//! Two points of a DOPRI5 or DOP853 search integrated side by side ([`HalfMap::eval2`]), or
+//! four of a single-phase DOP853 search ([`HalfMap::eval4`]): the integrator takes every
+//! point's steps in one pass, phase by phase, and each lane's result is bit for bit that of
+//! its own run.
 //!
-//! Both lanes run phase k together. A lane that meets its exit event idles until the other
-//! has met its own; then each starts phase k + 1 from its own state at its own event time
-//! (transferred into the next phase's coordinates as a run alone does). When one lane
-//! fails, the other finishes its remaining phases alone with the scalar integrators, from
-//! where it stands.
+//! The lanes run phase k together. A lane that meets its exit event idles until the others
+//! have met their own; then each starts phase k + 1 from its own state at its own event
+//! time (transferred into the next phase's coordinates as a run alone does). When one lane
+//! fails, the others finish their remaining phases alone with the scalar integrators, from
+//! where they stand.
 
 use gaitfind_dynamics::ode::Stop;
 
 use super::model::ModelHalfMap;
 use super::problem::{Crossing, HalfMap, PointFailure};
-use super::workspace::HalfMapWorkspace;
+use super::workspace::{HalfMapWorkspace, LaneSolver, PairWorkspace, PhaseWorkspace};
 
 /// How far a lane of the paired run got: the number of phases it completed (the rest it
 /// runs alone), or why it failed.
 type LaneEnd = Result<usize, PointFailure>;
 
+/// Where a lane's run is: lane `j` of the pair or of the four-lane run.
+#[derive(Clone, Copy)]
+enum LaneOf {
+    Pair(usize),
+    Quad(usize),
+}
+
 impl ModelHalfMap {
+    /// Whether the residual buffers `r` have the map's length and the tolerance is one the
+    /// integrators take (else the points go to [`HalfMap::eval`], which says why not).
+    fn fits(&self, r: &[&mut [f64]]) -> bool {
+        let m = self.n_conditions();
+        r.iter().all(|r| r.len() == m) && self.check_tolerance().is_ok()
+    }
+
     /// [`HalfMap::eval2`]: both points in one paired integration when the search has
     /// one, else one after the other.
     pub(super) fn eval_pair(
@@ -27,70 +42,112 @@ impl ModelHalfMap {
         r: [&mut [f64]; 2],
         ws: &mut HalfMapWorkspace,
     ) -> [Result<Crossing, PointFailure>; 2] {
-        let [r0, r1] = r;
-        let m = self.n_conditions();
-        let paired =
-            ws.pair.is_some() && r0.len() == m && r1.len() == m && self.check_tolerance().is_ok();
-        let Some([s0, s1]) = paired.then(|| self.run2(x, ws)).flatten() else {
+        let run = match (self.fits(&r), &mut ws.pair) {
+            (true, Some(pair)) => {
+                self.run_lanes(x, pair, &mut ws.phases, &mut ws.buf, &mut ws.grad)
+            }
+            _ => None,
+        };
+        let Some(ends) = run else {
+            let [r0, r1] = r;
             return [self.eval(x[0], r0, ws), self.eval(x[1], r1, ws)];
         };
-        [
-            self.finish_lane(0, s0, x[0], r0, ws),
-            self.finish_lane(1, s1, x[1], r1, ws),
-        ]
+        let mut lanes = ends.into_iter().zip(r);
+        std::array::from_fn(|j| {
+            let (end, rj) = lanes.next().expect("two lanes");
+            self.finish_lane(LaneOf::Pair(j), end, x[j], rj, ws)
+        })
     }
 
-    /// The runs of `x[0]` and `x[1]` side by side through the phases, as long as both
-    /// go on; `None` if the paired integration gave up (then [`HalfMap::eval`] has the
-    /// answers). Lane `j`'s phase end times are then in `ws.pair.times[j]`, its last end
-    /// state in `ws.pair.end[j]` (its start state in `ws.pair.cur[j]` if it completed
-    /// none).
-    fn run2(&self, x: [&[f64]; 2], ws: &mut HalfMapWorkspace) -> Option<[LaneEnd; 2]> {
-        let HalfMapWorkspace {
-            pair,
-            phases,
-            buf,
-            grad,
-            ..
-        } = ws;
-        let pair = pair.as_mut()?;
+    /// [`HalfMap::eval4`]: the four points in one integration on four lanes when the
+    /// workspace has one (see [`ModelHalfMap::lanes`]), else two pairs.
+    pub(super) fn eval_quad(
+        &self,
+        x: [&[f64]; 4],
+        r: [&mut [f64]; 4],
+        ws: &mut HalfMapWorkspace,
+    ) -> [Result<Crossing, PointFailure>; 4] {
+        let run = match (self.fits(&r), &mut ws.quad) {
+            (true, Some(quad)) => {
+                self.run_lanes(x, quad, &mut ws.phases, &mut ws.buf, &mut ws.grad)
+            }
+            _ => None,
+        };
+        match run {
+            Some(ends) => {
+                let mut lanes = ends.into_iter().zip(r);
+                std::array::from_fn(|j| {
+                    let (end, rj) = lanes.next().expect("four lanes");
+                    self.finish_lane(LaneOf::Quad(j), end, x[j], rj, ws)
+                })
+            }
+            None if ws.quad.is_some() => {
+                // The evaluation of all four failed somewhere: each point alone.
+                let mut r = r.into_iter();
+                std::array::from_fn(|j| {
+                    let rj = r.next().expect("four residual buffers");
+                    self.eval(x[j], rj, ws)
+                })
+            }
+            None => {
+                let [r0, r1, r2, r3] = r;
+                let [a, b] = self.eval_pair([x[0], x[1]], [r0, r1], ws);
+                let [c, d] = self.eval_pair([x[2], x[3]], [r2, r3], ws);
+                [a, b, c, d]
+            }
+        }
+    }
+
+    /// The runs of the points `x` side by side through the phases, as long as every lane
+    /// goes on; `None` if the integration of all lanes at once gave up (then
+    /// [`HalfMap::eval`] has the answers). Lane `j`'s phase end times are then in
+    /// `lw.times[j]`, its last end state in `lw.end[j]` (its start state in `lw.cur[j]` if
+    /// it completed none).
+    fn run_lanes<P: LaneSolver<N>, const N: usize>(
+        &self,
+        x: [&[f64]; N],
+        lw: &mut PairWorkspace<P, N>,
+        phases: &mut [PhaseWorkspace],
+        buf: &mut [f64],
+        grad: &mut [f64],
+    ) -> Option<[LaneEnd; N]> {
         let d0 = 2 * self.eom.n_coords();
-        let mut out: [Option<LaneEnd>; 2] = [None, None];
-        for j in 0..2 {
-            pair.times[j].clear();
-            if let Err(e) = self.start_state_to(x[j], &mut pair.cur[j][..d0], None, buf, grad) {
+        let mut out: [Option<LaneEnd>; N] = std::array::from_fn(|_| None);
+        for j in 0..N {
+            lw.times[j].clear();
+            if let Err(e) = self.start_state_to(x[j], &mut lw.cur[j][..d0], None, buf, grad) {
                 out[j] = Some(Err(e));
             }
         }
-        // Once a lane has stopped, the other goes on alone from phase `done`.
-        let settle = |out: [Option<LaneEnd>; 2], done: usize| out.map(|o| o.unwrap_or(Ok(done)));
+        // Once a lane has stopped, the others go on alone from phase `done`.
+        let settle = |out: [Option<LaneEnd>; N], done: usize| out.map(|o| o.unwrap_or(Ok(done)));
         if out.iter().any(Option::is_some) {
             return Some(settle(out, 0));
         }
         let t_max = self.spec.section.t_max;
-        for (k, pp) in pair.phases.iter_mut().enumerate() {
+        for (k, pp) in lw.phases.iter_mut().enumerate() {
             let d = 2 * self.phases[k].eom.n_coords();
-            for j in 0..2 {
+            for j in 0..N {
                 if k > 0 {
-                    self.transfer_to(k, &pair.end[j], &mut pair.cur[j]);
+                    self.transfer_to(k, &lw.end[j], &mut lw.cur[j]);
                 }
-                let t = pair.times[j].last().copied().unwrap_or(0.0);
+                let t = lw.times[j].last().copied().unwrap_or(0.0);
                 pp.events[j].x.copy_from_slice(x[j]);
-                if let Err(e) = pp.solver.reset(j, t, &pair.cur[j][..d]) {
+                if let Err(e) = pp.solver.reset(j, t, &lw.cur[j][..d]) {
                     out[j] = Some(Err(e.into()));
                 }
             }
             if out.iter().any(Option::is_some) {
                 return Some(settle(out, k));
             }
-            let [e0, e1] = &mut pp.events;
-            let stops = pp.solver.integrate(&mut phases[k].sys, [e0, e1], t_max)?;
+            let events = pp.events.each_mut();
+            let stops = pp.solver.integrate(&mut phases[k].sys, events, t_max)?;
             for (j, stop) in stops.into_iter().enumerate() {
                 match stop {
                     Ok(Stop::Event { t, .. }) => {
-                        pair.times[j].push(t);
-                        pair.end[j].clear();
-                        pair.end[j].extend_from_slice(&pp.solver.state(j).1[..d]);
+                        lw.times[j].push(t);
+                        lw.end[j].clear();
+                        lw.end[j].extend_from_slice(&pp.solver.state(j).1[..d]);
                     }
                     Ok(_) => out[j] = Some(Err(PointFailure::EventNotFound { t_max })),
                     Err(e) => out[j] = Some(Err(e.into())),
@@ -103,26 +160,38 @@ impl ModelHalfMap {
         Some(settle(out, self.phases.len()))
     }
 
-    /// The residuals `r` at `x` from lane `lane` of [`run2`](Self::run2), which ended with
-    /// `end`: the phases it did not complete there run alone first.
+    /// The residuals `r` at `x` from the lane `from` of [`run_lanes`](Self::run_lanes),
+    /// which ended with `end`: the phases it did not complete there run alone first.
     fn finish_lane(
         &self,
-        lane: usize,
+        from: LaneOf,
         end: LaneEnd,
         x: &[f64],
         r: &mut [f64],
         ws: &mut HalfMapWorkspace,
     ) -> Result<Crossing, PointFailure> {
         let done = end?;
-        let pair = ws.pair.as_ref().expect("invariant: run2 used the pair");
-        ws.phase_times.clear();
-        ws.phase_times.extend_from_slice(&pair.times[lane]);
+        let HalfMapWorkspace {
+            pair,
+            quad,
+            phase_times,
+            y0,
+            end: ws_end,
+            ..
+        } = ws;
+        let invariant = "invariant: run_lanes used these lanes";
+        let (times, cur, last) = match from {
+            LaneOf::Pair(j) => pair.as_ref().expect(invariant).lane(j),
+            LaneOf::Quad(j) => quad.as_ref().expect(invariant).lane(j),
+        };
+        phase_times.clear();
+        phase_times.extend_from_slice(times);
         if done == 0 {
-            let d0 = ws.y0.len();
-            ws.y0.copy_from_slice(&pair.cur[lane][..d0]);
+            let d0 = y0.len();
+            y0.copy_from_slice(&cur[..d0]);
         } else {
-            ws.end.clear();
-            ws.end.extend_from_slice(&pair.end[lane]);
+            ws_end.clear();
+            ws_end.extend_from_slice(last);
         }
         let t = ws.phase_times.last().copied().unwrap_or(0.0);
         let c = self.run_rest(done, t, x, ws)?;

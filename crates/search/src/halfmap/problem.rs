@@ -157,6 +157,25 @@ pub trait HalfMap: Sync {
         let [r0, r1] = r;
         [self.eval(x[0], r0, ws), self.eval(x[1], r1, ws)]
     }
+    /// How many points a scan hands to the map at once: 2 ([`eval2`](HalfMap::eval2), the
+    /// default) or 4 ([`eval4`](HalfMap::eval4)).
+    fn lanes(&self) -> usize {
+        2
+    }
+    /// [`eval`](HalfMap::eval) at four points, `r[j]` the residuals at `x[j]`: the results
+    /// are those of four calls, bit for bit (by default two calls of
+    /// [`eval2`](HalfMap::eval2)). What the workspace holds afterwards is unspecified.
+    fn eval4(
+        &self,
+        x: [&[f64]; 4],
+        r: [&mut [f64]; 4],
+        ws: &mut Self::Workspace,
+    ) -> [Result<Crossing, PointFailure>; 4] {
+        let [r0, r1, r2, r3] = r;
+        let [a, b] = self.eval2([x[0], x[1]], [r0, r1], ws);
+        let [c, d] = self.eval2([x[2], x[3]], [r2, r3], ws);
+        [a, b, c, d]
+    }
     /// Residuals and Jacobian `jac` (m×n, row-major).
     ///
     /// # Errors

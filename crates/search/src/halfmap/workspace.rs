@@ -2,7 +2,7 @@
 //! of the paired run, and the buffers of start states, derivatives and results.
 
 use gaitfind_dynamics::ode::{
-    DormandPrince45x2, DormandPrince853x2, EventSet, IntegrateError, Method, OdeSystem2, Solver,
+    DormandPrince45x2, DormandPrince853x2, DormandPrince853x4, IntegrateError, Method, Solver,
     Stats, Stop, Tolerances,
 };
 use gaitfind_dynamics::{Dual, MultibodySystem, VariationalSystem, Workspace};
@@ -45,28 +45,44 @@ impl PairSolver {
             Method::Radau5 => None,
         }
     }
+}
 
-    /// `reset` of the pair.
-    pub(super) fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
+/// An integrator of `N` points of a phase side by side: the pair of the search's method, or
+/// [`QuadSolver`].
+pub(super) trait LaneSolver<const N: usize> {
+    /// Starts lane `lane` at `t0`, `y0`.
+    fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError>;
+    /// Lane `lane`'s time and state.
+    fn state(&self, lane: usize) -> (f64, &[f64]);
+    /// Integrates every lane to its event or `t_end`; `None` if an evaluation of all lanes
+    /// at once failed.
+    fn integrate(
+        &mut self,
+        sys: &mut MultibodySystem,
+        events: [&mut SectionEvent; N],
+        t_end: f64,
+    ) -> Option<[Result<Stop, IntegrateError>; N]>;
+}
+
+impl LaneSolver<2> for PairSolver {
+    fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
         match self {
             Self::Dopri5(p) => p.reset(lane, t0, y0),
             Self::Dop853(p) => p.reset(lane, t0, y0),
         }
     }
 
-    /// `state` of the pair.
-    pub(super) fn state(&self, lane: usize) -> (f64, &[f64]) {
+    fn state(&self, lane: usize) -> (f64, &[f64]) {
         match self {
             Self::Dopri5(p) => p.state(lane),
             Self::Dop853(p) => p.state(lane),
         }
     }
 
-    /// `integrate` of the pair.
-    pub(super) fn integrate<S: OdeSystem2, E: EventSet>(
+    fn integrate(
         &mut self,
-        sys: &mut S,
-        events: [&mut E; 2],
+        sys: &mut MultibodySystem,
+        events: [&mut SectionEvent; 2],
         t_end: f64,
     ) -> Option<[Result<Stop, IntegrateError>; 2]> {
         match self {
@@ -76,25 +92,48 @@ impl PairSolver {
     }
 }
 
-/// The integrator and events of one phase of [`HalfMap::eval2`] on two points side by
-/// side.
+/// Four points of a DOP853 search side by side.
 #[derive(Debug)]
-pub(super) struct PairPhase {
-    pub(super) solver: PairSolver,
-    pub(super) events: [SectionEvent; 2],
+pub(super) struct QuadSolver(Box<DormandPrince853x4>);
+
+impl LaneSolver<4> for QuadSolver {
+    fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
+        self.0.reset(lane, t0, y0)
+    }
+
+    fn state(&self, lane: usize) -> (f64, &[f64]) {
+        self.0.state(lane)
+    }
+
+    fn integrate(
+        &mut self,
+        sys: &mut MultibodySystem,
+        events: [&mut SectionEvent; 4],
+        t_end: f64,
+    ) -> Option<[Result<Stop, IntegrateError>; 4]> {
+        self.0.integrate(sys, events, t_end)
+    }
 }
 
-/// The paired run of [`HalfMap::eval2`]: every phase's integrator, and each lane's states
-/// and phase end times.
+/// The integrator and events of one phase of [`HalfMap::eval2`] (or
+/// [`HalfMap::eval4`]) on `N` points side by side.
 #[derive(Debug)]
-pub(super) struct PairWorkspace {
-    pub(super) phases: Vec<PairPhase>,
+pub(super) struct PairPhase<P, const N: usize> {
+    pub(super) solver: P,
+    pub(super) events: [SectionEvent; N],
+}
+
+/// The run of [`HalfMap::eval2`] (or [`HalfMap::eval4`]) on `N` points side by side:
+/// every phase's integrator, and each lane's states and phase end times.
+#[derive(Debug)]
+pub(super) struct PairWorkspace<P, const N: usize> {
+    pub(super) phases: Vec<PairPhase<P, N>>,
     /// Lane `j`'s state at the start of its current phase (the phase's coordinates).
-    pub(super) cur: [Vec<f64>; 2],
+    pub(super) cur: [Vec<f64>; N],
     /// Lane `j`'s state at the end of the last phase it completed.
-    pub(super) end: [Vec<f64>; 2],
+    pub(super) end: [Vec<f64>; N],
     /// Lane `j`'s end time of every phase it completed.
-    pub(super) times: [Vec<f64>; 2],
+    pub(super) times: [Vec<f64>; N],
 }
 
 /// Scratch of one thread for a [`ModelHalfMap`].
@@ -102,7 +141,9 @@ pub(super) struct PairWorkspace {
 pub struct HalfMapWorkspace {
     pub(super) phases: Vec<PhaseWorkspace>,
     /// For DOPRI5 and DOP853 searches (unless [unpaired](ModelHalfMap::unpaired)).
-    pub(super) pair: Option<PairWorkspace>,
+    pub(super) pair: Option<PairWorkspace<PairSolver, 2>>,
+    /// For searches on four lanes ([`ModelHalfMap::lanes`]).
+    pub(super) quad: Option<PairWorkspace<QuadSolver, 4>>,
     pub(super) y0: Vec<f64>,
     pub(super) yv: Vec<f64>,
     pub(super) grad: Vec<f64>,
@@ -205,41 +246,27 @@ impl ModelHalfMap {
             .eom
             .clone();
         let pairable = matches!(self.method, Method::Dopri5 | Method::Dop853);
-        let pair = (self.paired && pairable).then(|| PairWorkspace {
-            phases: self
-                .phases
-                .iter()
-                .map(|p| {
-                    let event = || {
-                        SectionEvent::new(
-                            p.qeom.clone(),
-                            p.exit.clone(),
-                            p.exit_spec,
-                            &vec![0.0; nu],
-                        )
-                        .with_when(p.exit_when.clone())
-                    };
-                    PairPhase {
-                        solver: PairSolver::new(
-                            self.method,
-                            2 * p.eom.n_coords(),
-                            self.solver_tol(),
-                        )
-                        .expect("invariant: DOPRI5 and DOP853 have a pair"),
-                        events: [event(), event()],
-                    }
-                })
-                .collect(),
-            cur: [vec![0.0; dmax], vec![0.0; dmax]],
-            end: [Vec::with_capacity(dmax), Vec::with_capacity(dmax)],
-            times: [
-                Vec::with_capacity(self.phases.len()),
-                Vec::with_capacity(self.phases.len()),
-            ],
+        let pair = (self.paired && pairable).then(|| {
+            self.lanes_workspace(dmax, |dim| {
+                PairSolver::new(self.method, dim, self.solver_tol())
+                    .expect("invariant: DOPRI5 and DOP853 have a pair")
+            })
+        });
+        let quad = (self.lanes() == 4).then(|| {
+            self.lanes_workspace(dmax, |dim| {
+                let opts = self
+                    .method
+                    .default_options(self.solver_tol(), self.solver_tol());
+                QuadSolver(Box::new(
+                    DormandPrince853x4::new(dim, opts)
+                        .expect("invariant: tolerance validated in new()"),
+                ))
+            })
         });
         HalfMapWorkspace {
             phases,
             pair,
+            quad,
             y0: vec![0.0; 2 * self.eom.n_coords()],
             yv: vec![0.0; dmax * (1 + nu)],
             grad: vec![0.0; nu],
@@ -256,5 +283,45 @@ impl ModelHalfMap {
             wsf: wmax.workspace(),
             wsd: wmax.workspace(),
         }
+    }
+}
+
+impl ModelHalfMap {
+    /// The workspace of `N` points side by side, with the integrator `solver(dim)` of each
+    /// phase, `dim` its state's size, for states of at most `dmax` components.
+    fn lanes_workspace<P, const N: usize>(
+        &self,
+        dmax: usize,
+        solver: impl Fn(usize) -> P,
+    ) -> PairWorkspace<P, N> {
+        let nu = self.n_unknowns();
+        PairWorkspace {
+            phases: self
+                .phases
+                .iter()
+                .map(|p| PairPhase {
+                    solver: solver(2 * p.eom.n_coords()),
+                    events: std::array::from_fn(|_| {
+                        SectionEvent::new(
+                            p.qeom.clone(),
+                            p.exit.clone(),
+                            p.exit_spec,
+                            &vec![0.0; nu],
+                        )
+                        .with_when(p.exit_when.clone())
+                    }),
+                })
+                .collect(),
+            cur: std::array::from_fn(|_| vec![0.0; dmax]),
+            end: std::array::from_fn(|_| Vec::with_capacity(dmax)),
+            times: std::array::from_fn(|_| Vec::with_capacity(self.phases.len())),
+        }
+    }
+}
+
+impl<P, const N: usize> PairWorkspace<P, N> {
+    /// Lane `j`'s phase end times, start state and last end state.
+    pub(super) fn lane(&self, j: usize) -> (&[f64], &[f64], &[f64]) {
+        (&self.times[j], &self.cur[j], &self.end[j])
     }
 }
