@@ -89,10 +89,12 @@ pub struct ModelHalfMap {
     pub(super) four_lanes: Option<bool>,
 }
 
-/// Whether a single-phase DOP853 search integrates four points side by side by default:
-/// when the build targets AVX2 (`RUSTFLAGS="-C target-feature=+avx2"`), where an
-/// [`F64x4`](gaitfind_dynamics::ode::F64x4) is one register (see docs/performance.md).
-pub const FOUR_LANES_BY_DEFAULT: bool = cfg!(target_feature = "avx2");
+/// Whether a single-phase DOP853 search integrates four points side by side by default: in
+/// every build. Four lanes scanned the peers' two-link grid faster than pairs both in the
+/// default x86-64 build, where an [`F64x4`](gaitfind_dynamics::ode::F64x4) is two SSE2
+/// registers, and, by more, in a build for AVX2 (`RUSTFLAGS="-C target-feature=+avx2"`),
+/// where it is one (docs/performance.md).
+pub const FOUR_LANES_BY_DEFAULT: bool = true;
 
 impl ModelHalfMap {
     /// The same half-map at another integrator tolerance (relative = absolute), not
