@@ -120,6 +120,7 @@ impl ModelHalfMap {
             method_given: spec.method,
             max_vars,
             paired: true,
+            four_lanes: None,
         })
     }
 
