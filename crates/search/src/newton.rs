@@ -41,6 +41,10 @@ pub enum NewtonStatus {
     /// No damped step reduced ‖r‖ (the residual floor of the integration was reached,
     /// or the seed is not near a root).
     Stalled,
+    /// No damped step reduced ‖r‖, which was within [`Newton::floor_factor`] times the
+    /// tolerance: a root to what the integration resolves there (the residual of a long,
+    /// sensitive half swing has a floor of rounding near 1e-12). Counts as converged.
+    AtFloor,
     /// The Jacobian is singular.
     SingularJacobian,
     /// The half-map failed at the current iterate.
@@ -69,7 +73,14 @@ pub struct Newton {
     /// that lengthens the half period that much. `f64::INFINITY` evaluates every trial to
     /// the end.
     pub trial_time_factor: f64,
+    /// A solve whose damped steps no longer reduce ‖r‖∞ while it is below this many
+    /// times `tol` ends [`NewtonStatus::AtFloor`], converged (default
+    /// [`FLOOR_FACTOR_DEFAULT`]); 1 makes every such solve [`NewtonStatus::Stalled`].
+    pub floor_factor: f64,
 }
+
+/// The default [`Newton::floor_factor`]: a stall within one digit of the tolerance.
+pub const FLOOR_FACTOR_DEFAULT: f64 = 10.0;
 
 impl Default for Newton {
     fn default() -> Self {
@@ -78,6 +89,7 @@ impl Default for Newton {
             max_iter: 20,
             damping_growth: 4.0,
             trial_time_factor: TRIAL_TIME_FACTOR_DEFAULT,
+            floor_factor: FLOOR_FACTOR_DEFAULT,
         }
     }
 }
@@ -100,7 +112,7 @@ pub struct NewtonReport {
 impl NewtonReport {
     /// Returns true if and only if the solve converged.
     pub fn converged(&self) -> bool {
-        self.status == NewtonStatus::Converged
+        matches!(self.status, NewtonStatus::Converged | NewtonStatus::AtFloor)
     }
 }
 
@@ -398,7 +410,12 @@ impl Newton {
                 lambda *= 0.5;
             }
             if !accepted {
-                return report(x, r, iterations, NewtonStatus::Stalled);
+                let status = if rn < self.floor_factor * self.tol && !forced {
+                    NewtonStatus::AtFloor
+                } else {
+                    NewtonStatus::Stalled
+                };
+                return report(x, r, iterations, status);
             }
             last_lambda = lambda;
             creep = if lambda <= CREEP_DAMPING {
@@ -641,6 +658,28 @@ mod tests {
         assert!(!nr.converged());
         assert!(nr.residual_norm >= 1.0, "{nr:?}");
         assert!(matches!(nr.status, NewtonStatus::Stalled), "{nr:?}");
+    }
+
+    /// r(x) = x − 3 with a floor of rounding: the residual moves in steps of 4e-12 and is
+    /// never smaller than 2e-12 in size, above the tolerance 1e-12 and below 10 times it.
+    const ROUNDED: Scalar = Scalar {
+        r: |x| 4e-12 * ((x - 3.0) / 4e-12).floor() + 2e-12,
+        dr: |_| 1.0,
+    };
+
+    #[test]
+    fn a_stall_within_the_floor_factor_of_the_tolerance_is_at_the_floor_and_converged() {
+        let nr = Newton::default().solve(&ROUNDED, &[3.5], &mut ());
+        assert_eq!(nr.status, NewtonStatus::AtFloor, "{nr:?}");
+        assert!(nr.converged());
+        assert!((nr.x[0] - 3.0).abs() < 1e-11, "{nr:?}");
+        let strict = Newton {
+            floor_factor: 1.0,
+            ..Newton::default()
+        };
+        let nr = strict.solve(&ROUNDED, &[3.5], &mut ());
+        assert_eq!(nr.status, NewtonStatus::Stalled, "{nr:?}");
+        assert!(!nr.converged());
     }
 
     #[test]

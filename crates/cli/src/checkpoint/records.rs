@@ -106,6 +106,7 @@ pub fn write_solve(out: &mut String, base: usize, start: &[f64], nr: &NewtonRepo
         NewtonStatus::Converged => out.push_str("converged"),
         NewtonStatus::MaxIterations => out.push_str("max_iterations"),
         NewtonStatus::Stalled => out.push_str("stalled"),
+        NewtonStatus::AtFloor => out.push_str("at_floor"),
         NewtonStatus::SingularJacobian => out.push_str("singular_jacobian"),
         NewtonStatus::PointFailed(e) => {
             out.push_str("point_failed ");
@@ -144,6 +145,7 @@ pub fn parse_solve(line: &str) -> Result<Solve, String> {
         "converged" => NewtonStatus::Converged,
         "max_iterations" => NewtonStatus::MaxIterations,
         "stalled" | "other" => NewtonStatus::Stalled,
+        "at_floor" => NewtonStatus::AtFloor,
         "singular_jacobian" => NewtonStatus::SingularJacobian,
         "point_failed" => {
             NewtonStatus::PointFailed(PointFailure::Recorded(parse_message(next("message")?)?))
