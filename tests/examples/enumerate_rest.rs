@@ -2,16 +2,16 @@
 //! rest searches bracketed on grids of N points, N doubled from the first count given, and
 //! per k the gaits found, the mirror images missing, the discontinuities and failures; then,
 //! on the finest grid, every gait of k = 2 and k = 3 against the default searches `k2`, `k3`
-//! (`gaitfind search models/two_link.toml --search k2`), with Newton on the search's map from
-//! each gait the search missed.
+//! (`gaitfind search models/two_link.toml --search k2`, their `starts_from` included), with
+//! Newton on the search's map from each gait the search missed.
 //!
 //! `cargo run --release -p gaitfind-acceptance --example enumerate_rest -- [N0] [LEVELS] [compare]`
 
 use std::time::Instant;
 
 use gaitfind_acceptance::enumerate::{enumerate, k_map_at, occurrences, Enumeration, RestGait};
-use gaitfind_acceptance::{half_map, model};
-use gaitfind_search::{default_grid, search, HalfMap, Newton, Par, SearchOptions};
+use gaitfind_acceptance::{default_search, half_map, model};
+use gaitfind_search::{default_grid, HalfMap, Newton, Par};
 
 /// Relative tolerance of a match between an enumerated gait and a search's solution.
 const MATCH: f64 = 1e-6;
@@ -23,9 +23,8 @@ fn matches(g: &RestGait, x: &[f64]) -> bool {
 fn compare(e: &Enumeration, k: usize) {
     let m = model("two_link");
     let map = half_map("two_link", &m, &format!("k{k}"));
-    let grid = default_grid(&map, None).expect("default grid");
     let t = Instant::now();
-    let rep = search(&map, Some(&grid), &[], &SearchOptions::default(), &|_| {}).expect("search");
+    let rep = default_search("two_link", &m, &map);
     let pairs = e.pairs(k);
     println!(
         "k = {k}: default search {} solutions ({:.1} s), enumeration {} mirror pairs",

@@ -6,7 +6,10 @@ pub mod enumerate;
 use std::path::PathBuf;
 
 use gaitfind_dynamics::Model;
-use gaitfind_search::{ModelHalfMap, SearchSpec};
+use gaitfind_search::{
+    default_grid, search_with, starts_from, ModelHalfMap, SearchOptions, SearchReport, SearchSpec,
+    StartSource,
+};
 
 /// Path of `models/<name>.toml`.
 pub fn model_path(name: &str) -> PathBuf {
@@ -50,4 +53,34 @@ pub fn search_spec(name: &str, search: &str) -> SearchSpec {
 pub fn half_map(name: &str, model: &Model, search: &str) -> ModelHalfMap {
     let spec = search_spec(name, search);
     ModelHalfMap::new(model, search, &spec).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The search `map` (of `models/<name>.toml`) as `gaitfind search` runs it by default: its
+/// default grid, the Newton starts of its `starts_from` (at its tolerance and method), and
+/// the default options.
+///
+/// # Panics
+/// If a search of `starts_from` is missing or the search fails to run.
+pub fn default_search(name: &str, model: &Model, map: &ModelHalfMap) -> SearchReport {
+    let opts = SearchOptions::default();
+    let more = map.spec().starts_from.as_ref().map(|sf| {
+        let sources: Vec<StartSource> = sf
+            .searches
+            .iter()
+            .map(|n| StartSource {
+                name: n.clone(),
+                map: half_map(name, model, n)
+                    .with_tolerance(map.tolerance())
+                    .with_method(map.method()),
+            })
+            .collect();
+        starts_from(map, &sources, sf.reverse_time, &opts.newton, opts.par)
+            .unwrap_or_else(|e| panic!("starts_from of {}: {e}", map.name()))
+    });
+    let grid = default_grid(map, None).expect("default grid");
+    let starts = more.as_ref().map_or(&[][..], |f| &f.starts[..]);
+    let mut rep = search_with(map, Some(&grid), &[], starts, &opts, &|_| {})
+        .unwrap_or_else(|e| panic!("search {}: {e}", map.name()));
+    rep.starts_from = more;
+    rep
 }

@@ -1,12 +1,12 @@
 //! The two-link brachiator's gaits of k = 2 enumerated from their end at rest
 //! (docs/physics.md §4.3), against the default search `k2`: every gait the search reports is
-//! one of the enumeration's, and the ones it misses are gaits of its map all the same.
+//! one of the enumeration's, and it misses none.
 //! The k = 3 study (not converged on any affordable grid) is the example `enumerate_rest`;
 //! here its roots are checked to be gaits of the `k3` map.
 
 use gaitfind_acceptance::enumerate::{close, enumerate, k_map_at, occurrences};
-use gaitfind_acceptance::{half_map, model};
-use gaitfind_search::{default_grid, search, HalfMap, Newton, Par, SearchOptions};
+use gaitfind_acceptance::{default_search, half_map, model};
+use gaitfind_search::{HalfMap, Newton, Par, SearchOptions};
 
 /// An enumerated gait and a search's solution are the same to this, relative, in both
 /// rates (mirror images identified).
@@ -55,8 +55,7 @@ fn k2_enumeration_converges_and_holds_every_gait_of_the_default_search() {
     }
     assert_eq!(pairs.len(), K2_PAIRS, "{pairs:#?}");
 
-    let grid = default_grid(&k2, None).expect("default grid");
-    let rep = search(&k2, Some(&grid), &[], &SearchOptions::default(), &|_| {}).expect("search");
+    let rep = default_search("two_link", &m, &k2);
     for s in &rep.solutions {
         assert!(
             pairs.iter().any(|g| g.matches(&s.x, MATCH)),
@@ -65,25 +64,23 @@ fn k2_enumeration_converges_and_holds_every_gait_of_the_default_search() {
             s.energy_ratio
         );
     }
+    // Every enumerated gait is a solution of the default search: its scan's sign-change
+    // cells find some (12 of the 24 on 2026-12-18), the Newton starts from the rest
+    // searches (its `starts_from`) the rest.
     let missed: Vec<_> = pairs
         .iter()
         .filter(|g| !rep.solutions.iter().any(|s| g.matches(&s.x, MATCH)))
         .collect();
-    assert_eq!(missed.len() + rep.solutions.len(), K2_PAIRS);
-    // Newton on the k2 map from each missed gait's rates stays there: converged to its
-    // tolerance 1e-12, or stalled at the integration's floor within 1e-8 of them.
-    let mut ws = k2.workspace();
-    for g in missed {
-        let nr = Newton::default().solve(&k2, &g.rates, &mut ws);
-        let near = (0..2).all(|i| close(nr.x[i], g.rates[i], 1e-8));
-        assert!(
-            near && nr.residual_norm < 1e-8,
-            "missed gait {g:?}: Newton {:?} to {:?}, |r| {:e}",
-            nr.status,
-            nr.x,
-            nr.residual_norm
-        );
-    }
+    assert!(
+        missed.is_empty(),
+        "the default k2 search misses {missed:#?}"
+    );
+    assert_eq!(rep.solutions.len(), K2_PAIRS);
+    let only = rep.found_only_by_starts_from(&k2, SearchOptions::default().dedup_tol);
+    assert!(
+        only > 0 && only < K2_PAIRS,
+        "{only} of the {K2_PAIRS} found only from the rest searches"
+    );
 }
 
 #[test]

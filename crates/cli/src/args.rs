@@ -335,4 +335,8 @@ pub struct SearchOpts {
     /// whole) or uniform (every point; what --shard and --resume checkpoint).
     #[arg(long, value_enum, default_value_t = ScanArg::Refined)]
     pub scan: ScanArg,
+    /// Skip the Newton starts a search takes from other searches (its `starts_from`): only
+    /// the scan's sign-change cells are solved.
+    #[arg(long)]
+    pub no_starts_from: bool,
 }

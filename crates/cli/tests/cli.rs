@@ -1098,3 +1098,87 @@ fn check_notes_negative_force_coefficients() {
         "a note on a damper that is not negative: {err}"
     );
 }
+
+#[test]
+fn check_refuses_starts_from_that_cannot_give_starts() {
+    for (from, to, want) in [
+        (
+            "\"rest_apart_1\", \"rest_apart_2\", \"rest_folded_1\"",
+            "\"rest_nowhere\", \"rest_apart_2\", \"rest_folded_1\"",
+            &["search.k2.starts_from", "rest_nowhere"][..],
+        ),
+        (
+            "\"rest_folded_2\"], reverse_time",
+            "\"k2\"], reverse_time",
+            &["search.k2.starts_from", "`k2` is this search itself"][..],
+        ),
+        (
+            // k2's start (k1's, written first, is the same text).
+            "start.rates = { support = \"w1\", swing = \"w2\" }\nsection = { event = \"dth_support\", direction = \"either\", occurrence = 2",
+            "start.rates = { support = \"w1\", swing = \"1 * w2\" }\nsection = { event = \"dth_support\", direction = \"either\", occurrence = 2",
+            &["search.k2.starts_from", "`w2`", "cannot be read"][..],
+        ),
+    ] {
+        assert_check_refuses("two_link.toml", from, to, want);
+    }
+}
+
+/// `search models/two_link.toml --search k2 --grid 31,20 --format json` plus `extra`.
+fn k2_coarse(extra: &[&str]) -> (serde_json::Value, String) {
+    let m = models().join("two_link.toml");
+    let mut args = vec![
+        "search",
+        m.to_str().unwrap(),
+        "--search",
+        "k2",
+        "--grid",
+        "31,20",
+        "--format",
+        "json",
+        "--digits",
+        "0",
+    ];
+    args.extend_from_slice(extra);
+    let out = gaitfind(&args);
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    (serde_json::from_slice(&out.stdout).expect("JSON"), err)
+}
+
+#[test]
+fn starts_from_the_rest_searches_add_the_gaits_a_coarse_scan_misses() {
+    let (with, err) = k2_coarse(&[]);
+    let (without, err_without) = k2_coarse(&["--no-starts-from"]);
+    assert!(err.contains("starts_from:"), "{err}");
+    assert!(!err_without.contains("starts_from:"), "{err_without}");
+    assert!(without["starts_from"].is_null(), "{without}");
+    let sf = &with["starts_from"];
+    let sources = sf["sources"].as_array().expect("sources");
+    let names: Vec<&str> = sources
+        .iter()
+        .map(|s| s["search"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "rest_apart_1",
+            "rest_apart_2",
+            "rest_folded_1",
+            "rest_folded_2"
+        ]
+    );
+    assert!(sources.iter().all(|s| s["grid_points"] == 3201), "{sf}");
+    let count = |d: &serde_json::Value, k: &str| d[k].as_array().map_or(0, |a| a.len());
+    let only = sf["solutions_found_only_here"].as_u64().unwrap() as usize;
+    let starts = sf["newton_starts"].as_u64().unwrap();
+    assert!(only > 0 && starts > 0, "{sf}");
+    // The scan's solves are the same with or without the extra starts, which come last.
+    assert_eq!(
+        count(&with, "solutions"),
+        count(&without, "solutions") + only
+    );
+    assert_eq!(
+        with["newton_starts"].as_u64().unwrap(),
+        without["newton_starts"].as_u64().unwrap() + starts
+    );
+}

@@ -35,6 +35,7 @@ pub mod refine;
 pub mod report;
 pub mod scan;
 pub mod spec;
+pub mod starts_from;
 pub mod steps;
 pub mod timing;
 #[cfg(test)]
@@ -56,9 +57,10 @@ pub use newton::{
     Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,
 };
 pub use report::{
-    cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, solve_cells,
-    solve_starts, GaitReport, SearchOptions, SearchReport, StepMapReport, Touchdown, Travel,
-    REST_RATE, STABILITY_TOL, TIGHTEST_TOLERANCE,
+    cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, search_with,
+    solve_cells, solve_starts, GaitReport, SearchOptions, SearchReport, SourceReport,
+    StartsFromReport, StepMapReport, Touchdown, Travel, REST_RATE, STABILITY_TOL,
+    TIGHTEST_TOLERANCE,
 };
 pub use scan::{
     Axis, GridScan, Par, Progress, RefineLevel, Refinement, ScanPoint, ScanReport, SeedCell,
@@ -66,8 +68,9 @@ pub use scan::{
 };
 pub use spec::{
     DirectionSpec, GridKind, GridSpec, ImpactSpec, PhaseRootKind, PhaseRootSpec, PhaseSpec,
-    SearchSpec, SectionSpec, StartSpec, StepsSpec, UnknownSpec,
+    SearchSpec, SectionSpec, StartSpec, StartsFromSpec, StepsSpec, UnknownSpec,
 };
+pub use starts_from::{starts_from, StartSource};
 pub use steps::{
     CycleJacobian, CycleOrbit, Growth, Relabelling, StepReport, StepsError, Walk, WalkObserver,
     WalkOptions, WalkReport, WalkStop,

@@ -193,12 +193,57 @@ pub struct SearchReport {
     pub solutions: Vec<GaitReport>,
     /// Where the time went, and the half-maps each stage evaluated.
     pub timings: SearchTimings,
+    /// The Newton starts taken from other searches, if any: the last
+    /// `starts_from.starts.len()` of [`starts`](Self::starts) (set by the caller of
+    /// [`search_with`] or [`finish_search`]).
+    pub starts_from: Option<StartsFromReport>,
+}
+
+/// What one source search gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SourceReport {
+    /// The search's name.
+    pub name: String,
+    /// Grid points scanned.
+    pub points: usize,
+    /// Grid points where its map failed.
+    pub failed_points: usize,
+    /// Its solutions (bracketed roots for a one-unknown search).
+    pub solutions: usize,
+    /// Sign-change cells that were discontinuities (one-unknown searches).
+    pub jumps: usize,
+}
+
+/// The Newton starts taken from other searches
+/// ([`starts_from`](crate::starts_from::starts_from)).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StartsFromReport {
+    /// Each source search, in the order given.
+    pub sources: Vec<SourceReport>,
+    /// The distinct starts, in this search's unknowns.
+    pub starts: Vec<Vec<f64>>,
+    /// End states whose unknowns fell outside the ranges of this search's `unknowns` grid
+    /// (left out).
+    pub outside_range: usize,
+    /// Wall seconds solving the sources.
+    pub seconds: f64,
 }
 
 impl SearchReport {
     /// Grid points whose evaluation failed, plus Newton starts that did not converge.
     pub fn failures(&self) -> usize {
         self.scan.as_ref().map_or(0, |s| s.failures())
+    }
+
+    /// The solutions that only the starts from other searches found: the distinct
+    /// solutions of all starts less those of the scan's own.
+    pub fn found_only_by_starts_from(&self, map: &ModelHalfMap, dedup_tol: f64) -> usize {
+        let Some(sf) = &self.starts_from else {
+            return 0;
+        };
+        let own = self.newton.len().saturating_sub(sf.starts.len());
+        let all = distinct_solves(map, &self.newton, dedup_tol).len();
+        all - distinct_solves(map, &self.newton[..own], dedup_tol).len()
     }
 }
 
@@ -560,8 +605,25 @@ pub fn search(
     opts: &SearchOptions,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<SearchReport, SearchError> {
+    search_with(map, grid, starts, &[], opts, progress)
+}
+
+/// [`search`] with `more` Newton starts after the scan's (or the given) ones, such as
+/// those of [`starts_from`](crate::starts_from::starts_from). Their solves come last, so
+/// a solution both find is the scan's, bit for bit as without them.
+///
+/// # Errors
+/// As [`search`].
+pub fn search_with(
+    map: &ModelHalfMap,
+    grid: Option<&GridScan>,
+    starts: &[Vec<f64>],
+    more: &[Vec<f64>],
+    opts: &SearchOptions,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<SearchReport, SearchError> {
     let n = map.n_unknowns();
-    for s in starts {
+    for s in starts.iter().chain(more) {
         if s.len() != n {
             return Err(SearchError::DimensionMismatch {
                 expected: n,
@@ -587,7 +649,7 @@ pub fn search(
     };
     let t_newton = Instant::now();
     let counted = CountingMap::new(map);
-    let (starts, newton) = match (&scan, grid) {
+    let (mut starts, mut newton) = match (&scan, grid) {
         (Some(scan), Some(g)) => {
             let cells = cell_starts(map, &scan.seed_cells());
             solve_cells(
@@ -604,6 +666,10 @@ pub fn search(
             (starts, newton)
         }
     };
+    if !more.is_empty() {
+        newton.extend(solve_starts(&counted, more, &opts.newton, opts.par)?);
+        starts.extend_from_slice(more);
+    }
     timings.newton_maps = counted.maps();
     timings.newton_jacobians = counted.jacobians();
     timings.newton_seconds = t_newton.elapsed().as_secs_f64();
@@ -663,6 +729,7 @@ pub fn finish_search(
         newton,
         solutions,
         timings,
+        starts_from: None,
     })
 }
 

@@ -280,6 +280,29 @@ pub struct SearchSpec {
     /// The gait cycle for `simulate --steps`.
     #[serde(default)]
     pub steps: Option<StepsSpec>,
+    /// Newton starts taken from the solutions of other searches of the same model, in
+    /// addition to the scan's sign-change cells.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub starts_from: Option<StartsFromSpec>,
+}
+
+/// Where a search takes Newton starts besides its scan: the end states of the solutions
+/// of other searches of the same model (`starts_from = { searches = [...] }`), each read
+/// into this search's unknowns where its start binds an unknown to a coordinate by name
+/// (`start.rates = { support = "w1" }` reads `w1` from the support body's rate).
+///
+/// A gait seen from its other end is one use: a search that runs a family of states at
+/// rest forward to this search's section ends where this search's gaits start, with the
+/// rates reversed (`reverse_time = true`).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartsFromSpec {
+    /// The searches to solve first, each on its own default grid.
+    pub searches: Vec<String>,
+    /// Negate the rates of each end state (the other search runs this one's motion
+    /// backwards in time).
+    #[serde(default)]
+    pub reverse_time: bool,
 }
 
 /// One axis of a search's grid: its range `[lo, hi]` and number of points.

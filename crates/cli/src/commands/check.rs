@@ -79,13 +79,23 @@ pub fn run(o: &CheckOpts) -> Result<u8> {
         for (name, _) in &l.searches {
             let map = l.half_map(&o.model, Some(name))?;
             let (nu, nc, fam) = map.counting();
+            let from: Vec<String> = l
+                .starts_from_sources(&o.model, &map)?
+                .into_iter()
+                .map(|s| s.name)
+                .collect();
             writeln!(
                 out,
-                "  {name}: {nu} {} ({}), {nc} {} -> {}",
+                "  {name}: {nu} {} ({}), {nc} {} -> {}{}",
                 plural(nu, "unknown"),
                 map.unknown_names().join(", "),
                 plural(nc, "condition"),
-                family(fam)
+                family(fam),
+                if from.is_empty() {
+                    String::new()
+                } else {
+                    format!("; Newton starts also from {}", from.join(", "))
+                }
             )?;
         }
     }

@@ -164,6 +164,7 @@ fn config(o: &MergeOpts, m: &Manifest) -> Result<SearchConfig> {
         chunk_seconds: 10.0,
         // Shards are scanned whole (a refined scan is not sharded).
         scan: ScanArg::Uniform,
+        no_starts_from: false,
     };
     let mut c = SearchConfig::new(&opts)?;
     c.model_file = PathBuf::from(&m.model_file);
@@ -276,7 +277,7 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
     let t_newton = Instant::now();
     let counted = CountingMap::new(map);
     let solved_here = AtomicUsize::new(0);
-    let (starts, newton) = solve_cells(
+    let (mut starts, mut newton) = solve_cells(
         map,
         grid,
         &all,
@@ -293,6 +294,9 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
         },
     )
     .map_err(|e| coded(INVALID_INPUT, e))?;
+    // The starts from other searches are not sharded: the merge solves them.
+    let from = super::search::starts_from(&c)?;
+    super::search::solve_starts_from(&c, &counted, from.as_ref(), &mut starts, &mut newton)?;
     let solved_here = solved_here.into_inner();
     let timings = SearchTimings {
         newton_seconds: t_newton.elapsed().as_secs_f64(),
@@ -312,6 +316,7 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
     let mut report = finish_search(map, Some(scan), starts, newton, &c.options, timings)
         .map_err(|e| coded(INVALID_INPUT, e))?;
     report.timings.total_seconds = started.elapsed().as_secs_f64();
+    report.starts_from = from;
     super::search::present(&c, &report, None)
 }
 

@@ -8,9 +8,9 @@ use std::time::Instant;
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
-    cell_starts, distinct_solves, finish_search, search, solve_cells, solve_starts, CountingMap,
-    GaitReport, GridScan, HalfMap, ModelHalfMap, NewtonStatus, Progress, ScanReport, SearchOptions,
-    SearchReport, SearchTimings, TIGHTEST_TOLERANCE,
+    cell_starts, distinct_solves, finish_search, search_with, solve_cells, solve_starts,
+    CountingMap, GaitReport, GridScan, HalfMap, ModelHalfMap, NewtonStatus, Progress, ScanReport,
+    SearchOptions, SearchReport, SearchTimings, StartsFromReport, TIGHTEST_TOLERANCE,
 };
 
 use crate::args::Format;
@@ -19,7 +19,9 @@ use crate::config::search::SearchConfig;
 use crate::error::{coded, INTEGRATION_FAILED, INVALID_INPUT, NO_SOLUTION, SUCCESS};
 use crate::output::csv::{write_scan, write_zeros};
 use crate::output::mcap::{write_mcap, McapInfo};
-use crate::output::schema::{write_json, Counting, ScanOut, SearchOutput, SolutionOut, TimingsOut};
+use crate::output::schema::{
+    write_json, Counting, ScanOut, SearchOutput, SolutionOut, StartsFromOut, TimingsOut,
+};
 use crate::output::svg::{gait_pictures, gait_title, scan_pictures};
 use crate::output::table::write_table;
 
@@ -48,9 +50,59 @@ pub fn run(c: &SearchConfig) -> Result<u8> {
     if let Some(dir) = &c.out {
         checkpoint::clear_results(dir)?;
     }
-    let report = search(map, c.grid.as_ref(), &c.starts, &c.options, &progress)
+    let from = starts_from(c)?;
+    let more = from.as_ref().map_or(&[][..], |f| &f.starts[..]);
+    let mut report = search_with(map, c.grid.as_ref(), &c.starts, more, &c.options, &progress)
         .map_err(|e| coded(INVALID_INPUT, e))?;
+    report.starts_from = from;
     present(c, &report, None)
+}
+
+/// The Newton starts of the search's `starts_from`, solved from the other searches (said
+/// on stderr), or `None` without them.
+pub(crate) fn starts_from(c: &SearchConfig) -> Result<Option<StartsFromReport>> {
+    let Some((sources, reverse)) = &c.starts_from else {
+        return Ok(None);
+    };
+    let rep =
+        gaitfind_search::starts_from(&c.map, sources, *reverse, &c.options.newton, c.options.par)
+            .map_err(|e| coded(INVALID_INPUT, e))?;
+    let each: Vec<String> = rep
+        .sources
+        .iter()
+        .map(|s| format!("{} {} of {} points", s.name, s.solutions, s.points))
+        .collect();
+    crate::io::note!(
+        "starts_from: {} solutions ({}) give {} distinct Newton starts{} in {:.1} s",
+        rep.sources.iter().map(|s| s.solutions).sum::<usize>(),
+        each.join(", "),
+        rep.starts.len(),
+        if rep.outside_range > 0 {
+            format!(" ({} outside the ranges left out)", rep.outside_range)
+        } else {
+            String::new()
+        },
+        rep.seconds
+    );
+    Ok(Some(rep))
+}
+
+/// Solves the starts of `from` on `counted` and appends them and their solves.
+pub(crate) fn solve_starts_from(
+    c: &SearchConfig,
+    counted: &CountingMap<'_, ModelHalfMap>,
+    from: Option<&StartsFromReport>,
+    starts: &mut Vec<Vec<f64>>,
+    newton: &mut Vec<gaitfind_search::NewtonReport>,
+) -> Result<()> {
+    if let Some(f) = from {
+        newton.extend(
+            solve_starts(counted, &f.starts, &c.options.newton, c.options.par)
+                .map_err(|e| coded(INVALID_INPUT, e))?,
+        );
+        starts.extend_from_slice(&f.starts);
+    }
+    Ok(())
 }
 
 /// A scan with `-o DIR`: in checkpointed chunks (resumable), then, for a whole grid, the
@@ -117,7 +169,7 @@ fn checkpointed(
         );
         return Ok(SUCCESS);
     }
-    let (starts, newton) = solve_cells(
+    let (mut starts, mut newton) = solve_cells(
         map,
         grid,
         &seeds,
@@ -126,6 +178,8 @@ fn checkpointed(
         |i, ws| Ok::<_, anyhow::Error>(c.options.newton.solve(&counted, &seeds[i].1, ws)),
     )
     .map_err(|e| coded(INVALID_INPUT, e))?;
+    let from = starts_from(c)?;
+    solve_starts_from(c, &counted, from.as_ref(), &mut starts, &mut newton)?;
     manifest.counts.sign_change_cells = Some(cells.len());
     manifest.counts.newton_starts = Some(starts.len());
     manifest.counts.newton_converged = Some(newton.iter().filter(|r| r.converged()).count());
@@ -140,6 +194,7 @@ fn checkpointed(
     let mut report = finish_search(map, Some(scan), starts, newton, &c.options, timings)
         .map_err(|e| coded(INVALID_INPUT, e))?;
     report.timings.total_seconds = started.elapsed().as_secs_f64();
+    report.starts_from = from;
     manifest.counts.solutions = Some(report.solutions.len());
     manifest.status = "complete".into();
     present(c, &report, Some(manifest))
@@ -262,6 +317,12 @@ fn output(c: &SearchConfig, report: &SearchReport) -> SearchOutput {
             .as_ref()
             .zip(c.grid.as_ref())
             .map(|(s, g)| ScanOut::new(s, g.len())),
+        starts_from: report.starts_from.as_ref().map(|f| {
+            StartsFromOut::new(
+                f,
+                report.found_only_by_starts_from(map, c.options.dedup_tol),
+            )
+        }),
     }
 }
 

@@ -13,7 +13,8 @@ use std::path::Path;
 use anyhow::{anyhow, Result};
 use gaitfind_dynamics::model::Expr;
 use gaitfind_dynamics::Model;
-use gaitfind_search::{GridKind, ModelHalfMap, SearchError, SearchSpec};
+use gaitfind_search::starts_from::check_sources;
+use gaitfind_search::{GridKind, ModelHalfMap, SearchError, SearchSpec, StartSource};
 use serde::Deserialize;
 
 use crate::error::{coded, INVALID_INPUT};
@@ -250,6 +251,41 @@ impl Loaded {
         let mut spec = spec.clone();
         set_ranges(n, &mut spec, ranges)?;
         ModelHalfMap::new(&self.model, n, &spec).map_err(|e| self.search_error(path, n, e))
+    }
+
+    /// The searches of `map`'s `starts_from` (none without one), compiled at `map`'s
+    /// tolerance and method and checked against it.
+    ///
+    /// # Errors
+    /// Invalid input naming `search.NAME.starts_from` and the cause: a search that is
+    /// missing, is `map` itself, does not compile, or does not end in the coordinates
+    /// `map` starts in; an unknown of `map` that is not a start coordinate's name.
+    pub fn starts_from_sources(&self, path: &Path, map: &ModelHalfMap) -> Result<Vec<StartSource>> {
+        let Some(sf) = &map.spec().starts_from else {
+            return Ok(Vec::new());
+        };
+        let place = format!("{}: search.{}.starts_from", path.display(), map.name());
+        let mut out = Vec::new();
+        for name in &sf.searches {
+            if name == map.name() {
+                return Err(coded(
+                    INVALID_INPUT,
+                    anyhow!("{place}: `{name}` is this search itself"),
+                ));
+            }
+            let m = self
+                .half_map(path, Some(name))
+                .map_err(|e| coded(INVALID_INPUT, anyhow!("{place}: {e:#}")))?
+                .with_tolerance(map.tolerance())
+                .with_method(map.method());
+            out.push(StartSource {
+                name: name.clone(),
+                map: m,
+            });
+        }
+        check_sources(map, &out)
+            .map_err(|e| coded(INVALID_INPUT, anyhow!("{}: {e}", path.display())))?;
+        Ok(out)
     }
 
     /// Search `name` (default: the first in the file) and its name.

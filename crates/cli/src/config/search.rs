@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
-use gaitfind_search::{default_grid, GridKind, GridScan, ModelHalfMap, Newton, SearchOptions};
+use gaitfind_search::{
+    default_grid, GridKind, GridScan, ModelHalfMap, Newton, SearchOptions, StartSource,
+};
 
 use super::shard::Shard;
 use super::{load_with_solutions, parse_list, Loaded};
@@ -26,6 +28,10 @@ pub struct SearchConfig {
     pub starts: Vec<Vec<f64>>,
     /// The grid to scan, within `--max-grid-points`.
     pub grid: Option<GridScan>,
+    /// The searches the scan's Newton starts are joined by (`starts_from`, with a grid and
+    /// without `--no-starts-from`), at the search's tolerance and method, and whether
+    /// their end states are reversed in time.
+    pub starts_from: Option<(Vec<StartSource>, bool)>,
     pub options: SearchOptions,
     pub format: Format,
     /// `-o`, `--svg` and `--mcap` directories, checked writable.
@@ -101,6 +107,13 @@ impl SearchConfig {
         if let Some(g) = grid.as_ref().filter(|g| options.refine && g.refinable()) {
             refined_args(o, shard, g)?;
         }
+        let starts_from = match &map.spec().starts_from {
+            // A shard leaves them to the merge.
+            Some(sf) if grid.is_some() && !o.no_starts_from && shard.is_none() => {
+                Some((sources(o, &loaded, &map, &sf.searches)?, sf.reverse_time))
+            }
+            _ => None,
+        };
         Ok(Self {
             started,
             model_file: o.model.clone(),
@@ -108,6 +121,7 @@ impl SearchConfig {
             map,
             starts,
             grid,
+            starts_from,
             options,
             format: o.format,
             out: o.out.clone(),
@@ -231,6 +245,22 @@ fn compile(o: &SearchOpts, l: &Loaded) -> Result<ModelHalfMap> {
         map.tolerance()
     );
     Ok(map)
+}
+
+/// The searches of `starts_from`, compiled and checked ([`Loaded::starts_from_sources`]),
+/// announced on stderr.
+fn sources(
+    o: &SearchOpts,
+    l: &Loaded,
+    map: &ModelHalfMap,
+    names: &[String],
+) -> Result<Vec<StartSource>> {
+    let out = l.starts_from_sources(&o.model, map)?;
+    crate::io::note!(
+        "Newton starts also from the solutions of {} (starts_from; --no-starts-from skips them)",
+        names.join(", ")
+    );
+    Ok(out)
 }
 
 /// `--start`, checked against the number of unknowns.

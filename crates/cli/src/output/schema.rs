@@ -180,6 +180,57 @@ pub struct SearchOutput {
     pub timings: TimingsOut,
     /// What the scan covered (null without a scan).
     pub scan: Option<ScanOut>,
+    /// The Newton starts taken from other searches (null without them).
+    pub starts_from: Option<StartsFromOut>,
+}
+
+/// `starts_from` of a search: the other searches solved for Newton starts.
+#[derive(Debug, Serialize)]
+pub struct StartsFromOut {
+    pub sources: Vec<SourceOut>,
+    /// Distinct starts they gave (the last of `newton_starts`).
+    pub newton_starts: usize,
+    /// End states outside the ranges of an `unknowns` grid, left out.
+    pub outside_range: usize,
+    /// Solutions that no scan cell's Newton solve found.
+    pub solutions_found_only_here: usize,
+    /// Wall seconds solving the other searches (their Newton starts' solves are in
+    /// `timings.newton_seconds`).
+    pub seconds: f64,
+}
+
+/// One search of `starts_from`.
+#[derive(Debug, Serialize)]
+pub struct SourceOut {
+    pub search: String,
+    pub grid_points: usize,
+    pub failed_points: usize,
+    pub solutions: usize,
+    /// Sign-change cells that were discontinuities (a one-unknown search).
+    pub jumps: usize,
+}
+
+impl StartsFromOut {
+    /// `rep` with `only_here` solutions no scan cell found.
+    pub fn new(rep: &gaitfind_search::StartsFromReport, only_here: usize) -> Self {
+        Self {
+            sources: rep
+                .sources
+                .iter()
+                .map(|s| SourceOut {
+                    search: s.name.clone(),
+                    grid_points: s.points,
+                    failed_points: s.failed_points,
+                    solutions: s.solutions,
+                    jumps: s.jumps,
+                })
+                .collect(),
+            newton_starts: rep.starts.len(),
+            outside_range: rep.outside_range,
+            solutions_found_only_here: only_here,
+            seconds: rep.seconds,
+        }
+    }
 }
 
 /// `scan` of a search: how its grid was covered.
