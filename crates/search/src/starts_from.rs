@@ -99,7 +99,8 @@ pub fn check_sources(target: &ModelHalfMap, sources: &[StartSource]) -> Result<(
 }
 
 /// Solves every source search on its default grid (a one-unknown search by
-/// [`bracket_roots`], any other by [`search`]) and reads each solution's end state into
+/// [`bracket_roots`], any other by [`search`]) and reads each solution's end state (its
+/// state at the section, before the impact of a step map) into
 /// `target`'s unknowns, the rates negated when `reverse_time`. On an `unknowns` grid
 /// (whose ranges are the scanned domain) an angle outside its unknown's range is moved by
 /// whole turns into it, and starts still outside the ranges are counted, not kept.

@@ -10,10 +10,12 @@
 use std::f64::consts::TAU;
 use std::ops::ControlFlow;
 
+mod common;
+
 use gaitfind_dynamics::ode::DenseStep;
 use gaitfind_dynamics::{Eom, Model, Root};
 use gaitfind_search::{
-    HalfMap, ModelHalfMap, SearchSpec, Walk, WalkObserver, WalkOptions, WalkReport, WalkStop,
+    HalfMap, ModelHalfMap, Walk, WalkObserver, WalkOptions, WalkReport, WalkStop,
 };
 
 /// Gait A (unknowns w1, w2 in rad/s), as `search k1` finds it.
@@ -22,17 +24,7 @@ const TOL: f64 = 1e-12;
 
 /// Search `name` of `models/two_link.toml`.
 fn two_link(name: &str) -> ModelHalfMap {
-    let src = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../models/two_link.toml"
-    ))
-    .expect("models/two_link.toml");
-    let model = Model::from_toml_str(&src).expect("two_link.toml loads");
-    let table: toml::Table = toml::from_str(&src).expect("TOML");
-    let spec: SearchSpec = table["search"][name]
-        .clone()
-        .try_into()
-        .expect("[search.NAME]");
+    let (model, spec) = common::two_link_spec(name);
     ModelHalfMap::new(&model, name, &spec).expect("the search compiles")
 }
 
