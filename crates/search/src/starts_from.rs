@@ -78,7 +78,12 @@ fn bindings(target: &ModelHalfMap) -> Result<Vec<usize>, SearchError> {
 /// # Errors
 /// [`SearchError::Invalid`] naming `search.<target>.starts_from` and the cause.
 pub fn check_sources(target: &ModelHalfMap, sources: &[StartSource]) -> Result<(), SearchError> {
-    bindings(target)?;
+    checked(target, sources).map(|_| ())
+}
+
+/// [`check_sources`], returning the state index each unknown is read from.
+fn checked(target: &ModelHalfMap, sources: &[StartSource]) -> Result<Vec<usize>, SearchError> {
+    let slots = bindings(target)?;
     let coords = target.phase_model(0).coord_names();
     for s in sources {
         let last = s.map.phase_model(s.map.n_phases() - 1).coord_names();
@@ -95,7 +100,7 @@ pub fn check_sources(target: &ModelHalfMap, sources: &[StartSource]) -> Result<(
             });
         }
     }
-    Ok(())
+    Ok(slots)
 }
 
 /// Solves every source search on its default grid (a one-unknown search by
@@ -114,9 +119,8 @@ pub fn starts_from(
     newton: &Newton,
     par: Par,
 ) -> Result<StartsFromReport, SearchError> {
-    check_sources(target, sources)?;
+    let slots = checked(target, sources)?;
     let started = Instant::now();
-    let slots = bindings(target)?;
     let nc = target.phase_model(0).n_coords();
     // The ranges bound the scan only on an `unknowns` grid (a `phase_energy` grid scans
     // energies, and its solutions may lie outside them).

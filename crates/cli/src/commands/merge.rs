@@ -274,6 +274,9 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
     if let Some(((b, _, _), dir)) = own.next() {
         return Err(lost(b, Some(dir)));
     }
+    // The starts from other searches are not sharded: the merge solves them (timed on
+    // their own, `starts_from.seconds`).
+    let from = super::search::starts_from(&c)?;
     let t_newton = Instant::now();
     let counted = CountingMap::new(map);
     let solved_here = AtomicUsize::new(0);
@@ -294,8 +297,6 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
         },
     )
     .map_err(|e| coded(INVALID_INPUT, e))?;
-    // The starts from other searches are not sharded: the merge solves them.
-    let from = super::search::starts_from(&c)?;
     super::search::solve_starts_from(&c, &counted, from.as_ref(), &mut starts, &mut newton)?;
     let solved_here = solved_here.into_inner();
     let timings = SearchTimings {

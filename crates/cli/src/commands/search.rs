@@ -124,6 +124,8 @@ fn checkpointed(
     let scanned = checkpoint::scan::scan(c, dir, range.clone(), &mut manifest, progress)?;
     timings.scan_seconds = started.elapsed().as_secs_f64();
     timings.scan_maps = manifest.timing.maps_computed;
+    // Solving the other searches is timed on its own (`starts_from.seconds`), as without -o.
+    let from = starts_from(c)?;
     let t_newton = Instant::now();
     let cells = grid.seed_cells(&scanned);
     let seeds = cell_starts(map, &cells);
@@ -178,7 +180,6 @@ fn checkpointed(
         |i, ws| Ok::<_, anyhow::Error>(c.options.newton.solve(&counted, &seeds[i].1, ws)),
     )
     .map_err(|e| coded(INVALID_INPUT, e))?;
-    let from = starts_from(c)?;
     solve_starts_from(c, &counted, from.as_ref(), &mut starts, &mut newton)?;
     manifest.counts.sign_change_cells = Some(cells.len());
     manifest.counts.newton_starts = Some(starts.len());
