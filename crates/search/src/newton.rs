@@ -126,8 +126,9 @@ const CREEP_DAMPING: f64 = 1.0 / 32.0;
 /// [`Newton::damping_growth`].
 const CREEP_RUN: usize = 2;
 
-/// The default [`Newton::trial_time_factor`].
-pub const TRIAL_TIME_FACTOR_DEFAULT: f64 = 4.0;
+/// The default [`Newton::trial_time_factor`]: a trial that would more than double the
+/// half period is given up (docs/performance.md has the measurements behind it).
+pub const TRIAL_TIME_FACTOR_DEFAULT: f64 = 2.0;
 
 fn norm(r: &[f64]) -> f64 {
     r.iter().fold(0.0f64, |a, v| a.max(v.abs()))
