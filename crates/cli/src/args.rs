@@ -339,4 +339,9 @@ pub struct SearchOpts {
     /// the scan's sign-change cells are solved.
     #[arg(long)]
     pub no_starts_from: bool,
+    /// Solve every Newton start from the scan to its own end, instead of ending a start
+    /// once it comes within the de-duplication tolerance (1e-7) of a solution that a start
+    /// of an earlier round converged to
+    #[arg(long)]
+    pub no_join: bool,
 }

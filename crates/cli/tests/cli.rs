@@ -1123,26 +1123,24 @@ fn check_refuses_starts_from_that_cannot_give_starts() {
     }
 }
 
-/// `search models/two_link.toml --search k2 --grid 31,20 --format json` plus `extra`.
-fn k2_coarse(extra: &[&str]) -> (serde_json::Value, String) {
-    let m = models().join("two_link.toml");
-    let mut args = vec![
-        "search",
-        m.to_str().unwrap(),
-        "--search",
-        "k2",
-        "--grid",
-        "31,20",
-        "--format",
-        "json",
-        "--digits",
-        "0",
-    ];
-    args.extend_from_slice(extra);
-    let out = gaitfind(&args);
+/// `search models/MODEL ARGS… --format json` plus `extra`: the parsed document and stderr.
+fn search_value(model: &str, args: &[&str], extra: &[&str]) -> (serde_json::Value, String) {
+    let m = models().join(model);
+    let mut all = vec!["search", m.to_str().unwrap()];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--format", "json"]);
+    all.extend_from_slice(extra);
+    let out = gaitfind(&all);
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
     (serde_json::from_slice(&out.stdout).expect("JSON"), err)
+}
+
+/// `search models/two_link.toml --search k2 --grid 31,20 --format json --digits 0` plus
+/// `extra`.
+fn k2_coarse(extra: &[&str]) -> (serde_json::Value, String) {
+    let args = ["--search", "k2", "--grid", "31,20", "--digits", "0"];
+    search_value("two_link.toml", &args, extra)
 }
 
 #[test]
@@ -1181,4 +1179,47 @@ fn starts_from_the_rest_searches_add_the_gaits_a_coarse_scan_misses() {
         with["newton_starts"].as_u64().unwrap(),
         without["newton_starts"].as_u64().unwrap() + starts
     );
+}
+
+/// `search models/five_link.toml --grid 4 --format json --digits 0` plus `extra`.
+fn five_link_coarse(extra: &[&str]) -> serde_json::Value {
+    search_value("five_link.toml", &["--grid", "4", "--digits", "0"], extra).0
+}
+
+#[test]
+fn starts_that_reach_a_solution_found_before_end_there_and_find_the_same_gaits() {
+    let joined = five_link_coarse(&[]);
+    let own = five_link_coarse(&["--no-join"]);
+    let n = |d: &serde_json::Value, k: &str| d[k].as_u64().unwrap();
+    assert_eq!(n(&own, "newton_joined"), 0, "{own}");
+    assert!(n(&joined, "newton_joined") > 0, "{joined}");
+    assert_eq!(n(&joined, "newton_starts"), n(&own, "newton_starts"));
+    let jacobians = |d: &serde_json::Value| d["timings"]["newton_jacobians"].as_u64().unwrap();
+    assert!(jacobians(&joined) < jacobians(&own), "{joined} {own}");
+    // The same gaits, to well within the de-duplication tolerance (1e-7).
+    let xs = |d: &serde_json::Value| -> Vec<Vec<f64>> {
+        let mut v: Vec<Vec<f64>> = d["solutions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| {
+                s["x"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect()
+            })
+            .collect();
+        v.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        v
+    };
+    let (a, b) = (xs(&joined), xs(&own));
+    assert_eq!(a.len(), b.len());
+    assert!(a.len() >= 2, "{joined}");
+    for (u, v) in a.iter().zip(&b) {
+        for (p, q) in u.iter().zip(v) {
+            assert!((p - q).abs() <= 1e-9 * p.abs().max(1.0), "{u:?} {v:?}");
+        }
+    }
 }

@@ -180,6 +180,9 @@ fn five_link_in_three_shards_is_the_whole_scan() {
         !doc["solutions"].as_array().unwrap().is_empty(),
         "the grid finds gaits"
     );
+    // Solves end at gaits of earlier rounds, in the whole run as in the merge, which
+    // reads the shards' own solves of such cells as joined.
+    assert!(doc["newton_joined"].as_u64().unwrap() > 0, "{doc}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -1,12 +1,16 @@
 //! Fewer Newton solves from a scan: the sign-change cells gathered into clusters of
 //! face-neighbours, each cluster solved a few cells at a time in grid order until one of
-//! its solves converges to a root inside the cluster.
+//! its solves converges to a root inside the cluster, and every solve ended once it reaches
+//! a root that a solve of an earlier round converged to.
 //!
 //! Around a root of a square system (as many conditions as unknowns) the cells that change
 //! sign in every residual are a few face-neighbours, and Newton from any of them reaches
 //! that root: solving the first that does and leaving the others out loses nothing but
 //! copies. A cluster whose solves fail, or converge to roots outside it, is solved on, cell
-//! after cell, so a cluster on a discontinuity of the map costs what it did before.
+//! after cell, so a cluster on a discontinuity of the map costs what it did before. Its
+//! solves often converge to roots found already (on a coarse grid, many clusters' solves
+//! leave their clusters for the same few roots): those end as they come within the
+//! de-duplication tolerance of one ([`KnownRoots`]).
 //!
 //! The choice is a function of the whole scan's cells and of the solves' results only
 //! (never of the order in which threads finish), so the shards of a scan, merged, give the
@@ -15,7 +19,7 @@
 use rayon::prelude::*;
 
 use crate::error::SearchError;
-use crate::newton::NewtonReport;
+use crate::newton::{KnownRoots, NewtonReport};
 use crate::scan::{thread_pool, GridScan, Par};
 
 /// The clusters of `bases` (the first corners of sign-change cells of `grid`, ascending):
@@ -64,13 +68,18 @@ pub fn cell_clusters(grid: &GridScan, bases: &[usize]) -> Vec<Vec<usize>> {
 /// in grid coordinates), a cluster ([`cell_clusters`]) at a time: each cluster solves its
 /// cells in grid order in batches (one cell in each of the first two, then twice as many
 /// each time), through `solve` (which solves cell `i`, an index into `cells`, with one
-/// thread's `workspace`), until it is settled: one of its solves converged to a point
-/// within one cell spacing of the cluster's cells on every axis. Returns each cell's solve,
-/// `None` for the cells left out.
+/// thread's `workspace`, given the roots known so far), until it is settled: one of its
+/// solves converged to a point within one cell spacing of the cluster's cells on every
+/// axis. Returns each cell's solve, `None` for the cells left out.
 ///
-/// A cluster's batches depend on its own solves only, so clusters run side by side with
-/// `par` (the cells of a batch too) and the cells solved do not depend on the thread count
-/// or on which solve finishes first.
+/// The clusters go in rounds: round k solves the k-th batch of every cluster not yet
+/// settled, side by side with `par`. `known` (empty, with the unknowns' periods and the
+/// tolerance to join within) gains the roots converged in each round, in the order of the
+/// cells, and `solve` is handed the roots of the rounds before its own, so that a solve
+/// may end where an earlier one converged ([`Newton::solve_joining`](crate::Newton::solve_joining)).
+/// What each round solves and knows depends on the earlier rounds' results only, so the
+/// cells solved and their solves do not depend on the thread count or on which solve
+/// finishes first.
 ///
 /// # Errors
 /// What `solve` returns, or [`SearchError::Invalid`] when the thread pool cannot be built.
@@ -78,59 +87,100 @@ pub fn solve_clustered<W, E>(
     grid: &GridScan,
     cells: &[(usize, Vec<f64>)],
     par: Par,
+    mut known: KnownRoots,
     workspace: impl Fn() -> W + Sync + Send,
-    solve: impl Fn(usize, &mut W) -> Result<NewtonReport, E> + Sync + Send,
+    solve: impl Fn(usize, &mut W, &KnownRoots) -> Result<NewtonReport, E> + Sync + Send,
 ) -> Result<Vec<Option<NewtonReport>>, E>
 where
     E: Send + From<SearchError>,
 {
     let bases: Vec<usize> = cells.iter().map(|c| c.0).collect();
-    let clusters = cell_clusters(grid, &bases);
     let spacing: Vec<f64> = grid
         .axes
         .iter()
         .map(|a| (a.hi - a.lo) / (a.points - 1) as f64)
         .collect();
-    let batch = Batch {
-        parallel: par != Par::Seq,
-        workspace: &workspace,
-        solve: &solve,
-    };
-    let settle = |members: &Vec<usize>| {
-        let cluster_box = cluster_box(cells, members, &spacing);
-        let inside = |x: &[f64]| {
-            x.iter()
-                .zip(&cluster_box)
-                .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
-        };
-        let mut solved: Vec<(usize, NewtonReport)> = Vec::new();
-        let (mut next, mut size, mut round) = (0usize, 1usize, 0usize);
-        while next < members.len() {
-            let end = (next + size).min(members.len());
-            let take = &members[next..end];
-            solved.extend(take.iter().copied().zip(batch.run(take)?));
-            next = end;
-            if solved.iter().any(|(_, nr)| nr.converged() && inside(&nr.x)) {
-                break;
-            }
-            round += 1;
-            if round >= 2 {
-                size *= 2;
-            }
-        }
-        Ok::<_, E>(solved)
-    };
-    let per_cluster: Vec<Vec<(usize, NewtonReport)>> = match par {
-        Par::Seq => clusters.iter().map(settle).collect::<Result<_, E>>()?,
-        Par::Threads(t) => {
-            thread_pool(t)?.install(|| clusters.par_iter().map(settle).collect::<Result<_, E>>())?
-        }
-    };
+    let mut clusters: Vec<Cluster> = cell_clusters(grid, &bases)
+        .into_iter()
+        .map(|members| Cluster {
+            bounds: cluster_box(cells, &members, &spacing),
+            members,
+            next: 0,
+            size: 1,
+            round: 0,
+            settled: false,
+        })
+        .collect();
     let mut out: Vec<Option<NewtonReport>> = vec![None; cells.len()];
-    for (i, nr) in per_cluster.into_iter().flatten() {
-        out[i] = Some(nr);
+    let mut rounds = || -> Result<(), E> {
+        loop {
+            // This round's cells, cluster by cluster, each with its cluster.
+            let mut take: Vec<(usize, usize)> = Vec::new();
+            for (c, cl) in clusters.iter_mut().enumerate() {
+                if cl.settled || cl.next >= cl.members.len() {
+                    continue;
+                }
+                let end = (cl.next + cl.size).min(cl.members.len());
+                take.extend(cl.members[cl.next..end].iter().map(|&i| (c, i)));
+                cl.next = end;
+                cl.round += 1;
+                if cl.round >= 2 {
+                    cl.size *= 2;
+                }
+            }
+            if take.is_empty() {
+                return Ok(());
+            }
+            let run = |&(_, i): &(usize, usize), ws: &mut W| solve(i, ws, &known);
+            let solved: Vec<NewtonReport> = if par == Par::Seq {
+                let mut ws = workspace();
+                take.iter()
+                    .map(|t| run(t, &mut ws))
+                    .collect::<Result<_, E>>()?
+            } else {
+                take.par_iter()
+                    .map_init(&workspace, |ws, t| run(t, ws))
+                    .collect::<Result<_, E>>()?
+            };
+            for ((c, i), nr) in take.into_iter().zip(solved) {
+                let cl = &mut clusters[c];
+                if nr.converged() && cl.contains(&nr.x) {
+                    cl.settled = true;
+                }
+                known.push(&nr);
+                out[i] = Some(nr);
+            }
+        }
+    };
+    match par {
+        Par::Seq => rounds()?,
+        Par::Threads(t) => thread_pool(t)?.install(rounds)?,
     }
     Ok(out)
+}
+
+/// A cluster of cells being solved ([`solve_clustered`]).
+struct Cluster {
+    /// Indices into the cells, in grid order.
+    members: Vec<usize>,
+    /// The cells' starts grown by one spacing on each axis ([`cluster_box`]).
+    bounds: Vec<(f64, f64)>,
+    /// The first member not yet solved.
+    next: usize,
+    /// The next batch's size.
+    size: usize,
+    /// Batches solved.
+    round: usize,
+    /// Whether a solve converged inside `bounds`.
+    settled: bool,
+}
+
+impl Cluster {
+    fn contains(&self, x: &[f64]) -> bool {
+        x.iter()
+            .zip(&self.bounds)
+            .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+    }
 }
 
 /// `solve` of every index `0..n` with `par` (one `workspace` per thread), the results in
@@ -208,7 +258,7 @@ mod tests {
 
     use super::{cell_clusters, solve_clustered};
     use crate::error::SearchError;
-    use crate::newton::{Newton, NewtonReport, NewtonStatus};
+    use crate::newton::{KnownRoots, Newton, NewtonReport, NewtonStatus};
     use crate::report::{cell_starts, distinct, solve_starts};
     use crate::scan::{Axis, GridScan, Par};
     use crate::toy::Squares;
@@ -242,8 +292,9 @@ mod tests {
             &g,
             &cells,
             Par::Seq,
+            KnownRoots::default(),
             || (),
-            |i, ws| {
+            |i, ws, _| {
                 asked.lock().unwrap().push(i);
                 Ok::<_, SearchError>(Newton::default().solve(&map, &cells[i].1, ws))
             },
@@ -294,8 +345,9 @@ mod tests {
             &g,
             &cells,
             Par::Seq,
+            KnownRoots::default(),
             || (),
-            |i, _: &mut ()| {
+            |i, _: &mut (), _| {
                 asked.lock().unwrap().push(i);
                 Ok::<_, SearchError>(answer(i))
             },
@@ -308,8 +360,9 @@ mod tests {
             &g,
             &cells,
             Par::Threads(std::num::NonZeroUsize::new(2).unwrap()),
+            KnownRoots::default(),
             || (),
-            |i, _: &mut ()| Ok::<_, SearchError>(answer(i)),
+            |i, _: &mut (), _| Ok::<_, SearchError>(answer(i)),
         )
         .unwrap();
         assert_eq!(two, solves);
@@ -317,5 +370,57 @@ mod tests {
             solves.iter().map(Option::is_some).collect::<Vec<_>>(),
             [true, true, true, true, false]
         );
+    }
+
+    #[test]
+    fn solves_of_later_rounds_end_at_the_roots_of_earlier_ones_whatever_the_threads() {
+        // One cluster of five cells in a row around the root (1, 1) of x² − 1, y² − 1,
+        // with a cluster box too small to hold it, so that every round runs: the first
+        // round's solve converges, and every later one ends where it comes within 1e-7
+        // of that root, reporting it.
+        let map = Squares::new(2, 1.0);
+        let g = grid(401);
+        let h = 0.01;
+        let cells: Vec<(usize, Vec<f64>)> = (0..5)
+            .map(|j| {
+                (
+                    401 * 10 + 10 + j,
+                    vec![-2.0 + 10.5 * h, -2.0 + (10.5 + j as f64) * h],
+                )
+            })
+            .collect();
+        let solve = |par| {
+            solve_clustered(
+                &g,
+                &cells,
+                par,
+                KnownRoots::new(vec![None, None], 1e-7),
+                || (),
+                |i, ws, known| {
+                    Ok::<_, SearchError>(Newton::default().solve_joining(
+                        &map,
+                        &cells[i].1,
+                        ws,
+                        known,
+                    ))
+                },
+            )
+            .unwrap()
+        };
+        let seq = solve(Par::Seq);
+        let two = solve(Par::Threads(std::num::NonZeroUsize::new(2).unwrap()));
+        assert_eq!(seq, two);
+        let all: Vec<NewtonReport> = seq.into_iter().map(|s| s.expect("every cell")).collect();
+        assert_eq!(all[0].status, NewtonStatus::Converged);
+        let plain: Vec<NewtonReport> = cells
+            .iter()
+            .map(|c| Newton::default().solve(&map, &c.1, &mut ()))
+            .collect();
+        for (joined, own) in all.iter().zip(&plain).skip(1) {
+            assert_eq!(joined.status, NewtonStatus::Joined, "{joined:?}");
+            assert_eq!(joined.x, all[0].x, "the first root's bits");
+            assert!(own.converged());
+            assert!((own.x[0] - joined.x[0]).abs() < 1e-12, "{own:?}");
+        }
     }
 }

@@ -54,12 +54,13 @@ pub use halfmap::{
     PhaseObserver, PointFailure, SectionEvent, FOUR_LANES_BY_DEFAULT, MIN_TOLERANCE,
 };
 pub use newton::{
-    Border, CorrectorError, CorrectorReport, Linearisation, Newton, NewtonReport, NewtonStatus,
+    Border, CorrectorError, CorrectorReport, KnownRoots, Linearisation, Newton, NewtonReport,
+    NewtonStatus,
 };
 pub use report::{
     cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, search_with,
-    solve_cells, solve_starts, GaitReport, SearchOptions, SearchReport, SourceReport,
-    StartsFromReport, StepMapReport, Touchdown, Travel, REST_RATE, STABILITY_TOL,
+    solve_cells, solve_more_starts, solve_starts, GaitReport, SearchOptions, SearchReport,
+    SourceReport, StartsFromReport, StepMapReport, Touchdown, Travel, REST_RATE, STABILITY_TOL,
     TIGHTEST_TOLERANCE,
 };
 pub use scan::{

@@ -49,6 +49,10 @@ pub enum NewtonStatus {
     SingularJacobian,
     /// The half-map failed at the current iterate.
     PointFailed(PointFailure),
+    /// An iterate came within [`KnownRoots`]' tolerance of a root that another solve had
+    /// converged to ([`Newton::solve_joining`]): the report is that solve's (its `x`,
+    /// residuals and iterations), with this status. Counts as converged.
+    Joined,
 }
 
 /// Newton settings.
@@ -112,7 +116,66 @@ pub struct NewtonReport {
 impl NewtonReport {
     /// Returns true if and only if the solve converged.
     pub fn converged(&self) -> bool {
-        matches!(self.status, NewtonStatus::Converged | NewtonStatus::AtFloor)
+        matches!(
+            self.status,
+            NewtonStatus::Converged | NewtonStatus::AtFloor | NewtonStatus::Joined
+        )
+    }
+}
+
+/// Roots that other solves converged to, which a solve ends at once an iterate comes
+/// within `tol` of one ([`Newton::solve_joining`]): relative, max-norm, modulo each
+/// unknown's period, as a search de-duplicates its solutions.
+///
+/// Within that distance of a root whose Jacobian is regular, Newton's next full step lands
+/// within about `tol²` of it, so a solve that joins a root would have converged to a
+/// solution the de-duplication merges with it; the joined solve stops there instead of
+/// spending one or two more Jacobians and their trials on it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct KnownRoots {
+    roots: Vec<NewtonReport>,
+    periods: Vec<Option<f64>>,
+    tol: f64,
+}
+
+impl KnownRoots {
+    /// No roots yet, for unknowns of the periods `periods`, joined within `tol`.
+    pub fn new(periods: Vec<Option<f64>>, tol: f64) -> Self {
+        Self {
+            roots: Vec::new(),
+            periods,
+            tol,
+        }
+    }
+    /// Adds the solve `nr` if it converged on its own (not [`NewtonStatus::Joined`]) and
+    /// is not within the tolerance of a root already known.
+    pub fn push(&mut self, nr: &NewtonReport) {
+        let own = matches!(nr.status, NewtonStatus::Converged | NewtonStatus::AtFloor);
+        if own && self.near(&nr.x).is_none() {
+            self.roots.push(nr.clone());
+        }
+    }
+    /// The first known root within the tolerance of `x`.
+    pub fn near(&self, x: &[f64]) -> Option<&NewtonReport> {
+        self.roots
+            .iter()
+            .find(|r| same(&r.x, x, &self.periods, self.tol))
+    }
+    /// The solve a joining solve reports at `x`: the known root's, marked
+    /// [`NewtonStatus::Joined`], if `x` is within the tolerance of one.
+    pub fn joined(&self, x: &[f64]) -> Option<NewtonReport> {
+        self.near(x).map(|r| NewtonReport {
+            status: NewtonStatus::Joined,
+            ..r.clone()
+        })
+    }
+    /// How many roots are known.
+    pub fn len(&self) -> usize {
+        self.roots.len()
+    }
+    /// Whether no root is known.
+    pub fn is_empty(&self) -> bool {
+        self.roots.is_empty()
     }
 }
 
@@ -129,6 +192,19 @@ const CREEP_RUN: usize = 2;
 /// The default [`Newton::trial_time_factor`]: a trial that would more than double the
 /// half period is given up (docs/performance.md has the measurements behind it).
 pub const TRIAL_TIME_FACTOR_DEFAULT: f64 = 2.0;
+
+/// Whether `a` and `b` are within `tol` of each other (relative, max-norm, modulo each
+/// unknown's period).
+pub(crate) fn same(a: &[f64], b: &[f64], periods: &[Option<f64>], tol: f64) -> bool {
+    a.iter().zip(b).zip(periods).all(|((u, v), p)| {
+        let mut d = (u - v).abs();
+        if let Some(p) = p {
+            d = d.rem_euclid(*p);
+            d = d.min(p - d);
+        }
+        d <= tol * u.abs().max(v.abs()).max(1.0)
+    })
+}
 
 fn norm(r: &[f64]) -> f64 {
     r.iter().fold(0.0f64, |a, v| a.max(v.abs()))
@@ -240,7 +316,22 @@ pub enum CorrectorError<E> {
 impl Newton {
     /// Solves `map(x) = 0` from `x0`.
     pub fn solve<M: HalfMap>(&self, map: &M, x0: &[f64], ws: &mut M::Workspace) -> NewtonReport {
-        self.solve_at_least(map, x0, ws, 0)
+        self.solve_at_least(map, x0, ws, 0, None)
+    }
+
+    /// Like [`solve`](Self::solve), but ends as soon as the start or an accepted iterate
+    /// lies within the tolerance of a root in `known` ([`KnownRoots`]): the report is then
+    /// that root's, [`NewtonStatus::Joined`]. Until then the iterates are those of
+    /// [`solve`](Self::solve), bit for bit.
+    pub fn solve_joining<M: HalfMap>(
+        &self,
+        map: &M,
+        x0: &[f64],
+        ws: &mut M::Workspace,
+        known: &KnownRoots,
+    ) -> NewtonReport {
+        let known = (!known.is_empty()).then_some(known);
+        self.solve_at_least(map, x0, ws, 0, known)
     }
 
     /// Like [`solve`](Self::solve), but takes at least one Newton step even when `x0`
@@ -250,7 +341,7 @@ impl Newton {
     /// new one. A step taken only for this is accepted when it keeps ‖r‖∞ below the
     /// tolerance.
     pub fn refine<M: HalfMap>(&self, map: &M, x0: &[f64], ws: &mut M::Workspace) -> NewtonReport {
-        self.solve_at_least(map, x0, ws, 1)
+        self.solve_at_least(map, x0, ws, 1, None)
     }
 
     /// Plain (undamped) Newton on r(x; p) = 0 from `z0 = (x0, p0)` (length n + 1), with
@@ -327,6 +418,7 @@ impl Newton {
         x0: &[f64],
         ws: &mut M::Workspace,
         min_iter: usize,
+        known: Option<&KnownRoots>,
     ) -> NewtonReport {
         let n = map.n_unknowns();
         let m = map.n_conditions();
@@ -345,6 +437,9 @@ impl Newton {
             iterations: it,
             status,
         };
+        if let Some(j) = known.and_then(|k| k.joined(&x)) {
+            return j;
+        }
         // Residuals come from the plain map (the scan's numbers); the variational run, whose
         // step sequence differs slightly, supplies only the Jacobian.
         // The section time of the iterate, which bounds its trials'.
@@ -426,6 +521,9 @@ impl Newton {
             };
             x.copy_from_slice(&trial);
             r.copy_from_slice(&rt);
+            if let Some(j) = known.and_then(|k| k.joined(&x)) {
+                return j;
+            }
         }
     }
 }
@@ -442,6 +540,65 @@ mod tests {
         r: |x| x - 3e-13,
         dr: |_| 1.0,
     };
+
+    #[test]
+    fn a_joining_solve_is_the_plain_solve_until_it_reaches_a_known_root() {
+        let map = crate::toy::Squares::new(2, 1.0);
+        let newton = Newton::default();
+        let start = [1.5, 1.5];
+        let own = newton.solve(&map, &start, &mut map.workspace());
+        assert!(own.converged() && own.iterations > 2, "{own:?}");
+        let none = KnownRoots::default();
+        assert_eq!(
+            newton.solve_joining(&map, &start, &mut map.workspace(), &none),
+            own
+        );
+        // (1, 1) known: the solve ends at the first iterate within 1e-7 of it, before it
+        // has met the tolerance, and reports the known root's solve.
+        let root = NewtonReport {
+            x: vec![1.0, 1.0],
+            residual: vec![0.0, 0.0],
+            residual_norm: 0.0,
+            iterations: 7,
+            status: NewtonStatus::Converged,
+        };
+        let mut known = KnownRoots::new(vec![None, None], 1e-7);
+        known.push(&root);
+        let counted = CountingMap::new(&map);
+        let joined = newton.solve_joining(&counted, &start, &mut counted.workspace(), &known);
+        let expect = NewtonReport {
+            status: NewtonStatus::Joined,
+            ..root.clone()
+        };
+        assert_eq!(joined, expect);
+        assert!(joined.converged());
+        assert!(
+            counted.jacobians() < own.iterations as u64,
+            "{}",
+            counted.jacobians()
+        );
+        // A start within the tolerance of it evaluates nothing.
+        let counted = CountingMap::new(&map);
+        let at = newton.solve_joining(
+            &counted,
+            &[1.0 + 1e-9, 1.0],
+            &mut counted.workspace(),
+            &known,
+        );
+        assert_eq!((at, counted.maps()), (expect.clone(), 0));
+        // A start converging to another root solves on as alone.
+        let other = newton.solve(&map, &[-1.5, 1.5], &mut map.workspace());
+        assert_eq!(
+            newton.solve_joining(&map, &[-1.5, 1.5], &mut map.workspace(), &known),
+            other
+        );
+        // Only a solve's own convergence becomes a known root, once.
+        let mut more = KnownRoots::new(vec![None, None], 1e-7);
+        more.push(&expect);
+        more.push(&other);
+        more.push(&other);
+        assert_eq!(more.len(), 1);
+    }
 
     #[test]
     fn refine_moves_to_the_root_even_when_the_start_meets_the_tolerance() {

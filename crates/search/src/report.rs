@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use crate::clusters::{solve_clustered, solve_every};
 use crate::error::SearchError;
 use crate::halfmap::{HalfMap, ModelHalfMap};
-use crate::newton::{Newton, NewtonReport};
+use crate::newton::{same, KnownRoots, Newton, NewtonReport};
 use crate::scan::{thread_pool, Axis, GridScan, Par, Progress, ScanReport, SeedCell};
 use crate::timing::{CountingMap, SearchTimings};
 
@@ -155,6 +155,19 @@ pub struct SearchOptions {
     /// Scan a [refinable](GridScan::refinable) grid coarse to fine
     /// ([`GridScan::run_refined`]) instead of whole (default true).
     pub refine: bool,
+    /// End a Newton solve from a scan's cell once it comes within `dedup_tol` of a root
+    /// that a solve of an earlier round converged to ([`solve_cells`],
+    /// [`Newton::solve_joining`]; default true). Such a solve would converge to a
+    /// solution the de-duplication merges with that root; `false` solves every start to
+    /// its own end.
+    pub join_known: bool,
+}
+
+impl SearchOptions {
+    /// The tolerance Newton solves from a scan's cells join known roots within, if they do.
+    pub fn join_tol(&self) -> Option<f64> {
+        self.join_known.then_some(self.dedup_tol)
+    }
 }
 
 /// The tightest integrator tolerance the convergence test tightens to (relative = absolute).
@@ -175,6 +188,7 @@ impl Default for SearchOptions {
             convergence_test: true,
             target_digits: 9.0,
             refine: true,
+            join_known: true,
         }
     }
 }
@@ -350,17 +364,6 @@ impl StepObserver for Tracker<'_> {
         }
         ControlFlow::Continue(())
     }
-}
-
-fn same(a: &[f64], b: &[f64], periods: &[Option<f64>], tol: f64) -> bool {
-    a.iter().zip(b).zip(periods).all(|((u, v), p)| {
-        let mut d = (u - v).abs();
-        if let Some(p) = p {
-            d = d.rem_euclid(*p);
-            d = d.min(p - d);
-        }
-        d <= tol * u.abs().max(v.abs()).max(1.0)
-    })
 }
 
 /// Integrates the last phase on from the section for as long as the last phase had lasted:
@@ -657,8 +660,16 @@ pub fn search_with(
                 g,
                 &cells,
                 opts.par,
+                opts.join_tol(),
                 || Box::new(counted.workspace()),
-                |i, ws| Ok::<_, SearchError>(opts.newton.solve(&counted, &cells[i].1, ws)),
+                |i, ws, known| {
+                    Ok::<_, SearchError>(opts.newton.solve_joining(
+                        &counted,
+                        &cells[i].1,
+                        ws,
+                        known,
+                    ))
+                },
             )?
         }
         _ => {
@@ -667,7 +678,7 @@ pub fn search_with(
         }
     };
     if !more.is_empty() {
-        newton.extend(solve_starts(&counted, more, &opts.newton, opts.par)?);
+        newton.extend(solve_more_starts(map, &counted, more, &newton, opts)?);
         starts.extend_from_slice(more);
     }
     timings.newton_maps = counted.maps();
@@ -750,8 +761,7 @@ pub fn distinct_solves<'a>(
     newton: &'a [NewtonReport],
     tol: f64,
 ) -> Vec<&'a NewtonReport> {
-    let periods: Vec<Option<f64>> = map.spec().unknowns.iter().map(|u| u.period).collect();
-    distinct(newton, &periods, &mirrors(map), tol)
+    distinct(newton, &periods(map), &mirrors(map), tol)
 }
 
 /// The Newton starts of sign-change cells ([`GridScan::seed_cells`]): each cell's centre
@@ -773,11 +783,13 @@ pub fn cell_starts<M: HalfMap>(map: &M, cells: &[SeedCell]) -> Vec<(usize, Vec<f
 /// Newton from the sign-change cells `cells` of a scan of `grid` ([`cell_starts`], in
 /// grid order), as [`search`] runs it: for a square system (as many conditions as
 /// unknowns) on a grid of the unknowns, cluster by cluster of neighbouring cells
-/// ([`solve_clustered`], the clusters side by side), leaving out the cells of a cluster
-/// whose root another of its cells has found; otherwise from every cell. `solve` solves
-/// cell `i` (an index into `cells`) with one thread's `workspace`; `par` says how many
-/// threads. Returns the starts solved from and their solves, in grid order; which cells are
-/// solved does not depend on `par`.
+/// ([`solve_clustered`], the clusters side by side, in rounds), leaving out the cells of a
+/// cluster whose root another of its cells has found; otherwise from every cell. `solve`
+/// solves cell `i` (an index into `cells`) with one thread's `workspace`, given the roots
+/// that earlier rounds converged to (joined within `join_tol`, relative; empty on the
+/// second path, and always when `join_tol` is `None`); `par` says how many threads.
+/// Returns the starts solved from and their solves, in grid order; which cells are solved,
+/// and their solves, do not depend on `par`.
 ///
 /// # Errors
 /// What `solve` returns, or [`SearchError::Invalid`] when the thread pool cannot be built.
@@ -786,27 +798,39 @@ pub fn solve_cells<W, E>(
     grid: &GridScan,
     cells: &[(usize, Vec<f64>)],
     par: Par,
+    join_tol: Option<f64>,
     workspace: impl Fn() -> W + Sync + Send,
-    solve: impl Fn(usize, &mut W) -> Result<NewtonReport, E> + Sync + Send,
+    solve: impl Fn(usize, &mut W, &KnownRoots) -> Result<NewtonReport, E> + Sync + Send,
 ) -> Result<(Vec<Vec<f64>>, Vec<NewtonReport>), E>
 where
     E: Send + From<SearchError>,
 {
     let clustered = map.n_unknowns() == map.n_conditions()
         && map.spec().grid.kind == crate::spec::GridKind::Unknowns;
-    let solves: Vec<Option<NewtonReport>> = if clustered {
-        solve_clustered(grid, cells, par, workspace, solve)?
-    } else {
-        solve_every(cells.len(), par, workspace, solve)?
+    let none = KnownRoots::default();
+    let solves: Vec<Option<NewtonReport>> = match (clustered, join_tol) {
+        (true, Some(tol)) => {
+            let known = KnownRoots::new(periods(map), tol);
+            solve_clustered(grid, cells, par, known, workspace, solve)?
+        }
+        (true, None) => solve_clustered(grid, cells, par, none, workspace, |i, ws, _| {
+            solve(i, ws, &KnownRoots::default())
+        })?,
+        (false, _) => solve_every(cells.len(), par, workspace, |i, ws| solve(i, ws, &none))?
             .into_iter()
             .map(Some)
-            .collect()
+            .collect(),
     };
     Ok(cells
         .iter()
         .zip(solves)
         .filter_map(|((_, x), nr)| nr.map(|nr| (x.clone(), nr)))
         .unzip())
+}
+
+/// Each unknown's period, if it has one.
+fn periods(map: &ModelHalfMap) -> Vec<Option<f64>> {
+    map.spec().unknowns.iter().map(|u| u.period).collect()
 }
 
 /// The scan's Newton seeds ([`ScanReport::seeds`]) as unknowns, in order; seeds whose
@@ -834,6 +858,34 @@ pub fn solve_starts<M: HalfMap>(
         par,
         || Box::new(map.workspace()),
         |i, ws| Ok(newton.solve(map, &starts[i], ws)),
+    )
+}
+
+/// Newton from the starts `more` on `counted` (`map`, counted) after the solves `before`,
+/// as [`search_with`] runs them: the reports in the order of the starts whatever
+/// `opts.par`. With [`SearchOptions::join_known`] a solve ends at a root that one of
+/// `before` converged to once it comes within `opts.dedup_tol` of it
+/// ([`Newton::solve_joining`]); the roots are those of `before` alone, so the solves do not
+/// depend on one another.
+///
+/// # Errors
+/// [`SearchError::Invalid`] when the thread pool cannot be built.
+pub fn solve_more_starts<M: HalfMap>(
+    map: &ModelHalfMap,
+    counted: &M,
+    more: &[Vec<f64>],
+    before: &[NewtonReport],
+    opts: &SearchOptions,
+) -> Result<Vec<NewtonReport>, SearchError> {
+    let mut known = KnownRoots::new(periods(map), opts.dedup_tol);
+    if opts.join_known {
+        before.iter().for_each(|nr| known.push(nr));
+    }
+    solve_every(
+        more.len(),
+        opts.par,
+        || Box::new(counted.workspace()),
+        |i, ws| Ok(opts.newton.solve_joining(counted, &more[i], ws, &known)),
     )
 }
 

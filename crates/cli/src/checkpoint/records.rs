@@ -107,6 +107,7 @@ pub fn write_solve(out: &mut String, base: usize, start: &[f64], nr: &NewtonRepo
         NewtonStatus::MaxIterations => out.push_str("max_iterations"),
         NewtonStatus::Stalled => out.push_str("stalled"),
         NewtonStatus::AtFloor => out.push_str("at_floor"),
+        NewtonStatus::Joined => out.push_str("joined"),
         NewtonStatus::SingularJacobian => out.push_str("singular_jacobian"),
         NewtonStatus::PointFailed(e) => {
             out.push_str("point_failed ");
@@ -146,6 +147,7 @@ pub fn parse_solve(line: &str) -> Result<Solve, String> {
         "max_iterations" => NewtonStatus::MaxIterations,
         "stalled" | "other" => NewtonStatus::Stalled,
         "at_floor" => NewtonStatus::AtFloor,
+        "joined" => NewtonStatus::Joined,
         "singular_jacobian" => NewtonStatus::SingularJacobian,
         "point_failed" => {
             NewtonStatus::PointFailed(PointFailure::Recorded(parse_message(next("message")?)?))

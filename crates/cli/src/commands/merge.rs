@@ -5,8 +5,13 @@
 //! unsharded search does ([`solve_cells`]: the clusters of the whole grid's cells): a cell
 //! within one shard has its solve in that shard's `starts.txt`, a cell that straddles two
 //! shards (which no shard could see) is solved here. The solves, in the order of the
-//! cells, go to the same de-duplication and reports as an unsharded search: every Newton
-//! solve is a function of its cell alone, so the result is the unsharded one bit for bit.
+//! cells, go to the same de-duplication and reports as an unsharded search, in the same
+//! rounds. A shard solves its cells to their own ends; where the unsharded search's solve
+//! joins a root of an earlier round ([`Newton::solve_joining`](gaitfind_search::Newton::solve_joining)),
+//! the shard's ends within the tolerance of it, and the merge reports it joined. So the
+//! result is the unsharded one bit for bit, unless a solve passes within the
+//! de-duplication tolerance of a known root and then converges elsewhere (which a root
+//! with a regular Jacobian does not allow).
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -165,6 +170,7 @@ fn config(o: &MergeOpts, m: &Manifest) -> Result<SearchConfig> {
         // Shards are scanned whole (a refined scan is not sharded).
         scan: ScanArg::Uniform,
         no_starts_from: false,
+        no_join: false,
     };
     let mut c = SearchConfig::new(&opts)?;
     c.model_file = PathBuf::from(&m.model_file);
@@ -285,13 +291,18 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
         grid,
         &all,
         c.options.par,
+        c.options.join_tol(),
         || Box::new(counted.workspace()),
-        |i, ws| {
+        |i, ws, roots| {
             Ok::<_, anyhow::Error>(match &known[i] {
-                Some(nr) => nr.clone(),
+                // A shard's solve, to its own end: ended where the unsharded search's
+                // would have joined a known root (see the module docs).
+                Some(nr) => roots.joined(&nr.x).unwrap_or_else(|| nr.clone()),
                 None => {
                     solved_here.fetch_add(1, Ordering::Relaxed);
-                    c.options.newton.solve(&counted, &all[i].1, ws)
+                    c.options
+                        .newton
+                        .solve_joining(&counted, &all[i].1, ws, roots)
                 }
             })
         },

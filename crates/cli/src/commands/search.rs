@@ -8,9 +8,9 @@ use std::time::Instant;
 use anyhow::{anyhow, Context, Result};
 use gaitfind_search::trajectory::gait_trajectory;
 use gaitfind_search::{
-    cell_starts, distinct_solves, finish_search, search_with, solve_cells, solve_starts,
-    CountingMap, GaitReport, GridScan, HalfMap, ModelHalfMap, NewtonStatus, Progress, ScanReport,
-    SearchOptions, SearchReport, SearchTimings, StartsFromReport, TIGHTEST_TOLERANCE,
+    cell_starts, distinct_solves, finish_search, search_with, solve_cells, solve_more_starts,
+    solve_starts, CountingMap, GaitReport, GridScan, HalfMap, ModelHalfMap, NewtonStatus, Progress,
+    ScanReport, SearchOptions, SearchReport, SearchTimings, StartsFromReport, TIGHTEST_TOLERANCE,
 };
 
 use crate::args::Format;
@@ -96,10 +96,9 @@ pub(crate) fn solve_starts_from(
     newton: &mut Vec<gaitfind_search::NewtonReport>,
 ) -> Result<()> {
     if let Some(f) = from {
-        newton.extend(
-            solve_starts(counted, &f.starts, &c.options.newton, c.options.par)
-                .map_err(|e| coded(INVALID_INPUT, e))?,
-        );
+        let solved = solve_more_starts(&c.map, counted, &f.starts, newton, &c.options)
+            .map_err(|e| coded(INVALID_INPUT, e))?;
+        newton.extend(solved);
         starts.extend_from_slice(&f.starts);
     }
     Ok(())
@@ -176,8 +175,15 @@ fn checkpointed(
         grid,
         &seeds,
         c.options.par,
+        c.options.join_tol(),
         || Box::new(counted.workspace()),
-        |i, ws| Ok::<_, anyhow::Error>(c.options.newton.solve(&counted, &seeds[i].1, ws)),
+        |i, ws, known| {
+            Ok::<_, anyhow::Error>(
+                c.options
+                    .newton
+                    .solve_joining(&counted, &seeds[i].1, ws, known),
+            )
+        },
     )
     .map_err(|e| coded(INVALID_INPUT, e))?;
     solve_starts_from(c, &counted, from.as_ref(), &mut starts, &mut newton)?;
@@ -225,9 +231,10 @@ pub(crate) fn present(
         );
     }
     crate::io::note!(
-        "{} Newton starts, {} converged, {} distinct solutions; {} grid points failed",
+        "{} Newton starts, {} converged ({} of them ended at a solution found before), {} distinct solutions; {} grid points failed",
         report.starts.len(),
         out.newton_converged,
+        out.newton_joined,
         report.solutions.len(),
         report.failures()
     );
@@ -309,6 +316,11 @@ fn output(c: &SearchConfig, report: &SearchReport) -> SearchOutput {
             .map(|g| g.axes.iter().map(|a| a.points).collect()),
         newton_starts: report.starts.len(),
         newton_converged: report.newton.iter().filter(|r| r.converged()).count(),
+        newton_joined: report
+            .newton
+            .iter()
+            .filter(|r| r.status == NewtonStatus::Joined)
+            .count(),
         solutions: report.solutions.iter().map(SolutionOut::from).collect(),
         failures: report.failures(),
         wall_seconds: c.started.elapsed().as_secs_f64(),

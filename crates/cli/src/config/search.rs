@@ -89,6 +89,7 @@ impl SearchConfig {
             par,
             target_digits: o.digits,
             refine: o.scan == ScanArg::Refined,
+            join_known: !o.no_join,
             ..SearchOptions::default()
         };
         let n = map.unknown_names().len();

@@ -171,7 +171,11 @@ pub struct SearchOutput {
     pub digits_target: f64,
     pub grid_points: Option<Vec<usize>>,
     pub newton_starts: usize,
+    /// Starts that converged, `newton_joined` included.
     pub newton_converged: usize,
+    /// Of `newton_converged`, the starts that ended where they reached a solution an
+    /// earlier round's start had converged to (0 with `--no-join`).
+    pub newton_joined: usize,
     pub solutions: Vec<SolutionOut>,
     /// Grid points whose half-map could not be evaluated.
     pub failures: usize,
