@@ -9,7 +9,7 @@
 //!
 //! `--method` (anywhere among the arguments) is the search's `method`: `dopri5` (default),
 //! `dop853` or `radau5`; it names the peer `gaitfind-M-tTHREADS`. `--lanes 2` or `--lanes 4`
-//! sets how many points a DOP853 scan integrates side by side (default 4); four lanes add
+//! sets how many points a DOPRI5 or DOP853 scan integrates side by side (default 4); four lanes add
 //! `-x4` to the name.
 
 use std::io::Write;

@@ -148,9 +148,9 @@ fn scans_in_pairs_equal_single_point_evaluations() {
     // searches integrate the two side by side (`DormandPrince45x2`, `DormandPrince853x2`;
     // multi-phase searches also in tests/tests/paired_phases.rs). Every point must be bit
     // for bit what `eval` gives it alone. Odd grids leave one point to `eval`. Single-phase
-    // DOP853 searches with four lanes hand them four at a time to `HalfMap::eval4`
-    // (`DormandPrince853x4`); grids whose size is not a multiple of 4 leave a pair or a
-    // point.
+    // DOPRI5 and DOP853 searches with four lanes hand them four at a time to
+    // `HalfMap::eval4` (`DormandPrince45x4`, `DormandPrince853x4`); grids whose size is not
+    // a multiple of 4 leave a pair or a point.
     for ((file, search, dims, method), four) in [
         ("two_link", "k1", &[37, 23][..], Method::Dopri5),
         ("two_link", "k3", &[9, 8], Method::Dopri5),
@@ -167,12 +167,12 @@ fn scans_in_pairs_equal_single_point_evaluations() {
     .flat_map(|c| [(c, false), (c, true)])
     {
         let m = model(file);
-        // Four lanes where the search has them (single-phase DOP853), forced on so that
-        // the default build tests them too.
+        // Four lanes where the search has them (single-phase), forced on so that the
+        // default build tests them too.
         let map = half_map(file, &m, search)
             .with_method(method)
             .with_four_lanes(four);
-        if four && method == Method::Dop853 && map.n_phases() == 1 {
+        if four && map.n_phases() == 1 {
             assert_eq!(map.lanes(), 4, "{file}.{search}");
         } else {
             assert_eq!(map.lanes(), 2, "{file}.{search}");

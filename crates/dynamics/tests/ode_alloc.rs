@@ -235,38 +235,48 @@ fn paired_integration_does_not_allocate() {
     assert_eq!(n, 0, "{n} heap allocations during the paired integration");
 }
 
-#[test]
-fn four_lane_integration_does_not_allocate() {
-    // Four trajectories of the two-link model side by side (`DormandPrince853x4`), each
-    // stopping at its third falling zero of the first rate.
-    use gaitfind_dynamics::ode::{DormandPrince853x4, StepOptions};
-    let mut sys = two_link();
-    let mut four = DormandPrince853x4::new(4, StepOptions::new(1e-10, 1e-10)).expect("valid");
-    let mut ev = [Events, Events, Events, Events];
-    let starts = [[4.0, 9.0], [-3.0, 12.0], [1.0, -5.0], [6.0, 2.0]];
-    let mut go = |four: &mut DormandPrince853x4| {
-        for (j, [a, b]) in starts.iter().enumerate() {
-            four.reset(j, 0.0, &[0.0, 0.0, *a, *b]).expect("valid");
+/// A test that four trajectories of the two-link model side by side on `$four`, each
+/// stopping at its third falling zero of the first rate, allocate nothing.
+macro_rules! four_lanes_do_not_allocate {
+    ($name:ident, $four:ident) => {
+        #[test]
+        fn $name() {
+            use gaitfind_dynamics::ode::{$four, StepOptions};
+            let mut sys = two_link();
+            let mut four = $four::new(4, StepOptions::new(1e-10, 1e-10)).expect("valid");
+            let mut ev = [Events, Events, Events, Events];
+            let starts = [[4.0, 9.0], [-3.0, 12.0], [1.0, -5.0], [6.0, 2.0]];
+            let mut go = |four: &mut $four| {
+                for (j, [a, b]) in starts.iter().enumerate() {
+                    four.reset(j, 0.0, &[0.0, 0.0, *a, *b]).expect("valid");
+                }
+                let [e0, e1, e2, e3] = &mut ev;
+                four.integrate(&mut sys, [e0, e1, e2, e3], 20.0)
+                    .expect("four-lane right-hand side succeeds")
+            };
+            let warm = go(&mut four); // sizes the event buffers
+            let before = allocations();
+            let stops = go(&mut four);
+            assert_eq!(warm, stops, "reset makes runs identical");
+            let n = allocations() - before;
+            assert!(
+                stops.iter().all(Result::is_ok) && four.stats(0).n_accepted > 20,
+                "{stops:?} {:?}",
+                four.stats(0)
+            );
+            assert_eq!(
+                n, 0,
+                "{n} heap allocations during the four-lane integration"
+            );
         }
-        let [e0, e1, e2, e3] = &mut ev;
-        four.integrate(&mut sys, [e0, e1, e2, e3], 20.0)
-            .expect("four-lane right-hand side succeeds")
     };
-    let warm = go(&mut four); // sizes the event buffers
-    let before = allocations();
-    let stops = go(&mut four);
-    assert_eq!(warm, stops, "reset makes runs identical");
-    let n = allocations() - before;
-    assert!(
-        stops.iter().all(Result::is_ok) && four.stats(0).n_accepted > 20,
-        "{stops:?} {:?}",
-        four.stats(0)
-    );
-    assert_eq!(
-        n, 0,
-        "{n} heap allocations during the four-lane integration"
-    );
 }
+
+four_lanes_do_not_allocate!(four_lane_integration_does_not_allocate, DormandPrince853x4);
+four_lanes_do_not_allocate!(
+    four_lane_dopri5_integration_does_not_allocate,
+    DormandPrince45x4
+);
 
 #[test]
 fn variational_integration_does_not_allocate() {

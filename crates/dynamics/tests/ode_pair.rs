@@ -1,5 +1,5 @@
-//! `DormandPrince45x2` against `DormandPrince45`, `DormandPrince853x2` and
-//! `DormandPrince853x4` against `Dop853`: every lane's result, state, interpolant and
+//! `DormandPrince45x2` and `DormandPrince45x4` against `DormandPrince45`,
+//! `DormandPrince853x2` and `DormandPrince853x4` against `Dop853`: every lane's result, state, interpolant and
 //! counters must be the same bits as integrating that lane alone; and `MultibodySystem`'s
 //! two- and four-lane right-hand sides must equal its scalar one lane by lane for every
 //! model file.
@@ -7,9 +7,9 @@
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
-    DenseStep, Direction, Dop853, DormandPrince45, DormandPrince45x2, DormandPrince853x2,
-    DormandPrince853x4, EventSet, EventSpec, F64x2, F64x4, IntegrateError, OdeSystem, OdeSystem2,
-    OdeSystem4, RhsError, Stats, StepOptions, Stop,
+    DenseStep, Direction, Dop853, DormandPrince45, DormandPrince45x2, DormandPrince45x4,
+    DormandPrince853x2, DormandPrince853x4, EventSet, EventSpec, F64x2, F64x4, IntegrateError,
+    OdeSystem, OdeSystem2, OdeSystem4, RhsError, Stats, StepOptions, Stop,
 };
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
 
@@ -108,19 +108,19 @@ enum Scheme {
 
 const SCHEMES: [Scheme; 2] = [Scheme::Dopri5, Scheme::Dop853];
 
-/// What the checks need of a paired solver.
-trait PairSolver {
+/// What the checks need of a solver of `N` lanes, with the scalar solver `Alone` of its
+/// scheme.
+trait LaneSolver<const N: usize> {
+    type Alone: AloneSolver;
     fn build(dim: usize, opts: StepOptions) -> Self;
     fn reset_lane(&mut self, j: usize, t0: f64, y0: &[f64]);
-    fn run<S: OdeSystem2, E: EventSet>(
+    fn run<S: OdeSystem2 + OdeSystem4, E: EventSet>(
         &mut self,
         sys: &mut S,
-        events: [&mut E; 2],
+        events: [&mut E; N],
         t_end: f64,
-    ) -> Option<[Result<Stop, IntegrateError>; 2]>;
-    fn lane_state(&self, j: usize) -> (f64, &[f64]);
-    fn lane_stats(&self, j: usize) -> Stats;
-    fn lane_dense(&self, j: usize) -> DenseStep<'_>;
+    ) -> Option<[Result<Stop, IntegrateError>; N]>;
+    fn lane(&self, j: usize) -> Lane<'_>;
 }
 
 /// What the checks need of the scalar solver of the same scheme.
@@ -140,32 +140,27 @@ trait AloneSolver {
 }
 
 macro_rules! solvers {
-    ($pair:ty, $alone:ty) => {
-        impl PairSolver for $pair {
+    ($alone:ty: $($lanes:ty, $n:literal);*) => {
+        $(impl LaneSolver<$n> for $lanes {
+            type Alone = $alone;
             fn build(dim: usize, opts: StepOptions) -> Self {
-                <$pair>::new(dim, opts).expect("valid options")
+                <$lanes>::new(dim, opts).expect("valid options")
             }
             fn reset_lane(&mut self, j: usize, t0: f64, y0: &[f64]) {
                 self.reset(j, t0, y0).expect("valid start");
             }
-            fn run<S: OdeSystem2, E: EventSet>(
+            fn run<S: OdeSystem2 + OdeSystem4, E: EventSet>(
                 &mut self,
                 sys: &mut S,
-                events: [&mut E; 2],
+                events: [&mut E; $n],
                 t_end: f64,
-            ) -> Option<[Result<Stop, IntegrateError>; 2]> {
+            ) -> Option<[Result<Stop, IntegrateError>; $n]> {
                 self.integrate(sys, events, t_end)
             }
-            fn lane_state(&self, j: usize) -> (f64, &[f64]) {
-                self.state(j)
+            fn lane(&self, j: usize) -> Lane<'_> {
+                (self.state(j), self.stats(j), self.dense(j))
             }
-            fn lane_stats(&self, j: usize) -> Stats {
-                self.stats(j)
-            }
-            fn lane_dense(&self, j: usize) -> DenseStep<'_> {
-                self.dense(j)
-            }
-        }
+        })*
         impl AloneSolver for $alone {
             fn build(dim: usize, opts: StepOptions) -> Self {
                 <$alone>::new(dim, opts).expect("valid options")
@@ -194,36 +189,55 @@ macro_rules! solvers {
     };
 }
 
-solvers!(DormandPrince45x2, DormandPrince45);
-solvers!(DormandPrince853x2, Dop853);
+solvers!(DormandPrince45: DormandPrince45x2, 2; DormandPrince45x4, 4);
+solvers!(Dop853: DormandPrince853x2, 2; DormandPrince853x4, 4);
 
-/// Runs a pair of `P` on `sys` from `starts` with `events` and each lane alone with `A`,
-/// asserts that they agree bit for bit (result, state, counters, interpolant), and returns
-/// the lanes' results.
-fn check_pair<P: PairSolver, A: AloneSolver, S: OdeSystem2, E: EventSet + Clone>(
+/// Runs `N` lanes of `L` on `sys` from `starts` with `events` and each lane alone with its
+/// scalar solver, asserts that they agree bit for bit (result, event time, state,
+/// counters, interpolant), and returns the lanes' results.
+fn check_lanes<L: LaneSolver<N>, S, E, const N: usize>(
+    sys: &mut S,
+    opts: &StepOptions,
+    starts: [(f64, &[f64]); N],
+    events: &[E; N],
+    t_end: f64,
+) -> [Result<Stop, IntegrateError>; N]
+where
+    S: OdeSystem2 + OdeSystem4,
+    E: EventSet + Clone,
+{
+    let d = sys.dim();
+    let mut lanes = L::build(d, opts.clone());
+    for (j, (t0, y0)) in starts.iter().enumerate() {
+        lanes.reset_lane(j, *t0, y0);
+    }
+    let mut ev = events.clone();
+    let got = lanes
+        .run(sys, ev.each_mut(), t_end)
+        .expect("the lanes' right-hand side succeeds");
+    for (j, (t0, y0)) in starts.iter().enumerate() {
+        let mut alone = L::Alone::build(d, opts.clone());
+        let want = alone.run(*t0, y0, sys, &mut events[j].clone(), t_end);
+        assert_same_lane(j, (&got[j], lanes.lane(j)), (&want, &alone));
+    }
+    got
+}
+
+/// [`check_lanes`] on a pair of `P` (whose scalar solver is `A`).
+fn check_pair<P, A, S, E>(
     sys: &mut S,
     opts: &StepOptions,
     starts: [(f64, &[f64]); 2],
     events: &[E; 2],
     t_end: f64,
-) -> [Result<Stop, IntegrateError>; 2] {
-    let d = sys.dim();
-    let mut pair = P::build(d, opts.clone());
-    for (j, (t0, y0)) in starts.iter().enumerate() {
-        pair.reset_lane(j, *t0, y0);
-    }
-    let [mut e0, mut e1] = events.clone();
-    let got = pair
-        .run(sys, [&mut e0, &mut e1], t_end)
-        .expect("rhs2 succeeds");
-    for (j, (t0, y0)) in starts.iter().enumerate() {
-        let mut alone = A::build(d, opts.clone());
-        let mut ev = events[j].clone();
-        let want = alone.run(*t0, y0, sys, &mut ev, t_end);
-        let lane = (pair.lane_state(j), pair.lane_stats(j), pair.lane_dense(j));
-        assert_same_lane(j, (&got[j], lane), (&want, &alone));
-    }
-    got
+) -> [Result<Stop, IntegrateError>; 2]
+where
+    P: LaneSolver<2, Alone = A>,
+    A: AloneSolver,
+    S: OdeSystem2 + OdeSystem4,
+    E: EventSet + Clone,
+{
+    check_lanes::<P, S, E, 2>(sys, opts, starts, events, t_end)
 }
 
 /// A lane's state, counters and interpolant.
@@ -606,33 +620,18 @@ fn multibody_rhs2_and_rhs4_equal_rhs_lane_by_lane_for_every_model() {
     }
 }
 
-/// Runs the four lanes on `sys` from `starts` with `events` and each lane alone with
-/// `Dop853`, asserts that they agree bit for bit (result, event time, state, counters,
-/// interpolant), and returns the lanes' results.
-fn check4<S: OdeSystem4, E: EventSet + Clone>(
+/// [`check_lanes`] on four lanes of both schemes (each lane of each checked against its
+/// scalar run); returns DOP853's results, which the tests' expectations are about.
+fn check4<S: OdeSystem2 + OdeSystem4, E: EventSet + Clone>(
     sys: &mut S,
     opts: &StepOptions,
     starts: &[(f64, Vec<f64>); 4],
     events: &[E; 4],
     t_end: f64,
 ) -> [Result<Stop, IntegrateError>; 4] {
-    let d = sys.dim();
-    let mut four = DormandPrince853x4::new(d, opts.clone()).expect("valid options");
-    for (j, (t0, y0)) in starts.iter().enumerate() {
-        four.reset(j, *t0, y0).expect("valid start");
-    }
-    let mut ev = events.clone();
-    let [e0, e1, e2, e3] = &mut ev;
-    let got = four
-        .integrate(sys, [e0, e1, e2, e3], t_end)
-        .expect("rhs4 succeeds");
-    for (j, (t0, y0)) in starts.iter().enumerate() {
-        let mut alone = <Dop853 as AloneSolver>::build(d, opts.clone());
-        let want = alone.run(*t0, y0, sys, &mut events[j].clone(), t_end);
-        let lane = (four.state(j), four.stats(j), four.dense(j));
-        assert_same_lane(j, (&got[j], lane), (&want, &alone));
-    }
-    got
+    let starts = std::array::from_fn(|j| (starts[j].0, starts[j].1.as_slice()));
+    let _ = check_lanes::<DormandPrince45x4, S, E, 4>(sys, opts, starts, events, t_end);
+    check_lanes::<DormandPrince853x4, S, E, 4>(sys, opts, starts, events, t_end)
 }
 
 /// Four pendulum starts `(t0, [θ, φ, θ̇, φ̇])`.

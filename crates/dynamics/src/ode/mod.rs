@@ -21,8 +21,8 @@
 //! [`Solver`] wraps any of them behind one type when the method is chosen at run time, and
 //! [`DormandPrince45x2`] and [`DormandPrince853x2`] integrate two trajectories of one system
 //! side by side in the two lanes of SIMD registers (an [`OdeSystem2`]), each with the bits
-//! it would get alone, for grid scans; [`DormandPrince853x4`] integrates four (an
-//! [`OdeSystem4`]).
+//! it would get alone, for grid scans; [`DormandPrince45x4`] and [`DormandPrince853x4`]
+//! integrate four (an [`OdeSystem4`]).
 //!
 //! The driver [`DormandPrince45::integrate`] advances until a target time, an event or an
 //! observer's request, and reports which as a [`Stop`]. Events are located on the dense output
@@ -88,7 +88,7 @@ pub use error::{IntegrateError, RhsError};
 pub use events::{Direction, EventSet, EventSpec};
 pub use lanes::{F64x2, F64x4};
 pub use options::{AbsTol, DopriConfig, Radau5Config, StepOptions, Tolerances};
-pub use pair::{DormandPrince45x2, OdeSystem2, OdeSystem4};
+pub use pair::{DormandPrince45x2, DormandPrince45x4, OdeSystem2, OdeSystem4};
 pub use radau::Radau5;
 pub use root::find_root;
 pub use solver::{Method, Solver, DOP853_AT_OR_BELOW};

@@ -72,7 +72,7 @@ pub(super) struct LaneState {
 }
 
 /// The stages of an explicit scheme for `N` lanes, lane `j` of each vector belonging to
-/// lane `j`: what [`Pair`] needs of `DOPRI5` ([`Work2`]) and `DOP853`
+/// lane `j`: what [`Pair`] needs of `DOPRI5` ([`Work45`]) and `DOP853`
 /// (`dop853x2::Work853`).
 pub(super) trait PairStages<const N: usize>: Sized {
     /// The element of the stage vectors.
@@ -191,7 +191,7 @@ pub(super) struct Pair<W, const N: usize> {
 /// # Ok::<(), gaitfind_dynamics::ode::IntegrateError>(())
 /// ```
 #[derive(Debug, Clone)]
-pub struct DormandPrince45x2(Pair<Work2, 2>);
+pub struct DormandPrince45x2(Pair<Work45<F64x2>, 2>);
 
 /// The public methods of a paired solver `$name` of `$n` lanes wrapping a [`Pair`], the
 /// scalar solver `$scalar` and its `DopriConfig` constructor `$config` named in the
@@ -307,6 +307,63 @@ pair_api!(
     2,
     OdeSystem2,
     "OdeSystem2::rhs2"
+);
+
+/// Four trajectories of one system advanced side by side by `DOPRI5` (the SIMD lanes of
+/// [`F64x4`]), each lane with the result it would have alone: [`DormandPrince45x2`]'s
+/// driver and stages on four lanes instead of two. A lane that has stopped idles (steps
+/// with `h = 0` at its last state) until every lane has stopped.
+///
+/// ```
+/// use gaitfind_dynamics::ode::{
+///     DormandPrince45, DormandPrince45x4, F64x4, OdeSystem, OdeSystem4, RhsError, StepOptions,
+/// };
+///
+/// /// The pendulum θ'' = −sin θ.
+/// struct Pendulum;
+/// impl OdeSystem for Pendulum {
+///     fn dim(&self) -> usize { 2 }
+///     fn rhs(&mut self, _t: f64, y: &[f64], dydt: &mut [f64]) -> Result<(), RhsError> {
+///         dydt[0] = y[1];
+///         dydt[1] = -y[0].sin();
+///         Ok(())
+///     }
+/// }
+/// impl OdeSystem4 for Pendulum {
+///     fn rhs4(&mut self, _t: [f64; 4], y: &[F64x4], dydt: &mut [F64x4]) -> Result<(), RhsError> {
+///         dydt[0] = y[1];
+///         dydt[1] = F64x4::new(y[0].to_array().map(|a| -a.sin()));
+///         Ok(())
+///     }
+/// }
+///
+/// let opts = StepOptions::new(1e-8, 1e-8);
+/// let mut lanes = DormandPrince45x4::new(2, opts.clone())?;
+/// for (j, a) in [0.5, 2.5, 1.0, 3.0].into_iter().enumerate() {
+///     lanes.reset(j, 0.0, &[a, 0.0])?;
+/// }
+/// let mut ev = [(), (), (), ()];
+/// let [e0, e1, e2, e3] = &mut ev;
+/// let stops = lanes.integrate(&mut Pendulum, [e0, e1, e2, e3], 10.0).expect("rhs is fine");
+///
+/// let mut alone = DormandPrince45::new(2, opts)?;
+/// alone.reset(0.0, &[3.0, 0.0])?;
+/// let stop = alone.integrate(&mut Pendulum, &mut (), 10.0, &mut ())?;
+/// assert_eq!(stops[3], Ok(stop));
+/// assert_eq!(lanes.state(3), alone.state()); // the same bits
+/// assert_eq!(lanes.stats(3), alone.stats());
+/// # Ok::<(), gaitfind_dynamics::ode::IntegrateError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct DormandPrince45x4(Pair<Work45<F64x4>, 4>);
+
+pair_api!(
+    DormandPrince45x4,
+    DormandPrince45,
+    "dopri5",
+    4,
+    OdeSystem4,
+    "OdeSystem4::rhs4"
 );
 
 /// `f` on the lanes of `x` two at a time (`N` even), as the controller's `ln` and `exp`
@@ -484,24 +541,24 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
     }
 }
 
-/// The stages of both lanes' `DOPRI5` attempts, lane `j` of each entry belonging to lane
+/// The stages of every lane's `DOPRI5` attempts, lane `j` of each entry belonging to lane
 /// `j`. `y` and `k1` mirror the lanes' `Core::y` and `Core::k1`.
 #[derive(Debug, Clone)]
-pub(super) struct Work2 {
-    y: Vec<F64x2>,
-    k1: Vec<F64x2>,
-    k2: Vec<F64x2>,
-    k3: Vec<F64x2>,
-    k4: Vec<F64x2>,
-    k5: Vec<F64x2>,
-    k6: Vec<F64x2>,
-    k7: Vec<F64x2>,
-    y_stage: Vec<F64x2>,
-    y_new: Vec<F64x2>,
+pub(super) struct Work45<V> {
+    y: Vec<V>,
+    k1: Vec<V>,
+    k2: Vec<V>,
+    k3: Vec<V>,
+    k4: Vec<V>,
+    k5: Vec<V>,
+    k6: Vec<V>,
+    k7: Vec<V>,
+    y_stage: Vec<V>,
+    y_new: Vec<V>,
 }
 
-impl PairStages<2> for Work2 {
-    type V = F64x2;
+impl<V: Lanes<N>, const N: usize> PairStages<N> for Work45<V> {
+    type V = V;
     const HINIT_ORDER: f64 = 5.0;
     const INTERPOLANT: Interpolant = Interpolant::Dopri5;
     const ATTEMPT_RHS: usize = 6;
@@ -516,7 +573,7 @@ impl PairStages<2> for Work2 {
     }
 
     fn new(dim: usize) -> Self {
-        let v = || vec![F64x2::splat(0.0); dim];
+        let v = || vec![V::c(0.0); dim];
         Self {
             y: v(),
             k1: v(),
@@ -531,53 +588,57 @@ impl PairStages<2> for Work2 {
         }
     }
 
-    fn y_k1(&mut self) -> (&mut [F64x2], &mut [F64x2]) {
+    fn y_k1(&mut self) -> (&mut [V], &mut [V]) {
         (&mut self.y, &mut self.k1)
     }
 
     /// [`DormandPrince45`]'s stage sums and error norm (the same function), lane by lane.
     #[inline(always)]
-    fn attempt<S: RhsLanes<F64x2, 2>>(
+    fn attempt<S: RhsLanes<V, N>>(
         &mut self,
         sys: &mut S,
-        t: [f64; 2],
-        h: [f64; 2],
+        t: [f64; N],
+        h: [f64; N],
         atol: &[f64],
         rtol: f64,
-    ) -> Result<[f64; 2], RhsError> {
-        with_small_dim!(self.y.len(), n => self.attempt_n(sys, t, h, atol, rtol, n))
+    ) -> Result<[f64; N], RhsError> {
+        with_small_dim!(self.y.len(), n => self.attempt_n::<S, N>(sys, t, h, atol, rtol, n))
     }
 
     /// As [`DormandPrince45`]'s accept, lane by lane (no right-hand side to evaluate).
-    fn accept<S: RhsLanes<F64x2, 2>>(
+    fn accept<S: RhsLanes<V, N>>(
         &mut self,
         _sys: &mut S,
-        cores: [&mut Core; 2],
-        acc: [Option<(f64, f64)>; 2],
-        _t: [f64; 2],
-    ) -> Option<[Result<(), IntegrateError>; 2]> {
-        let [c0, c1] = cores;
-        let [a0, a1] = acc;
-        Some([
-            a0.map_or(Ok(()), |(h, t_new)| self.accept_lane(c0, 0, h, t_new)),
-            a1.map_or(Ok(()), |(h, t_new)| self.accept_lane(c1, 1, h, t_new)),
-        ])
+        cores: [&mut Core; N],
+        acc: [Option<(f64, f64)>; N],
+        _t: [f64; N],
+    ) -> Option<[Result<(), IntegrateError>; N]> {
+        let mut res: [Result<(), IntegrateError>; N] = std::array::from_fn(|_| Ok(()));
+        for (j, c) in cores.into_iter().enumerate() {
+            if let Some((h, t_new)) = acc[j] {
+                res[j] = self.accept_lane::<N>(c, j, h, t_new);
+            }
+        }
+        Some(res)
     }
 }
 
-impl Work2 {
+impl<V> Work45<V> {
     /// [`PairStages::attempt`] for `n == dim`.
     #[inline(always)]
-    fn attempt_n<S: RhsLanes<F64x2, 2>>(
+    fn attempt_n<S: RhsLanes<V, N>, const N: usize>(
         &mut self,
         sys: &mut S,
-        t: [f64; 2],
-        h: [f64; 2],
+        t: [f64; N],
+        h: [f64; N],
         atol: &[f64],
         rtol: f64,
         n: usize,
-    ) -> Result<[f64; 2], RhsError> {
-        let Work2 {
+    ) -> Result<[f64; N], RhsError>
+    where
+        V: Lanes<N>,
+    {
+        let Work45 {
             y,
             k1,
             k2,
@@ -596,8 +657,8 @@ impl Work2 {
             y_stage,
             y_new,
         };
-        let err = attempt_stages(v, n, F64x2::new(h), atol, rtol, |c, ys, k| {
-            sys.rhs_lanes([t[0] + c * h[0], t[1] + c * h[1]], ys, k)
+        let err = attempt_stages(v, n, V::from_array(h), atol, rtol, |c, ys, k| {
+            sys.rhs_lanes(std::array::from_fn(|j| t[j] + c * h[j]), ys, k)
         })?;
         Ok(err.to_array())
     }
@@ -605,31 +666,39 @@ impl Work2 {
     /// Completes lane `j`'s accepted step of size `h` to `t_new` in its state `c`, as
     /// [`DormandPrince45`]'s accept: checks the new state, forms the dense output, takes
     /// the FSAL derivative as the next `k1` and advances.
-    fn accept_lane(
+    fn accept_lane<const N: usize>(
         &mut self,
         c: &mut Core,
         j: usize,
         h: f64,
         t_new: f64,
-    ) -> Result<(), IntegrateError> {
-        with_small_dim!(c.n, n => if j == 0 {
-            self.accept_n::<0>(c, h, t_new, n)
-        } else {
-            self.accept_n::<1>(c, h, t_new, n)
-        })
+    ) -> Result<(), IntegrateError>
+    where
+        V: Lanes<N>,
+    {
+        // The lane as a constant, so that picking and replacing it compiles to a shuffle.
+        match j {
+            0 => with_small_dim!(c.n, n => self.accept_n::<N, 0>(c, h, t_new, n)),
+            1 => with_small_dim!(c.n, n => self.accept_n::<N, 1>(c, h, t_new, n)),
+            2 => with_small_dim!(c.n, n => self.accept_n::<N, 2>(c, h, t_new, n)),
+            _ => with_small_dim!(c.n, n => self.accept_n::<N, 3>(c, h, t_new, n)),
+        }
     }
 
-    /// [`Work2::accept_lane`] for lane `J` and `n == c.n`. The dense output is formed in both
-    /// lanes (the same expressions as the scalar code's) and lane `J` kept.
+    /// [`Work45::accept_lane`] for lane `J` (below `N`) and `n == c.n`. The dense output is
+    /// formed in every lane (the same expressions as the scalar code's) and lane `J` kept.
     #[inline(always)]
-    fn accept_n<const J: usize>(
+    fn accept_n<const N: usize, const J: usize>(
         &mut self,
         c: &mut Core,
         h: f64,
         t_new: f64,
         n: usize,
-    ) -> Result<(), IntegrateError> {
-        let lane = |v: F64x2| v.to_array()[J];
+    ) -> Result<(), IntegrateError>
+    where
+        V: Lanes<N>,
+    {
+        let lane = |v: V| v.to_array()[J];
         let (y, yn) = (&mut self.y[..n], &self.y_new[..n]);
         let k1 = &mut self.k1[..n];
         let (k3, k4, k5, k6, k7) = (
@@ -642,7 +711,7 @@ impl Work2 {
         if !yn.iter().all(|v| lane(*v).is_finite()) {
             return Err(IntegrateError::NonFiniteState { t: c.t + h });
         }
-        let hv = F64x2::splat(h);
+        let hv = V::c(h);
         let (cy, ck1) = (&mut c.y[..n], &mut c.k1[..n]);
         for (i, cc) in c.cont[..5 * n].chunks_exact_mut(5).enumerate() {
             let k = [k1[i], k3[i], k4[i], k5[i], k6[i], k7[i]];
@@ -652,8 +721,8 @@ impl Work2 {
             }
             cy[i] = lane(yn[i]);
             ck1[i] = lane(k7[i]);
-            y[i] = keep_lane::<J>(y[i], yn[i]);
-            k1[i] = keep_lane::<J>(k1[i], k7[i]);
+            y[i] = keep_lane::<V, N, J>(y[i], yn[i]);
+            k1[i] = keep_lane::<V, N, J>(k1[i], k7[i]);
         }
         c.advance(h, t_new);
         Ok(())
@@ -662,7 +731,8 @@ impl Work2 {
 
 /// `old` with lane `J` replaced by that of `new`.
 #[inline(always)]
-fn keep_lane<const J: usize>(old: F64x2, new: F64x2) -> F64x2 {
-    let (o, n) = (old.to_array(), new.to_array());
-    F64x2::new(if J == 0 { [n[0], o[1]] } else { [o[0], n[1]] })
+fn keep_lane<V: Lanes<N>, const N: usize, const J: usize>(old: V, new: V) -> V {
+    let (mut o, n) = (old.to_array(), new.to_array());
+    o[J] = n[J];
+    V::from_array(o)
 }

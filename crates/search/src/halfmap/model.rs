@@ -86,16 +86,18 @@ pub struct ModelHalfMap {
     /// Whether DOPRI5 and DOP853 searches integrate two points side by side
     /// ([`HalfMap::eval2`]); see [`unpaired`](Self::unpaired).
     pub(super) paired: bool,
-    /// Four lanes or two for a single-phase DOP853 search, when set by
+    /// Four lanes or two for a single-phase DOPRI5 or DOP853 search, when set by
     /// [`with_four_lanes`](Self::with_four_lanes); the build's default otherwise.
     pub(super) four_lanes: Option<bool>,
 }
 
-/// Whether a single-phase DOP853 search integrates four points side by side by default: in
-/// every build. Four lanes scanned the peers' two-link grid faster than pairs both in the
-/// default x86-64 build, where an [`F64x4`](gaitfind_dynamics::ode::F64x4) is two SSE2
-/// registers, and, by more, in a build for AVX2 (`RUSTFLAGS="-C target-feature=+avx2"`),
-/// where it is one (docs/performance.md).
+/// Whether a single-phase DOPRI5 or DOP853 search integrates four points side by side by
+/// default: in every build. Four lanes scanned the peers' two-link grid faster than pairs
+/// both in the default x86-64 build, where an [`F64x4`](gaitfind_dynamics::ode::F64x4) is
+/// two SSE2 registers, and, by more, in a build for AVX2
+/// (`RUSTFLAGS="-C target-feature=+avx2"`), where it is one (docs/performance.md).
+/// Multi-phase searches stay on pairs: there a lane waits at every phase's end for the
+/// slowest of its group, and four lanes were slower.
 pub const FOUR_LANES_BY_DEFAULT: bool = true;
 
 impl ModelHalfMap {
@@ -156,7 +158,7 @@ impl ModelHalfMap {
         s
     }
 
-    /// The same half-map with four lanes (`true`) or two for a single-phase DOP853 search,
+    /// The same half-map with four lanes (`true`) or two for a single-phase DOPRI5 or DOP853 search,
     /// instead of the build's default [`FOUR_LANES_BY_DEFAULT`]: the same results bit for
     /// bit, at another speed.
     pub fn with_four_lanes(&self, four: bool) -> Self {
@@ -166,11 +168,12 @@ impl ModelHalfMap {
     }
 
     /// How many points a scan hands to the map at once ([`HalfMap::lanes`]): 4 for a
-    /// paired single-phase DOP853 search with four lanes (see
+    /// paired single-phase DOPRI5 or DOP853 search with four lanes (see
     /// [`with_four_lanes`](Self::with_four_lanes)), else 2.
     pub fn lanes(&self) -> usize {
         let four = self.four_lanes.unwrap_or(FOUR_LANES_BY_DEFAULT);
-        if four && self.paired && self.method() == Method::Dop853 && self.phases.len() == 1 {
+        let explicit = matches!(self.method(), Method::Dopri5 | Method::Dop853);
+        if four && self.paired && explicit && self.phases.len() == 1 {
             4
         } else {
             2

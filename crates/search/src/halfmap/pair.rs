@@ -1,5 +1,5 @@
 //! Two points of a DOPRI5 or DOP853 search integrated side by side ([`HalfMap::eval2`]), or
-//! four of a single-phase DOP853 search ([`HalfMap::eval4`]): the integrator takes every
+//! four of a single-phase one ([`HalfMap::eval4`]): the integrator takes every
 //! point's steps in one pass, phase by phase, and each lane's result is bit for bit that of
 //! its own run.
 //!

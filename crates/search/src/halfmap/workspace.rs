@@ -2,8 +2,8 @@
 //! of the paired run, and the buffers of start states, derivatives and results.
 
 use gaitfind_dynamics::ode::{
-    DormandPrince45x2, DormandPrince853x2, DormandPrince853x4, IntegrateError, Method, Solver,
-    Stats, Stop, Tolerances,
+    DormandPrince45x2, DormandPrince45x4, DormandPrince853x2, DormandPrince853x4, IntegrateError,
+    Method, Solver, Stats, Stop, Tolerances,
 };
 use gaitfind_dynamics::{Dual, MultibodySystem, VariationalSystem, Workspace};
 
@@ -92,17 +92,44 @@ impl LaneSolver<2> for PairSolver {
     }
 }
 
-/// Four points of a DOP853 search side by side.
+/// Four points of a DOPRI5 or DOP853 search side by side.
 #[derive(Debug)]
-pub(super) struct QuadSolver(Box<DormandPrince853x4>);
+pub(super) enum QuadSolver {
+    Dopri5(Box<DormandPrince45x4>),
+    Dop853(Box<DormandPrince853x4>),
+}
+
+impl QuadSolver {
+    /// The four lanes for `method` (DOPRI5 or DOP853) for systems of dimension `dim` at
+    /// tolerance `tol`; `None` for a method without them.
+    fn new(method: Method, dim: usize, tol: f64) -> Option<Self> {
+        let opts = method.default_options(tol, tol);
+        let valid = "invariant: tolerance validated in new()";
+        match method {
+            Method::Dopri5 => Some(Self::Dopri5(Box::new(
+                DormandPrince45x4::new(dim, opts).expect(valid),
+            ))),
+            Method::Dop853 => Some(Self::Dop853(Box::new(
+                DormandPrince853x4::new(dim, opts).expect(valid),
+            ))),
+            Method::Radau5 => None,
+        }
+    }
+}
 
 impl LaneSolver<4> for QuadSolver {
     fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
-        self.0.reset(lane, t0, y0)
+        match self {
+            Self::Dopri5(p) => p.reset(lane, t0, y0),
+            Self::Dop853(p) => p.reset(lane, t0, y0),
+        }
     }
 
     fn state(&self, lane: usize) -> (f64, &[f64]) {
-        self.0.state(lane)
+        match self {
+            Self::Dopri5(p) => p.state(lane),
+            Self::Dop853(p) => p.state(lane),
+        }
     }
 
     fn integrate(
@@ -111,7 +138,10 @@ impl LaneSolver<4> for QuadSolver {
         events: [&mut SectionEvent; 4],
         t_end: f64,
     ) -> Option<[Result<Stop, IntegrateError>; 4]> {
-        self.0.integrate(sys, events, t_end)
+        match self {
+            Self::Dopri5(p) => p.integrate(sys, events, t_end),
+            Self::Dop853(p) => p.integrate(sys, events, t_end),
+        }
     }
 }
 
@@ -254,13 +284,8 @@ impl ModelHalfMap {
         });
         let quad = (self.lanes() == 4).then(|| {
             self.lanes_workspace(dmax, |dim| {
-                let opts = self
-                    .method()
-                    .default_options(self.solver_tol(), self.solver_tol());
-                QuadSolver(Box::new(
-                    DormandPrince853x4::new(dim, opts)
-                        .expect("invariant: tolerance validated in new()"),
-                ))
+                QuadSolver::new(self.method(), dim, self.solver_tol())
+                    .expect("invariant: lanes() is 4 for DOPRI5 and DOP853 only")
             })
         });
         HalfMapWorkspace {
