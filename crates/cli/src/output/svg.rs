@@ -1135,6 +1135,7 @@ mod tests {
             let angle = ((l[3] - l[1]) / (l[2] - l[0])).atan();
             assert!((angle - 0.2).abs() < 0.05, "ground at {angle} rad: {l:?}");
         }
+        std::fs::remove_dir_all(&d).ok();
     }
 
     #[test]
@@ -1163,6 +1164,10 @@ mod tests {
         assert!(blue > 6, "{blue} blue pieces");
         // Without multipliers there is no picture.
         view.points.iter_mut().for_each(|p| p.3 = None);
-        assert!(bifurcation_picture(&view, &temp("none")).unwrap().is_none());
+        let none = temp("none");
+        assert!(bifurcation_picture(&view, &none).unwrap().is_none());
+        for dir in [d, none] {
+            std::fs::remove_dir_all(dir).ok();
+        }
     }
 }
