@@ -157,9 +157,13 @@ impl KnownRoots {
     }
     /// The first known root within the tolerance of `x`.
     pub fn near(&self, x: &[f64]) -> Option<&NewtonReport> {
-        self.roots
-            .iter()
-            .find(|r| same(&r.x, x, &self.periods, self.tol))
+        // An unknown without a period given (`KnownRoots::default()` has none) has none.
+        let period = |k: usize| self.periods.get(k).copied().flatten();
+        self.roots.iter().find(|r| {
+            r.x.len() == x.len()
+                && (r.x.iter().zip(x).enumerate())
+                    .all(|(k, (u, v))| close(*u, *v, period(k), self.tol))
+        })
     }
     /// The solve a joining solve reports at `x`: the known root's, marked
     /// [`NewtonStatus::Joined`], if `x` is within the tolerance of one.
@@ -196,14 +200,20 @@ pub const TRIAL_TIME_FACTOR_DEFAULT: f64 = 2.0;
 /// Whether `a` and `b` are within `tol` of each other (relative, max-norm, modulo each
 /// unknown's period).
 pub(crate) fn same(a: &[f64], b: &[f64], periods: &[Option<f64>], tol: f64) -> bool {
-    a.iter().zip(b).zip(periods).all(|((u, v), p)| {
-        let mut d = (u - v).abs();
-        if let Some(p) = p {
-            d = d.rem_euclid(*p);
-            d = d.min(p - d);
-        }
-        d <= tol * u.abs().max(v.abs()).max(1.0)
-    })
+    a.iter()
+        .zip(b)
+        .zip(periods)
+        .all(|((u, v), p)| close(*u, *v, *p, tol))
+}
+
+/// Whether `u` and `v` are within `tol` (relative to the larger and 1), modulo `period`.
+fn close(u: f64, v: f64, period: Option<f64>, tol: f64) -> bool {
+    let mut d = (u - v).abs();
+    if let Some(p) = period {
+        d = d.rem_euclid(p);
+        d = d.min(p - d);
+    }
+    d <= tol * u.abs().max(v.abs()).max(1.0)
 }
 
 fn norm(r: &[f64]) -> f64 {
@@ -592,6 +602,11 @@ mod tests {
             newton.solve_joining(&map, &[-1.5, 1.5], &mut map.workspace(), &known),
             other
         );
+        // Without periods (the default) an unknown has none: a far point is not near.
+        let mut plain = KnownRoots::default();
+        plain.push(&root);
+        assert!(plain.near(&[5.0, 5.0]).is_none());
+        assert!(plain.near(&[1.0, 1.0]).is_some());
         // Only a solve's own convergence becomes a known root, once.
         let mut more = KnownRoots::new(vec![None, None], 1e-7);
         more.push(&expect);
