@@ -230,11 +230,14 @@ pub(crate) fn present(
             s.sign_change_cells
         );
     }
+    let joined = match out.newton_joined {
+        0 => String::new(),
+        n => format!(" ({n} of them ended at a solution found before)"),
+    };
     crate::io::note!(
-        "{} Newton starts, {} converged ({} of them ended at a solution found before), {} distinct solutions; {} grid points failed",
+        "{} Newton starts, {} converged{joined}, {} distinct solutions; {} grid points failed",
         report.starts.len(),
         out.newton_converged,
-        out.newton_joined,
         report.solutions.len(),
         report.failures()
     );
