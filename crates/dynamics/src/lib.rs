@@ -52,6 +52,7 @@ mod trig;
 
 pub use eom::{
     Energy, Eom, MultibodySystem, PointKinematics, VariationalSystem, Workspace, MAX_TANGENTS,
+    REACH_MARGIN,
 };
 pub use error::ModelError;
 pub use impact::{

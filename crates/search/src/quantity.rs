@@ -240,6 +240,9 @@ pub struct Compiled {
     needs_accel: bool,
     /// True when the expression is its single variable (fast path).
     single: bool,
+    /// True when the expression is affine in the state quantities it reads, and those are
+    /// angles and point positions only ([`Compiled::range_over`]).
+    affine_in_positions: bool,
 }
 
 /// Values of the inputs of an evaluation: time, unknowns, state `[q, q̇]` and (if needed)
@@ -309,6 +312,7 @@ impl Compiled {
             .collect::<Result<Vec<_>, _>>()?;
         let needs_accel = vars.iter().any(Quantity::needs_accel);
         let single = vars.len() == 1 && text.trim() == expr.var_names()[0];
+        let affine_in_positions = affine_in_positions(&vars, &partials);
         Ok(Self {
             text: text.to_string(),
             expr,
@@ -316,6 +320,7 @@ impl Compiled {
             partials,
             needs_accel,
             single,
+            affine_in_positions,
         })
     }
 
@@ -340,6 +345,58 @@ impl Compiled {
     /// The quantities read.
     pub fn vars(&self) -> &[Quantity] {
         &self.vars
+    }
+
+    /// Returns true if and only if [`range_over`](Self::range_over) can bound the value:
+    /// besides parameters and unknowns the expression reads only angles and point
+    /// positions, and is affine in them (its derivative by each of them mentions none of
+    /// them), as `th_support - theta_rel` or `y_swing_foot` are.
+    pub fn affine_in_positions(&self) -> bool {
+        self.affine_in_positions
+    }
+
+    /// The range of the value over every state whose angles lie in `bounds` (from
+    /// [`Eom::angle_reach`], on a pinned tree) at the time and unknowns of `inp`, whose
+    /// state is one of them: `[min, max]`, each quantity's range weighted by its constant
+    /// coefficient. `None` unless [`affine_in_positions`](Self::affine_in_positions), or
+    /// when a value is not finite. `buf` is scratch of length ≥ `vars().len()`.
+    pub fn range_over(
+        &self,
+        eom: &Eom,
+        inp: &Inputs<'_, f64>,
+        bounds: &[[f64; 2]],
+        buf: &mut [f64],
+    ) -> Option<[f64; 2]> {
+        if !self.affine_in_positions {
+            return None;
+        }
+        let k = self.vars.len();
+        self.quantities(eom, inp, buf);
+        let here = if self.single {
+            buf[0]
+        } else {
+            self.expr.eval_slice(&buf[..k]).ok()?
+        };
+        let mut range = [here, here];
+        for (i, v) in self.vars.iter().enumerate() {
+            let [lo, hi] = match *v {
+                Quantity::Coord(j) => bounds[j],
+                Quantity::Pos { body, local, axis } => {
+                    eom.point_range(body, local, axis, bounds)?
+                }
+                _ => continue,
+            };
+            let c = partial_at(&self.partials[i], &buf[..k]);
+            if !(c.is_finite() && lo <= buf[i] && buf[i] <= hi) {
+                return None;
+            }
+            if c != 0.0 {
+                let (a, b) = (c * (lo - buf[i]), c * (hi - buf[i]));
+                range[0] += a.min(b);
+                range[1] += a.max(b);
+            }
+        }
+        (!range[0].is_nan() && !range[1].is_nan()).then_some(range)
     }
 
     /// Evaluates the quantities into `buf` (len ≥ `vars().len()`).
@@ -434,9 +491,90 @@ impl Compiled {
     }
 }
 
+/// Whether an expression reading `vars`, whose partial derivatives are `partials`, is
+/// affine in its state quantities and those are angles and point positions only.
+fn affine_in_positions(vars: &[Quantity], partials: &[Option<Expr>]) -> bool {
+    let state = |v: &Quantity| v.needs_state() || *v == Quantity::Time;
+    let positional = |v: &Quantity| matches!(v, Quantity::Coord(_) | Quantity::Pos { .. });
+    vars.iter().any(state)
+        && vars.iter().all(|v| !state(v) || positional(v))
+        && vars.iter().zip(partials).all(|(v, p)| {
+            !state(v)
+                || p.as_ref()
+                    .is_some_and(|p| (0..vars.len()).all(|k| !state(&vars[k]) || !p.mentions(k)))
+        })
+}
+
 /// A partial derivative's value (NaN where it cannot be evaluated; parameters, whose
 /// partial is not kept, never reach here with a nonzero tangent).
 fn partial_at(p: &Option<Expr>, vals: &[f64]) -> f64 {
     p.as_ref()
         .map_or(f64::NAN, |p| p.eval_slice(vals).unwrap_or(f64::NAN))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_link() -> Model {
+        let src = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../models/two_link.toml"
+        ))
+        .expect("models/two_link.toml");
+        Model::from_toml_str(&src).expect("a valid model")
+    }
+
+    fn compiled(m: &Model, text: &str) -> Compiled {
+        Compiled::new(m, &["w".to_string()], text, Scope::State, "test").unwrap()
+    }
+
+    #[test]
+    fn only_affine_expressions_of_angles_and_positions_are_bounded() {
+        let m = two_link();
+        for (text, affine) in [
+            ("th_support - 0.3", true),
+            ("y_swing_hand", true),
+            ("2*y_swing_hand - th_support + w*th_swing", true),
+            ("th_support*th_swing", false),
+            ("sin(th_support)", false),
+            ("dth_support", false),
+            ("vy_swing_hand", false),
+            ("t - 1", false),
+            ("w - 1", false),
+        ] {
+            assert_eq!(compiled(&m, text).affine_in_positions(), affine, "{text}");
+        }
+    }
+
+    #[test]
+    fn a_range_weights_each_quantitys_range_by_its_coefficient() {
+        // 2 y_hand − θ_support + w θ_swing over the box: 2 × the hand's range, minus the
+        // support angle's, plus w times the swing angle's.
+        let m = two_link();
+        let eom = Eom::new(&m);
+        let c = compiled(&m, "2*y_swing_hand - th_support + w*th_swing");
+        let bounds = [[-0.5, 0.4], [2.0, 3.5]];
+        let y = [0.1, 3.0, 0.0, 0.0];
+        let x = [-1.5];
+        let inp = Inputs {
+            t: 0.0,
+            x: &x,
+            y: &y,
+            qdd: None,
+        };
+        let mut buf = vec![0.0; c.vars().len()];
+        let [lo, hi] = c.range_over(&eom, &inp, &bounds, &mut buf).unwrap();
+        let swing = m.body_index("swing").unwrap();
+        let hand = m.find_point("swing", "hand").unwrap().1;
+        let [plo, phi] = eom.point_range(swing, hand, 1, &bounds).unwrap();
+        let want = [2.0 * plo - 0.4 - 1.5 * 3.5, 2.0 * phi + 0.5 - 1.5 * 2.0];
+        assert!((lo - want[0]).abs() < 1e-12 && (hi - want[1]).abs() < 1e-12);
+        // A state outside the bounds, or an expression that is not affine: no range.
+        let outside = [0.6, 3.0, 0.0, 0.0];
+        let inp = Inputs { y: &outside, ..inp };
+        assert!(c.range_over(&eom, &inp, &bounds, &mut buf).is_none());
+        let bent = compiled(&m, "th_support*th_swing");
+        assert!(bent.range_over(&eom, &inp, &bounds, &mut buf).is_none());
+    }
 }

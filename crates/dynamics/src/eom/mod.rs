@@ -36,14 +36,17 @@
 //! ## Files
 //! `tables` holds [`Eom`] and the tables it precomputes, `assembly` fills `M` and `f` from
 //! them, `solve` turns those into `q̈` (the LDLᵀ factorisation), `kinematics` evaluates
-//! points, energies and the pin force, and `systems` wraps everything as ODEs.
+//! points, energies and the pin force, `reach` bounds where a pinned tree's energy lets
+//! it go, and `systems` wraps everything as ODEs.
 
 mod assembly;
 mod kinematics;
+mod reach;
 mod solve;
 mod systems;
 mod tables;
 
 pub use kinematics::{Energy, PointKinematics};
+pub use reach::REACH_MARGIN;
 pub use systems::{MultibodySystem, VariationalSystem, MAX_TANGENTS};
 pub use tables::{Eom, Workspace};

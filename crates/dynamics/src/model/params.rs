@@ -144,6 +144,15 @@ impl Expr {
         self.flat.var_names()
     }
 
+    /// Returns false only if variable `var_names()[i]` does not appear in the expression
+    /// as exmex holds it (a derivative is held simplified: `d(2 x - y)/dx` holds `2.0`), so
+    /// that the value cannot depend on it. Any appearance counts, even one multiplied by
+    /// zero or inside a longer name: true may be said of a variable the value ignores.
+    pub fn mentions(&self, i: usize) -> bool {
+        let name = &self.var_names()[i];
+        self.flat.unparse().contains(name.as_str())
+    }
+
     /// Evaluates with variables looked up by `lookup`.
     ///
     /// # Errors
@@ -471,6 +480,23 @@ mod tests {
                 line: i + 1,
             })
             .collect()
+    }
+
+    #[test]
+    fn a_derivative_mentions_the_variables_its_value_depends_on() {
+        let e = Expr::parse("2*th_a - th_b*3 + c*th_a*th_b + sin(th_c) + x").unwrap();
+        let names = e.var_names().to_vec();
+        let idx = |n: &str| names.iter().position(|v| v == n).unwrap();
+        assert!(e.mentions(idx("x")) && e.mentions(idx("th_c")));
+        let da = e.partial(idx("th_a")).unwrap();
+        assert!(da.mentions(idx("c")) && da.mentions(idx("th_b")));
+        assert!(!da.mentions(idx("th_c")) && !da.mentions(idx("x")));
+        let dx = e.partial(idx("x")).unwrap();
+        assert!((0..names.len()).all(|i| !dx.mentions(i)));
+        let dc = e.partial(idx("th_c")).unwrap();
+        assert!(dc.mentions(idx("th_c")));
+        let lin = Expr::parse("th_a - theta_rel").unwrap();
+        assert!(!lin.partial(0).unwrap().mentions(0));
     }
 
     #[test]

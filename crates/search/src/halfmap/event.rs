@@ -23,6 +23,9 @@ pub struct SectionEvent {
     direct: Option<usize>,
     /// The arming rule: a crossing counts only where this is positive.
     when: Option<Compiled>,
+    /// Scratch for the angles' bounds when the event can be shown not to occur
+    /// ([`cannot_occur`](Self::cannot_occur)); `None` when it never can.
+    reach: Option<Vec<[f64; 2]>>,
 }
 
 impl SectionEvent {
@@ -32,6 +35,8 @@ impl SectionEvent {
         let k = expr.vars().len().max(1);
         let ws = eom.workspace();
         let direct = expr.state_component(n);
+        let reach =
+            (eom.never_gains_energy() && expr.affine_in_positions()).then(|| vec![[0.0; 2]; n]);
         Self {
             eom,
             expr,
@@ -42,6 +47,33 @@ impl SectionEvent {
             ws,
             direct,
             when: None,
+            reach,
+        }
+    }
+
+    /// Returns true if and only if the event cannot occur on any motion from `(t, y)`:
+    /// the energy keeps the tree where the event function does not vanish (the tree is
+    /// pinned and gains no energy, and the function is affine in angles and point
+    /// positions; see [`Eom::angle_reach`] and [`Compiled::range_over`]). False whenever
+    /// that cannot be shown; `x` must hold the unknowns.
+    pub fn cannot_occur(&mut self, t: f64, y: &[f64]) -> bool {
+        let Some(bounds) = &mut self.reach else {
+            return false;
+        };
+        let n = self.eom.n_coords();
+        let (q, qd) = y[..2 * n].split_at(n);
+        if !self.eom.angle_reach(q, qd, bounds, &mut self.ws) {
+            return false;
+        }
+        let inp = Inputs {
+            t,
+            x: &self.x,
+            y,
+            qdd: None,
+        };
+        match self.expr.range_over(&self.eom, &inp, bounds, &mut self.buf) {
+            Some([lo, hi]) => lo > 0.0 || hi < 0.0,
+            None => false,
         }
     }
 

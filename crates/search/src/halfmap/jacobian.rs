@@ -70,6 +70,9 @@ impl ModelHalfMap {
             let len = d * (1 + nu);
             let pw = &mut ws.phases[k];
             pw.event.x.copy_from_slice(x);
+            if pw.event.cannot_occur(t, &ws.yv[..d]) {
+                return Err(PointFailure::ExitUnreachable { phase: k });
+            }
             let (solver, vsys) = pw.vsolver.as_mut().expect("invariant: created above");
             solver.reset(t, &ws.yv[..len])?;
             match solver.integrate(vsys, &mut pw.event, t_max, &mut ())? {

@@ -133,7 +133,9 @@ impl ModelHalfMap {
                 }
                 let t = lw.times[j].last().copied().unwrap_or(0.0);
                 pp.events[j].x.copy_from_slice(x[j]);
-                if let Err(e) = pp.solver.reset(j, t, &lw.cur[j][..d]) {
+                if pp.events[j].cannot_occur(t, &lw.cur[j][..d]) {
+                    out[j] = Some(Err(PointFailure::ExitUnreachable { phase: k }));
+                } else if let Err(e) = pp.solver.reset(j, t, &lw.cur[j][..d]) {
                     out[j] = Some(Err(e.into()));
                 }
             }

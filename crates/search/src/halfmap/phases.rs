@@ -174,6 +174,9 @@ impl ModelHalfMap {
             }
             let pw = &mut ws.phases[k];
             pw.event.x.copy_from_slice(x);
+            if pw.event.cannot_occur(t, &ws.cur[..d]) {
+                return Err(PointFailure::ExitUnreachable { phase: k });
+            }
             pw.solver.reset(t, &ws.cur[..d])?;
             let mut tagged = Tagged {
                 phase: k,

@@ -21,6 +21,16 @@ pub enum PointFailure {
         /// The time limit (s).
         t_max: f64,
     },
+    /// The event that ends phase `phase` (counted from 0; the last phase ends at the
+    /// section) cannot occur: at the phase's start the energy is too low for the tree ever
+    /// to reach a state where the event function vanishes (the phase's tree is pinned and
+    /// gains no energy, and the event function is affine in angles and point positions).
+    /// Integrating on would have ended at `t_max` without it.
+    #[error("the event that ends phase {phase} cannot occur: the energy at the phase's start cannot reach it")]
+    ExitUnreachable {
+        /// The phase, counted from 0.
+        phase: usize,
+    },
     /// [`HalfMap::eval_until`] gave up: the integration passed `t_limit` without reaching
     /// the section, so the section (if any) comes later.
     #[error("section not reached by t = {t_limit} s, the time limit of this evaluation")]
