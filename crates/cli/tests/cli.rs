@@ -1223,3 +1223,18 @@ fn starts_that_reach_a_solution_found_before_end_there_and_find_the_same_gaits()
         }
     }
 }
+
+#[test]
+fn failed_points_are_counted_by_kind() {
+    // On a coarse three-link grid some swings have too little energy to reach the release
+    // angle (they fail at once) and others never reach the section before t_max.
+    let (v, err) = search_value("three_link.toml", &["--grid", "9", "--digits", "0"], &[]);
+    let kinds = v["failure_kinds"].as_object().expect("failure_kinds");
+    let total: u64 = kinds.values().map(|n| n.as_u64().unwrap()).sum();
+    assert_eq!(total, v["failures"].as_u64().unwrap());
+    for kind in ["exit_unreachable", "no_section"] {
+        let n = kinds[kind].as_u64().unwrap_or(0);
+        assert!(n > 0, "{kinds:?}");
+        assert!(err.contains(&format!("{n} {kind}")), "{err}");
+    }
+}

@@ -244,9 +244,17 @@ pub struct StartsFromReport {
 }
 
 impl SearchReport {
-    /// Grid points whose evaluation failed, plus Newton starts that did not converge.
+    /// Grid points whose evaluation failed.
     pub fn failures(&self) -> usize {
         self.scan.as_ref().map_or(0, |s| s.failures())
+    }
+
+    /// The grid points whose evaluation failed, counted by kind
+    /// ([`PointFailure::kind`](crate::halfmap::PointFailure::kind)).
+    pub fn failure_kinds(&self) -> std::collections::BTreeMap<&'static str, usize> {
+        self.scan
+            .as_ref()
+            .map_or_else(Default::default, ScanReport::failure_kinds)
     }
 
     /// The solutions that only the starts from other searches found: the distinct

@@ -11,6 +11,7 @@
 //! and, for two-dimensional grids, the zero sets of each residual component (points on
 //! grid edges by linear interpolation): the initial-condition curves of the dissertation.
 
+use std::collections::BTreeMap;
 use std::num::NonZeroUsize;
 use std::ops::Range;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -535,6 +536,17 @@ impl ScanReport {
     /// Number of points whose evaluation failed.
     pub fn failures(&self) -> usize {
         self.points.iter().filter(|p| p.outcome.is_err()).count()
+    }
+
+    /// The failed points counted by [`PointFailure::kind`], kinds in alphabetical order.
+    pub fn failure_kinds(&self) -> BTreeMap<&'static str, usize> {
+        let mut out = BTreeMap::new();
+        for p in &self.points {
+            if let Err(e) = &p.outcome {
+                *out.entry(e.kind()).or_insert(0) += 1;
+            }
+        }
+        out
     }
 
     /// Newton seeds: the centres (in grid coordinates) of cells whose corners all have

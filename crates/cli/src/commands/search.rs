@@ -234,8 +234,19 @@ pub(crate) fn present(
         0 => String::new(),
         n => format!(" ({n} of them ended at a solution found before)"),
     };
+    let kinds = match out.failure_kinds.len() {
+        0 => String::new(),
+        _ => {
+            let each: Vec<String> = out
+                .failure_kinds
+                .iter()
+                .map(|(k, n)| format!("{n} {k}"))
+                .collect();
+            format!(" ({})", each.join(", "))
+        }
+    };
     crate::io::note!(
-        "{} Newton starts, {} converged{joined}, {} distinct solutions; {} grid points failed",
+        "{} Newton starts, {} converged{joined}, {} distinct solutions; {} grid points failed{kinds}",
         report.starts.len(),
         out.newton_converged,
         report.solutions.len(),
@@ -326,6 +337,11 @@ fn output(c: &SearchConfig, report: &SearchReport) -> SearchOutput {
             .count(),
         solutions: report.solutions.iter().map(SolutionOut::from).collect(),
         failures: report.failures(),
+        failure_kinds: report
+            .failure_kinds()
+            .into_iter()
+            .map(|(k, n)| (k.to_string(), n))
+            .collect(),
         wall_seconds: c.started.elapsed().as_secs_f64(),
         timings: TimingsOut::from(&report.timings),
         scan: report

@@ -179,6 +179,8 @@ pub struct SearchOutput {
     pub solutions: Vec<SolutionOut>,
     /// Grid points whose half-map could not be evaluated.
     pub failures: usize,
+    /// The same points counted by the kind of their failure (`PointFailure::kind`).
+    pub failure_kinds: std::collections::BTreeMap<String, usize>,
     pub wall_seconds: f64,
     /// Where the search's time went, and the half-maps each stage evaluated.
     pub timings: TimingsOut,

@@ -94,6 +94,53 @@ pub enum PointFailure {
     },
 }
 
+/// The kinds of [`PointFailure`] ([`PointFailure::kind`]), with the start of the message
+/// each prints, by which a [`PointFailure::Recorded`] is told apart.
+const KINDS: [(&str, &str); 11] = [
+    ("no_section", "section event not reached before"),
+    ("exit_unreachable", "the event that ends phase "),
+    ("too_late", "section not reached by t = "),
+    ("integration", "integration failed: "),
+    ("non_finite_start", "start state is not finite"),
+    ("non_finite_residual", "condition "),
+    ("grid", "grid point does not map to unknowns: "),
+    ("tangential", "the section is crossed tangentially"),
+    ("impact", "impact at the section: "),
+    ("floquet", "Floquet multipliers: "),
+    ("dimension", "`"),
+];
+
+impl PointFailure {
+    /// A short name of the failure's kind, for counting failures by kind: `no_section`
+    /// (no section before `t_max`), `exit_unreachable`, `too_late`, `integration`,
+    /// `non_finite_start`, `non_finite_residual`, `grid`, `tangential`, `impact`,
+    /// `floquet` or `dimension`. A failure read back from a file
+    /// ([`Recorded`](Self::Recorded)) has the kind its message was printed from, or
+    /// `other` for a message no kind prints.
+    pub fn kind(&self) -> &'static str {
+        let k = match self {
+            Self::EventNotFound { .. } => 0,
+            Self::ExitUnreachable { .. } => 1,
+            Self::TooLate { .. } => 2,
+            Self::Integration(_) => 3,
+            Self::NonFiniteStart { .. } => 4,
+            Self::NonFiniteResidual { .. } => 5,
+            Self::Grid { .. } => 6,
+            Self::TangentialCrossing { .. } => 7,
+            Self::Impact { .. } => 8,
+            Self::Floquet { .. } => 9,
+            Self::DimensionMismatch { .. } => 10,
+            Self::Recorded(msg) => {
+                return KINDS
+                    .iter()
+                    .find(|(_, start)| msg.starts_with(start))
+                    .map_or("other", |(kind, _)| kind);
+            }
+        };
+        KINDS[k].0
+    }
+}
+
 /// Err unless `found == expected`.
 pub(super) fn check_len(
     what: &'static str,
@@ -247,5 +294,44 @@ pub trait HalfMap: Sync {
         let _ = ws;
         x.copy_from_slice(g);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failure_read_back_from_its_message_has_its_kind() {
+        let all = [
+            PointFailure::EventNotFound { t_max: 5.0 },
+            PointFailure::ExitUnreachable { phase: 1 },
+            PointFailure::TooLate { t_limit: 0.4 },
+            PointFailure::Integration(IntegrateError::NonFiniteState { t: 0.2 }),
+            PointFailure::NonFiniteStart { coord: 2 },
+            PointFailure::NonFiniteResidual { index: 0 },
+            PointFailure::Grid {
+                reason: "no kinetic energy",
+            },
+            PointFailure::TangentialCrossing { rate: 0.0 },
+            PointFailure::Impact {
+                reason: "singular".into(),
+            },
+            PointFailure::Floquet {
+                reason: "no multipliers".into(),
+            },
+            PointFailure::DimensionMismatch {
+                what: "x",
+                expected: 2,
+                found: 3,
+            },
+        ];
+        let kinds: Vec<&str> = all.iter().map(PointFailure::kind).collect();
+        let distinct: std::collections::BTreeSet<&str> = kinds.iter().copied().collect();
+        assert_eq!(distinct.len(), all.len(), "{kinds:?}");
+        for (f, k) in all.iter().zip(&kinds) {
+            assert_eq!(PointFailure::Recorded(f.to_string()).kind(), *k, "{f}");
+        }
+        assert_eq!(PointFailure::Recorded("failed 3".into()).kind(), "other");
     }
 }
