@@ -175,7 +175,7 @@ impl ModelHalfMap {
         if let Some(st) = &self.step {
             return self.step_residuals(st, t, x, r, ws);
         }
-        let eom = self.last_eom().clone();
+        let eom = self.last_eom();
         let n = eom.n_coords();
         let need_acc = self.conditions.iter().any(Compiled::needs_accel);
         let qdd = if need_acc {
@@ -193,7 +193,7 @@ impl ModelHalfMap {
             qdd,
         };
         for (i, c) in self.conditions.iter().enumerate() {
-            r[i] = c.eval(&eom, &inp, &mut ws.buf);
+            r[i] = c.eval(eom, &inp, &mut ws.buf);
             if !r[i].is_finite() {
                 return Err(PointFailure::NonFiniteResidual { index: i });
             }
@@ -209,7 +209,7 @@ impl ModelHalfMap {
         x: &[f64],
         ws: &mut HalfMapWorkspace,
     ) -> f64 {
-        let eom = self.last_eom().clone();
+        let eom = self.last_eom();
         let n = eom.n_coords();
         let qdd = if c.needs_accel() {
             let (q, qd) = ws.end.split_at(n);
@@ -225,6 +225,6 @@ impl ModelHalfMap {
             y: &ws.end,
             qdd,
         };
-        c.eval(&eom, &inp, &mut ws.buf)
+        c.eval(eom, &inp, &mut ws.buf)
     }
 }
