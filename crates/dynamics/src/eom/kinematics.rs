@@ -143,15 +143,7 @@ impl Eom {
 
     /// Kinetic, gravitational and spring energy at `(q, q̇)`.
     pub fn energy(&self, q: &[f64], qd: &[f64], ws: &mut Workspace<f64>) -> Energy {
-        let zeros = vec![0.0; self.n];
-        self.assemble(q, &zeros, ws);
-        let n = self.n;
-        let mut ke = 0.0;
-        for i in 0..n {
-            for j in 0..n {
-                ke += qd[i] * ws.m[i * n + j] * qd[j];
-            }
-        }
+        let kinetic = self.kinetic_energy(q, qd, ws);
         let y_root = if self.base == 2 {
             q[1]
         } else {
@@ -174,6 +166,30 @@ impl Eom {
             }
             potential -= self.gs * moment_x;
         }
+        Energy {
+            kinetic,
+            gravity: potential,
+            spring: self.spring_energy(q),
+        }
+    }
+
+    /// `½ q̇ᵀ M(q) q̇`, leaving the assembly at `(q, q̇)` in `ws` (the rotated first
+    /// moments `ws.hw` among it).
+    pub(super) fn kinetic_energy(&self, q: &[f64], qd: &[f64], ws: &mut Workspace<f64>) -> f64 {
+        // The mass matrix does not depend on the rates.
+        self.assemble(q, qd, ws);
+        let n = self.n;
+        let mut ke = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                ke += qd[i] * ws.m[i * n + j] * qd[j];
+            }
+        }
+        0.5 * ke
+    }
+
+    /// The springs' potential energy at `q`.
+    pub(super) fn spring_energy(&self, q: &[f64]) -> f64 {
         let mut spring = 0.0;
         for f in &self.forces {
             if let Force::Spring {
@@ -187,11 +203,7 @@ impl Eom {
                 spring += 0.5 * stiffness * rel * rel;
             }
         }
-        Energy {
-            kinetic: 0.5 * ke,
-            gravity: potential,
-            spring,
-        }
+        spring
     }
 
     /// Total linear momentum (kg m/s).

@@ -62,27 +62,8 @@ impl Eom {
         {
             return false;
         }
-        self.assemble(q, qd, ws);
-        let mut ke = 0.0;
-        for i in 0..n {
-            for j in 0..n {
-                ke += qd[i] * ws.m[i * n + j] * qd[j];
-            }
-        }
-        let ke = 0.5 * ke;
-        let mut spring = 0.0;
-        for f in &self.forces {
-            if let Force::Spring {
-                a,
-                b,
-                stiffness,
-                rest,
-            } = *f
-            {
-                let rel = q[a] - b.map_or(0.0, |b| q[b]) - rest;
-                spring += 0.5 * stiffness * rel * rel;
-            }
-        }
+        let ke = self.kinetic_energy(q, qd, ws);
+        let spring = self.spring_energy(q);
         // Σ over the free angles of (V_i(θ_i⁰) + A_i) ≥ 0, and of A_i.
         let (mut above, mut swing) = (0.0, 0.0);
         for j in 0..n {
