@@ -8,22 +8,9 @@ use std::sync::Arc;
 use gaitfind_dynamics::ode::{DenseStep, Method, Solver, StepObserver, Stop, Tolerances};
 use gaitfind_dynamics::{Eom, Model, MultibodySystem, Root, REACH_MARGIN};
 
-/// One rod pinned at its top end, on the slope `gamma`.
-const PENDULUM: &str = r#"
-name = "pendulum"
-slope = "gamma"
-[parameters]
-gamma = 0.3
-[root]
-body = "rod"
-kind = "pinned"
-[[body]]
-name = "rod"
-mass = 1.5
-inertia = 0.02
-com = 0.3
-points = { tip = 0.6 }
-"#;
+#[path = "support/pendulum.rs"]
+mod pendulum;
+use pendulum::PENDULUM;
 
 /// Three links on a slope, pinned off the origin, with a spring to the world, a spring and
 /// a damper between links, and a coupling.

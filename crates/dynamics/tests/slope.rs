@@ -7,23 +7,9 @@ use std::sync::Arc;
 use gaitfind_dynamics::ode::{Method, Solver, Stop, Tolerances};
 use gaitfind_dynamics::{Eom, Model, MultibodySystem, Root};
 
-/// One rod pinned at its top end, its centre of mass at c = 0.3 along the axis, on a slope
-/// given by the parameter `gamma`.
-const PENDULUM: &str = r#"
-name = "pendulum"
-slope = "gamma"
-[parameters]
-gamma = 0.3
-[root]
-body = "rod"
-kind = "pinned"
-[[body]]
-name = "rod"
-mass = 1.5
-inertia = 0.02
-com = 0.3
-points = { tip = 0.6 }
-"#;
+#[path = "support/pendulum.rs"]
+mod pendulum;
+use pendulum::PENDULUM;
 
 /// Two links on the slope `gamma` (a leg and a swinging second link).
 const TWO_LINK: &str = r#"
