@@ -8,33 +8,16 @@ use std::sync::Arc;
 use gaitfind_dynamics::ode::{DenseStep, Method, Solver, StepObserver, Stop, Tolerances};
 use gaitfind_dynamics::{Eom, Model, MultibodySystem, Root, REACH_MARGIN};
 
-#[path = "support/pendulum.rs"]
-mod pendulum;
-use pendulum::PENDULUM;
+#[path = "support/slope_models.rs"]
+mod slope_models;
+use slope_models::{PENDULUM, TWO_LINK};
 
-/// Three links on a slope, pinned off the origin, with a spring to the world, a spring and
-/// a damper between links, and a coupling.
-const THREE: &str = r#"
-name = "three"
-slope = 0.12
-[root]
-body = "a"
-kind = "pinned"
-at = [0.4, -0.2]
-[[body]]
-name = "a"
-mass = 1.0
-inertia = 0.04
-com = [0.35, 0.05]
-points = { tip = 0.7 }
-[[body]]
-name = "b"
-parent = "a"
-joint = "tip"
-mass = 0.6
-inertia = 0.02
-com = 0.25
-points = { tip = 0.5, side = [0.2, 0.1] }
+/// `TWO_LINK` (pinned off the origin, on its slope of 0.12) with a third link on the first
+/// one's tip, a spring to the world, a spring and a damper between links, and a coupling.
+fn three() -> String {
+    format!(
+        "{TWO_LINK}{}",
+        r#"
 [[body]]
 name = "c"
 parent = "a"
@@ -56,7 +39,9 @@ coefficient = 0.01
 [[coupling]]
 bodies = ["a", "b"]
 inertia = 0.01
-"#;
+"#
+    )
+}
 
 #[test]
 fn a_pendulum_reaches_its_turning_angle_and_no_further() {
@@ -96,7 +81,7 @@ fn a_pendulum_reaches_its_turning_angle_and_no_further() {
 
 #[test]
 fn only_pinned_trees_that_gain_no_energy_are_bounded() {
-    let m = Model::from_toml_str(THREE).unwrap();
+    let m = Model::from_toml_str(&three()).unwrap();
     let eom = Eom::new(&m);
     let mut ws = eom.workspace();
     let mut out = [[0.0; 2]; 3];
@@ -113,7 +98,8 @@ fn only_pinned_trees_that_gain_no_energy_are_bounded() {
     assert!(!floating.never_gains_energy());
     assert!(floating.point_range(0, [0.0, 0.0], 1, &out).is_none());
     let pumped =
-        Model::from_toml_str(&THREE.replace("coefficient = 0.01", "coefficient = -0.01")).unwrap();
+        Model::from_toml_str(&three().replace("coefficient = 0.01", "coefficient = -0.01"))
+            .unwrap();
     assert!(!Eom::new(&pumped).never_gains_energy());
 }
 
@@ -156,7 +142,7 @@ fn no_motion_leaves_its_reach() {
     // Starts from rest-ish to nearly a full turn, 20 s each at tol 1e-11: every accepted
     // step's angles inside the bounds, and its points inside their ranges. The nearest
     // approach (0.07 rad when written) shows the bounds are not vacuous.
-    let m = Model::from_toml_str(THREE).unwrap();
+    let m = Model::from_toml_str(&three()).unwrap();
     let eom = Arc::new(Eom::new(&m));
     let n = eom.n_coords();
     let mut ws = eom.workspace();
@@ -199,7 +185,7 @@ fn no_motion_leaves_its_reach() {
 fn a_point_ranges_over_exactly_its_angles_arcs() {
     // A chain's point is a sum of one rotated vector per angle, so over a box of arcs the
     // summed range is attained: sampling the arcs finely comes within 1e-4 of both ends.
-    let m = Model::from_toml_str(THREE).unwrap();
+    let m = Model::from_toml_str(&three()).unwrap();
     let eom = Eom::new(&m);
     let bounds = [[-0.4, 0.9], [2.0, 4.5], [-10.0, 10.0]];
     for axis in 0..2 {

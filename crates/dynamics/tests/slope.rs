@@ -7,35 +7,9 @@ use std::sync::Arc;
 use gaitfind_dynamics::ode::{Method, Solver, Stop, Tolerances};
 use gaitfind_dynamics::{Eom, Model, MultibodySystem, Root};
 
-#[path = "support/pendulum.rs"]
-mod pendulum;
-use pendulum::PENDULUM;
-
-/// Two links on the slope `gamma` (a leg and a swinging second link).
-const TWO_LINK: &str = r#"
-name = "two"
-slope = "gamma"
-[parameters]
-gamma = 0.12
-[root]
-body = "a"
-kind = "pinned"
-at = [0.4, -0.2]
-[[body]]
-name = "a"
-mass = 1.0
-inertia = 0.04
-com = [0.35, 0.05]
-points = { tip = 0.7 }
-[[body]]
-name = "b"
-parent = "a"
-joint = "tip"
-mass = 0.6
-inertia = 0.02
-com = 0.25
-points = { tip = 0.5 }
-"#;
+#[path = "support/slope_models.rs"]
+mod slope_models;
+use slope_models::{PENDULUM, TWO_LINK};
 
 fn pendulum(gamma: f64) -> Model {
     Model::from_toml_str_with(PENDULUM, &[("gamma".into(), gamma)]).unwrap()
