@@ -50,6 +50,10 @@ fn three_link_refined_scan_finds_the_uniform_scans_cells_and_gaits() {
         fraction < 0.6,
         "refined scan evaluated {fraction} of the grid"
     );
+    // The last level left points out (all their cells had a failed corner), and the
+    // cells and gaits above are the same all the same.
+    let levels = &r.scan.as_ref().unwrap().refinement.as_ref().unwrap().levels;
+    assert!(levels.last().unwrap().skipped > 0, "{levels:?}");
 }
 
 #[test]

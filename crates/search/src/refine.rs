@@ -25,6 +25,13 @@
 //! are at that edge too, or judged by their own residuals, or failed.) A cell whose corners
 //! all failed is left.
 //!
+//! At the last level only the sign-change cells are read from the points, and a cell with a
+//! failed corner is not one. So the last level's points are evaluated in rounds (the
+//! midpoints of the coarser cells' edges first, then of their faces, then their centres),
+//! and a point every grid cell of which already has a failed corner is left out
+//! ([`RefineLevel::skipped`]): failing points are the dearest (they integrate to the
+//! section's `t_max`), and the sign-change cells are those of the whole level.
+//!
 //! What was examined and evaluated at each level is returned ([`Refinement`]), so that a
 //! user can judge how completely the grid was covered.
 
@@ -98,6 +105,7 @@ impl GridScan {
         let mut points: Vec<ScanPoint> = Vec::new();
         let mut at: HashMap<usize, usize> = HashMap::new();
         let mut cells: BTreeSet<usize> = lattice.all_cells(&strides);
+        let mut coarser = strides.clone();
         let mut levels = Vec::new();
         loop {
             let mut need: BTreeSet<usize> = BTreeSet::new();
@@ -109,26 +117,37 @@ impl GridScan {
                 });
             }
             let need: Vec<usize> = need.into_iter().collect();
-            let before = points.len();
-            let level_total = before + need.len();
-            let fresh = self.run_indices(map, par, &need, &|p: Progress| {
-                progress(Progress {
-                    done: before + p.done,
-                    total: level_total,
-                })
-            })?;
-            for p in fresh {
-                at.insert(p.index, points.len());
-                points.push(p);
-            }
             let last = strides.iter().all(|&s| s == 1);
+            let before = points.len();
+            let skipped = if last {
+                let mut level = LastLevel {
+                    lattice: &lattice,
+                    points: &mut points,
+                    at: &mut at,
+                };
+                level.run(self, map, par, &need, &coarser, progress)?
+            } else {
+                let level_total = before + need.len();
+                let fresh = self.run_indices(map, par, &need, &|p: Progress| {
+                    progress(Progress {
+                        done: before + p.done,
+                        total: level_total,
+                    })
+                })?;
+                for p in fresh {
+                    at.insert(p.index, points.len());
+                    points.push(p);
+                }
+                0
+            };
             let mut level = RefineLevel {
                 strides: strides.clone(),
                 cells: cells.len(),
                 refined: 0,
                 at_failures: 0,
                 at_residuals: 0,
-                points: need.len(),
+                points: points.len() - before,
+                skipped,
             };
             if last {
                 levels.push(level);
@@ -145,7 +164,7 @@ impl GridScan {
                 .iter()
                 .flat_map(|&c| lattice.children(c, &strides, &finer))
                 .collect();
-            strides = finer;
+            coarser = std::mem::replace(&mut strides, finer);
         }
         points.sort_by_key(|p| p.index);
         Ok(ScanReport {
@@ -153,6 +172,87 @@ impl GridScan {
             points,
             refinement: Some(Refinement { levels }),
         })
+    }
+}
+
+/// The last level of a refined scan (stride 1 on every axis), whose points are evaluated
+/// in rounds: first those off the level above's lattice on one axis (the midpoints of its
+/// cells' edges), then on two, and so on. Before each round a point is left out when every
+/// grid cell it is a corner of already has a failed corner: such a cell cannot be a
+/// sign-change cell whatever the point gives, and nothing after the last level reads a
+/// point but the sign-change cells. The sign-change cells are therefore those the whole
+/// level gives, while the points left out are mostly failing ones, which integrate to the
+/// section's `t_max` and are the dearest of the scan.
+struct LastLevel<'a> {
+    lattice: &'a Lattice,
+    points: &'a mut Vec<ScanPoint>,
+    at: &'a mut HashMap<usize, usize>,
+}
+
+/// Where a grid point stands while the last level runs.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Known {
+    /// Evaluated, with residuals.
+    Valid,
+    /// Evaluated, failed.
+    Failed,
+    /// Of this level, not evaluated yet.
+    Pending,
+    /// Neither evaluated nor of this level.
+    Absent,
+}
+
+impl LastLevel<'_> {
+    /// Evaluates the level's points `need` (in grid order; `coarser` are the strides of
+    /// the level above) round by round, leaving out those no sign-change cell can need.
+    /// Returns how many were left out.
+    fn run<M: HalfMap>(
+        &mut self,
+        grid: &GridScan,
+        map: &M,
+        par: Par,
+        need: &[usize],
+        coarser: &[usize],
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<usize, SearchError> {
+        let pending: BTreeSet<usize> = need.iter().copied().collect();
+        let off_lattice = |i: usize| {
+            let idx = self.lattice.split(i);
+            idx.iter()
+                .zip(coarser)
+                .filter(|(c, s)| *c % *s != 0)
+                .count()
+        };
+        let start = self.points.len();
+        let mut skipped = 0;
+        for round in 0..=coarser.len() {
+            let known = |i: usize| match self.at.get(&i) {
+                Some(&k) if self.points[k].outcome.is_ok() => Known::Valid,
+                Some(_) => Known::Failed,
+                None if pending.contains(&i) => Known::Pending,
+                None => Known::Absent,
+            };
+            let (run, left): (Vec<usize>, Vec<usize>) = need
+                .iter()
+                .copied()
+                .filter(|&i| off_lattice(i) == round)
+                .partition(|&i| self.lattice.in_live_cell(i, known));
+            skipped += left.len();
+            let done = self.points.len() - start;
+            let before = self.points.len();
+            let total = before + need.len() - done - skipped;
+            let fresh = grid.run_indices(map, par, &run, &|p: Progress| {
+                progress(Progress {
+                    done: before + p.done,
+                    total,
+                })
+            })?;
+            for p in fresh {
+                self.at.insert(p.index, self.points.len());
+                self.points.push(p);
+            }
+        }
+        Ok(skipped)
     }
 }
 
@@ -224,6 +324,33 @@ impl Lattice {
             }
             f(self.join(&idx));
         }
+    }
+
+    /// Whether grid point `p` is a corner of a grid cell (stride 1) that may still be a
+    /// sign-change cell, given what `known` says of each point: every corner evaluated or
+    /// pending, none failed.
+    fn in_live_cell(&self, p: usize, known: impl Fn(usize) -> Known) -> bool {
+        let at = self.split(p);
+        let dim = at.len();
+        let ones = vec![1; dim];
+        let mut base = vec![0usize; dim];
+        'cells: for code in 0..(1usize << dim) {
+            for k in 0..dim {
+                let back = code >> k & 1;
+                if at[k] < back || at[k] - back + 1 >= self.points[k] {
+                    continue 'cells;
+                }
+                base[k] = at[k] - back;
+            }
+            let mut live = true;
+            self.for_corners(self.join(&base), &ones, |q| {
+                live &= matches!(known(q), Known::Valid | Known::Pending);
+            });
+            if live {
+                return true;
+            }
+        }
+        false
     }
 
     /// The cells of `cells` (at strides `s`) to refine by the module's rules, with their
@@ -413,6 +540,46 @@ mod tests {
         let refined = grid.run_refined(&map, Par::Seq, &|_| {}).unwrap();
         assert_eq!(refined.seed_cells(), uniform.seed_cells());
         assert!(refined.failures() > 0);
+    }
+
+    #[test]
+    fn the_last_level_leaves_out_points_whose_cells_all_have_a_failed_corner() {
+        // The roots at ±0.894 lie in cells one spacing (0.1) from points that fail (beyond
+        // ±0.95): their sign-change cells share corners with cells that have failed
+        // corners, and must keep them.
+        let map = Squares {
+            fail_above: 0.95,
+            ..Squares::new(3, 0.8)
+        };
+        let grid = cube(41);
+        let uniform = grid.run(&map, Par::Seq, &|_| {}).unwrap();
+        let refined = grid.run_refined(&map, Par::Seq, &|_| {}).unwrap();
+        assert_eq!(uniform.seed_cells().len(), 8);
+        assert_eq!(refined.seed_cells(), uniform.seed_cells());
+        let levels = &refined.refinement.as_ref().unwrap().levels;
+        let last = levels.last().unwrap();
+        assert!(last.skipped > 0, "{levels:?}");
+        assert!(levels[..levels.len() - 1].iter().all(|l| l.skipped == 0));
+        // The roots' cells share corners with cells that have failed corners (one step
+        // further out on an axis): those corners were kept.
+        let lattice = Lattice::new(&grid);
+        let kept_next_to_failures = refined
+            .seed_cells()
+            .iter()
+            .filter(|c| {
+                let b = lattice.split(c.base);
+                (0..3).any(|k| {
+                    let mut far = b.clone();
+                    far[k] += if c.centre[k] > 0.0 { 2 } else { 0 };
+                    far[k] = far[k].wrapping_sub(usize::from(c.centre[k] < 0.0));
+                    uniform.points[lattice.join(&far)].outcome.is_err()
+                })
+            })
+            .count();
+        assert_eq!(kept_next_to_failures, 8);
+        for p in &refined.points {
+            assert_eq!(p, &uniform.points[p.index]);
+        }
     }
 
     #[test]

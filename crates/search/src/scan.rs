@@ -141,6 +141,10 @@ pub struct RefineLevel {
     pub at_residuals: usize,
     /// Grid points evaluated for this level (corners not evaluated at a level above).
     pub points: usize,
+    /// Corners of the level's cells not evaluated: at the last level, the points every
+    /// grid cell of which already had a failed corner, so that no value of theirs could
+    /// make a sign-change cell; 0 at the other levels.
+    pub skipped: usize,
 }
 
 /// What a refined scan covered, level by level from the coarsest.

@@ -221,8 +221,13 @@ pub(crate) fn present(
     }
     let out = output(c, report);
     if let Some(s) = out.scan.as_ref().filter(|s| !s.levels.is_empty()) {
+        let skipped: usize = s.levels.iter().map(|l| l.skipped).sum();
+        let skipped = match skipped {
+            0 => String::new(),
+            n => format!(" ({n} more left out: all their cells had a failed corner)"),
+        };
         crate::io::note!(
-            "refined scan: {} of {} grid points evaluated ({:.1}%) in {} levels, {} sign-change cells",
+            "refined scan: {} of {} grid points evaluated ({:.1}%){skipped} in {} levels, {} sign-change cells",
             s.points_evaluated,
             s.grid_points_total,
             100.0 * s.points_evaluated as f64 / s.grid_points_total.max(1) as f64,
