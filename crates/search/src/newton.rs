@@ -193,9 +193,11 @@ const CREEP_DAMPING: f64 = 1.0 / 32.0;
 /// [`Newton::damping_growth`].
 const CREEP_RUN: usize = 2;
 
-/// The default [`Newton::trial_time_factor`]: a trial that would more than double the
-/// half period is given up (docs/performance.md has the measurements behind it).
-pub const TRIAL_TIME_FACTOR_DEFAULT: f64 = 2.0;
+/// The default [`Newton::trial_time_factor`]: a trial that would lengthen the half period
+/// by more than half is given up (docs/performance.md has the measurements behind it: at
+/// 1.5 and at 1.25 the benchmark searches found every gait they find at 2, at 1.1 they
+/// lost some).
+pub const TRIAL_TIME_FACTOR_DEFAULT: f64 = 1.5;
 
 /// Whether `a` and `b` are within `tol` of each other (relative, max-norm, modulo each
 /// unknown's period).
