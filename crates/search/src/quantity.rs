@@ -240,6 +240,11 @@ pub struct Compiled {
     needs_accel: bool,
     /// True when the expression is its single variable (fast path).
     single: bool,
+    /// When the expression is the sum or the difference of two of its variables, as
+    /// `th_support - theta_rel` (the usual exit event), their indices and whether it is
+    /// the difference: evaluated as that one operation, which is all the interpreter
+    /// computes for it (fast path, the same bits).
+    two: Option<(usize, bool, usize)>,
     /// True when the expression is affine in the state quantities it reads, and those are
     /// angles and point positions only ([`Compiled::range_over`]).
     affine_in_positions: bool,
@@ -312,6 +317,7 @@ impl Compiled {
             .collect::<Result<Vec<_>, _>>()?;
         let needs_accel = vars.iter().any(Quantity::needs_accel);
         let single = vars.len() == 1 && text.trim() == expr.var_names()[0];
+        let two = sum_or_difference(text, expr.var_names());
         let affine_in_positions = affine_in_positions(&vars, &partials);
         Ok(Self {
             text: text.to_string(),
@@ -320,6 +326,7 @@ impl Compiled {
             partials,
             needs_accel,
             single,
+            two,
             affine_in_positions,
         })
     }
@@ -435,6 +442,15 @@ impl Compiled {
         if self.single {
             return buf[0];
         }
+        if let Some((a, minus, b)) = self.two {
+            let v = if minus {
+                buf[a] - buf[b]
+            } else {
+                buf[a] + buf[b]
+            };
+            // As the interpreter's evaluation: a value that is not finite is NaN.
+            return if v.is_finite() { v } else { f64::NAN };
+        }
         self.expr
             .eval_slice(&buf[..self.vars.len()])
             .unwrap_or(f64::NAN)
@@ -491,6 +507,22 @@ impl Compiled {
     }
 }
 
+/// `Some((a, minus, b))` when `text` is `name_a + name_b` or `name_a - name_b` (`minus`)
+/// with both names among `names` (spaces aside), `a` and `b` their indices there.
+fn sum_or_difference(text: &str, names: &[String]) -> Option<(usize, bool, usize)> {
+    let t = text.trim();
+    let at = t.find(['+', '-'])?;
+    if t[at + 1..].contains(['+', '-']) {
+        return None;
+    }
+    let index = |side: &str| names.iter().position(|n| n == side.trim());
+    Some((
+        index(&t[..at])?,
+        t.as_bytes()[at] == b'-',
+        index(&t[at + 1..])?,
+    ))
+}
+
 /// Whether an expression reading `vars`, whose partial derivatives are `partials`, is
 /// affine in its state quantities and those are angles and point positions only.
 fn affine_in_positions(vars: &[Quantity], partials: &[Option<Expr>]) -> bool {
@@ -527,6 +559,51 @@ mod tests {
 
     fn compiled(m: &Model, text: &str) -> Compiled {
         Compiled::new(m, &["w".to_string()], text, Scope::State, "test").unwrap()
+    }
+
+    #[test]
+    fn a_sum_or_difference_of_two_names_is_evaluated_directly_with_the_interpreters_bits() {
+        let m = two_link();
+        let eom = Eom::new(&m);
+        let fast = |text: &str| compiled(&m, text).two.is_some();
+        for text in [
+            "th_support - w",
+            " th_swing+th_support ",
+            "w-th_support",
+            "w - w",
+        ] {
+            assert!(fast(text), "{text}");
+        }
+        for text in [
+            "th_support - 0.3",
+            "-th_support - w",
+            "w - th_support - w",
+            "th_support",
+        ] {
+            assert!(!fast(text), "{text}");
+        }
+        let mut buf = vec![0.0; 2];
+        for y in [
+            [0.1, 3.0, 0.0, 0.0],
+            [-2.5e-3, 1e300, 0.0, 0.0],
+            [1.0, f64::MAX, 0.0, 0.0],
+        ] {
+            for text in ["th_support - w", "th_swing + w", "w - th_swing"] {
+                for w in [0.3, -1e300, f64::MAX] {
+                    let c = compiled(&m, text);
+                    let x = [w];
+                    let inp = Inputs {
+                        t: 0.0,
+                        x: &x,
+                        y: &y,
+                        qdd: None,
+                    };
+                    let got = c.eval(&eom, &inp, &mut buf);
+                    let want = c.expr.eval_slice(&buf[..2]).unwrap_or(f64::NAN);
+                    assert_eq!(got.to_bits(), want.to_bits(), "{text} at {y:?}, w = {w}");
+                }
+            }
+        }
     }
 
     #[test]
