@@ -119,25 +119,15 @@ impl GridScan {
             let need: Vec<usize> = need.into_iter().collect();
             let last = strides.iter().all(|&s| s == 1);
             let before = points.len();
+            let mut level = Evaluated {
+                lattice: &lattice,
+                points: &mut points,
+                at: &mut at,
+            };
             let skipped = if last {
-                let mut level = LastLevel {
-                    lattice: &lattice,
-                    points: &mut points,
-                    at: &mut at,
-                };
-                level.run(self, map, par, &need, &coarser, progress)?
+                level.last_level(self, map, par, &need, &coarser, progress)?
             } else {
-                let level_total = before + need.len();
-                let fresh = self.run_indices(map, par, &need, &|p: Progress| {
-                    progress(Progress {
-                        done: before + p.done,
-                        total: level_total,
-                    })
-                })?;
-                for p in fresh {
-                    at.insert(p.index, points.len());
-                    points.push(p);
-                }
+                level.evaluate(self, map, par, &need, before + need.len(), progress)?;
                 0
             };
             let mut level = RefineLevel {
@@ -175,21 +165,15 @@ impl GridScan {
     }
 }
 
-/// The last level of a refined scan (stride 1 on every axis), whose points are evaluated
-/// in rounds: first those off the level above's lattice on one axis (the midpoints of its
-/// cells' edges), then on two, and so on. Before each round a point is left out when every
-/// grid cell it is a corner of already has a failed corner: such a cell cannot be a
-/// sign-change cell whatever the point gives, and nothing after the last level reads a
-/// point but the sign-change cells. The sign-change cells are therefore those the whole
-/// level gives, while the points left out are mostly failing ones, which integrate to the
-/// section's `t_max` and are the dearest of the scan.
-struct LastLevel<'a> {
+/// The points a refined scan has evaluated, in the order evaluated, with each one's
+/// position among them by grid index.
+struct Evaluated<'a> {
     lattice: &'a Lattice,
     points: &'a mut Vec<ScanPoint>,
     at: &'a mut HashMap<usize, usize>,
 }
 
-/// Where a grid point stands while the last level runs.
+/// Where a grid point stands while the last level runs ([`Evaluated::last_level`]).
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Known {
     /// Evaluated, with residuals.
@@ -202,11 +186,43 @@ enum Known {
     Absent,
 }
 
-impl LastLevel<'_> {
-    /// Evaluates the level's points `need` (in grid order; `coarser` are the strides of
-    /// the level above) round by round, leaving out those no sign-change cell can need.
-    /// Returns how many were left out.
-    fn run<M: HalfMap>(
+impl Evaluated<'_> {
+    /// Evaluates the grid points `run` and adds them, progress counting up from the points
+    /// evaluated so far towards `total`.
+    fn evaluate<M: HalfMap>(
+        &mut self,
+        grid: &GridScan,
+        map: &M,
+        par: Par,
+        run: &[usize],
+        total: usize,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<(), SearchError> {
+        let before = self.points.len();
+        let fresh = grid.run_indices(map, par, run, &|p: Progress| {
+            progress(Progress {
+                done: before + p.done,
+                total,
+            })
+        })?;
+        for p in fresh {
+            self.at.insert(p.index, self.points.len());
+            self.points.push(p);
+        }
+        Ok(())
+    }
+
+    /// The last level of a refined scan (stride 1 on every axis): evaluates its points
+    /// `need` (in grid order; `coarser` are the strides of the level above) in rounds,
+    /// first those off the level above's lattice on one axis (the midpoints of its cells'
+    /// edges), then on two, and so on. Before each round a point is left out when every
+    /// grid cell it is a corner of already has a failed corner: such a cell cannot be a
+    /// sign-change cell whatever the point gives, and nothing after the last level reads
+    /// a point but the sign-change cells. The sign-change cells are therefore those the
+    /// whole level gives, while the points left out are mostly failing ones, which
+    /// integrate to the section's `t_max` and are the dearest of the scan. Returns how
+    /// many were left out.
+    fn last_level<M: HalfMap>(
         &mut self,
         grid: &GridScan,
         map: &M,
@@ -239,18 +255,8 @@ impl LastLevel<'_> {
                 .partition(|&i| self.lattice.in_live_cell(i, known));
             skipped += left.len();
             let done = self.points.len() - start;
-            let before = self.points.len();
-            let total = before + need.len() - done - skipped;
-            let fresh = grid.run_indices(map, par, &run, &|p: Progress| {
-                progress(Progress {
-                    done: before + p.done,
-                    total,
-                })
-            })?;
-            for p in fresh {
-                self.at.insert(p.index, self.points.len());
-                self.points.push(p);
-            }
+            let total = self.points.len() + need.len() - done - skipped;
+            self.evaluate(grid, map, par, &run, total, progress)?;
         }
         Ok(skipped)
     }
