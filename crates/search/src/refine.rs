@@ -119,15 +119,15 @@ impl GridScan {
             let need: Vec<usize> = need.into_iter().collect();
             let last = strides.iter().all(|&s| s == 1);
             let before = points.len();
-            let mut level = Evaluated {
+            let mut evaluated = Evaluated {
                 lattice: &lattice,
                 points: &mut points,
                 at: &mut at,
             };
             let skipped = if last {
-                level.last_level(self, map, par, &need, &coarser, progress)?
+                evaluated.last_level(self, map, par, &need, &coarser, progress)?
             } else {
-                level.evaluate(self, map, par, &need, before + need.len(), progress)?;
+                evaluated.evaluate(self, map, par, &need, before + need.len(), progress)?;
                 0
             };
             let mut level = RefineLevel {
@@ -213,7 +213,7 @@ impl Evaluated<'_> {
     }
 
     /// The last level of a refined scan (stride 1 on every axis): evaluates its points
-    /// `need` (in grid order; `coarser` are the strides of the level above) in rounds,
+    /// `need` (ascending grid indices; `coarser` are the strides of the level above) in rounds,
     /// first those off the level above's lattice on one axis (the midpoints of its cells'
     /// edges), then on two, and so on. Before each round a point is left out when every
     /// grid cell it is a corner of already has a failed corner: such a cell cannot be a
@@ -231,7 +231,6 @@ impl Evaluated<'_> {
         coarser: &[usize],
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Result<usize, SearchError> {
-        let pending: BTreeSet<usize> = need.iter().copied().collect();
         let off_lattice = |i: usize| {
             let idx = self.lattice.split(i);
             idx.iter()
@@ -245,7 +244,7 @@ impl Evaluated<'_> {
             let known = |i: usize| match self.at.get(&i) {
                 Some(&k) if self.points[k].outcome.is_ok() => Known::Valid,
                 Some(_) => Known::Failed,
-                None if pending.contains(&i) => Known::Pending,
+                None if need.binary_search(&i).is_ok() => Known::Pending,
                 None => Known::Absent,
             };
             let (run, left): (Vec<usize>, Vec<usize>) = need
