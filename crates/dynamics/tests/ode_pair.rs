@@ -9,7 +9,7 @@ use std::sync::Arc;
 use gaitfind_dynamics::ode::{
     DenseStep, Direction, Dop853, DormandPrince45, DormandPrince45x2, DormandPrince45x4,
     DormandPrince853x2, DormandPrince853x4, EventSet, EventSpec, F64x2, F64x4, IntegrateError,
-    OdeSystem, OdeSystem2, OdeSystem4, RhsError, Stats, StepOptions, Stop,
+    Lane as Refill, OdeSystem, OdeSystem2, OdeSystem4, RhsError, Stats, StepOptions, Stop,
 };
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
 
@@ -120,6 +120,13 @@ trait LaneSolver<const N: usize> {
         events: [&mut E; N],
         t_end: f64,
     ) -> Option<[Result<Stop, IntegrateError>; N]>;
+    fn run_refill<S: OdeSystem2 + OdeSystem4, E: EventSet>(
+        &mut self,
+        sys: &mut S,
+        events: [&mut E; N],
+        t_end: f64,
+        refill: impl FnMut(usize, Result<Stop, IntegrateError>, &mut Refill<'_>, &mut E),
+    ) -> Option<()>;
     fn lane(&self, j: usize) -> Lane<'_>;
 }
 
@@ -156,6 +163,15 @@ macro_rules! solvers {
                 t_end: f64,
             ) -> Option<[Result<Stop, IntegrateError>; $n]> {
                 self.integrate(sys, events, t_end)
+            }
+            fn run_refill<S: OdeSystem2 + OdeSystem4, E: EventSet>(
+                &mut self,
+                sys: &mut S,
+                events: [&mut E; $n],
+                t_end: f64,
+                refill: impl FnMut(usize, Result<Stop, IntegrateError>, &mut Refill<'_>, &mut E),
+            ) -> Option<()> {
+                self.integrate_refill(sys, events, t_end, refill)
             }
             fn lane(&self, j: usize) -> Lane<'_> {
                 (self.state(j), self.stats(j), self.dense(j))
@@ -806,4 +822,84 @@ fn check_rhs4(sys: &mut MultibodySystem, lanes: &[Vec<f64>; 4], f: &std::path::P
         "{}: four lanes and scalar agree on failure",
         f.display()
     );
+}
+
+/// What a run leaves of a trajectory, as bits: its stop, end time and state, counters and
+/// interpolant (span and values at four times).
+fn fingerprint(
+    stop: &Result<Stop, IntegrateError>,
+    (t, y): (f64, &[f64]),
+    stats: Stats,
+    dense: &DenseStep<'_>,
+) -> String {
+    let mut out = format!("{stop:?} {:x} {stats:?}", t.to_bits());
+    for v in y {
+        out += &format!(" {:x}", v.to_bits());
+    }
+    let (a, b) = (dense.t_start(), dense.t_end());
+    out += &format!(" [{:x} {:x}]", a.to_bits(), b.to_bits());
+    for s in [0.0, 0.3, 0.7, 1.0] {
+        for c in 0..y.len() {
+            out += &format!(" {:x}", dense.eval_component(a + s * (b - a), c).to_bits());
+        }
+    }
+    out
+}
+
+/// Runs the trajectories `starts` (each with its own events) through `N` lanes of `L`
+/// refilled as they stop, and asserts that each trajectory's end is bit for bit its run
+/// alone.
+fn check_refill<L: LaneSolver<N>, const N: usize>(starts: &[(f64, [f64; 4], usize)], t_end: f64) {
+    let mut sys = Pendulum { limit: 3.0 };
+    let opts = StepOptions::new(1e-9, 1e-9);
+    let mut lanes = L::build(4, opts.clone());
+    let mut ev: [Events; N] = std::array::from_fn(|_| Events { k: 1 });
+    let mut on_lane = [0; N];
+    for j in 0..N {
+        let (t0, y0, k) = starts[j];
+        lanes.reset_lane(j, t0, &y0);
+        ev[j].k = k;
+        on_lane[j] = j;
+    }
+    let mut next = N;
+    let mut got = vec![String::new(); starts.len()];
+    lanes
+        .run_refill(&mut sys, ev.each_mut(), t_end, |j, stop, lane, e| {
+            got[on_lane[j]] = fingerprint(&stop, lane.state(), lane.stats(), &lane.dense());
+            if let Some(&(t0, y0, k)) = starts.get(next) {
+                e.k = k;
+                lane.restart(t0, &y0).expect("a valid start");
+                on_lane[j] = next;
+                next += 1;
+            }
+        })
+        .expect("the lanes' right-hand side succeeds");
+    assert_eq!(next, starts.len(), "every trajectory started");
+    for (i, &(t0, y0, k)) in starts.iter().enumerate() {
+        let mut alone = L::Alone::build(4, opts.clone());
+        let stop = alone.run(t0, &y0, &mut sys, &mut Events { k }, t_end);
+        let want = fingerprint(&stop, alone.state(), alone.stats(), &alone.dense());
+        assert_eq!(got[i], want, "trajectory {i} on {N} lanes");
+    }
+}
+
+#[test]
+fn refilled_lanes_give_every_trajectory_its_run_alone() {
+    // Swings of different lengths and event counts, one whose right-hand side fails at
+    // its start (|θ| beyond 3), one that starts at the end time, and later start times.
+    let mut starts = Vec::new();
+    for i in 0..11 {
+        let a = 0.2 + 0.25 * i as f64;
+        starts.push((
+            0.1 * (i % 3) as f64,
+            [a, 0.1, 0.0, 0.05 * i as f64],
+            1 + i % 3,
+        ));
+    }
+    starts[4].1[0] = 3.5;
+    starts[7].0 = 30.0;
+    check_refill::<DormandPrince45x2, 2>(&starts, 30.0);
+    check_refill::<DormandPrince45x4, 4>(&starts, 30.0);
+    check_refill::<DormandPrince853x2, 2>(&starts, 30.0);
+    check_refill::<DormandPrince853x4, 4>(&starts, 30.0);
 }

@@ -88,7 +88,7 @@ pub use error::{IntegrateError, RhsError};
 pub use events::{Direction, EventSet, EventSpec};
 pub use lanes::{F64x2, F64x4};
 pub use options::{AbsTol, DopriConfig, Radau5Config, StepOptions, Tolerances};
-pub use pair::{DormandPrince45x2, DormandPrince45x4, OdeSystem2, OdeSystem4};
+pub use pair::{DormandPrince45x2, DormandPrince45x4, Lane, OdeSystem2, OdeSystem4};
 pub use radau::Radau5;
 pub use root::find_root;
 pub use solver::{Method, Solver, DOP853_AT_OR_BELOW};

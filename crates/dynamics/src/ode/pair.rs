@@ -294,6 +294,27 @@ macro_rules! pair_api {
             ) -> Option<[Result<Stop, IntegrateError>; $n]> {
                 self.0.integrate(sys, events, t_end)
             }
+
+            /// [`integrate`](Self::integrate) that keeps every lane busy: when lane `j`
+            /// stops, `refill(j, stop, lane, events[j])` receives its stop and may start
+            /// it on another trajectory ([`Lane::restart`](crate::ode::Lane::restart), after setting up `events[j]`
+            /// for it); the call returns once every lane has stopped and was not
+            /// restarted. Each trajectory's stop, states, interpolant and counters are bit
+            #[doc = concat!("for bit those of [`", stringify!($scalar), "::integrate`] ",
+                "from its start, whatever the other lanes run.")]
+            ///
+            /// Returns `None`, with the lanes in an unspecified state, if an evaluation
+            #[doc = concat!("of all lanes at once [`", $rhs, "`] fails; the lanes that ",
+                "were running then have had no stop handed to `refill`.")]
+            pub fn integrate_refill<S: $sys, E: EventSet>(
+                &mut self,
+                sys: &mut S,
+                events: [&mut E; $n],
+                t_end: f64,
+                refill: impl FnMut(usize, Result<Stop, IntegrateError>, &mut $crate::ode::Lane<'_>, &mut E),
+            ) -> Option<()> {
+                self.0.integrate_refill(sys, events, t_end, refill)
+            }
         }
     };
 }
@@ -398,75 +419,153 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
         })
     }
 
-    /// Readies each lane for a call towards `t_end`: the lanes that stop before their
-    /// first step (an error, or `t_end` already reached) in `done`, the others' start in
-    /// the stage vectors. Returns the time each lane idles at once stopped.
-    fn prepare<S: RhsLanes<W::V, N>, E: EventSet>(
+    /// Readies lane `j` for its first step towards `t_end` from its current state: its
+    /// stop if it stops before (an error, or `t_end` already reached), else its start in
+    /// the stage vectors and its event tracker begun.
+    fn start_lane<S: RhsLanes<W::V, N>, E: EventSet>(
         &mut self,
+        j: usize,
         sys: &mut S,
-        events: &mut [&mut E; N],
+        event: &mut E,
         t_end: f64,
-        done: &mut [Option<Result<Stop, IntegrateError>>; N],
-    ) -> [f64; N] {
-        let n = self.lanes[0].core.n;
-        for (j, lane) in self.lanes.iter_mut().enumerate() {
-            let LaneState { core: c, y1, f1 } = lane;
-            match prepare_core(c, sys, t_end, W::HINIT_ORDER, y1, f1) {
-                Err(e) => done[j] = Some(Err(e)),
-                Ok(false) => done[j] = Some(Ok(Stop::Reached { t: t_end })),
-                Ok(true) => {
-                    c.tracker.begin(&mut *events[j], c.t, &c.y);
-                    let (y, k1) = self.work.y_k1();
-                    for i in 0..n {
-                        y[i].set_lane(j, c.y[i]);
-                        k1[i].set_lane(j, c.k1[i]);
-                    }
+    ) -> Option<Result<Stop, IntegrateError>> {
+        let LaneState { core: c, y1, f1 } = &mut self.lanes[j];
+        match prepare_core(c, sys, t_end, W::HINIT_ORDER, y1, f1) {
+            Err(e) => Some(Err(e)),
+            Ok(false) => Some(Ok(Stop::Reached { t: t_end })),
+            Ok(true) => {
+                c.tracker.begin(event, c.t, &c.y);
+                let (y, k1) = self.work.y_k1();
+                for i in 0..c.n {
+                    y[i].set_lane(j, c.y[i]);
+                    k1[i].set_lane(j, c.k1[i]);
+                }
+                None
+            }
+        }
+    }
+
+    /// Hands lane `j`'s stop to `refill` until the lane is started on a trajectory that
+    /// takes a step (then sets up its controller `ctl[j]` and step `h[j]`) or is left
+    /// stopped. Whether the lane goes on.
+    #[allow(clippy::too_many_arguments)]
+    fn stopped<S: RhsLanes<W::V, N>, E: EventSet>(
+        &mut self,
+        j: usize,
+        mut stop: Result<Stop, IntegrateError>,
+        sys: &mut S,
+        event: &mut E,
+        t_end: f64,
+        ctl: &mut [Control; N],
+        h: &mut [f64; N],
+        refill: &mut impl FnMut(usize, Result<Stop, IntegrateError>, &mut Lane<'_>, &mut E),
+    ) -> bool {
+        loop {
+            let mut lane = Lane {
+                core: &mut self.lanes[j].core,
+                restarted: false,
+            };
+            refill(j, stop, &mut lane, event);
+            if !lane.restarted {
+                return false;
+            }
+            match self.start_lane(j, sys, event, t_end) {
+                Some(s) => stop = s,
+                None => {
+                    let c = &self.lanes[j].core;
+                    ctl[j] = Control::new(c, &self.config, t_end, W::expo1);
+                    h[j] = c.h.min(ctl[j].hmax);
+                    return true;
                 }
             }
         }
-        // An idle lane steps with h = 0 at the state its stage vectors hold, where the
-        // right-hand side is known to be fine, and at that state's time `t_idle`. A lane that
-        // stops before its first step idles at the start of the first lane that goes on.
-        let mut t_idle: [f64; N] = std::array::from_fn(|j| self.lanes[j].core.t);
-        if let Some(live) = done.iter().position(Option::is_none) {
-            for j in 0..N {
-                if done[j].is_some() {
-                    let (y, k1) = self.work.y_k1();
-                    for i in 0..n {
-                        let (yo, k1o) = (y[i].to_array()[live], k1[i].to_array()[live]);
-                        y[i].set_lane(j, yo);
-                        k1[i].set_lane(j, k1o);
-                    }
-                    t_idle[j] = self.lanes[live].core.t;
-                }
-            }
-        }
-        t_idle
     }
 
     /// The paired solver's `integrate` (see [`DormandPrince45x2::integrate`]).
     pub(super) fn integrate<S: RhsLanes<W::V, N>, E: EventSet>(
         &mut self,
         sys: &mut S,
-        mut events: [&mut E; N],
+        events: [&mut E; N],
         t_end: f64,
     ) -> Option<[Result<Stop, IntegrateError>; N]> {
-        let mut done: [Option<Result<Stop, IntegrateError>>; N] = std::array::from_fn(|_| None);
-        let mut t_idle = self.prepare(sys, &mut events, t_end, &mut done);
-        let ctl: [Control; N] = std::array::from_fn(|j| {
+        let mut out: [Option<Result<Stop, IntegrateError>>; N] = std::array::from_fn(|_| None);
+        self.integrate_refill(sys, events, t_end, |j, stop, _, _| out[j] = Some(stop))?;
+        Some(out.map(|d| d.expect("invariant: every lane stopped")))
+    }
+
+    /// The paired solver's `integrate_refill` (see [`DormandPrince45x2::integrate_refill`]).
+    pub(super) fn integrate_refill<S: RhsLanes<W::V, N>, E: EventSet>(
+        &mut self,
+        sys: &mut S,
+        events: [&mut E; N],
+        t_end: f64,
+        mut refill: impl FnMut(usize, Result<Stop, IntegrateError>, &mut Lane<'_>, &mut E),
+    ) -> Option<()> {
+        let mut ctl: [Control; N] = std::array::from_fn(|j| {
             Control::new(&self.lanes[j].core, &self.config, t_end, W::expo1)
         });
         let mut h: [f64; N] = std::array::from_fn(|j| self.lanes[j].core.h.min(ctl[j].hmax));
+        let mut live = [true; N];
+        for j in 0..N {
+            if let Some(stop) = self.start_lane(j, sys, &mut *events[j], t_end) {
+                live[j] = self.stopped(
+                    j,
+                    stop,
+                    sys,
+                    &mut *events[j],
+                    t_end,
+                    &mut ctl,
+                    &mut h,
+                    &mut refill,
+                );
+            } else {
+                let c = &self.lanes[j].core;
+                ctl[j] = Control::new(c, &self.config, t_end, W::expo1);
+                h[j] = c.h.min(ctl[j].hmax);
+            }
+        }
+        // An idle lane steps with h = 0 at the state its stage vectors hold, where the
+        // right-hand side is known to be fine, and at that state's time `t_idle`. A lane that
+        // stops before its first step idles at the start of the first lane that goes on.
+        let mut t_idle: [f64; N] = std::array::from_fn(|j| self.lanes[j].core.t);
+        if let Some(first) = live.iter().position(|&l| l) {
+            let n = self.lanes[0].core.n;
+            for j in (0..N).filter(|&j| !live[j]) {
+                let (y, k1) = self.work.y_k1();
+                for i in 0..n {
+                    let (yo, k1o) = (y[i].to_array()[first], k1[i].to_array()[first]);
+                    y[i].set_lane(j, yo);
+                    k1[i].set_lane(j, k1o);
+                }
+                t_idle[j] = self.lanes[first].core.t;
+            }
+        }
         loop {
             let mut planned = [None; N];
             for j in 0..N {
-                if done[j].is_none() {
+                while live[j] {
                     let c = &mut self.lanes[j].core;
                     match plan_attempt(c, &ctl[j], h[j], t_end) {
-                        Ok(p) => planned[j] = Some(p),
+                        Ok(p) => {
+                            planned[j] = Some(p);
+                            break;
+                        }
                         Err(e) => {
-                            done[j] = Some(Err(e));
                             t_idle[j] = c.t;
+                            let ev = &mut *events[j];
+                            live[j] = self.stopped(
+                                j,
+                                Err(e),
+                                sys,
+                                ev,
+                                t_end,
+                                &mut ctl,
+                                &mut h,
+                                &mut refill,
+                            );
+                            if live[j] {
+                                t_idle[j] = self.lanes[j].core.t;
+                            }
                         }
                     }
                 }
@@ -519,25 +618,73 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
                     continue;
                 };
                 let c = &mut self.lanes[j].core;
-                if let Err(e) = res {
-                    done[j] = Some(Err(e));
-                    t_idle[j] = c.t;
-                    continue;
-                }
-                finish_accept(c, &ctl[j], &p, hnew, reject);
+                let stop = match res {
+                    Err(e) => Some(Err(e)),
+                    Ok(()) => {
+                        finish_accept(c, &ctl[j], &p, hnew, reject);
+                        if let Some((index, te)) = locate_event(c, &mut *events[j]) {
+                            Some(Ok(Stop::Event { index, t: te }))
+                        } else if c.t == t_end {
+                            Some(Ok(Stop::Reached { t: t_end }))
+                        } else {
+                            h[j] = c.h.min(ctl[j].hmax);
+                            None
+                        }
+                    }
+                };
                 // The stage vectors now hold the step's end, also after an event
-                // rewinds the lane's state.
+                // rewinds the lane's state (or its start, once refilled).
                 t_idle[j] = c.t;
-                if let Some((index, te)) = locate_event(c, &mut *events[j]) {
-                    done[j] = Some(Ok(Stop::Event { index, t: te }));
-                } else if c.t == t_end {
-                    done[j] = Some(Ok(Stop::Reached { t: t_end }));
-                } else {
-                    h[j] = c.h.min(ctl[j].hmax);
+                if let Some(stop) = stop {
+                    let ev = &mut *events[j];
+                    live[j] = self.stopped(j, stop, sys, ev, t_end, &mut ctl, &mut h, &mut refill);
+                    t_idle[j] = self.lanes[j].core.t;
                 }
             }
         }
-        Some(done.map(|d| d.expect("invariant: every lane stopped")))
+        Some(())
+    }
+}
+
+/// A lane of a paired solver that has just stopped, handed to the `refill` of
+/// [`DormandPrince45x2::integrate_refill`] (and of the other lane solvers): its end, and
+/// the means to start it on another trajectory.
+#[derive(Debug)]
+pub struct Lane<'a> {
+    core: &'a mut Core,
+    restarted: bool,
+}
+
+impl Lane<'_> {
+    /// The lane's time (s) and state where it stopped (at the event, if one stopped it).
+    #[must_use]
+    pub fn state(&self) -> (f64, &[f64]) {
+        (self.core.t, &self.core.y)
+    }
+
+    /// The lane's counters since its last reset.
+    #[must_use]
+    pub fn stats(&self) -> Stats {
+        self.core.stats
+    }
+
+    /// The interpolant of the lane's last accepted step.
+    #[must_use]
+    pub fn dense(&self) -> DenseStep<'_> {
+        self.core.dense()
+    }
+
+    /// Starts the lane on a new trajectory at time `t0` (s) and state `y0`, as the solver's
+    /// `reset`; the integration then goes on with it, towards the same `t_end`, with the
+    /// events the lane was handed with it (set them up for the new trajectory first).
+    ///
+    /// # Errors
+    ///
+    /// As `reset` (then the lane stays stopped unless restarted again).
+    pub fn restart(&mut self, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
+        self.core.reset(t0, y0)?;
+        self.restarted = true;
+        Ok(())
     }
 }
 
