@@ -1,11 +1,12 @@
 //! Grid scans over the unknowns (or other grid coordinates), in parallel and
 //! deterministic: every point is computed independently from a reset integrator, and
 //! results are collected in grid order, so the output is bitwise identical for any
-//! thread count. Points go to the map two at a time ([`HalfMap::eval2`]), always the same
-//! pairs of grid neighbours, or four at a time ([`HalfMap::eval4`]) for a map whose
-//! [`HalfMap::lanes`] is 4; a [`ModelHalfMap`](crate::ModelHalfMap) of a DOPRI5 or DOP853
-//! search integrates them side by side in SIMD lanes, phase by phase, each with the bits
-//! it gets alone (so how the points are grouped changes no result).
+//! thread count. Points go to the map in batches of consecutive grid points
+//! ([`HalfMap::eval_many`], [`HalfMap::batch`] at a time); a
+//! [`ModelHalfMap`](crate::ModelHalfMap) of a DOPRI5 or DOP853 search integrates a batch
+//! in SIMD lanes, phase by phase, starting the next point of the batch in a lane as soon
+//! as the lane's point has ended its phase, each point with the bits it gets alone (so
+//! how the points are grouped changes no result).
 //!
 //! From a scan come Newton seeds (cells in which every residual component changes sign)
 //! and, for two-dimensional grids, the zero sets of each residual component (points on
@@ -19,7 +20,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use crate::error::SearchError;
-use crate::halfmap::{Crossing, HalfMap, PointFailure};
+use crate::halfmap::{HalfMap, PointFailure};
 
 /// Parallelism of a scan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -306,17 +307,16 @@ impl GridScan {
             });
         }
         let (first, end) = (range.start, range.end);
-        // Groups of `lanes` consecutive points, aligned on multiples of `lanes`.
-        let lanes = map.lanes();
+        // Batches of `lanes` consecutive points, aligned on multiples of `lanes`.
+        let lanes = map.batch();
         let groups = first / lanes..end.div_ceil(lanes);
         let group = |g: usize| (lanes * g).max(first)..(lanes * g + lanes).min(end);
         self.run_groups(map, par, end - first, groups, group, progress)
     }
 
-    /// Evaluates the map at the grid points `indices` (ascending), paired in order:
-    /// entries 2k and 2k + 1 go to [`HalfMap::eval2`] together (entries 4k to 4k + 3 to
-    /// [`HalfMap::eval4`] for a map of four lanes). Progress counts the points
-    /// of the list.
+    /// Evaluates the map at the grid points `indices` (ascending), in batches of
+    /// [`HalfMap::batch`] consecutive entries ([`HalfMap::eval_many`]). Progress counts
+    /// the points of the list.
     ///
     /// # Errors
     /// As [`run`](Self::run), and [`SearchError::Invalid`] for an index beyond the grid.
@@ -334,7 +334,7 @@ impl GridScan {
                 reason: format!("point {bad} of a grid of {total} points"),
             });
         }
-        let lanes = map.lanes();
+        let lanes = map.batch();
         let group = |k: usize| lanes * k..(lanes * k + lanes).min(indices.len());
         self.run_groups(
             map,
@@ -347,7 +347,8 @@ impl GridScan {
     }
 
     /// Evaluates the groups `groups` of grid points (`group(k)`: the linear indices of the
-    /// points of group `k`, at most four, consecutive in `len` points in all), in order.
+    /// points of group `k`, at most [`HalfMap::batch`], consecutive in `len` points in
+    /// all), in order.
     fn run_groups<M: HalfMap, G: Iterator<Item = usize>>(
         &self,
         map: &M,
@@ -361,9 +362,9 @@ impl GridScan {
         let step = (len / 200).max(1);
         let dim = self.axes.len();
         let m = map.n_conditions();
-        // Points go to the map four at a time (`HalfMap::eval4`) or two at a time
-        // (`HalfMap::eval2`), which may integrate them side by side; every point gets the
-        // bits of its own `HalfMap::eval` either way.
+        // Points go to the map a batch at a time (`HalfMap::eval_many`), which may
+        // integrate them side by side; every point gets the bits of its own
+        // `HalfMap::eval` either way.
         let eval = |ws: &mut M::Workspace, k: usize| -> Vec<ScanPoint> {
             let mut pts: Vec<ScanPoint> = group(k)
                 .map(|index| {
@@ -611,49 +612,22 @@ impl ScanReport {
 }
 
 /// The residuals of the points `pts` of a group whose start is `Ok` (the others keep their
-/// failure): all four by [`HalfMap::eval4`] when there are four and every one is ready,
-/// else two by two by [`HalfMap::eval2`] (one by [`HalfMap::eval`] where a pair lacks a
-/// point).
+/// failure), all by one [`HalfMap::eval_many`].
 fn eval_group<M: HalfMap>(map: &M, pts: &mut [ScanPoint], ws: &mut M::Workspace) {
-    let take = |p: &mut ScanPoint, c: Result<Crossing, PointFailure>| {
-        if let Ok((r, _)) = &mut p.outcome {
-            let r = std::mem::take(r);
-            p.outcome = c.map(|c| (r, c.t));
-        }
-    };
-    let ready = |p: &ScanPoint| p.outcome.is_ok();
-    if pts.len() == 4 && pts.iter().all(ready) {
-        let mut rs: [Vec<f64>; 4] = std::array::from_fn(|j| match &mut pts[j].outcome {
+    let mut ready: Vec<&mut ScanPoint> = pts.iter_mut().filter(|p| p.outcome.is_ok()).collect();
+    let mut rs: Vec<Vec<f64>> = ready
+        .iter_mut()
+        .map(|p| match &mut p.outcome {
             Ok((r, _)) => std::mem::take(r),
-            Err(_) => unreachable!("all checked above"),
-        });
-        let [r0, r1, r2, r3] = &mut rs;
-        let x = [&pts[0].x[..], &pts[1].x[..], &pts[2].x[..], &pts[3].x[..]];
-        let c = map.eval4(x, [r0, r1, r2, r3], ws);
-        for ((p, c), r) in pts.iter_mut().zip(c).zip(rs) {
-            p.outcome = c.map(|c| (r, c.t));
-        }
-        return;
-    }
-    for pair in pts.chunks_mut(2) {
-        match pair {
-            [a, b] if ready(a) && ready(b) => {
-                let (Ok((ra, _)), Ok((rb, _))) = (&mut a.outcome, &mut b.outcome) else {
-                    unreachable!("both checked above")
-                };
-                let [ca, cb] = map.eval2([&a.x, &b.x], [ra, rb], ws);
-                take(a, ca);
-                take(b, cb);
-            }
-            pts => {
-                for p in pts.iter_mut() {
-                    if let Ok((r, _)) = &mut p.outcome {
-                        let c = map.eval(&p.x, r, ws);
-                        take(p, c);
-                    }
-                }
-            }
-        }
+            Err(_) => unreachable!("only ready points"),
+        })
+        .collect();
+    let x: Vec<&[f64]> = ready.iter().map(|p| &p.x[..]).collect();
+    let mut r: Vec<&mut [f64]> = rs.iter_mut().map(|r| &mut r[..]).collect();
+    let results = map.eval_many(&x, &mut r, ws);
+    drop(x);
+    for ((p, c), r) in ready.into_iter().zip(results).zip(rs) {
+        p.outcome = c.map(|c| (r, c.t));
     }
 }
 

@@ -117,6 +117,18 @@ impl<M: HalfMap> HalfMap for CountingMap<'_, M> {
         self.maps.fetch_add(4, Ordering::Relaxed);
         self.map.eval4(x, r, ws)
     }
+    fn batch(&self) -> usize {
+        self.map.batch()
+    }
+    fn eval_many(
+        &self,
+        x: &[&[f64]],
+        r: &mut [&mut [f64]],
+        ws: &mut Self::Workspace,
+    ) -> Vec<Result<Crossing, PointFailure>> {
+        self.maps.fetch_add(x.len() as u64, Ordering::Relaxed);
+        self.map.eval_many(x, r, ws)
+    }
     fn eval_jacobian(
         &self,
         x: &[f64],

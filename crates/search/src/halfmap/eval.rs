@@ -3,9 +3,10 @@
 
 use std::ops::ControlFlow;
 
-use gaitfind_dynamics::ode::{DenseStep, IntegrateError};
+use gaitfind_dynamics::ode::{DenseStep, IntegrateError, Method};
 
 use super::model::ModelHalfMap;
+use super::pair::BATCH;
 use super::phases::PhaseObserver;
 use super::problem::{check_len, Crossing, HalfMap, PointFailure};
 use super::workspace::HalfMapWorkspace;
@@ -102,6 +103,23 @@ impl HalfMap for ModelHalfMap {
         ws: &mut HalfMapWorkspace,
     ) -> [Result<Crossing, PointFailure>; 4] {
         self.eval_quad(x, r, ws)
+    }
+
+    fn batch(&self) -> usize {
+        if self.paired && matches!(self.method(), Method::Dopri5 | Method::Dop853) {
+            BATCH
+        } else {
+            ModelHalfMap::lanes(self)
+        }
+    }
+
+    fn eval_many(
+        &self,
+        x: &[&[f64]],
+        r: &mut [&mut [f64]],
+        ws: &mut HalfMapWorkspace,
+    ) -> Vec<Result<Crossing, PointFailure>> {
+        self.eval_batch(x, r, ws)
     }
 
     fn eval_jacobian(

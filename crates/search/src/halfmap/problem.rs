@@ -259,6 +259,27 @@ pub trait HalfMap: Sync {
         let [c, d] = self.eval2([x[2], x[3]], [r2, r3], ws);
         [a, b, c, d]
     }
+    /// How many points a scan hands to [`eval_many`](HalfMap::eval_many) at once: by
+    /// default [`lanes`](HalfMap::lanes). A map that keeps its lanes busy across points
+    /// ([`ModelHalfMap`](super::ModelHalfMap)) takes more.
+    fn batch(&self) -> usize {
+        self.lanes()
+    }
+    /// [`eval`](HalfMap::eval) at every point `x[i]`, the residuals into `r[i]`: the
+    /// results are those of one call each, bit for bit (by default
+    /// [`eval4`](HalfMap::eval4) or [`eval2`](HalfMap::eval2) on consecutive points, as
+    /// [`lanes`](HalfMap::lanes) says). What the workspace holds afterwards is unspecified.
+    ///
+    /// # Panics
+    /// If `x` and `r` differ in length.
+    fn eval_many(
+        &self,
+        x: &[&[f64]],
+        r: &mut [&mut [f64]],
+        ws: &mut Self::Workspace,
+    ) -> Vec<Result<Crossing, PointFailure>> {
+        eval_in_groups(self, x, r, ws)
+    }
     /// Residuals and Jacobian `jac` (m×n, row-major).
     ///
     /// # Errors
@@ -295,6 +316,36 @@ pub trait HalfMap: Sync {
         x.copy_from_slice(g);
         Ok(())
     }
+}
+
+/// [`HalfMap::eval_many`]'s default: [`HalfMap::eval4`] or [`HalfMap::eval2`] on
+/// consecutive points, as [`HalfMap::lanes`] says, [`HalfMap::eval`] on a last odd one.
+///
+/// # Panics
+/// If `x` and `r` differ in length.
+pub(crate) fn eval_in_groups<M: HalfMap + ?Sized>(
+    map: &M,
+    x: &[&[f64]],
+    r: &mut [&mut [f64]],
+    ws: &mut M::Workspace,
+) -> Vec<Result<Crossing, PointFailure>> {
+    assert_eq!(x.len(), r.len(), "one residual buffer per point");
+    let lanes = map.lanes();
+    let mut out = Vec::with_capacity(x.len());
+    for (x, r) in x.chunks(lanes).zip(r.chunks_mut(lanes)) {
+        if let ([a, b, c, d], [ra, rb, rc, rd]) = (x, &mut *r) {
+            out.extend(map.eval4([a, b, c, d], [ra, rb, rc, rd], ws));
+            continue;
+        }
+        for (x, r) in x.chunks(2).zip(r.chunks_mut(2)) {
+            match (x, r) {
+                ([a, b], [ra, rb]) => out.extend(map.eval2([a, b], [ra, rb], ws)),
+                ([a], [ra]) => out.push(map.eval(a, ra, ws)),
+                _ => unreachable!("chunks of at most two"),
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]

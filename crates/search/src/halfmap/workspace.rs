@@ -3,13 +3,13 @@
 
 use gaitfind_dynamics::ode::{
     DormandPrince45x2, DormandPrince45x4, DormandPrince853x2, DormandPrince853x4, IntegrateError,
-    Method, Solver, Stats, Stop, Tolerances,
+    Lane, Method, Solver, Stats, Stop, Tolerances,
 };
 use gaitfind_dynamics::{Dual, MultibodySystem, VariationalSystem, Workspace};
 
 use super::event::SectionEvent;
 use super::model::ModelHalfMap;
-use super::problem::HalfMap;
+use super::problem::{HalfMap, PointFailure};
 
 /// Integrators of one phase.
 #[derive(Debug)]
@@ -62,34 +62,16 @@ pub(super) trait LaneSolver<const N: usize> {
         events: [&mut SectionEvent; N],
         t_end: f64,
     ) -> Option<[Result<Stop, IntegrateError>; N]>;
-}
-
-impl LaneSolver<2> for PairSolver {
-    fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
-        match self {
-            Self::Dopri5(p) => p.reset(lane, t0, y0),
-            Self::Dop853(p) => p.reset(lane, t0, y0),
-        }
-    }
-
-    fn state(&self, lane: usize) -> (f64, &[f64]) {
-        match self {
-            Self::Dopri5(p) => p.state(lane),
-            Self::Dop853(p) => p.state(lane),
-        }
-    }
-
-    fn integrate(
+    /// Integrates every lane to its event or `t_end`, handing each stop to `refill`, which
+    /// may start the lane on another point (see `DormandPrince45x2::integrate_refill`);
+    /// `None` if an evaluation of all lanes at once failed.
+    fn integrate_refill(
         &mut self,
         sys: &mut MultibodySystem,
-        events: [&mut SectionEvent; 2],
+        events: [&mut SectionEvent; N],
         t_end: f64,
-    ) -> Option<[Result<Stop, IntegrateError>; 2]> {
-        match self {
-            Self::Dopri5(p) => p.integrate(sys, events, t_end),
-            Self::Dop853(p) => p.integrate(sys, events, t_end),
-        }
-    }
+        refill: impl FnMut(usize, Result<Stop, IntegrateError>, &mut Lane<'_>, &mut SectionEvent),
+    ) -> Option<()>;
 }
 
 /// Four points of a DOPRI5 or DOP853 search side by side.
@@ -117,33 +99,60 @@ impl QuadSolver {
     }
 }
 
-impl LaneSolver<4> for QuadSolver {
-    fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
-        match self {
-            Self::Dopri5(p) => p.reset(lane, t0, y0),
-            Self::Dop853(p) => p.reset(lane, t0, y0),
-        }
-    }
+/// [`LaneSolver`] of `N` lanes for the enum `$solver` of the DOPRI5 and DOP853 lane
+/// solvers: each method forwarded to the variant's solver.
+macro_rules! lane_solver {
+    ($solver:ident, $n:literal) => {
+        impl LaneSolver<$n> for $solver {
+            fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
+                match self {
+                    Self::Dopri5(p) => p.reset(lane, t0, y0),
+                    Self::Dop853(p) => p.reset(lane, t0, y0),
+                }
+            }
 
-    fn state(&self, lane: usize) -> (f64, &[f64]) {
-        match self {
-            Self::Dopri5(p) => p.state(lane),
-            Self::Dop853(p) => p.state(lane),
-        }
-    }
+            fn state(&self, lane: usize) -> (f64, &[f64]) {
+                match self {
+                    Self::Dopri5(p) => p.state(lane),
+                    Self::Dop853(p) => p.state(lane),
+                }
+            }
 
-    fn integrate(
-        &mut self,
-        sys: &mut MultibodySystem,
-        events: [&mut SectionEvent; 4],
-        t_end: f64,
-    ) -> Option<[Result<Stop, IntegrateError>; 4]> {
-        match self {
-            Self::Dopri5(p) => p.integrate(sys, events, t_end),
-            Self::Dop853(p) => p.integrate(sys, events, t_end),
+            fn integrate(
+                &mut self,
+                sys: &mut MultibodySystem,
+                events: [&mut SectionEvent; $n],
+                t_end: f64,
+            ) -> Option<[Result<Stop, IntegrateError>; $n]> {
+                match self {
+                    Self::Dopri5(p) => p.integrate(sys, events, t_end),
+                    Self::Dop853(p) => p.integrate(sys, events, t_end),
+                }
+            }
+
+            fn integrate_refill(
+                &mut self,
+                sys: &mut MultibodySystem,
+                events: [&mut SectionEvent; $n],
+                t_end: f64,
+                refill: impl FnMut(
+                    usize,
+                    Result<Stop, IntegrateError>,
+                    &mut Lane<'_>,
+                    &mut SectionEvent,
+                ),
+            ) -> Option<()> {
+                match self {
+                    Self::Dopri5(p) => p.integrate_refill(sys, events, t_end, refill),
+                    Self::Dop853(p) => p.integrate_refill(sys, events, t_end, refill),
+                }
+            }
         }
-    }
+    };
 }
+
+lane_solver!(PairSolver, 2);
+lane_solver!(QuadSolver, 4);
 
 /// The integrator and events of one phase of [`HalfMap::eval2`] (or
 /// [`HalfMap::eval4`]) on `N` points side by side.
@@ -166,6 +175,30 @@ pub(super) struct PairWorkspace<P, const N: usize> {
     pub(super) times: [Vec<f64>; N],
 }
 
+/// How far a lane of the paired run got: the number of phases it completed (the rest it
+/// runs alone), or why it failed.
+pub(super) type LaneEnd = Result<usize, PointFailure>;
+
+/// The points of one [`HalfMap::eval_many`] on lanes that are refilled: each point's
+/// state, phase end times and how far it got.
+#[derive(Debug, Default)]
+pub(super) struct Stream {
+    /// Point `i`'s state at `i · width`: its start state, then its state at the end of the
+    /// last phase it completed (in that phase's coordinates).
+    pub(super) y: Vec<f64>,
+    /// The room for one point's state: the largest phase's state size.
+    pub(super) width: usize,
+    /// Point `i`'s end time of phase `k` at `i · phases + k`.
+    pub(super) times: Vec<f64>,
+    /// The map's number of phases.
+    pub(super) phases: usize,
+    /// How far point `i` got, `None` for a point to evaluate alone (the run of all lanes at
+    /// once gave up while it was on a lane).
+    pub(super) ends: Vec<Option<LaneEnd>>,
+    /// The points that start the current phase, in order.
+    pub(super) queue: Vec<usize>,
+}
+
 /// Scratch of one thread for a [`ModelHalfMap`].
 #[derive(Debug)]
 pub struct HalfMapWorkspace {
@@ -174,6 +207,8 @@ pub struct HalfMapWorkspace {
     pub(super) pair: Option<PairWorkspace<PairSolver, 2>>,
     /// For searches on four lanes ([`ModelHalfMap::lanes`]).
     pub(super) quad: Option<PairWorkspace<QuadSolver, 4>>,
+    /// The points of the last [`HalfMap::eval_many`] on refilled lanes.
+    pub(super) stream: Stream,
     pub(super) y0: Vec<f64>,
     pub(super) yv: Vec<f64>,
     pub(super) grad: Vec<f64>,
@@ -292,6 +327,7 @@ impl ModelHalfMap {
             phases,
             pair,
             quad,
+            stream: Stream::default(),
             y0: vec![0.0; 2 * self.eom.n_coords()],
             yv: vec![0.0; dmax * (1 + nu)],
             grad: vec![0.0; nu],
