@@ -258,10 +258,9 @@ impl GridScan {
     }
 
     /// The `part`-th (0-based) of `parts` contiguous ranges of the linear point index,
-    /// as even as possible in pairs of points: every range starts at an even index, so
-    /// each point is evaluated in the same pair ([`HalfMap::eval2`]) as in a whole scan
-    /// (for a map of four lanes, a range may start in the middle of a group of four; the
-    /// results are the same either way).
+    /// as even as possible in pairs of points: every range starts at an even index. A
+    /// range's points go to the map in batches of their own ([`HalfMap::eval_many`]), and
+    /// each point's result is the one it gets in a whole scan, bit for bit.
     /// Ranges may be empty when there are more parts than pairs.
     ///
     /// # Panics
@@ -279,8 +278,8 @@ impl GridScan {
     }
 
     /// Evaluates the map at the grid points `range` (of the linear index), in order.
-    /// `range.start` must be even (or the end of the grid), so that the points pair as
-    /// in a whole scan (groups of [`HalfMap::lanes`] points, aligned on multiples of it).
+    /// `range.start` must be even (or the end of the grid); the points go to the map in
+    /// batches of [`HalfMap::batch`] points, aligned on multiples of it.
     /// Progress counts the points of the range.
     ///
     /// # Errors
