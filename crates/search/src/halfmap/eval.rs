@@ -119,7 +119,7 @@ impl HalfMap for ModelHalfMap {
         r: &mut [&mut [f64]],
         ws: &mut HalfMapWorkspace,
     ) -> Vec<Result<Crossing, PointFailure>> {
-        self.eval_batch(x, r, ws)
+        self.eval_lanes(x, r, ws)
     }
 
     fn eval_jacobian(

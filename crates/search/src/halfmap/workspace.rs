@@ -52,16 +52,6 @@ impl PairSolver {
 pub(super) trait LaneSolver<const N: usize> {
     /// Starts lane `lane` at `t0`, `y0`.
     fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError>;
-    /// Lane `lane`'s time and state.
-    fn state(&self, lane: usize) -> (f64, &[f64]);
-    /// Integrates every lane to its event or `t_end`; `None` if an evaluation of all lanes
-    /// at once failed.
-    fn integrate(
-        &mut self,
-        sys: &mut MultibodySystem,
-        events: [&mut SectionEvent; N],
-        t_end: f64,
-    ) -> Option<[Result<Stop, IntegrateError>; N]>;
     /// Integrates every lane to its event or `t_end`, handing each stop to `refill`, which
     /// may start the lane on another point (see `DormandPrince45x2::integrate_refill`);
     /// `None` if an evaluation of all lanes at once failed.
@@ -111,25 +101,6 @@ macro_rules! lane_solver {
                 }
             }
 
-            fn state(&self, lane: usize) -> (f64, &[f64]) {
-                match self {
-                    Self::Dopri5(p) => p.state(lane),
-                    Self::Dop853(p) => p.state(lane),
-                }
-            }
-
-            fn integrate(
-                &mut self,
-                sys: &mut MultibodySystem,
-                events: [&mut SectionEvent; $n],
-                t_end: f64,
-            ) -> Option<[Result<Stop, IntegrateError>; $n]> {
-                match self {
-                    Self::Dopri5(p) => p.integrate(sys, events, t_end),
-                    Self::Dop853(p) => p.integrate(sys, events, t_end),
-                }
-            }
-
             fn integrate_refill(
                 &mut self,
                 sys: &mut MultibodySystem,
@@ -154,28 +125,20 @@ macro_rules! lane_solver {
 lane_solver!(PairSolver, 2);
 lane_solver!(QuadSolver, 4);
 
-/// The integrator and events of one phase of [`HalfMap::eval2`] (or
-/// [`HalfMap::eval4`]) on `N` points side by side.
+/// The integrator and events of one phase for `N` points side by side.
 #[derive(Debug)]
 pub(super) struct PairPhase<P, const N: usize> {
     pub(super) solver: P,
     pub(super) events: [SectionEvent; N],
 }
 
-/// The run of [`HalfMap::eval2`] (or [`HalfMap::eval4`]) on `N` points side by side:
-/// every phase's integrator, and each lane's states and phase end times.
+/// The integrators and events of every phase for `N` points side by side.
 #[derive(Debug)]
 pub(super) struct PairWorkspace<P, const N: usize> {
     pub(super) phases: Vec<PairPhase<P, N>>,
-    /// Lane `j`'s state at the start of its current phase (the phase's coordinates).
-    pub(super) cur: [Vec<f64>; N],
-    /// Lane `j`'s state at the end of the last phase it completed.
-    pub(super) end: [Vec<f64>; N],
-    /// Lane `j`'s end time of every phase it completed.
-    pub(super) times: [Vec<f64>; N],
 }
 
-/// How far a lane of the paired run got: the number of phases it completed (the rest it
+/// How far a point of a run on lanes got: the number of phases it completed (the rest it
 /// runs alone), or why it failed.
 pub(super) type LaneEnd = Result<usize, PointFailure>;
 
@@ -312,13 +275,13 @@ impl ModelHalfMap {
             .clone();
         let pairable = matches!(self.method(), Method::Dopri5 | Method::Dop853);
         let pair = (self.paired && pairable).then(|| {
-            self.lanes_workspace(dmax, |dim| {
+            self.lanes_workspace(|dim| {
                 PairSolver::new(self.method(), dim, self.solver_tol())
                     .expect("invariant: DOPRI5 and DOP853 have a pair")
             })
         });
         let quad = (self.lanes() == 4).then(|| {
-            self.lanes_workspace(dmax, |dim| {
+            self.lanes_workspace(|dim| {
                 QuadSolver::new(self.method(), dim, self.solver_tol())
                     .expect("invariant: lanes() is 4 for DOPRI5 and DOP853 only")
             })
@@ -349,10 +312,9 @@ impl ModelHalfMap {
 
 impl ModelHalfMap {
     /// The workspace of `N` points side by side, with the integrator `solver(dim)` of each
-    /// phase, `dim` its state's size, for states of at most `dmax` components.
+    /// phase, `dim` its state's size.
     fn lanes_workspace<P, const N: usize>(
         &self,
-        dmax: usize,
         solver: impl Fn(usize) -> P,
     ) -> PairWorkspace<P, N> {
         let nu = self.n_unknowns();
@@ -373,16 +335,6 @@ impl ModelHalfMap {
                     }),
                 })
                 .collect(),
-            cur: std::array::from_fn(|_| vec![0.0; dmax]),
-            end: std::array::from_fn(|_| Vec::with_capacity(dmax)),
-            times: std::array::from_fn(|_| Vec::with_capacity(self.phases.len())),
         }
-    }
-}
-
-impl<P, const N: usize> PairWorkspace<P, N> {
-    /// Lane `j`'s phase end times, start state and last end state.
-    pub(super) fn lane(&self, j: usize) -> (&[f64], &[f64], &[f64]) {
-        (&self.times[j], &self.cur[j], &self.end[j])
     }
 }
