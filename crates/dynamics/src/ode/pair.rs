@@ -445,6 +445,35 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
         }
     }
 
+    /// The time each lane idles at while stopped (stepping with h = 0 at the state its
+    /// stage vectors hold, where the right-hand side is known to be fine): its own, except
+    /// that a lane stopped before its first step idles at the start of the first lane that
+    /// goes on (`live`), whose start its stage vectors then receive.
+    fn idle_times(&mut self, live: &[bool; N]) -> [f64; N] {
+        let mut t_idle: [f64; N] = std::array::from_fn(|j| self.lanes[j].core.t);
+        if let Some(first) = live.iter().position(|&l| l) {
+            let n = self.lanes[0].core.n;
+            for j in (0..N).filter(|&j| !live[j]) {
+                let (y, k1) = self.work.y_k1();
+                for i in 0..n {
+                    let (yo, k1o) = (y[i].to_array()[first], k1[i].to_array()[first]);
+                    y[i].set_lane(j, yo);
+                    k1[i].set_lane(j, k1o);
+                }
+                t_idle[j] = self.lanes[first].core.t;
+            }
+        }
+        t_idle
+    }
+
+    /// The step controller `ctl[j]` and first step `h[j]` of lane `j`, started towards
+    /// `t_end`.
+    fn arm(&self, j: usize, t_end: f64, ctl: &mut [Control; N], h: &mut [f64; N]) {
+        let c = &self.lanes[j].core;
+        ctl[j] = Control::new(c, &self.config, t_end, W::expo1);
+        h[j] = c.h.min(ctl[j].hmax);
+    }
+
     /// Hands lane `j`'s stop to `refill` until the lane is started on a trajectory that
     /// takes a step (then sets up its controller `ctl[j]` and step `h[j]`) or is left
     /// stopped. Whether the lane goes on.
@@ -472,9 +501,7 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
             match self.start_lane(j, sys, event, t_end) {
                 Some(s) => stop = s,
                 None => {
-                    let c = &self.lanes[j].core;
-                    ctl[j] = Control::new(c, &self.config, t_end, W::expo1);
-                    h[j] = c.h.min(ctl[j].hmax);
+                    self.arm(j, t_end, ctl, h);
                     return true;
                 }
             }
@@ -519,27 +546,10 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
                     &mut refill,
                 );
             } else {
-                let c = &self.lanes[j].core;
-                ctl[j] = Control::new(c, &self.config, t_end, W::expo1);
-                h[j] = c.h.min(ctl[j].hmax);
+                self.arm(j, t_end, &mut ctl, &mut h);
             }
         }
-        // An idle lane steps with h = 0 at the state its stage vectors hold, where the
-        // right-hand side is known to be fine, and at that state's time `t_idle`. A lane that
-        // stops before its first step idles at the start of the first lane that goes on.
-        let mut t_idle: [f64; N] = std::array::from_fn(|j| self.lanes[j].core.t);
-        if let Some(first) = live.iter().position(|&l| l) {
-            let n = self.lanes[0].core.n;
-            for j in (0..N).filter(|&j| !live[j]) {
-                let (y, k1) = self.work.y_k1();
-                for i in 0..n {
-                    let (yo, k1o) = (y[i].to_array()[first], k1[i].to_array()[first]);
-                    y[i].set_lane(j, yo);
-                    k1[i].set_lane(j, k1o);
-                }
-                t_idle[j] = self.lanes[first].core.t;
-            }
-        }
+        let mut t_idle = self.idle_times(&live);
         loop {
             let mut planned = [None; N];
             for j in 0..N {
@@ -619,9 +629,15 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
                 };
                 let c = &mut self.lanes[j].core;
                 let stop = match res {
-                    Err(e) => Some(Err(e)),
+                    Err(e) => {
+                        t_idle[j] = c.t;
+                        Some(Err(e))
+                    }
                     Ok(()) => {
                         finish_accept(c, &ctl[j], &p, hnew, reject);
+                        // The stage vectors now hold the step's end, also after an event
+                        // rewinds the lane's state.
+                        t_idle[j] = c.t;
                         if let Some((index, te)) = locate_event(c, &mut *events[j]) {
                             Some(Ok(Stop::Event { index, t: te }))
                         } else if c.t == t_end {
@@ -632,13 +648,13 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
                         }
                     }
                 };
-                // The stage vectors now hold the step's end, also after an event
-                // rewinds the lane's state (or its start, once refilled).
-                t_idle[j] = c.t;
                 if let Some(stop) = stop {
                     let ev = &mut *events[j];
                     live[j] = self.stopped(j, stop, sys, ev, t_end, &mut ctl, &mut h, &mut refill);
-                    t_idle[j] = self.lanes[j].core.t;
+                    if live[j] {
+                        // Refilled: the stage vectors hold the new start.
+                        t_idle[j] = self.lanes[j].core.t;
+                    }
                 }
             }
         }
