@@ -4,12 +4,14 @@
 //! two- and four-lane right-hand sides must equal its scalar one lane by lane for every
 //! model file.
 
+use std::ops::ControlFlow;
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
     DenseStep, Direction, Dop853, DormandPrince45, DormandPrince45x2, DormandPrince45x4,
     DormandPrince853x2, DormandPrince853x4, EventSet, EventSpec, F64x2, F64x4, IntegrateError,
-    Lane as Refill, OdeSystem, OdeSystem2, OdeSystem4, RhsError, Stats, StepOptions, Stop,
+    Lane as Refill, OdeSystem, OdeSystem2, OdeSystem4, RhsError, Stats, StepObserver, StepOptions,
+    Stop,
 };
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
 
@@ -114,6 +116,7 @@ trait LaneSolver<const N: usize> {
     type Alone: AloneSolver;
     fn build(dim: usize, opts: StepOptions) -> Self;
     fn reset_lane(&mut self, j: usize, t0: f64, y0: &[f64]);
+    fn stop_lane_after(&mut self, j: usize, t: f64);
     fn run<S: OdeSystem2 + OdeSystem4, E: EventSet>(
         &mut self,
         sys: &mut S,
@@ -140,6 +143,7 @@ trait AloneSolver {
         sys: &mut S,
         events: &mut E,
         t_end: f64,
+        obs: &mut impl StepObserver,
     ) -> Result<Stop, IntegrateError>;
     fn state(&self) -> (f64, &[f64]);
     fn stats(&self) -> Stats;
@@ -155,6 +159,9 @@ macro_rules! solvers {
             }
             fn reset_lane(&mut self, j: usize, t0: f64, y0: &[f64]) {
                 self.reset(j, t0, y0).expect("valid start");
+            }
+            fn stop_lane_after(&mut self, j: usize, t: f64) {
+                self.stop_after(j, t);
             }
             fn run<S: OdeSystem2 + OdeSystem4, E: EventSet>(
                 &mut self,
@@ -188,9 +195,10 @@ macro_rules! solvers {
                 sys: &mut S,
                 events: &mut E,
                 t_end: f64,
+                obs: &mut impl StepObserver,
             ) -> Result<Stop, IntegrateError> {
                 self.reset(t0, y0).expect("valid start");
-                self.integrate(sys, events, t_end, &mut ())
+                self.integrate(sys, events, t_end, obs)
             }
             fn state(&self) -> (f64, &[f64]) {
                 <$alone>::state(self)
@@ -233,7 +241,7 @@ where
         .expect("the lanes' right-hand side succeeds");
     for (j, (t0, y0)) in starts.iter().enumerate() {
         let mut alone = L::Alone::build(d, opts.clone());
-        let want = alone.run(*t0, y0, sys, &mut events[j].clone(), t_end);
+        let want = alone.run(*t0, y0, sys, &mut events[j].clone(), t_end, &mut ());
         assert_same_lane(j, (&got[j], lanes.lane(j)), (&want, &alone));
     }
     got
@@ -846,10 +854,28 @@ fn fingerprint(
     out
 }
 
-/// Runs the trajectories `starts` (each with its own events) through `N` lanes of `L`
-/// refilled as they stop, and asserts that each trajectory's end is bit for bit its run
-/// alone.
-fn check_refill<L: LaneSolver<N>, const N: usize>(starts: &[(f64, [f64; 4], usize)], t_end: f64) {
+/// Breaks after the first step that ends beyond `t`.
+struct Beyond(f64);
+
+impl StepObserver for Beyond {
+    fn on_step(&mut self, dense: &DenseStep<'_>) -> ControlFlow<()> {
+        if dense.t_end() > self.0 {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+}
+
+/// Runs the trajectories `starts` (each with its own events, and stopping after its first
+/// step beyond `stop_after[i]`) through `N` lanes of `L` refilled as they stop, and asserts
+/// that each trajectory's end is bit for bit its run alone with an observer that breaks
+/// after that step. Returns how many trajectories that limit stopped.
+fn check_refill<L: LaneSolver<N>, const N: usize>(
+    starts: &[(f64, [f64; 4], usize)],
+    stop_after: &[f64],
+    t_end: f64,
+) -> usize {
     let mut sys = Pendulum { limit: 3.0 };
     let opts = StepOptions::new(1e-9, 1e-9);
     let mut lanes = L::build(4, opts.clone());
@@ -858,6 +884,7 @@ fn check_refill<L: LaneSolver<N>, const N: usize>(starts: &[(f64, [f64; 4], usiz
     for j in 0..N {
         let (t0, y0, k) = starts[j];
         lanes.reset_lane(j, t0, &y0);
+        lanes.stop_lane_after(j, stop_after[j]);
         ev[j].k = k;
         on_lane[j] = j;
     }
@@ -869,6 +896,7 @@ fn check_refill<L: LaneSolver<N>, const N: usize>(starts: &[(f64, [f64; 4], usiz
             if let Some(&(t0, y0, k)) = starts.get(next) {
                 e.k = k;
                 lane.restart(t0, &y0).expect("a valid start");
+                lane.stop_after(stop_after[next]);
                 on_lane[j] = next;
                 next += 1;
             }
@@ -877,10 +905,12 @@ fn check_refill<L: LaneSolver<N>, const N: usize>(starts: &[(f64, [f64; 4], usiz
     assert_eq!(next, starts.len(), "every trajectory started");
     for (i, &(t0, y0, k)) in starts.iter().enumerate() {
         let mut alone = L::Alone::build(4, opts.clone());
-        let stop = alone.run(t0, &y0, &mut sys, &mut Events { k }, t_end);
+        let mut obs = Beyond(stop_after[i]);
+        let stop = alone.run(t0, &y0, &mut sys, &mut Events { k }, t_end, &mut obs);
         let want = fingerprint(&stop, alone.state(), alone.stats(), &alone.dense());
         assert_eq!(got[i], want, "trajectory {i} on {N} lanes");
     }
+    got.iter().filter(|g| g.starts_with("Ok(Observer")).count()
 }
 
 #[test]
@@ -898,8 +928,42 @@ fn refilled_lanes_give_every_trajectory_its_run_alone() {
     }
     starts[4].1[0] = 3.5;
     starts[7].0 = 30.0;
-    check_refill::<DormandPrince45x2, 2>(&starts, 30.0);
-    check_refill::<DormandPrince45x4, 4>(&starts, 30.0);
-    check_refill::<DormandPrince853x2, 2>(&starts, 30.0);
-    check_refill::<DormandPrince853x4, 4>(&starts, 30.0);
+    // Without a time limit, then with one on every third trajectory (0, 3, 6 and 9, each
+    // still swinging 0.7 s after its start), beyond the end time on others, at the start
+    // of the one that fails there, and a microsecond before the stopping event on the
+    // rest (the step that passes the limit meets the event, which then stops the lane).
+    let event_time = |&(t0, y0, k): &(f64, [f64; 4], usize)| {
+        let mut alone = DormandPrince45::new(4, StepOptions::new(1e-9, 1e-9)).expect("valid");
+        alone.reset(t0, &y0).expect("a valid start");
+        match alone.integrate(
+            &mut Pendulum { limit: 3.0 },
+            &mut Events { k },
+            30.0,
+            &mut (),
+        ) {
+            Ok(Stop::Event { t, .. }) => t,
+            other => panic!("trajectory from {t0} s ends {other:?}"),
+        }
+    };
+    let none = vec![f64::INFINITY; starts.len()];
+    let some: Vec<f64> = (0..starts.len())
+        .map(|i| match i % 3 {
+            0 => starts[i].0 + 0.7,
+            1 if i == 4 => 0.0,
+            1 => 40.0,
+            _ => event_time(&starts[i]) - 1e-6,
+        })
+        .collect();
+    for (limits, limited) in [(&none, 0), (&some, 4)] {
+        let stopped = [
+            check_refill::<DormandPrince45x2, 2>(&starts, limits, 30.0),
+            check_refill::<DormandPrince45x4, 4>(&starts, limits, 30.0),
+            check_refill::<DormandPrince853x2, 2>(&starts, limits, 30.0),
+            check_refill::<DormandPrince853x4, 4>(&starts, limits, 30.0),
+        ];
+        assert_eq!(
+            stopped, [limited; 4],
+            "trajectories stopped by their time limit"
+        );
+    }
 }

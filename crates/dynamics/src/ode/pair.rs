@@ -69,6 +69,9 @@ pub(super) struct LaneState {
     /// `HINIT`'s scratch.
     y1: Vec<f64>,
     f1: Vec<f64>,
+    /// The lane stops after its first accepted step that ends beyond this time (s)
+    /// without its stopping event (`Stop::Observer`); infinite after a reset.
+    pub(super) stop_after: f64,
 }
 
 /// The stages of an explicit scheme for `N` lanes, lane `j` of each vector belonging to
@@ -241,7 +244,21 @@ macro_rules! pair_api {
             ///
             #[doc = concat!("If `lane >= ", stringify!($n), "`.")]
             pub fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
+                self.0.lanes[lane].stop_after = f64::INFINITY;
                 self.0.lanes[lane].core.reset(t0, y0)
+            }
+
+            /// Makes lane `lane` stop with [`Stop::Observer`](crate::ode::Stop::Observer)
+            /// after its first accepted step that ends beyond `t` (s) without its stopping
+            #[doc = concat!("event: what [`", stringify!($scalar), "::integrate`] does with an ",
+                "observer that breaks at such a step. Holds until the lane's next reset or ",
+                "restart ([`Lane::stop_after`](crate::ode::Lane::stop_after) sets it again).")]
+            ///
+            /// # Panics
+            ///
+            #[doc = concat!("If `lane >= ", stringify!($n), "`.")]
+            pub fn stop_after(&mut self, lane: usize, t: f64) {
+                self.0.lanes[lane].stop_after = t;
             }
 
             #[doc = concat!("Time (s) and state of lane `lane`, as [`", stringify!($scalar),
@@ -411,6 +428,7 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
             core: Core::new(dim, opts, W::INTERPOLANT)?,
             y1: vec![0.0; dim],
             f1: vec![0.0; dim],
+            stop_after: f64::INFINITY,
         };
         Ok(Self {
             lanes: std::array::from_fn(|_| lane.clone()),
@@ -429,7 +447,9 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
         event: &mut E,
         t_end: f64,
     ) -> Option<Result<Stop, IntegrateError>> {
-        let LaneState { core: c, y1, f1 } = &mut self.lanes[j];
+        let LaneState {
+            core: c, y1, f1, ..
+        } = &mut self.lanes[j];
         match prepare_core(c, sys, t_end, W::HINIT_ORDER, y1, f1) {
             Err(e) => Some(Err(e)),
             Ok(false) => Some(Ok(Stop::Reached { t: t_end })),
@@ -491,7 +511,7 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
     ) -> bool {
         loop {
             let mut lane = Lane {
-                core: &mut self.lanes[j].core,
+                lane: &mut self.lanes[j],
                 restarted: false,
             };
             refill(j, stop, &mut lane, event);
@@ -627,6 +647,7 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
                 let Some((p, _, hnew, reject)) = judged[j] else {
                     continue;
                 };
+                let stop_after = self.lanes[j].stop_after;
                 let c = &mut self.lanes[j].core;
                 let stop = match res {
                     Err(e) => {
@@ -640,6 +661,8 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
                         t_idle[j] = c.t;
                         if let Some((index, te)) = locate_event(c, &mut *events[j]) {
                             Some(Ok(Stop::Event { index, t: te }))
+                        } else if c.t > stop_after {
+                            Some(Ok(Stop::Observer { t: c.t }))
                         } else if c.t == t_end {
                             Some(Ok(Stop::Reached { t: t_end }))
                         } else {
@@ -667,7 +690,7 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
 /// the means to start it on another trajectory.
 #[derive(Debug)]
 pub struct Lane<'a> {
-    core: &'a mut Core,
+    lane: &'a mut LaneState,
     restarted: bool,
 }
 
@@ -675,19 +698,19 @@ impl Lane<'_> {
     /// The lane's time (s) and state where it stopped (at the event, if one stopped it).
     #[must_use]
     pub fn state(&self) -> (f64, &[f64]) {
-        (self.core.t, &self.core.y)
+        (self.lane.core.t, &self.lane.core.y)
     }
 
     /// The lane's counters since its last reset.
     #[must_use]
     pub fn stats(&self) -> Stats {
-        self.core.stats
+        self.lane.core.stats
     }
 
     /// The interpolant of the lane's last accepted step.
     #[must_use]
     pub fn dense(&self) -> DenseStep<'_> {
-        self.core.dense()
+        self.lane.core.dense()
     }
 
     /// Starts the lane on a new trajectory at time `t0` (s) and state `y0`, as the solver's
@@ -698,9 +721,17 @@ impl Lane<'_> {
     ///
     /// As `reset` (then the lane stays stopped unless restarted again).
     pub fn restart(&mut self, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
-        self.core.reset(t0, y0)?;
+        self.lane.stop_after = f64::INFINITY;
+        self.lane.core.reset(t0, y0)?;
         self.restarted = true;
         Ok(())
+    }
+
+    /// Makes the lane's new trajectory (after [`restart`](Self::restart)) stop with
+    /// [`Stop::Observer`] after its first accepted step that ends beyond `t` (s) without its
+    /// stopping event, as the solver's `stop_after` does for a lane it starts.
+    pub fn stop_after(&mut self, t: f64) {
+        self.lane.stop_after = t;
     }
 }
 
