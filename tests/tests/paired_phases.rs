@@ -1,7 +1,8 @@
 //! Multi-phase searches evaluated two points at a time (`HalfMap::eval2`, which integrates
 //! a DOPRI5 search's two points side by side through every phase) give every point bit for
 //! bit what `HalfMap::eval` gives it alone: residuals, crossing times and failures, also when
-//! one point of a pair fails in a phase and the other goes on.
+//! one point of a pair fails in a phase and the other goes on; and a batch of points each
+//! with its own time limit (`HalfMap::eval_many_until`) gives each what `eval_until` gives.
 
 use std::num::NonZeroUsize;
 
@@ -157,5 +158,69 @@ fn a_lane_that_fails_leaves_the_other_to_go_on() {
     assert!(
         phases_seen[0] && phases_seen[1],
         "points failing in the swing and in the flight: {phases_seen:?}"
+    );
+}
+
+#[test]
+fn batches_with_time_limits_equal_each_point_alone_with_its_limit() {
+    // Every point of each case's grid with a limit before its first phase ends, between
+    // its first phase's end and its crossing, just after its crossing, or none, handed to
+    // `eval_many_until` in one batch: each gets what `eval_until` gives it alone.
+    let (mut too_late, mut ok, mut later_phase) = (0, 0, 0);
+    for (file, search, dims) in CASES {
+        let (map, grid) = map_and_grid(file, search, dims, false);
+        let scan = grid.run(&map, Par::Seq, &|_| {}).unwrap();
+        let xs: Vec<&[f64]> = scan
+            .points
+            .iter()
+            .filter(|p| !p.x.is_empty())
+            .map(|p| &p.x[..])
+            .collect();
+        let mut ws = map.workspace();
+        let m = map.n_conditions();
+        let limits: Vec<f64> = xs
+            .iter()
+            .enumerate()
+            .map(|(i, x)| {
+                let mut r = vec![0.0; m];
+                let t = map.eval(x, &mut r, &mut ws).map(|c| c.t);
+                let first = ws.phase_times().first().copied();
+                match (i % 4, t, first) {
+                    (0, _, Some(t0)) => 0.5 * t0,
+                    (1, Ok(t), Some(t0)) if t0 < t => 0.5 * (t0 + t),
+                    (2, Ok(t), _) => t * (1.0 + 1e-9),
+                    _ => f64::INFINITY,
+                }
+            })
+            .collect();
+        let mut bufs = vec![vec![0.0; m]; xs.len()];
+        let mut rs: Vec<&mut [f64]> = bufs.iter_mut().map(|b| &mut b[..]).collect();
+        let got = map.eval_many_until(&xs, &limits, &mut rs, &mut ws);
+        for (i, x) in xs.iter().enumerate() {
+            let mut r = vec![0.0; m];
+            let want = map
+                .eval_until(x, &mut r, &mut ws, limits[i])
+                .map(|c| (r.clone(), c.t));
+            let got = got[i].clone().map(|c| (bufs[i].clone(), c.t));
+            assert_eq!(
+                bits(&got),
+                bits(&want),
+                "{file}.{search}: point {i} at {x:?}, limit {}",
+                limits[i]
+            );
+            match &want {
+                Ok(_) => ok += 1,
+                Err(PointFailure::TooLate { .. }) => {
+                    too_late += 1;
+                    later_phase += usize::from(i % 4 == 1);
+                }
+                Err(_) => {}
+            }
+        }
+    }
+    assert!(
+        ok > 0 && too_late > 0 && later_phase > 0,
+        "points with values ({ok}), stopped by their limit ({too_late}), of those in a later \
+         phase ({later_phase})"
     );
 }

@@ -129,6 +129,16 @@ impl<M: HalfMap> HalfMap for CountingMap<'_, M> {
         self.maps.fetch_add(x.len() as u64, Ordering::Relaxed);
         self.map.eval_many(x, r, ws)
     }
+    fn eval_many_until(
+        &self,
+        x: &[&[f64]],
+        t_limit: &[f64],
+        r: &mut [&mut [f64]],
+        ws: &mut Self::Workspace,
+    ) -> Vec<Result<Crossing, PointFailure>> {
+        self.maps.fetch_add(x.len() as u64, Ordering::Relaxed);
+        self.map.eval_many_until(x, t_limit, r, ws)
+    }
     fn eval_jacobian(
         &self,
         x: &[f64],

@@ -31,6 +31,39 @@ impl PhaseObserver for TimeLimit {
     }
 }
 
+/// `run` with a [`TimeLimit`] at `t_limit` as its observer: `run`'s result, or
+/// [`PointFailure::TooLate`] when the limit stopped it. The observer only reads the steps,
+/// so a run it lets finish is the run without it.
+fn limited(
+    t_limit: f64,
+    run: impl FnOnce(&mut TimeLimit) -> Result<Crossing, PointFailure>,
+) -> Result<Crossing, PointFailure> {
+    let mut limit = TimeLimit {
+        t_limit,
+        passed: false,
+    };
+    match run(&mut limit) {
+        Err(PointFailure::EventNotFound { .. }) if limit.passed => {
+            Err(PointFailure::TooLate { t_limit })
+        }
+        c => c,
+    }
+}
+
+impl ModelHalfMap {
+    /// [`run_rest`](Self::run_rest) that gives up as [`HalfMap::eval_until`] does.
+    pub(super) fn run_rest_until(
+        &self,
+        first: usize,
+        t: f64,
+        x: &[f64],
+        ws: &mut HalfMapWorkspace,
+        t_limit: f64,
+    ) -> Result<Crossing, PointFailure> {
+        limited(t_limit, |obs| self.run_from(first, t, x, ws, obs))
+    }
+}
+
 impl HalfMap for ModelHalfMap {
     type Workspace = HalfMapWorkspace;
 
@@ -68,17 +101,7 @@ impl HalfMap for ModelHalfMap {
         t_limit: f64,
     ) -> Result<Crossing, PointFailure> {
         check_len("r", self.n_conditions(), r.len())?;
-        let mut limit = TimeLimit {
-            t_limit,
-            passed: false,
-        };
-        // The observer only reads the steps, so a run it lets finish is `run`'s.
-        let c = match self.run_traced(x, ws, &mut limit) {
-            Err(PointFailure::EventNotFound { .. }) if limit.passed => {
-                return Err(PointFailure::TooLate { t_limit })
-            }
-            c => c?,
-        };
+        let c = limited(t_limit, |obs| self.run_traced(x, ws, obs))?;
         self.residuals(c.t, x, r, ws)?;
         Ok(c)
     }
@@ -119,7 +142,18 @@ impl HalfMap for ModelHalfMap {
         r: &mut [&mut [f64]],
         ws: &mut HalfMapWorkspace,
     ) -> Vec<Result<Crossing, PointFailure>> {
-        self.eval_lanes(x, r, ws)
+        self.eval_lanes(x, None, r, ws)
+    }
+
+    fn eval_many_until(
+        &self,
+        x: &[&[f64]],
+        t_limit: &[f64],
+        r: &mut [&mut [f64]],
+        ws: &mut HalfMapWorkspace,
+    ) -> Vec<Result<Crossing, PointFailure>> {
+        assert_eq!(x.len(), t_limit.len(), "one limit per point");
+        self.eval_lanes(x, Some(t_limit), r, ws)
     }
 
     fn eval_jacobian(

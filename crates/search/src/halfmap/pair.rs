@@ -36,7 +36,7 @@ impl ModelHalfMap {
         ws: &mut HalfMapWorkspace,
     ) -> [Result<Crossing, PointFailure>; 2] {
         let mut r = r;
-        let out = self.eval_lanes(&x, &mut r, ws);
+        let out = self.eval_lanes(&x, None, &mut r, ws);
         out.try_into().expect("invariant: a result per point")
     }
 
@@ -48,25 +48,35 @@ impl ModelHalfMap {
         ws: &mut HalfMapWorkspace,
     ) -> [Result<Crossing, PointFailure>; 4] {
         let mut r = r;
-        let out = self.eval_lanes(&x, &mut r, ws);
+        let out = self.eval_lanes(&x, None, &mut r, ws);
         out.try_into().expect("invariant: a result per point")
     }
 
-    /// [`HalfMap::eval_many`]: the points on refilled lanes, four of them when the
-    /// workspace has four lanes ([`ModelHalfMap::lanes`]) and there are four points, else
-    /// two ([`stream`](Self::stream)); one at a time for a search without lanes.
+    /// [`HalfMap::eval_many`], or with `t_limit` [`HalfMap::eval_many_until`]: the points
+    /// on refilled lanes, four of them when the workspace has four lanes
+    /// ([`ModelHalfMap::lanes`]) and there are four points, else two
+    /// ([`stream`](Self::stream)); one at a time for a search without lanes.
     ///
     /// # Panics
-    /// If `x` and `r` differ in length.
+    /// If `x` and `r` (and `t_limit`) differ in length.
     pub(super) fn eval_lanes(
         &self,
         x: &[&[f64]],
+        t_limit: Option<&[f64]>,
         r: &mut [&mut [f64]],
         ws: &mut HalfMapWorkspace,
     ) -> Vec<Result<Crossing, PointFailure>> {
         assert_eq!(x.len(), r.len(), "one residual buffer per point");
+        let alone = |i: usize, r: &mut [f64], ws: &mut HalfMapWorkspace| match t_limit {
+            Some(l) => self.eval_until(x[i], r, ws, l[i]),
+            None => self.eval(x[i], r, ws),
+        };
         if x.len() < 2 || !self.fits(r) || ws.pair.is_none() {
-            return x.iter().zip(r).map(|(x, r)| self.eval(x, r, ws)).collect();
+            return r
+                .iter_mut()
+                .enumerate()
+                .map(|(i, r)| alone(i, r, ws))
+                .collect();
         }
         let mut st = std::mem::take(&mut ws.stream);
         let HalfMapWorkspace {
@@ -79,14 +89,14 @@ impl ModelHalfMap {
             ..
         } = ws;
         match (quad.as_mut().filter(|_| x.len() >= 4), pair.as_mut()) {
-            (Some(q), _) => self.stream(x, q, &mut st, phases, buf, grad, cur),
-            (None, Some(p)) => self.stream(x, p, &mut st, phases, buf, grad, cur),
+            (Some(q), _) => self.stream(x, t_limit, q, &mut st, phases, buf, grad, cur),
+            (None, Some(p)) => self.stream(x, t_limit, p, &mut st, phases, buf, grad, cur),
             (None, None) => unreachable!("checked above"),
         }
         let out = (0..x.len())
             .zip(r.iter_mut())
             .map(|(i, r)| match st.ends[i].take() {
-                None => self.eval(x[i], r, ws),
+                None => alone(i, r, ws),
                 Some(end) => {
                     let done = end?;
                     let ph = st.phases;
@@ -103,7 +113,10 @@ impl ModelHalfMap {
                         ws.end.extend_from_slice(&y[..d]);
                     }
                     let t = ws.phase_times.last().copied().unwrap_or(0.0);
-                    let c = self.run_rest(done, t, x[i], ws)?;
+                    let c = match t_limit {
+                        Some(l) => self.run_rest_until(done, t, x[i], ws, l[i])?,
+                        None => self.run_rest(done, t, x[i], ws)?,
+                    };
                     self.residuals(c.t, x[i], r, ws)?;
                     Ok(c)
                 }
@@ -114,12 +127,14 @@ impl ModelHalfMap {
     }
 
     /// Runs the points `x` through the phases on the lanes of `lw`, refilling each lane
-    /// as its point ends a phase, into `st`. A phase with fewer points than lanes is left
-    /// to the points' runs alone (`st.ends` says where each stands).
+    /// as its point ends a phase, into `st`; point `i` stops as
+    /// [`HalfMap::eval_until`] does at `t_limit[i]`. A phase with fewer points than lanes
+    /// is left to the points' runs alone (`st.ends` says where each stands).
     #[allow(clippy::too_many_arguments)]
     fn stream<P: LaneSolver<N>, const N: usize>(
         &self,
         x: &[&[f64]],
+        t_limit: Option<&[f64]>,
         lw: &mut PairWorkspace<P, N>,
         st: &mut Stream,
         phases: &mut [PhaseWorkspace],
@@ -175,7 +190,12 @@ impl ModelHalfMap {
                         continue;
                     };
                     match pp.solver.reset(j, t, &tmp[..d]) {
-                        Ok(()) => on_lane[j] = Some(i),
+                        Ok(()) => {
+                            on_lane[j] = Some(i);
+                            if let Some(l) = t_limit {
+                                pp.solver.stop_after(j, l[i]);
+                            }
+                        }
                         Err(e) => st.ends[i] = Some(Err(e.into())),
                     }
                 }
@@ -197,6 +217,9 @@ impl ModelHalfMap {
                         st.y[i * st.width..][..d].copy_from_slice(&lane.state().1[..d]);
                         Ok(k + 1)
                     }
+                    Ok(Stop::Observer { .. }) => Err(PointFailure::TooLate {
+                        t_limit: t_limit.map_or(f64::INFINITY, |l| l[i]),
+                    }),
                     Ok(_) => Err(PointFailure::EventNotFound { t_max }),
                     Err(e) => Err(e.into()),
                 });
@@ -209,6 +232,9 @@ impl ModelHalfMap {
                     match lane.restart(t, &tmp[..d]) {
                         Ok(()) => {
                             on_lane[j] = Some(i);
+                            if let Some(l) = t_limit {
+                                lane.stop_after(l[i]);
+                            }
                             return;
                         }
                         Err(e) => st.ends[i] = Some(Err(e.into())),

@@ -280,6 +280,32 @@ pub trait HalfMap: Sync {
     ) -> Vec<Result<Crossing, PointFailure>> {
         eval_in_groups(self, x, r, ws)
     }
+    /// [`eval_until`](HalfMap::eval_until) at every point `x[i]` with its limit
+    /// `t_limit[i]`, the residuals into `r[i]`: the results are those of one call each, bit
+    /// for bit (by default those calls, one after the other). Newton's lockstep solves
+    /// ([`Newton::solve_many_joining`](crate::Newton::solve_many_joining)) hand it the
+    /// trial steps of several starts at once. What the workspace holds afterwards is
+    /// unspecified.
+    ///
+    /// # Panics
+    /// If `x`, `t_limit` and `r` differ in length.
+    fn eval_many_until(
+        &self,
+        x: &[&[f64]],
+        t_limit: &[f64],
+        r: &mut [&mut [f64]],
+        ws: &mut Self::Workspace,
+    ) -> Vec<Result<Crossing, PointFailure>> {
+        assert!(
+            x.len() == r.len() && x.len() == t_limit.len(),
+            "one limit and residual buffer per point"
+        );
+        x.iter()
+            .zip(t_limit)
+            .zip(r.iter_mut())
+            .map(|((x, &t), r)| self.eval_until(x, r, ws, t))
+            .collect()
+    }
     /// Residuals and Jacobian `jac` (m×n, row-major).
     ///
     /// # Errors

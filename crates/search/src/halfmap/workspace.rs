@@ -52,6 +52,9 @@ impl PairSolver {
 pub(super) trait LaneSolver<const N: usize> {
     /// Starts lane `lane` at `t0`, `y0`.
     fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError>;
+    /// Makes lane `lane` stop after its first accepted step beyond `t` (s) without its
+    /// event, until its next reset (see `DormandPrince45x2::stop_after`).
+    fn stop_after(&mut self, lane: usize, t: f64);
     /// Integrates every lane to its event or `t_end`, handing each stop to `refill`, which
     /// may start the lane on another point (see `DormandPrince45x2::integrate_refill`);
     /// `None` if an evaluation of all lanes at once failed.
@@ -98,6 +101,13 @@ macro_rules! lane_solver {
                 match self {
                     Self::Dopri5(p) => p.reset(lane, t0, y0),
                     Self::Dop853(p) => p.reset(lane, t0, y0),
+                }
+            }
+
+            fn stop_after(&mut self, lane: usize, t: f64) {
+                match self {
+                    Self::Dopri5(p) => p.stop_after(lane, t),
+                    Self::Dop853(p) => p.stop_after(lane, t),
                 }
             }
 
