@@ -967,3 +967,43 @@ fn refilled_lanes_give_every_trajectory_its_run_alone() {
         );
     }
 }
+
+#[test]
+fn a_lane_left_running_alone_ends_as_its_run_alone() {
+    // One long swing (its third falling crossing) among short ones (their first): once the
+    // short ones stop, the long one runs on alone, and must end as it does alone: at its
+    // event, at a time limit passed before it, at a limit a microsecond before the event
+    // (the step that passes the limit meets the event), or at the end time.
+    let short = |a: f64| (0.0, [a, 0.1, 0.0, 0.0], 1);
+    let long = (0.05, [1.9, 0.1, 0.0, 0.3], 3);
+    let starts = [long, short(0.2), short(0.3), short(0.4)];
+    let event = {
+        let mut alone = DormandPrince45::new(4, StepOptions::new(1e-9, 1e-9)).expect("valid");
+        alone.reset(long.0, &long.1).expect("a valid start");
+        match alone.integrate(
+            &mut Pendulum { limit: 3.0 },
+            &mut Events { k: 3 },
+            30.0,
+            &mut (),
+        ) {
+            Ok(Stop::Event { t, .. }) => t,
+            other => panic!("the long swing ends {other:?}"),
+        }
+    };
+    let inf = f64::INFINITY;
+    for (limit, t_end, limited) in [
+        (inf, 30.0, 0),
+        (0.5 * event, 30.0, 1),
+        (event - 1e-6, 30.0, 0),
+        (inf, 0.8 * event, 0),
+    ] {
+        let limits = [limit, inf, inf, inf];
+        let stopped = [
+            check_refill::<DormandPrince45x2, 2>(&starts[..2], &limits[..2], t_end),
+            check_refill::<DormandPrince45x4, 4>(&starts, &limits, t_end),
+            check_refill::<DormandPrince853x2, 2>(&starts[..2], &limits[..2], t_end),
+            check_refill::<DormandPrince853x4, 4>(&starts, &limits, t_end),
+        ];
+        assert_eq!(stopped, [limited; 4], "limit {limit}, end {t_end}");
+    }
+}

@@ -79,7 +79,8 @@ pair_api!(
 /// [`F64x4`] vectors (one AVX register each when the build targets AVX2, two SSE2 ones
 /// otherwise), each lane with the result it would have alone: [`DormandPrince853x2`]'s
 /// driver and stages on four lanes instead of two. A lane that has stopped idles (steps
-/// with `h = 0` at its last state) until every lane has stopped.
+/// with `h = 0` at its last state) while another runs; the last lane running goes on alone
+/// with the scalar solver.
 ///
 /// ```
 /// use gaitfind_dynamics::ode::{
@@ -147,6 +148,11 @@ pub(super) struct Work853<V> {
 
 impl<V: Lanes<N>, const N: usize> PairStages<N> for Work853<V> {
     type V = V;
+    type Alone = Dop853;
+
+    fn alone(dim: usize, opts: StepOptions, config: DopriConfig) -> Result<Dop853, IntegrateError> {
+        Dop853::with_config(dim, opts, config)
+    }
     const HINIT_ORDER: f64 = 8.0;
     const INTERPOLANT: Interpolant = Interpolant::Dop853;
     const ATTEMPT_RHS: usize = 11;

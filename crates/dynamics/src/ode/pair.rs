@@ -4,7 +4,7 @@ use wide::f64x2;
 
 use super::control::{
     finish_accept, judge_with, locate_event, plan_attempt, prepare_core, Control, Core, Judged,
-    Scheme,
+    Scheme, Stepper,
 };
 use super::dense::DenseStep;
 use super::dense::Interpolant;
@@ -80,6 +80,18 @@ pub(super) struct LaneState {
 pub(super) trait PairStages<const N: usize>: Sized {
     /// The element of the stage vectors.
     type V: Lanes<N>;
+    /// The scalar solver of the scheme, which takes over a lane left running alone.
+    type Alone: Scheme + std::fmt::Debug + Clone;
+    /// The scalar solver for systems of dimension `dim` with `opts` and `config`.
+    ///
+    /// # Errors
+    ///
+    /// As the scalar solver's `with_config`.
+    fn alone(
+        dim: usize,
+        opts: StepOptions,
+        config: DopriConfig,
+    ) -> Result<Self::Alone, IntegrateError>;
     /// `HINIT`'s order.
     const HINIT_ORDER: f64;
     /// The dense output's form.
@@ -124,10 +136,13 @@ pub(super) trait PairStages<const N: usize>: Sized {
 /// `N` integrations of one system by the scheme of `W`, in lockstep (see
 /// [`DormandPrince45x2`]).
 #[derive(Debug, Clone)]
-pub(super) struct Pair<W, const N: usize> {
+pub(super) struct Pair<W: PairStages<N>, const N: usize> {
     pub(super) lanes: [LaneState; N],
     config: DopriConfig,
     work: W,
+    /// The scalar solver that runs a lane once every other lane has stopped
+    /// ([`Pair::finish_alone`]); its state is the lane's only while it does.
+    alone: W::Alone,
 }
 
 /// Two [`DormandPrince45`] integrations of the same system advanced together in the two
@@ -152,8 +167,10 @@ pub(super) struct Pair<W, const N: usize> {
 /// - the initial derivative and `HINIT` use the system's scalar [`OdeSystem::rhs`], as
 ///   there.
 ///
-/// A lane that has stopped idles, stepping with `h = 0` at its last state, until the other
-/// stops.
+/// A lane that has stopped idles, stepping with `h = 0` at its last state, while another
+/// lane runs; a lane left running alone goes on with the scalar solver from its state (the
+/// same steps, without the idle lane's cost), before a step, not between the attempts of
+/// one.
 ///
 /// ```
 /// use gaitfind_dynamics::ode::{
@@ -350,7 +367,8 @@ pair_api!(
 /// Four trajectories of one system advanced side by side by `DOPRI5` (the SIMD lanes of
 /// [`F64x4`]), each lane with the result it would have alone: [`DormandPrince45x2`]'s
 /// driver and stages on four lanes instead of two. A lane that has stopped idles (steps
-/// with `h = 0` at its last state) until every lane has stopped.
+/// with `h = 0` at its last state) while another runs; the last lane running goes on alone
+/// with the scalar solver.
 ///
 /// ```
 /// use gaitfind_dynamics::ode::{
@@ -424,6 +442,7 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
     ) -> Result<Self, IntegrateError> {
         let config = config.unwrap_or_else(W::default_config);
         config.validate()?;
+        let opts_alone = opts.clone();
         let lane = LaneState {
             core: Core::new(dim, opts, W::INTERPOLANT)?,
             y1: vec![0.0; dim],
@@ -432,6 +451,7 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
         };
         Ok(Self {
             lanes: std::array::from_fn(|_| lane.clone()),
+            alone: W::alone(dim, opts_alone, config)?,
             config,
             work: W::new(dim),
         })
@@ -528,6 +548,37 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
         }
     }
 
+    /// Runs lane `j`, whose next step starts afresh from its state, to its stop with the
+    /// scalar solver of the scheme (the same steps, bit for bit, at the cost of one
+    /// trajectory instead of `N` lanes' of which the others idle).
+    fn finish_alone<S: RhsLanes<W::V, N>, E: EventSet>(
+        &mut self,
+        j: usize,
+        sys: &mut S,
+        event: &mut E,
+        t_end: f64,
+    ) -> Result<Stop, IntegrateError> {
+        let stop_after = self.lanes[j].stop_after;
+        std::mem::swap(&mut self.lanes[j].core, self.alone.core_mut());
+        let stop = loop {
+            if let Err(e) = self.alone.accepted_step(sys, t_end) {
+                break Err(e);
+            }
+            let c = self.alone.core_mut();
+            if let Some((index, te)) = locate_event(c, event) {
+                break Ok(Stop::Event { index, t: te });
+            }
+            if c.t > stop_after {
+                break Ok(Stop::Observer { t: c.t });
+            }
+            if c.t == t_end {
+                break Ok(Stop::Reached { t: t_end });
+            }
+        };
+        std::mem::swap(&mut self.lanes[j].core, self.alone.core_mut());
+        stop
+    }
+
     /// The paired solver's `integrate` (see [`DormandPrince45x2::integrate`]).
     pub(super) fn integrate<S: RhsLanes<W::V, N>, E: EventSet>(
         &mut self,
@@ -554,23 +605,24 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
         let mut h: [f64; N] = std::array::from_fn(|j| self.lanes[j].core.h.min(ctl[j].hmax));
         let mut live = [true; N];
         for j in 0..N {
-            if let Some(stop) = self.start_lane(j, sys, &mut *events[j], t_end) {
-                live[j] = self.stopped(
-                    j,
-                    stop,
-                    sys,
-                    &mut *events[j],
-                    t_end,
-                    &mut ctl,
-                    &mut h,
-                    &mut refill,
-                );
+            let ev = &mut *events[j];
+            if let Some(stop) = self.start_lane(j, sys, ev, t_end) {
+                live[j] = self.stopped(j, stop, sys, ev, t_end, &mut ctl, &mut h, &mut refill);
             } else {
                 self.arm(j, t_end, &mut ctl, &mut h);
             }
         }
         let mut t_idle = self.idle_times(&live);
+        let mut fresh = [true; N];
         loop {
+            if let Some(j) = lone(&live, &fresh) {
+                let stop = self.finish_alone(j, sys, &mut *events[j], t_end);
+                let ev = &mut *events[j];
+                live[j] = self.stopped(j, stop, sys, ev, t_end, &mut ctl, &mut h, &mut refill);
+                // Restarted, the lane's stage vectors hold its new start.
+                t_idle[j] = self.lanes[j].core.t;
+                continue;
+            }
             let mut planned = [None; N];
             for j in 0..N {
                 while live[j] {
@@ -628,8 +680,9 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
                 let c = &mut self.lanes[j].core;
                 c.stats.n_rhs += W::ATTEMPT_RHS;
                 let inv = ctl[j].safety() * fac[j];
+                fresh[j] = true;
                 match judge_with(c, &ctl[j], &p, err_sq[j], ln_err[j], inv, t_end) {
-                    Judged::Reject { h: h_next } => h[j] = h_next,
+                    Judged::Reject { h: h_next } => (h[j], fresh[j]) = (h_next, false),
                     Judged::Accept {
                         t_new,
                         hnew,
@@ -682,6 +735,16 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
             }
         }
         Some(())
+    }
+}
+
+/// The lane left running alone, if one is and its next step starts afresh from its state
+/// (`fresh`: not after a rejected attempt), so that it can go on with the scalar solver.
+fn lone<const N: usize>(live: &[bool; N], fresh: &[bool; N]) -> Option<usize> {
+    let mut running = (0..N).filter(|&j| live[j]);
+    match (running.next(), running.next()) {
+        (Some(j), None) if fresh[j] => Some(j),
+        _ => None,
     }
 }
 
@@ -753,6 +816,15 @@ pub(super) struct Work45<V> {
 
 impl<V: Lanes<N>, const N: usize> PairStages<N> for Work45<V> {
     type V = V;
+    type Alone = DormandPrince45;
+
+    fn alone(
+        dim: usize,
+        opts: StepOptions,
+        config: DopriConfig,
+    ) -> Result<DormandPrince45, IntegrateError> {
+        DormandPrince45::with_config(dim, opts, config)
+    }
     const HINIT_ORDER: f64 = 5.0;
     const INTERPOLANT: Interpolant = Interpolant::Dopri5;
     const ATTEMPT_RHS: usize = 6;
