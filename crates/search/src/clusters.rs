@@ -16,6 +16,8 @@
 //! (never of the order in which threads finish), so the shards of a scan, merged, give the
 //! solves of an unsharded run.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use rayon::prelude::*;
 
 use crate::error::SearchError;
@@ -67,8 +69,9 @@ pub fn cell_clusters(grid: &GridScan, bases: &[usize]) -> Vec<Vec<usize>> {
 /// Newton from the sign-change cells `cells` (`(base, start)` in grid order, the starts
 /// in grid coordinates), a cluster ([`cell_clusters`]) at a time: each cluster solves its
 /// cells in grid order in batches (one cell in each of the first two, then twice as many
-/// each time), through `solve` (which solves cell `i`, an index into `cells`, with one
-/// thread's `workspace`, given the roots known so far), until it is settled: one of its
+/// each time), through `solve` (which solves every cell that a [`Cells`] queue hands it,
+/// indices into `cells`, with one thread's `workspace`, given the roots known so far; see
+/// [`one_by_one`] for a `solve` of one cell at a time), until it is settled: one of its
 /// solves converged to a point within one cell spacing of the cluster's cells on every
 /// axis. Returns each cell's solve, `None` for the cells left out.
 ///
@@ -89,7 +92,9 @@ pub fn solve_clustered<W, E>(
     par: Par,
     mut known: KnownRoots,
     workspace: impl Fn() -> W + Sync + Send,
-    solve: impl Fn(usize, &mut W, &KnownRoots) -> Result<NewtonReport, E> + Sync + Send,
+    solve: impl Fn(&mut Cells<'_>, &mut W, &KnownRoots) -> Result<Vec<(usize, NewtonReport)>, E>
+        + Sync
+        + Send,
 ) -> Result<Vec<Option<NewtonReport>>, E>
 where
     E: Send + From<SearchError>,
@@ -131,24 +136,42 @@ where
             if take.is_empty() {
                 return Ok(());
             }
-            let run = |&(_, i): &(usize, usize), ws: &mut W| solve(i, ws, &known);
-            let solved: Vec<NewtonReport> = if par == Par::Seq {
-                let mut ws = workspace();
-                take.iter()
-                    .map(|t| run(t, &mut ws))
-                    .collect::<Result<_, E>>()?
+            // Each thread solves from one queue of the round's cells, `width` at a time.
+            let threads = if par == Par::Seq {
+                1
             } else {
-                take.par_iter()
-                    .map_init(&workspace, |ws, t| run(t, ws))
+                rayon::current_num_threads()
+            };
+            let width = take.len().div_ceil(2 * threads).clamp(1, LOCKSTEP_WIDTH);
+            let next = AtomicUsize::new(0);
+            let run = |ws: &mut W| {
+                let mut q = Cells {
+                    take: &take,
+                    next: &next,
+                    width,
+                };
+                solve(&mut q, ws, &known)
+            };
+            let solved: Vec<Vec<(usize, NewtonReport)>> = if par == Par::Seq {
+                vec![run(&mut workspace())?]
+            } else {
+                (0..threads)
+                    .into_par_iter()
+                    .map_init(&workspace, |ws, _| run(ws))
                     .collect::<Result<_, E>>()?
             };
-            for ((c, i), nr) in take.into_iter().zip(solved) {
+            for (i, nr) in solved.into_iter().flatten() {
+                out[i] = Some(nr);
+            }
+            for (c, i) in take {
+                let nr = out[i]
+                    .as_ref()
+                    .expect("invariant: every cell handed out is solved");
                 let cl = &mut clusters[c];
                 if nr.converged() && cl.contains(&nr.x) {
                     cl.settled = true;
                 }
-                known.push(&nr);
-                out[i] = Some(nr);
+                known.push(nr);
             }
         }
     };
@@ -157,6 +180,54 @@ where
         Par::Threads(t) => thread_pool(t)?.install(rounds)?,
     }
     Ok(out)
+}
+
+/// The most solves one thread of [`solve_clustered`] runs side by side.
+const LOCKSTEP_WIDTH: usize = 16;
+
+/// The queue of a round's cells that the threads of [`solve_clustered`] share: each
+/// `next()` hands out a cell not yet handed out (an index into the cells).
+#[derive(Debug)]
+pub struct Cells<'a> {
+    take: &'a [(usize, usize)],
+    next: &'a AtomicUsize,
+    width: usize,
+}
+
+impl<'a> Cells<'a> {
+    /// A queue of the cells `take` (`(cluster, cell)`), from `next` on, `width` of them at
+    /// a time.
+    pub(crate) fn new(take: &'a [(usize, usize)], next: &'a AtomicUsize, width: usize) -> Self {
+        Self { take, next, width }
+    }
+
+    /// How many of its cells a thread should solve side by side
+    /// ([`Newton::solve_many_joining`](crate::Newton::solve_many_joining)): enough for the
+    /// lanes of a paired map, few enough that the threads share the round evenly.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+}
+
+impl Iterator for Cells<'_> {
+    type Item = usize;
+    fn next(&mut self) -> Option<usize> {
+        let k = self.next.fetch_add(1, Ordering::Relaxed);
+        self.take.get(k).map(|&(_, i)| i)
+    }
+}
+
+/// A `solve` for [`solve_clustered`] and [`solve_cells`](crate::solve_cells) from one
+/// that solves a single cell: the cells a queue hands out, one after the other.
+pub fn one_by_one<W, E>(
+    solve: impl Fn(usize, &mut W, &KnownRoots) -> Result<NewtonReport, E> + Sync + Send,
+) -> impl Fn(&mut Cells<'_>, &mut W, &KnownRoots) -> Result<Vec<(usize, NewtonReport)>, E> + Sync + Send
+{
+    move |cells, ws, known| {
+        cells
+            .map(|i| solve(i, ws, known).map(|nr| (i, nr)))
+            .collect()
+    }
 }
 
 /// A cluster of cells being solved ([`solve_clustered`]).
@@ -256,7 +327,7 @@ impl<WF, SF> Batch<'_, WF, SF> {
 mod tests {
     use std::sync::Mutex;
 
-    use super::{cell_clusters, solve_clustered};
+    use super::{cell_clusters, one_by_one, solve_clustered};
     use crate::error::SearchError;
     use crate::newton::{KnownRoots, Newton, NewtonReport, NewtonStatus};
     use crate::report::{cell_starts, distinct, solve_starts};
@@ -294,10 +365,10 @@ mod tests {
             Par::Seq,
             KnownRoots::default(),
             || (),
-            |i, ws, _| {
+            one_by_one(|i, ws: &mut (), _| {
                 asked.lock().unwrap().push(i);
                 Ok::<_, SearchError>(Newton::default().solve(&map, &cells[i].1, ws))
-            },
+            }),
         )
         .unwrap();
         // The first cell of each cluster, each converging inside its cluster.
@@ -347,10 +418,10 @@ mod tests {
             Par::Seq,
             KnownRoots::default(),
             || (),
-            |i, _: &mut (), _| {
+            one_by_one(|i, _: &mut (), _| {
                 asked.lock().unwrap().push(i);
                 Ok::<_, SearchError>(answer(i))
-            },
+            }),
         )
         .unwrap();
         // Batches [0], [1], [2, 3]: the third settles the cluster.
@@ -362,7 +433,7 @@ mod tests {
             Par::Threads(std::num::NonZeroUsize::new(2).unwrap()),
             KnownRoots::default(),
             || (),
-            |i, _: &mut (), _| Ok::<_, SearchError>(answer(i)),
+            one_by_one(|i, _: &mut (), _| Ok::<_, SearchError>(answer(i))),
         )
         .unwrap();
         assert_eq!(two, solves);
@@ -396,10 +467,13 @@ mod tests {
                 par,
                 KnownRoots::new(vec![None, None], 1e-7),
                 || (),
-                |i, ws, known| {
-                    Ok::<_, SearchError>(Newton::default().solve_joining(
+                |q, ws, known| {
+                    let width = q.width();
+                    let mut starts = q.map(|i| (i, &cells[i].1[..]));
+                    Ok::<_, SearchError>(Newton::default().solve_many_joining(
                         &map,
-                        &cells[i].1,
+                        &mut starts,
+                        width,
                         ws,
                         known,
                     ))

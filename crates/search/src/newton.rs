@@ -28,7 +28,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::halfmap::{HalfMap, PointFailure};
+use crate::halfmap::{Crossing, HalfMap, PointFailure};
 
 /// How a Newton solve ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -432,111 +432,260 @@ impl Newton {
         min_iter: usize,
         known: Option<&KnownRoots>,
     ) -> NewtonReport {
-        let n = map.n_unknowns();
-        let m = map.n_conditions();
-        let mut x = x0.to_vec();
-        let mut r = vec![0.0; m];
-        let mut jac = vec![0.0; m * n];
-        let mut trial = vec![0.0; n];
-        let mut rt = vec![0.0; m];
-        let mut iterations = 0;
-        let mut last_lambda = 1.0;
-        let mut creep = 0usize;
-        let report = |x: Vec<f64>, r: Vec<f64>, it, status| NewtonReport {
-            residual_norm: norm(&r),
-            x,
-            residual: r,
-            iterations: it,
-            status,
-        };
-        if let Some(j) = known.and_then(|k| k.joined(&x)) {
-            return j;
-        }
-        // Residuals come from the plain map (the scan's numbers); the variational run, whose
-        // step sequence differs slightly, supplies only the Jacobian.
-        // The section time of the iterate, which bounds its trials'.
-        let mut t_x = match map.eval(&x, &mut r, ws) {
-            Ok(c) => c.t,
-            Err(e) => return report(x, r, 0, NewtonStatus::PointFailed(e)),
-        };
+        let mut s = Solve::new(map, x0, min_iter);
+        let mut end = s.begin(known);
         loop {
-            let rn = norm(&r);
-            let forced = iterations < min_iter;
-            if rn < self.tol && !forced {
-                return report(x, r, iterations, NewtonStatus::Converged);
+            if let Some(report) = end {
+                return report;
             }
-            if iterations >= self.max_iter {
-                return report(x, r, iterations, NewtonStatus::MaxIterations);
-            }
-            if let Err(e) = map.eval_jacobian(&x, &mut rt, &mut jac, ws) {
-                return report(x, r, iterations, NewtonStatus::PointFailed(e));
-            }
-            iterations += 1;
-            let j = DMatrix::from_row_slice(m, n, &jac);
-            let rv = DVector::from_column_slice(&r);
-            let dx = if m == n {
-                j.lu().solve(&(-&rv))
+            let ev = if s.t_limit.is_finite() {
+                map.eval_until(&s.trial, &mut s.rt, ws, s.t_limit)
             } else {
-                let jjt = &j * j.transpose();
-                jjt.lu().solve(&(-&rv)).map(|y| j.transpose() * y)
+                map.eval(&s.trial, &mut s.rt, ws)
             };
-            let Some(dx) = dx.filter(|d| d.iter().all(|v| v.is_finite())) else {
-                return report(x, r, iterations, NewtonStatus::SingularJacobian);
-            };
-            // A start creeping along a discontinuity (its last CREEP_RUN steps accepted
-            // at CREEP_DAMPING or less) starts at `damping_growth` times its last damping;
-            // any other starts at the full step.
-            let creeping = creep >= CREEP_RUN;
-            let mut lambda = if creeping {
-                (self.damping_growth * last_lambda).min(1.0)
-            } else {
-                1.0
-            };
-            let mut accepted = false;
-            while lambda >= MIN_DAMPING {
-                for i in 0..n {
-                    trial[i] = x[i] + lambda * dx[i];
+            end = s.advance(self, map, ws, known, ev);
+        }
+    }
+
+    /// [`solve_joining`](Self::solve_joining) from every start that `starts` hands out
+    /// (each with an index of the caller's), `width` solves at a time in lockstep: each
+    /// round hands the pending evaluation of every solve (its start, or its next trial
+    /// step) to the map at once ([`HalfMap::eval_many_until`], which a paired map
+    /// integrates on refilled lanes), and a solve that ends makes room for the next start.
+    /// Each report, returned with its start's index in the order the solves end, is that
+    /// of [`solve_joining`](Self::solve_joining) from its start, bit for bit.
+    pub fn solve_many_joining<M: HalfMap>(
+        &self,
+        map: &M,
+        starts: &mut dyn Iterator<Item = (usize, &[f64])>,
+        width: usize,
+        ws: &mut M::Workspace,
+        known: &KnownRoots,
+    ) -> Vec<(usize, NewtonReport)> {
+        let known = (!known.is_empty()).then_some(known);
+        let mut out = Vec::new();
+        let mut active: Vec<(usize, Solve)> = Vec::new();
+        let mut r: Vec<Vec<f64>> = Vec::new();
+        loop {
+            while active.len() < width.max(1) {
+                let Some((i, x0)) = starts.next() else { break };
+                let mut s = Solve::new(map, x0, 0);
+                match s.begin(known) {
+                    Some(report) => out.push((i, report)),
+                    None => active.push((i, s)),
                 }
-                let bound = if forced && rn < self.tol {
-                    self.tol
-                } else {
-                    (1.0 - 1e-4 * lambda) * rn
-                };
-                let t_limit = self.trial_time_factor * t_x;
-                let ev = if t_limit.is_finite() {
-                    map.eval_until(&trial, &mut rt, ws, t_limit)
-                } else {
-                    map.eval(&trial, &mut rt, ws)
-                };
-                if let Ok(c) = ev {
-                    if norm(&rt) < bound {
-                        t_x = c.t;
-                        accepted = true;
-                        break;
+            }
+            if active.is_empty() {
+                return out;
+            }
+            let x: Vec<&[f64]> = active.iter().map(|(_, s)| &s.trial[..]).collect();
+            let limits: Vec<f64> = active.iter().map(|(_, s)| s.t_limit).collect();
+            // Zeroed as a solve's buffer is before its start is evaluated.
+            r.resize_with(active.len(), || vec![0.0; map.n_conditions()]);
+            r.iter_mut().for_each(|v| v.fill(0.0));
+            let mut rs: Vec<&mut [f64]> = r.iter_mut().map(|v| &mut v[..]).collect();
+            let evs = map.eval_many_until(&x, &limits, &mut rs, ws);
+            let mut k = 0;
+            let mut evs = evs.into_iter();
+            active.retain_mut(|(i, s)| {
+                let ev = evs.next().expect("invariant: a result per solve");
+                s.rt.copy_from_slice(&r[k]);
+                k += 1;
+                match s.advance(self, map, ws, known, ev) {
+                    Some(report) => {
+                        out.push((*i, report));
+                        false
                     }
+                    None => true,
                 }
-                lambda *= 0.5;
-            }
-            if !accepted {
-                let status = if rn < self.floor_factor * self.tol && !forced {
-                    NewtonStatus::AtFloor
-                } else {
-                    NewtonStatus::Stalled
-                };
-                return report(x, r, iterations, status);
-            }
-            last_lambda = lambda;
-            creep = if lambda <= CREEP_DAMPING {
-                creep + 1
-            } else {
-                0
+            });
+        }
+    }
+}
+
+/// One damped Newton solve as a sequence of evaluations: the point `trial` with its time
+/// limit `t_limit` (infinite for the start) is evaluated into `rt` by the caller, and
+/// [`advance`](Self::advance) takes the result and sets up the next evaluation, or ends
+/// the solve. [`Newton::solve`] runs one to its end; [`Newton::solve_many_joining`] runs
+/// several in lockstep.
+struct Solve {
+    n: usize,
+    m: usize,
+    min_iter: usize,
+    /// The iterate and its residuals.
+    x: Vec<f64>,
+    r: Vec<f64>,
+    jac: Vec<f64>,
+    /// The point to evaluate next, its time limit, and the buffer for its residuals.
+    trial: Vec<f64>,
+    t_limit: f64,
+    rt: Vec<f64>,
+    /// The Newton step at the iterate, its damping and the bound on the trial's ‖r‖∞.
+    dx: Vec<f64>,
+    lambda: f64,
+    bound: f64,
+    /// ‖r‖∞ at the iterate, and whether this step is one taken only for `min_iter`.
+    rn: f64,
+    forced: bool,
+    iterations: usize,
+    last_lambda: f64,
+    creep: usize,
+    /// The section time of the iterate, which bounds its trials'; `None` until the start
+    /// has been evaluated.
+    t_x: Option<f64>,
+}
+
+impl Solve {
+    fn new<M: HalfMap>(map: &M, x0: &[f64], min_iter: usize) -> Self {
+        let (n, m) = (map.n_unknowns(), map.n_conditions());
+        Self {
+            n,
+            m,
+            min_iter,
+            x: x0.to_vec(),
+            r: vec![0.0; m],
+            jac: vec![0.0; m * n],
+            trial: x0.to_vec(),
+            t_limit: f64::INFINITY,
+            rt: vec![0.0; m],
+            dx: vec![0.0; n],
+            lambda: 1.0,
+            bound: 0.0,
+            rn: 0.0,
+            forced: false,
+            iterations: 0,
+            last_lambda: 1.0,
+            creep: 0,
+            t_x: None,
+        }
+    }
+
+    fn report(&self, status: NewtonStatus) -> NewtonReport {
+        NewtonReport {
+            residual_norm: norm(&self.r),
+            x: self.x.clone(),
+            residual: self.r.clone(),
+            iterations: self.iterations,
+            status,
+        }
+    }
+
+    /// The report of the known root the start lies at, if it does; else the start is the
+    /// first evaluation.
+    fn begin(&mut self, known: Option<&KnownRoots>) -> Option<NewtonReport> {
+        known.and_then(|k| k.joined(&self.x))
+    }
+
+    /// Takes the result `ev` of the pending evaluation (residuals in `rt`) and sets up the
+    /// next one, or returns the solve's report.
+    fn advance<M: HalfMap>(
+        &mut self,
+        newton: &Newton,
+        map: &M,
+        ws: &mut M::Workspace,
+        known: Option<&KnownRoots>,
+        ev: Result<Crossing, PointFailure>,
+    ) -> Option<NewtonReport> {
+        let Some(t_x) = self.t_x else {
+            // Residuals come from the plain map (the scan's numbers); the variational
+            // run, whose step sequence differs slightly, supplies only the Jacobian.
+            self.r.copy_from_slice(&self.rt);
+            return match ev {
+                Ok(c) => {
+                    self.t_x = Some(c.t);
+                    self.step(newton, map, ws)
+                }
+                Err(e) => Some(self.report(NewtonStatus::PointFailed(e))),
             };
-            x.copy_from_slice(&trial);
-            r.copy_from_slice(&rt);
-            if let Some(j) = known.and_then(|k| k.joined(&x)) {
-                return j;
+        };
+        match ev {
+            Ok(c) if norm(&self.rt) < self.bound => {
+                self.t_x = Some(c.t);
+                self.last_lambda = self.lambda;
+                self.creep = if self.lambda <= CREEP_DAMPING {
+                    self.creep + 1
+                } else {
+                    0
+                };
+                self.x.copy_from_slice(&self.trial);
+                self.r.copy_from_slice(&self.rt);
+                if let Some(j) = known.and_then(|k| k.joined(&self.x)) {
+                    return Some(j);
+                }
+                self.step(newton, map, ws)
+            }
+            _ => {
+                self.lambda *= 0.5;
+                self.try_lambda(newton, t_x)
             }
         }
+    }
+
+    /// At a new iterate: its report if it ends the solve, else the Newton step and its
+    /// first trial.
+    fn step<M: HalfMap>(
+        &mut self,
+        newton: &Newton,
+        map: &M,
+        ws: &mut M::Workspace,
+    ) -> Option<NewtonReport> {
+        let (n, m) = (self.n, self.m);
+        self.rn = norm(&self.r);
+        self.forced = self.iterations < self.min_iter;
+        if self.rn < newton.tol && !self.forced {
+            return Some(self.report(NewtonStatus::Converged));
+        }
+        if self.iterations >= newton.max_iter {
+            return Some(self.report(NewtonStatus::MaxIterations));
+        }
+        if let Err(e) = map.eval_jacobian(&self.x, &mut self.rt, &mut self.jac, ws) {
+            return Some(self.report(NewtonStatus::PointFailed(e)));
+        }
+        self.iterations += 1;
+        let j = DMatrix::from_row_slice(m, n, &self.jac);
+        let rv = DVector::from_column_slice(&self.r);
+        let dx = if m == n {
+            j.lu().solve(&(-&rv))
+        } else {
+            let jjt = &j * j.transpose();
+            jjt.lu().solve(&(-&rv)).map(|y| j.transpose() * y)
+        };
+        let Some(dx) = dx.filter(|d| d.iter().all(|v| v.is_finite())) else {
+            return Some(self.report(NewtonStatus::SingularJacobian));
+        };
+        self.dx.copy_from_slice(dx.as_slice());
+        // A start creeping along a discontinuity (its last CREEP_RUN steps accepted at
+        // CREEP_DAMPING or less) starts at `damping_growth` times its last damping; any
+        // other starts at the full step.
+        self.lambda = if self.creep >= CREEP_RUN {
+            (newton.damping_growth * self.last_lambda).min(1.0)
+        } else {
+            1.0
+        };
+        let t_x = self.t_x.expect("invariant: the start was evaluated");
+        self.try_lambda(newton, t_x)
+    }
+
+    /// The trial at the current damping, or the end of a solve whose damping is spent.
+    fn try_lambda(&mut self, newton: &Newton, t_x: f64) -> Option<NewtonReport> {
+        if self.lambda < MIN_DAMPING {
+            let status = if self.rn < newton.floor_factor * newton.tol && !self.forced {
+                NewtonStatus::AtFloor
+            } else {
+                NewtonStatus::Stalled
+            };
+            return Some(self.report(status));
+        }
+        for i in 0..self.n {
+            self.trial[i] = self.x[i] + self.lambda * self.dx[i];
+        }
+        self.bound = if self.forced && self.rn < newton.tol {
+            newton.tol
+        } else {
+            (1.0 - 1e-4 * self.lambda) * self.rn
+        };
+        self.t_limit = newton.trial_time_factor * t_x;
+        None
     }
 }
 

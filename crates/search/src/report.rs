@@ -2,12 +2,13 @@
 //! the per-gait report.
 
 use std::ops::ControlFlow;
+use std::sync::atomic::AtomicUsize;
 use std::time::Instant;
 
 use gaitfind_dynamics::ode::{DenseStep, StepObserver};
 use rayon::prelude::*;
 
-use crate::clusters::{solve_clustered, solve_every};
+use crate::clusters::{solve_clustered, solve_every, Cells};
 use crate::error::SearchError;
 use crate::halfmap::{HalfMap, ModelHalfMap};
 use crate::newton::{same, KnownRoots, Newton, NewtonReport};
@@ -670,10 +671,13 @@ pub fn search_with(
                 opts.par,
                 opts.join_tol(),
                 || Box::new(counted.workspace()),
-                |i, ws, known| {
-                    Ok::<_, SearchError>(opts.newton.solve_joining(
+                |q, ws, known| {
+                    let width = q.width();
+                    let mut starts = q.map(|i| (i, &cells[i].1[..]));
+                    Ok::<_, SearchError>(opts.newton.solve_many_joining(
                         &counted,
-                        &cells[i].1,
+                        &mut starts,
+                        width,
                         ws,
                         known,
                     ))
@@ -793,9 +797,11 @@ pub fn cell_starts<M: HalfMap>(map: &M, cells: &[SeedCell]) -> Vec<(usize, Vec<f
 /// unknowns) on a grid of the unknowns, cluster by cluster of neighbouring cells
 /// ([`solve_clustered`], the clusters side by side, in rounds), leaving out the cells of a
 /// cluster whose root another of its cells has found; otherwise from every cell. `solve`
-/// solves cell `i` (an index into `cells`) with one thread's `workspace`, given the roots
-/// that earlier rounds converged to (joined within `join_tol`, relative; empty on the
-/// second path, and always when `join_tol` is `None`); `par` says how many threads.
+/// solves every cell (an index into `cells`) that the queue [`Cells`] hands it, with one
+/// thread's `workspace`, given the roots that earlier rounds converged to (joined within
+/// `join_tol`, relative; empty on the second path, and always when `join_tol` is `None`):
+/// side by side, as [`Newton::solve_many_joining`] does, or one by one
+/// ([`one_by_one`](crate::clusters::one_by_one)); `par` says how many threads.
 /// Returns the starts solved from and their solves, in grid order; which cells are solved,
 /// and their solves, do not depend on `par`.
 ///
@@ -808,7 +814,9 @@ pub fn solve_cells<W, E>(
     par: Par,
     join_tol: Option<f64>,
     workspace: impl Fn() -> W + Sync + Send,
-    solve: impl Fn(usize, &mut W, &KnownRoots) -> Result<NewtonReport, E> + Sync + Send,
+    solve: impl Fn(&mut Cells<'_>, &mut W, &KnownRoots) -> Result<Vec<(usize, NewtonReport)>, E>
+        + Sync
+        + Send,
 ) -> Result<(Vec<Vec<f64>>, Vec<NewtonReport>), E>
 where
     E: Send + From<SearchError>,
@@ -821,13 +829,19 @@ where
             let known = KnownRoots::new(periods(map), tol);
             solve_clustered(grid, cells, par, known, workspace, solve)?
         }
-        (true, None) => solve_clustered(grid, cells, par, none, workspace, |i, ws, _| {
-            solve(i, ws, &KnownRoots::default())
+        (true, None) => solve_clustered(grid, cells, par, none, workspace, |q, ws, _| {
+            solve(q, ws, &KnownRoots::default())
         })?,
-        (false, _) => solve_every(cells.len(), par, workspace, |i, ws| solve(i, ws, &none))?
-            .into_iter()
-            .map(Some)
-            .collect(),
+        (false, _) => solve_every(cells.len(), par, workspace, |i, ws| {
+            let next = AtomicUsize::new(0);
+            let one = [(0, i)];
+            let mut q = Cells::new(&one, &next, 1);
+            let mut solved = solve(&mut q, ws, &none)?;
+            Ok::<_, E>(solved.pop().expect("a solve of the cell handed out").1)
+        })?
+        .into_iter()
+        .map(Some)
+        .collect(),
     };
     Ok(cells
         .iter()

@@ -20,8 +20,8 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Result};
 use gaitfind_search::{
-    cell_starts, finish_search, solve_cells, CountingMap, HalfMap, NewtonReport, ScanReport,
-    SearchTimings,
+    cell_starts, clusters::one_by_one, finish_search, solve_cells, CountingMap, HalfMap,
+    HalfMapWorkspace, NewtonReport, ScanReport, SearchTimings,
 };
 use serde_json::Value;
 
@@ -293,7 +293,7 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
         c.options.par,
         c.options.join_tol(),
         || Box::new(counted.workspace()),
-        |i, ws, roots| {
+        one_by_one(|i, ws: &mut Box<HalfMapWorkspace>, roots| {
             Ok::<_, anyhow::Error>(match &known[i] {
                 // A shard's solve, to its own end: ended where the unsharded search's
                 // would have joined a known root (see the module docs).
@@ -305,7 +305,7 @@ pub fn run(o: &MergeOpts) -> Result<u8> {
                         .solve_joining(&counted, &all[i].1, ws, roots)
                 }
             })
-        },
+        }),
     )
     .map_err(|e| coded(INVALID_INPUT, e))?;
     super::search::solve_starts_from(&c, &counted, from.as_ref(), &mut starts, &mut newton)?;

@@ -177,12 +177,16 @@ fn checkpointed(
         c.options.par,
         c.options.join_tol(),
         || Box::new(counted.workspace()),
-        |i, ws, known| {
-            Ok::<_, anyhow::Error>(
-                c.options
-                    .newton
-                    .solve_joining(&counted, &seeds[i].1, ws, known),
-            )
+        |q, ws, known| {
+            let width = q.width();
+            let mut starts = q.map(|i| (i, &seeds[i].1[..]));
+            Ok::<_, anyhow::Error>(c.options.newton.solve_many_joining(
+                &counted,
+                &mut starts,
+                width,
+                ws,
+                known,
+            ))
         },
     )
     .map_err(|e| coded(INVALID_INPUT, e))?;
