@@ -2,13 +2,18 @@
 //! a DOPRI5 search's two points side by side through every phase) give every point bit for
 //! bit what `HalfMap::eval` gives it alone: residuals, crossing times and failures, also when
 //! one point of a pair fails in a phase and the other goes on; and a batch of points each
-//! with its own time limit (`HalfMap::eval_many_until`) gives each what `eval_until` gives.
+//! with its own time limit (`HalfMap::eval_many_until`) gives each what `eval_until` gives,
+//! so that Newton's starts solved side by side (`Newton::solve_many_joining`) end as they
+//! do alone.
 
 use std::num::NonZeroUsize;
 
 use gaitfind_acceptance::{model, search_spec};
 use gaitfind_dynamics::Model;
-use gaitfind_search::{default_grid, GridScan, HalfMap, ModelHalfMap, Par, PointFailure};
+use gaitfind_search::{
+    cell_starts, default_grid, GridScan, HalfMap, KnownRoots, ModelHalfMap, Newton, NewtonReport,
+    Par, PointFailure,
+};
 
 /// An outcome with its numbers as bits, so that equality is bit for bit.
 type Bits = Result<(Vec<u64>, u64), PointFailure>;
@@ -223,4 +228,50 @@ fn batches_with_time_limits_equal_each_point_alone_with_its_limit() {
         "points with values ({ok}), stopped by their limit ({too_late}), of those in a later \
          phase ({later_phase})"
     );
+}
+
+#[test]
+fn newton_in_lockstep_gives_every_start_its_solve_alone() {
+    // The Newton starts of small three- and five-link scans (converging, stalling,
+    // failing), solved side by side on the lanes and one at a time: the same reports, bit
+    // for bit, at every width, with and without known roots to join.
+    for (file, dims) in [("three_link", &[13, 12, 13][..]), ("five_link", &[3][..])] {
+        let (map, grid) = map_and_grid(file, "ricochet", dims, false);
+        let scan = grid.run(&map, Par::Seq, &|_| {}).unwrap();
+        let cells = cell_starts(&map, &scan.seed_cells());
+        assert!(cells.len() >= 6, "{file}: {} starts", cells.len());
+        let newton = Newton::default();
+        let mut ws = map.workspace();
+        let periods = vec![None; map.n_unknowns()];
+        let mut known = KnownRoots::new(periods.clone(), 1e-7);
+        let alone: Vec<NewtonReport> = cells
+            .iter()
+            .map(|(_, x)| newton.solve(&map, x, &mut ws))
+            .collect();
+        alone.iter().for_each(|nr| known.push(nr));
+        let joined: Vec<NewtonReport> = cells
+            .iter()
+            .map(|(_, x)| newton.solve_joining(&map, x, &mut ws, &known))
+            .collect();
+        let kinds: std::collections::BTreeSet<String> = alone
+            .iter()
+            .map(|nr| format!("{:?}", nr.status).chars().take(8).collect())
+            .collect();
+        assert!(kinds.len() >= 2, "{file}: only {kinds:?}");
+        for (roots, want) in [(KnownRoots::new(periods, 1e-7), &alone), (known, &joined)] {
+            for width in [1, 2, 5, 16] {
+                let mut starts = cells.iter().enumerate().map(|(i, c)| (i, &c.1[..]));
+                let mut got = newton.solve_many_joining(&map, &mut starts, width, &mut ws, &roots);
+                got.sort_by_key(|(i, _)| *i);
+                assert_eq!(got.len(), cells.len());
+                for ((i, g), w) in got.iter().zip(want.iter()) {
+                    assert_eq!(
+                        format!("{g:?}"),
+                        format!("{w:?}"),
+                        "{file}: start {i} at width {width}"
+                    );
+                }
+            }
+        }
+    }
 }
