@@ -63,7 +63,10 @@ type Flat = FlatEx<f64, FloatOpsFactory<f64>, SciMatcher>;
 #[derive(Debug, Clone)]
 pub struct Expr {
     text: String,
-    flat: Flat,
+    /// Boxed: exmex's expression holds its nodes inline, tens of kilobytes that every frame
+    /// holding an `Expr` would otherwise carry (enough, unoptimised, to overflow a 2 MB
+    /// thread stack while a search compiles its derivatives).
+    flat: Box<Flat>,
 }
 
 /// Why an expression could not be parsed or evaluated.
@@ -130,7 +133,7 @@ impl Expr {
         })?;
         Ok(Self {
             text: text.to_string(),
-            flat,
+            flat: Box::new(flat),
         })
     }
 
@@ -225,13 +228,16 @@ impl Expr {
                 max: MAX_DIFF_OPS,
             });
         }
-        let d = self.flat.clone().partial(i).map_err(|e| ExprError::Parse {
-            text: self.text.clone(),
-            message: format!("cannot differentiate: {e}"),
-        })?;
+        let d = (*self.flat)
+            .clone()
+            .partial(i)
+            .map_err(|e| ExprError::Parse {
+                text: self.text.clone(),
+                message: format!("cannot differentiate: {e}"),
+            })?;
         Ok(Expr {
             text: format!("d({})/d{}", self.text, self.var_names()[i]),
-            flat: d,
+            flat: Box::new(d),
         })
     }
 }
