@@ -164,9 +164,15 @@ where
                 out[i] = Some(nr);
             }
             for (c, i) in take {
-                let nr = out[i]
-                    .as_ref()
-                    .expect("invariant: every cell handed out is solved");
+                let Some(nr) = out[i].as_ref() else {
+                    return Err(SearchError::Invalid {
+                        place: format!("Newton from sign-change cell {i}"),
+                        reason: "the solve returned no report for it (a solve must report \
+                                 every cell its queue hands out, and take them all)"
+                            .into(),
+                    }
+                    .into());
+                };
                 let cl = &mut clusters[c];
                 if nr.converged() && cl.contains(&nr.x) {
                     cl.settled = true;
@@ -327,7 +333,7 @@ impl<WF, SF> Batch<'_, WF, SF> {
 mod tests {
     use std::sync::Mutex;
 
-    use super::{cell_clusters, one_by_one, solve_clustered};
+    use super::{cell_clusters, one_by_one, solve_clustered, Cells};
     use crate::error::SearchError;
     use crate::newton::{KnownRoots, Newton, NewtonReport, NewtonStatus};
     use crate::report::{cell_starts, distinct, solve_starts};
@@ -437,6 +443,25 @@ mod tests {
         )
         .unwrap();
         assert_eq!(two, solves);
+        // A solve that leaves a cell it was handed, or does not take them all, is an error.
+        for skip in [0, usize::MAX] {
+            let e = solve_clustered(
+                &g,
+                &cells,
+                Par::Seq,
+                KnownRoots::default(),
+                || (),
+                |q: &mut Cells<'_>, _: &mut (), _: &KnownRoots| {
+                    Ok::<_, SearchError>(if skip == 0 {
+                        q.skip(1).map(|i| (i, answer(i))).collect()
+                    } else {
+                        Vec::new()
+                    })
+                },
+            )
+            .unwrap_err();
+            assert!(e.to_string().contains("no report"), "{e}");
+        }
         assert_eq!(
             solves.iter().map(Option::is_some).collect::<Vec<_>>(),
             [true, true, true, true, false]

@@ -836,8 +836,13 @@ where
             let next = AtomicUsize::new(0);
             let one = [(0, i)];
             let mut q = Cells::new(&one, &next, 1);
-            let mut solved = solve(&mut q, ws, &none)?;
-            Ok::<_, E>(solved.pop().expect("a solve of the cell handed out").1)
+            match solve(&mut q, ws, &none)?.pop() {
+                Some((_, nr)) => Ok(nr),
+                None => Err(E::from(SearchError::Invalid {
+                    place: format!("Newton from sign-change cell {i}"),
+                    reason: "the solve returned no report for it".into(),
+                })),
+            }
         })?
         .into_iter()
         .map(Some)
