@@ -465,7 +465,6 @@ impl Newton {
         let known = (!known.is_empty()).then_some(known);
         let mut out = Vec::new();
         let mut active: Vec<(usize, Solve)> = Vec::new();
-        let mut r: Vec<Vec<f64>> = Vec::new();
         loop {
             while active.len() < width.max(1) {
                 let Some((i, x0)) = starts.next() else { break };
@@ -478,19 +477,14 @@ impl Newton {
             if active.is_empty() {
                 return out;
             }
-            let x: Vec<&[f64]> = active.iter().map(|(_, s)| &s.trial[..]).collect();
             let limits: Vec<f64> = active.iter().map(|(_, s)| s.t_limit).collect();
-            // Zeroed as a solve's buffer is before its start is evaluated.
-            r.resize_with(active.len(), || vec![0.0; map.n_conditions()]);
-            r.iter_mut().for_each(|v| v.fill(0.0));
-            let mut rs: Vec<&mut [f64]> = r.iter_mut().map(|v| &mut v[..]).collect();
-            let evs = map.eval_many_until(&x, &limits, &mut rs, ws);
-            let mut k = 0;
-            let mut evs = evs.into_iter();
+            let (x, mut rt): (Vec<&[f64]>, Vec<&mut [f64]>) = active
+                .iter_mut()
+                .map(|(_, s)| (&s.trial[..], &mut s.rt[..]))
+                .unzip();
+            let mut evs = map.eval_many_until(&x, &limits, &mut rt, ws).into_iter();
             active.retain_mut(|(i, s)| {
                 let ev = evs.next().expect("invariant: a result per solve");
-                s.rt.copy_from_slice(&r[k]);
-                k += 1;
                 match s.advance(self, map, ws, known, ev) {
                     Some(report) => {
                         out.push((*i, report));
@@ -509,8 +503,6 @@ impl Newton {
 /// the solve. [`Newton::solve`] runs one to its end; [`Newton::solve_many_joining`] runs
 /// several in lockstep.
 struct Solve {
-    n: usize,
-    m: usize,
     min_iter: usize,
     /// The iterate and its residuals.
     x: Vec<f64>,
@@ -539,8 +531,6 @@ impl Solve {
     fn new<M: HalfMap>(map: &M, x0: &[f64], min_iter: usize) -> Self {
         let (n, m) = (map.n_unknowns(), map.n_conditions());
         Self {
-            n,
-            m,
             min_iter,
             x: x0.to_vec(),
             r: vec![0.0; m],
@@ -629,7 +619,7 @@ impl Solve {
         map: &M,
         ws: &mut M::Workspace,
     ) -> Option<NewtonReport> {
-        let (n, m) = (self.n, self.m);
+        let (n, m) = (self.x.len(), self.r.len());
         self.rn = norm(&self.r);
         self.forced = self.iterations < self.min_iter;
         if self.rn < newton.tol && !self.forced {
@@ -676,7 +666,7 @@ impl Solve {
             };
             return Some(self.report(status));
         }
-        for i in 0..self.n {
+        for i in 0..self.x.len() {
             self.trial[i] = self.x[i] + self.lambda * self.dx[i];
         }
         self.bound = if self.forced && self.rn < newton.tol {
