@@ -55,7 +55,7 @@ pub use halfmap::{
 };
 pub use newton::{
     Border, CorrectorError, CorrectorReport, KnownRoots, Linearisation, Newton, NewtonReport,
-    NewtonStatus,
+    NewtonStatus, MAX_STEP_DEFAULT,
 };
 pub use report::{
     cell_starts, default_grid, distinct_solves, finish_search, gait_report, search, search_with,

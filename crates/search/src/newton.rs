@@ -12,7 +12,9 @@
 //! where integrations run to the section's time limit. For the same reason a trial whose
 //! section would come more than [`Newton::trial_time_factor`] times later than the
 //! iterate's is rejected as soon as its integration passes that time
-//! ([`HalfMap::eval_until`]).
+//! ([`HalfMap::eval_until`]), and a Newton step that would move an unknown by more than
+//! [`Newton::max_step`] times its range ([`HalfMap::step_scale`]) is shortened to that
+//! along its direction before it is damped.
 //!
 //! [`Newton::correct`] is the plain (undamped) corrector of continuation on r(x; p) = 0:
 //! at fixed p, or on the system bordered by the pseudo-arclength row
@@ -77,11 +79,22 @@ pub struct Newton {
     /// that lengthens the half period that much. `f64::INFINITY` evaluates every trial to
     /// the end.
     pub trial_time_factor: f64,
+    /// The longest Newton step, in units of each unknown's
+    /// [`HalfMap::step_scale`] (the width of its range in a search; default
+    /// [`MAX_STEP_DEFAULT`]). A step that would move some unknown further is shortened
+    /// along its direction before it is damped, so that a start on a discontinuity of the
+    /// map, whose Newton step points far outside the scanned box, tries points near the
+    /// box instead of integrating from rates hundreds of times the box's. A step within
+    /// the limit is the plain Newton step; `f64::INFINITY` never shortens one.
+    pub max_step: f64,
     /// A solve whose damped steps no longer reduce ‖r‖∞ while it is below this many
     /// times `tol` ends [`NewtonStatus::AtFloor`], converged (default
     /// [`FLOOR_FACTOR_DEFAULT`]); 1 makes every such solve [`NewtonStatus::Stalled`].
     pub floor_factor: f64,
 }
+
+/// The default [`Newton::max_step`]: a step moves no unknown by more than twice its range.
+pub const MAX_STEP_DEFAULT: f64 = 2.0;
 
 /// The default [`Newton::floor_factor`]: a stall within one digit of the tolerance.
 pub const FLOOR_FACTOR_DEFAULT: f64 = 10.0;
@@ -94,6 +107,7 @@ impl Default for Newton {
             damping_growth: 4.0,
             trial_time_factor: TRIAL_TIME_FACTOR_DEFAULT,
             floor_factor: FLOOR_FACTOR_DEFAULT,
+            max_step: MAX_STEP_DEFAULT,
         }
     }
 }
@@ -216,6 +230,21 @@ fn close(u: f64, v: f64, period: Option<f64>, tol: f64) -> bool {
         d = d.min(p - d);
     }
     d <= tol * u.abs().max(v.abs()).max(1.0)
+}
+
+/// Scales `dx` along its direction so that no component exceeds `max_step` times the
+/// scale of its unknown; a step within that is left as it is, bit for bit.
+fn shorten(dx: &mut [f64], max_step: f64, scale: impl Fn(usize) -> f64) {
+    let mut f: f64 = 1.0;
+    for (i, d) in dx.iter().enumerate() {
+        let limit = max_step * scale(i);
+        if d.abs() > limit {
+            f = f.min(limit / d.abs());
+        }
+    }
+    if f < 1.0 {
+        dx.iter_mut().for_each(|d| *d *= f);
+    }
 }
 
 fn norm(r: &[f64]) -> f64 {
@@ -644,6 +673,7 @@ impl Solve {
             return Some(self.report(NewtonStatus::SingularJacobian));
         };
         self.dx.copy_from_slice(dx.as_slice());
+        shorten(&mut self.dx, newton.max_step, |i| map.step_scale(i));
         // A start creeping along a discontinuity (its last CREEP_RUN steps accepted at
         // CREEP_DAMPING or less) starts at `damping_growth` times its last damping; any
         // other starts at the full step.
@@ -684,7 +714,7 @@ mod tests {
     use super::*;
     use crate::halfmap::Crossing;
     use crate::timing::CountingMap;
-    use crate::toy::Scalar;
+    use crate::toy::{Scalar, SINE as SINE_MAP};
 
     /// r(x) = x − 3e-13: a root below the Newton tolerance from 0.
     const JUST_OFF: Scalar = Scalar {
@@ -1173,5 +1203,97 @@ mod tests {
         // A tighter factor gives up more trials.
         let (_, tight_given_up) = solve(1.05);
         assert!(tight_given_up > given_up, "{tight_given_up}");
+    }
+
+    /// A scalar map with the step scale 1, recording the points it is evaluated at.
+    struct Scaled {
+        map: Scalar,
+        points: std::sync::Mutex<Vec<f64>>,
+    }
+
+    impl HalfMap for Scaled {
+        type Workspace = ();
+        fn n_unknowns(&self) -> usize {
+            self.map.n_unknowns()
+        }
+        fn n_conditions(&self) -> usize {
+            self.map.n_conditions()
+        }
+        fn workspace(&self) {}
+        fn eval(&self, x: &[f64], r: &mut [f64], ws: &mut ()) -> Result<Crossing, PointFailure> {
+            self.points.lock().expect("not poisoned").push(x[0]);
+            self.map.eval(x, r, ws)
+        }
+        fn eval_jacobian(
+            &self,
+            x: &[f64],
+            r: &mut [f64],
+            jac: &mut [f64],
+            ws: &mut (),
+        ) -> Result<Crossing, PointFailure> {
+            self.map.eval_jacobian(x, r, jac, ws)
+        }
+        fn step_scale(&self, _: usize) -> f64 {
+            1.0
+        }
+    }
+
+    /// The solve of `map` (with the step scale 1) from `x0` at `max_step`, and the points
+    /// it evaluated the map at (Jacobians aside).
+    fn solve_scaled(map: Scalar, x0: f64, max_step: f64) -> (NewtonReport, Vec<f64>) {
+        let map = Scaled {
+            map,
+            points: std::sync::Mutex::new(Vec::new()),
+        };
+        let newton = Newton {
+            max_step,
+            ..Newton::default()
+        };
+        let nr = newton.solve(&map, &[x0], &mut ());
+        (nr, map.points.into_inner().expect("not poisoned"))
+    }
+
+    #[test]
+    fn a_step_longer_than_max_step_times_the_scale_is_shortened_to_it() {
+        // r = atan x from 10: the Newton step −atan(10)·101 ≈ −149 is shortened to −2
+        // (max_step 2, scale 1), which is accepted at once; the plain solve first tries
+        // x ≈ −139 and accepts a step only at 1/8 of it. Both converge to 0.
+        for max_step in [2.0, f64::INFINITY] {
+            let (nr, _) = solve_scaled(ATAN, 10.0, max_step);
+            assert!(nr.converged() && nr.x[0].abs() < 1e-12, "{nr:?}");
+        }
+        let (_, short) = solve_scaled(ATAN, 10.0, 2.0);
+        assert_eq!(&short[..3], &[10.0, 8.0, 6.0]);
+        let (_, plain) = solve_scaled(ATAN, 10.0, f64::INFINITY);
+        assert_eq!(&plain[..2], &[10.0, 10.0 - 10f64.atan() * 101.0]);
+        // A map without a scale (the default, infinite) is never shortened.
+        let unlimited = Newton {
+            max_step: f64::INFINITY,
+            ..Newton::default()
+        };
+        assert_eq!(
+            Newton::default().solve(&ATAN, &[10.0], &mut ()),
+            unlimited.solve(&ATAN, &[10.0], &mut ())
+        );
+    }
+
+    #[test]
+    fn a_step_within_max_step_is_the_plain_newton_step() {
+        // sin x from 3: every step is below 0.15, within 2 × 1.
+        let limited = solve_scaled(SINE_MAP, 3.0, 2.0);
+        assert!(limited.0.converged(), "{limited:?}");
+        assert_eq!(limited, solve_scaled(SINE_MAP, 3.0, f64::INFINITY));
+    }
+
+    #[test]
+    fn shorten_keeps_the_direction_and_meets_the_tightest_limit() {
+        let scales = [1.0, 10.0, f64::INFINITY];
+        let mut dx = [4.0, -1.0, 1e300];
+        shorten(&mut dx[..2], 2.0, |i| scales[i]);
+        assert_eq!(&dx[..2], &[2.0, -0.5]);
+        // Within every limit: unchanged; an infinite scale never limits.
+        let mut within = [1.5, -20.0, 1e300];
+        shorten(&mut within, 2.0, |i| scales[i]);
+        assert_eq!(within, [1.5, -20.0, 1e300]);
     }
 }

@@ -105,6 +105,9 @@ impl<M: HalfMap> HalfMap for CountingMap<'_, M> {
         self.maps.fetch_add(1, Ordering::Relaxed);
         self.map.eval_until(x, r, ws, t_limit)
     }
+    fn step_scale(&self, i: usize) -> f64 {
+        self.map.step_scale(i)
+    }
     fn lanes(&self) -> usize {
         self.map.lanes()
     }

@@ -115,6 +115,16 @@ impl HalfMap for ModelHalfMap {
         self.eval_pair(x, r, ws)
     }
 
+    /// The width of unknown `i`'s range where the spec gives one and scans the unknowns
+    /// (`grid.kind = "unknowns"`), else infinite.
+    fn step_scale(&self, i: usize) -> f64 {
+        let spec = self.spec();
+        match (spec.grid.kind, spec.unknowns.get(i).and_then(|u| u.range)) {
+            (crate::spec::GridKind::Unknowns, Some([lo, hi])) if hi > lo => hi - lo,
+            _ => f64::INFINITY,
+        }
+    }
+
     fn lanes(&self) -> usize {
         ModelHalfMap::lanes(self)
     }

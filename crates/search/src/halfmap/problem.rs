@@ -240,6 +240,13 @@ pub trait HalfMap: Sync {
         let _ = t_limit;
         self.eval(x, r, ws)
     }
+    /// The length scale of unknown `i` that bounds Newton's steps in it
+    /// ([`Newton::max_step`](crate::Newton::max_step)): the width of the range a search
+    /// scans it over. Infinite (the default) where there is none: the step is not limited.
+    fn step_scale(&self, i: usize) -> f64 {
+        let _ = i;
+        f64::INFINITY
+    }
     /// How many points a scan hands to the map at once: 2 ([`eval2`](HalfMap::eval2), the
     /// default) or 4 ([`eval4`](HalfMap::eval4)).
     fn lanes(&self) -> usize {
