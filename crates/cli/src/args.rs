@@ -344,4 +344,9 @@ pub struct SearchOpts {
     /// of an earlier round converged to
     #[arg(long)]
     pub no_join: bool,
+    /// The longest Newton step, in widths of each unknown's range (default 2; `inf`: no
+    /// limit). A longer step is shortened along its direction before it is damped; unknowns
+    /// without a range, and phase-energy grids, are not limited.
+    #[arg(long, value_name = "RANGES", allow_hyphen_values = true)]
+    pub max_step: Option<f64>,
 }

@@ -845,15 +845,45 @@ fn search_tightens_the_tolerance_until_the_digits_agree() {
 }
 
 #[test]
-fn search_rejects_a_digit_target_out_of_range() {
-    for bad in ["17", "-1", "nan"] {
-        let (code, _, stderr) = search_from("two_link.toml", "1.6,11.7", &["--digits", bad]);
-        assert_eq!(code, Some(2), "--digits {bad}: {stderr}");
-        assert!(
-            stderr.contains("--digits must be between 0 and 16"),
-            "--digits {bad}: {stderr}"
-        );
+fn search_rejects_a_digit_target_out_of_range_and_a_max_step_that_is_not_positive() {
+    let cases = [
+        (
+            "--digits",
+            ["17", "-1", "nan"],
+            "--digits must be between 0 and 16",
+        ),
+        (
+            "--max-step",
+            ["0", "-1", "nan"],
+            "--max-step must be positive (inf for no limit)",
+        ),
+    ];
+    for (flag, bads, says) in cases {
+        for bad in bads {
+            let (code, _, stderr) = search_from("two_link.toml", "1.6,11.7", &[flag, bad]);
+            assert_eq!(code, Some(2), "{flag} {bad}: {stderr}");
+            assert!(stderr.contains(says), "{flag} {bad}: {stderr}");
+        }
     }
+}
+
+#[test]
+fn max_step_limits_newton_s_steps_and_inf_lifts_the_limit() {
+    // A three-link start on a discontinuity of the map: its Newton steps point far outside
+    // the ranges, so the limit changes the solve (the maps it takes); 2 is the default.
+    let maps = |extra: &[&str]| {
+        let mut args = vec!["--format", "json"];
+        args.extend_from_slice(extra);
+        // No solution converges: exit code 1, with the report on stdout.
+        let (code, json, stderr) = search_from("three_link.toml", "0.075,7.1,-14.5", &args);
+        assert_eq!(code, Some(1), "{extra:?}: {stderr}");
+        let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        v["timings"]["newton_maps"].as_u64().unwrap()
+    };
+    let default = maps(&[]);
+    assert_eq!(maps(&["--max-step", "2"]), default);
+    assert_ne!(maps(&["--max-step", "inf"]), default);
+    assert_ne!(maps(&["--max-step", "0.5"]), default);
 }
 
 #[test]

@@ -23,6 +23,9 @@ pub struct Arguments {
     pub tol: Option<String>,
     pub method: Option<String>,
     pub digits: String,
+    /// `--max-step`, when given (absent from the manifest otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_step: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -175,6 +178,7 @@ impl Manifest {
                     format!("{:?}", gaitfind_dynamics::ode::Method::from(m)).to_lowercase()
                 }),
                 digits: f(o.digits),
+                max_step: o.max_step.map(f),
             },
             shard: c.shard.map(|s| ShardOut {
                 index: s.index,

@@ -126,6 +126,10 @@ fn config(o: &MergeOpts, m: &Manifest) -> Result<SearchConfig> {
         Some(t) => Some(t.parse::<f64>().map_err(|_| bad("tol", t))?),
         None => None,
     };
+    let max_step = match &a.max_step {
+        Some(t) => Some(t.parse::<f64>().map_err(|_| bad("max_step", t))?),
+        None => None,
+    };
     let method = match &a.method {
         Some(t) => {
             Some(<MethodArg as clap::ValueEnum>::from_str(t, true).map_err(|_| bad("method", t))?)
@@ -171,6 +175,7 @@ fn config(o: &MergeOpts, m: &Manifest) -> Result<SearchConfig> {
         scan: ScanArg::Uniform,
         no_starts_from: false,
         no_join: false,
+        max_step,
     };
     let mut c = SearchConfig::new(&opts)?;
     c.model_file = PathBuf::from(&m.model_file);

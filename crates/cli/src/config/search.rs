@@ -7,6 +7,7 @@ use std::time::Instant;
 use anyhow::{anyhow, Result};
 use gaitfind_search::{
     default_grid, GridKind, GridScan, ModelHalfMap, Newton, SearchOptions, StartSource,
+    MAX_STEP_DEFAULT,
 };
 
 use super::shard::Shard;
@@ -59,6 +60,7 @@ pub struct SearchArgs {
     pub tol: Option<f64>,
     pub method: Option<MethodArg>,
     pub digits: f64,
+    pub max_step: Option<f64>,
 }
 
 impl SearchConfig {
@@ -84,8 +86,17 @@ impl SearchConfig {
                 crate::limits::writable_dir(flag, d)?;
             }
         }
+        if let Some(s) = o.max_step.filter(|s| !(*s > 0.0)) {
+            return Err(coded(
+                INVALID_INPUT,
+                anyhow!("--max-step must be positive (inf for no limit), is {s}"),
+            ));
+        }
         let options = SearchOptions {
-            newton: Newton::default(),
+            newton: Newton {
+                max_step: o.max_step.unwrap_or(MAX_STEP_DEFAULT),
+                ..Newton::default()
+            },
             par,
             target_digits: o.digits,
             refine: o.scan == ScanArg::Refined,
@@ -140,6 +151,7 @@ impl SearchConfig {
                 tol: o.tol,
                 method: o.method,
                 digits: o.digits,
+                max_step: o.max_step,
             },
         })
     }
