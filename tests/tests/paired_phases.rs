@@ -79,12 +79,17 @@ const CASES: [(&str, &str, &[usize]); 8] = [
 ];
 
 #[test]
-fn multi_phase_scans_in_pairs_equal_single_point_evaluations() {
-    // Points failing in the first phase and in a later one, over all cases: the pairs with
-    // such a point are those whose lanes part.
+fn multi_phase_scans_in_pairs_and_four_lanes_equal_single_point_evaluations() {
+    // Points failing in the first phase and in a later one, over all cases: the pairs (and
+    // groups of four) with such a point are those whose lanes part. Four lanes are forced
+    // on, and off, so that every build checks both (the default for a search with phases
+    // is four lanes only in a build for AVX2).
     let (mut fail_first, mut fail_later, mut ok) = (0, 0, 0);
-    for ((file, search, dims), cut) in CASES.iter().flat_map(|c| [(c, false), (c, true)]) {
+    let cases = CASES.iter().flat_map(|c| [(c, false), (c, true)]);
+    for (((file, search, dims), cut), four) in cases.flat_map(|c| [(c, false), (c, true)]) {
         let (map, grid) = map_and_grid(file, search, dims, cut);
+        let map = map.with_four_lanes(four);
+        assert_eq!(map.lanes(), if four { 4 } else { 2 }, "{file}.{search}");
         assert!(map.n_phases() > 1, "{file}.{search} has phases");
         let scan = grid.run(&map, Par::Seq, &|_| {}).unwrap();
         let two = grid
@@ -105,7 +110,7 @@ fn multi_phase_scans_in_pairs_equal_single_point_evaluations() {
             assert_eq!(
                 bits(&p.outcome),
                 a,
-                "{file}.{search} (cut {cut}): point {} at {:?}",
+                "{file}.{search} (cut {cut}, four lanes {four}): point {} at {:?}",
                 p.index,
                 p.x
             );

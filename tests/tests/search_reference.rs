@@ -147,10 +147,11 @@ fn scans_in_pairs_equal_single_point_evaluations() {
     // A scan hands its points to `HalfMap::eval2` two at a time; DOPRI5 and DOP853
     // searches integrate the two side by side (`DormandPrince45x2`, `DormandPrince853x2`;
     // multi-phase searches also in tests/tests/paired_phases.rs). Every point must be bit
-    // for bit what `eval` gives it alone. Odd grids leave one point to `eval`. Single-phase
-    // DOPRI5 and DOP853 searches with four lanes hand them four at a time to
-    // `HalfMap::eval4` (`DormandPrince45x4`, `DormandPrince853x4`); grids whose size is not
-    // a multiple of 4 leave a pair or a point.
+    // for bit what `eval` gives it alone. Odd grids leave one point to `eval`. DOPRI5 and
+    // DOP853 searches with four lanes hand them four at a time to `HalfMap::eval4`
+    // (`DormandPrince45x4`, `DormandPrince853x4`), searches with phases too (the default
+    // only in a build for AVX2); grids whose size is not a multiple of 4 leave a pair or a
+    // point.
     for ((file, search, dims, method), four) in [
         ("two_link", "k1", &[37, 23][..], Method::Dopri5),
         ("two_link", "k3", &[9, 8], Method::Dopri5),
@@ -167,16 +168,11 @@ fn scans_in_pairs_equal_single_point_evaluations() {
     .flat_map(|c| [(c, false), (c, true)])
     {
         let m = model(file);
-        // Four lanes where the search has them (single-phase), forced on so that the
-        // default build tests them too.
+        // Four lanes forced on or off, so that every build tests both.
         let map = half_map(file, &m, search)
             .with_method(method)
             .with_four_lanes(four);
-        if four && map.n_phases() == 1 {
-            assert_eq!(map.lanes(), 4, "{file}.{search}");
-        } else {
-            assert_eq!(map.lanes(), 2, "{file}.{search}");
-        }
+        assert_eq!(map.lanes(), if four { 4 } else { 2 }, "{file}.{search}");
         let mut dims = dims.to_vec();
         dims.resize(map.n_unknowns(), 4);
         let grid = default_grid(&map, Some(&dims)).unwrap();

@@ -86,8 +86,9 @@ pub struct ModelHalfMap {
     /// Whether DOPRI5 and DOP853 searches integrate two points side by side
     /// ([`HalfMap::eval2`]); see [`unpaired`](Self::unpaired).
     pub(super) paired: bool,
-    /// Four lanes or two for a single-phase DOPRI5 or DOP853 search, when set by
-    /// [`with_four_lanes`](Self::with_four_lanes); the build's default otherwise.
+    /// Four lanes or two for a DOPRI5 or DOP853 search, when set by
+    /// [`with_four_lanes`](Self::with_four_lanes); the default of [`lanes`](Self::lanes)
+    /// otherwise.
     pub(super) four_lanes: Option<bool>,
 }
 
@@ -96,9 +97,14 @@ pub struct ModelHalfMap {
 /// both in the default x86-64 build, where an [`F64x4`](gaitfind_dynamics::ode::F64x4) is
 /// two SSE2 registers, and, by more, in a build for AVX2
 /// (`RUSTFLAGS="-C target-feature=+avx2"`), where it is one (docs/performance.md).
-/// Multi-phase searches stay on pairs: there a lane waits at every phase's end for the
-/// slowest of its group, and four lanes were slower.
+/// A search with phases uses four lanes by default only in a build for AVX2: there they
+/// scanned the three-link grid 1.4 times as fast as pairs, while in the default build
+/// (two SSE2 registers per `F64x4`) they were no faster than pairs.
 pub const FOUR_LANES_BY_DEFAULT: bool = true;
+
+/// Whether this binary was built for AVX2 (`-C target-feature=+avx2`), where an
+/// [`F64x4`](gaitfind_dynamics::ode::F64x4) is one register.
+const AVX2_BUILD: bool = cfg!(target_feature = "avx2");
 
 impl ModelHalfMap {
     /// The same half-map at another integrator tolerance (relative = absolute), not
@@ -158,9 +164,9 @@ impl ModelHalfMap {
         s
     }
 
-    /// The same half-map with four lanes (`true`) or two for a single-phase DOPRI5 or DOP853 search,
-    /// instead of the build's default [`FOUR_LANES_BY_DEFAULT`]: the same results bit for
-    /// bit, at another speed.
+    /// The same half-map with four lanes (`true`) or two for a DOPRI5 or DOP853 search,
+    /// with or without phases, instead of the default of [`lanes`](Self::lanes): the same
+    /// results bit for bit, at another speed.
     pub fn with_four_lanes(&self, four: bool) -> Self {
         let mut s = self.clone();
         s.four_lanes = Some(four);
@@ -168,12 +174,16 @@ impl ModelHalfMap {
     }
 
     /// How many points a scan hands to the map at once ([`HalfMap::lanes`]): 4 for a
-    /// paired single-phase DOPRI5 or DOP853 search with four lanes (see
-    /// [`with_four_lanes`](Self::with_four_lanes)), else 2.
+    /// paired DOPRI5 or DOP853 search with four lanes, else 2. Four lanes are the default
+    /// for a search of one phase, and for a search with phases in a build for AVX2 (see
+    /// [`FOUR_LANES_BY_DEFAULT`]); [`with_four_lanes`](Self::with_four_lanes) overrides
+    /// both.
     pub fn lanes(&self) -> usize {
-        let four = self.four_lanes.unwrap_or(FOUR_LANES_BY_DEFAULT);
+        let four = self
+            .four_lanes
+            .unwrap_or(FOUR_LANES_BY_DEFAULT && (self.phases.len() == 1 || AVX2_BUILD));
         let explicit = matches!(self.method(), Method::Dopri5 | Method::Dop853);
-        if four && self.paired && explicit && self.phases.len() == 1 {
+        if four && self.paired && explicit {
             4
         } else {
             2
