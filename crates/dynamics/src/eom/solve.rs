@@ -41,6 +41,8 @@ impl Eom {
             (4, 0) => self.qdd_small_outlined::<S, 4, 0>(q, qd, dq, qdd),
             (3, 2) => self.qdd_small_outlined::<S, 3, 2>(q, qd, dq, qdd),
             (4, 2) => self.qdd_small_outlined::<S, 4, 2>(q, qd, dq, qdd),
+            (5, 0) => self.qdd_small_outlined::<S, 5, 0>(q, qd, dq, qdd),
+            (5, 2) => self.qdd_small_outlined::<S, 5, 2>(q, qd, dq, qdd),
             (n, base) => {
                 copy_rates(n, qd, dq);
                 self.qdd_with(n, base, q, qd, qdd, ws.scratch())

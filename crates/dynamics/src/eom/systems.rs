@@ -20,6 +20,8 @@ impl Eom {
             (4, 0) => small_rhs::<S, 4, 0>,
             (3, 2) => small_rhs::<S, 3, 2>,
             (4, 2) => small_rhs::<S, 4, 2>,
+            (5, 0) => small_rhs::<S, 5, 0>,
+            (5, 2) => small_rhs::<S, 5, 2>,
             _ => return None,
         })
     }

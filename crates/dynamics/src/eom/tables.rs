@@ -107,7 +107,7 @@ pub(super) struct Scratch<'a, S> {
 /// after unrolling: the assembly loops over coordinates (skipping the floating root's two
 /// with a branch, not a shifted range), and the few writes at indices read from the model
 /// (forces, locked coordinates) go through [`update_at`](super::assembly::update_at).
-pub(super) const SMALL: usize = 4;
+pub(super) const SMALL: usize = 5;
 
 impl Eom {
     /// Precomputes the equations of motion of `model`.
