@@ -109,6 +109,9 @@ pub(super) struct Scratch<'a, S> {
 /// (forces, locked coordinates) go through [`update_at`](super::assembly::update_at).
 pub(super) const SMALL: usize = 5;
 
+// `SmallTables::mask` holds a bit per (coordinate, coordinate) pair.
+const _: () = assert!(SMALL * SMALL <= u32::BITS as usize);
+
 impl Eom {
     /// Precomputes the equations of motion of `model`.
     pub fn new(model: &Model) -> Self {
