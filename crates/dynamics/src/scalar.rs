@@ -19,7 +19,7 @@
 
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
-use crate::ode::{F64x2, F64x4};
+use crate::ode::{F64x2, F64x4, F64x4A};
 
 /// Arithmetic the equations of motion need.
 pub trait Scalar:
@@ -383,6 +383,27 @@ lanes_scalar!(
     4,
     sin_cos_x4
 );
+
+/// Four independent values per variable on [`F64x4A`], as [`F64x4`]'s four.
+impl Scalar for F64x4A {
+    const LANES: usize = 4;
+    #[inline(always)]
+    fn cst(x: f64) -> Self {
+        F64x4A::splat(x)
+    }
+    #[inline(always)]
+    fn lane(self, j: usize) -> f64 {
+        self.to_array()[j]
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        crate::trig::sin_cos_x4a(self)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        F64x4A::sqrt(self)
+    }
+}
 
 #[cfg(test)]
 mod tests {

@@ -25,6 +25,8 @@ use std::f64::consts::FRAC_PI_4;
 use wide::bytemuck::cast;
 use wide::{f64x2, f64x4, i64x2, i64x4};
 
+use crate::ode::F64x4A;
+
 /// `2/π`.
 const INV_PIO2: f64 = f64::from_bits(0x3FE4_5F30_6DC9_C883);
 /// The first 33 bits of π/2, so that `k·PIO2_1` is exact for every `|k| < 2²⁰`.
@@ -143,6 +145,59 @@ sin_cos_lanes!(
     4
 );
 
+/// [`sin_cos_x2`] on [`F64x4A`]: `(sin x, cos x)`, each lane bit for bit
+/// [`libm::sincos`]. The same operations as the vector code above, with the selections and
+/// the quadrant's sign flips lane by lane on the bits, so that the compiler vectorises all
+/// of it for the code it is inlined into (the AVX2 copy of the four-lane code).
+#[inline(always)]
+pub fn sin_cos_x4a(xv: F64x4A) -> (F64x4A, F64x4A) {
+    let c = F64x4A::splat;
+    let tmp = xv * c(INV_PIO2) + c(TO_INT);
+    let k = tmp - c(TO_INT);
+    let r = xv - k * c(PIO2_1);
+    let w = k * c(PIO2_1T);
+    let y0 = r - w;
+    let y1 = (r - y0) - w;
+    let (ax, ay0) = (xv.abs(), y0.abs());
+    let ax_small = ax * c(1.0 / 32768.0);
+    let fallback: [bool; 4] = std::array::from_fn(|l| {
+        (ay0.0[l] > FRAC_PI_4 - 1e-5) | (ay0.0[l] < ax_small.0[l]) | (ax.0[l] < 1.0 / 67_108_864.0)
+    });
+    let z = y0 * y0;
+    let w = z * z;
+    let rs = c(S2) + z * (c(S3) + z * c(S4)) + z * w * (c(S5) + z * c(S6));
+    let v = z * y0;
+    let s_tail = y0 - ((z * (c(0.5) * y1 - v * rs) - y1) - v * c(S1));
+    let s_plain = y0 + v * (c(S1) + z * rs);
+    let s = F64x4A(std::array::from_fn(|l| {
+        if k.0[l] == 0.0 {
+            s_plain.0[l]
+        } else {
+            s_tail.0[l]
+        }
+    }));
+    let rc = z * (c(C1) + z * (c(C2) + z * c(C3))) + w * w * (c(C4) + z * (c(C5) + z * c(C6)));
+    let hz = c(0.5) * z;
+    let wc = c(1.0) - hz;
+    let cc = wc + (((c(1.0) - wc) - hz) + (z * rc - y0 * y1));
+    // Quadrant q = k mod 4, the low bits of `tmp`, as in the vector code.
+    let q: [u64; 4] = tmp.0.map(f64::to_bits);
+    let quadrant = |l: usize, a: F64x4A, b: F64x4A, flip: u64| {
+        let v = if q[l] & 1 != 0 { a.0[l] } else { b.0[l] };
+        f64::from_bits(v.to_bits() ^ flip)
+    };
+    let mut sin = std::array::from_fn(|l| quadrant(l, cc, s, (q[l] & 2) << 62));
+    let mut cos = std::array::from_fn(|l| quadrant(l, s, cc, (q[l].wrapping_add(1) & 2) << 62));
+    if fallback.contains(&true) {
+        for l in 0..4 {
+            if fallback[l] {
+                (sin[l], cos[l]) = libm::sincos(xv.0[l]);
+            }
+        }
+    }
+    (F64x4A(sin), F64x4A(cos))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -229,11 +284,18 @@ mod tests {
         for x in xs.chunks(4) {
             let x4: [f64; 4] = std::array::from_fn(|l| x[l % x.len()]);
             let (s, c) = sin_cos_x4(f64x4::new(x4));
+            let (sa, ca) = sin_cos_x4a(F64x4A::new(x4));
             for l in 0..4 {
                 let (ws, wc) = libm::sincos(x4[l]);
                 assert!(
                     eq(s.to_array()[l], ws) && eq(c.to_array()[l], wc),
                     "x = {:e} ({:#x})",
+                    x4[l],
+                    x4[l].to_bits()
+                );
+                assert!(
+                    eq(sa.to_array()[l], ws) && eq(ca.to_array()[l], wc),
+                    "F64x4A: x = {:e} ({:#x})",
                     x4[l],
                     x4[l].to_bits()
                 );

@@ -277,6 +277,14 @@ four_lanes_do_not_allocate!(
     four_lane_dopri5_integration_does_not_allocate,
     DormandPrince45x4
 );
+four_lanes_do_not_allocate!(
+    four_lane_integration_on_f64x4a_does_not_allocate,
+    DormandPrince853x4A
+);
+four_lanes_do_not_allocate!(
+    four_lane_dopri5_integration_on_f64x4a_does_not_allocate,
+    DormandPrince45x4A
+);
 
 #[test]
 fn variational_integration_does_not_allocate() {

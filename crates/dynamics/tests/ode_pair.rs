@@ -1,17 +1,20 @@
-//! `DormandPrince45x2` and `DormandPrince45x4` against `DormandPrince45`,
-//! `DormandPrince853x2` and `DormandPrince853x4` against `Dop853`: every lane's result, state, interpolant and
-//! counters must be the same bits as integrating that lane alone; and `MultibodySystem`'s
-//! two- and four-lane right-hand sides must equal its scalar one lane by lane for every
-//! model file.
+//! `DormandPrince45x2`, `DormandPrince45x4` and `DormandPrince45x4A` against
+//! `DormandPrince45`, `DormandPrince853x2`, `DormandPrince853x4` and `DormandPrince853x4A`
+//! against `Dop853`: every lane's result, state, interpolant and counters must be the same
+//! bits as integrating that lane alone; and `MultibodySystem`'s two- and four-lane
+//! right-hand sides (on `F64x4` and on `F64x4A`) must equal its scalar one lane by lane for
+//! every model file. The `F64x4A` solvers and kernels run on their AVX2 copies where the
+//! processor has AVX2 (unless `GAITFIND_NO_AVX2` is set), so the tests check the copy this
+//! machine runs.
 
 use std::ops::ControlFlow;
 use std::sync::Arc;
 
 use gaitfind_dynamics::ode::{
     DenseStep, Direction, Dop853, DormandPrince45, DormandPrince45x2, DormandPrince45x4,
-    DormandPrince853x2, DormandPrince853x4, EventSet, EventSpec, F64x2, F64x4, IntegrateError,
-    Lane as Refill, OdeSystem, OdeSystem2, OdeSystem4, RhsError, Stats, StepObserver, StepOptions,
-    Stop,
+    DormandPrince45x4A, DormandPrince853x2, DormandPrince853x4, DormandPrince853x4A, EventSet,
+    EventSpec, F64x2, F64x4, F64x4A, IntegrateError, Lane as Refill, OdeSystem, OdeSystem2,
+    OdeSystem4, OdeSystem4A, RhsError, Stats, StepObserver, StepOptions, Stop,
 };
 use gaitfind_dynamics::{Eom, Model, MultibodySystem};
 
@@ -73,6 +76,14 @@ impl OdeSystem4 for Pendulum {
     }
 }
 
+/// The same for `rhs4a`.
+impl OdeSystem4A for Pendulum {
+    fn rhs4a(&mut self, t: [f64; 4], y: &[F64x4A], dydt: &mut [F64x4A]) -> Result<(), RhsError> {
+        let y = std::array::from_fn(|j| y.iter().map(|v| v.to_array()[j]).collect());
+        self.by_lanes(t, y, |i, v| dydt[i] = F64x4A::new(v))
+    }
+}
+
 /// Stops at the `k`-th falling zero of θ̇; also counts zeros of θ in either direction.
 #[derive(Clone)]
 struct Events {
@@ -117,13 +128,13 @@ trait LaneSolver<const N: usize> {
     fn build(dim: usize, opts: StepOptions) -> Self;
     fn reset_lane(&mut self, j: usize, t0: f64, y0: &[f64]);
     fn stop_lane_after(&mut self, j: usize, t: f64);
-    fn run<S: OdeSystem2 + OdeSystem4, E: EventSet>(
+    fn run<S: OdeSystem2 + OdeSystem4 + OdeSystem4A, E: EventSet>(
         &mut self,
         sys: &mut S,
         events: [&mut E; N],
         t_end: f64,
     ) -> Option<[Result<Stop, IntegrateError>; N]>;
-    fn run_refill<S: OdeSystem2 + OdeSystem4, E: EventSet>(
+    fn run_refill<S: OdeSystem2 + OdeSystem4 + OdeSystem4A, E: EventSet>(
         &mut self,
         sys: &mut S,
         events: [&mut E; N],
@@ -163,7 +174,7 @@ macro_rules! solvers {
             fn stop_lane_after(&mut self, j: usize, t: f64) {
                 self.stop_after(j, t);
             }
-            fn run<S: OdeSystem2 + OdeSystem4, E: EventSet>(
+            fn run<S: OdeSystem2 + OdeSystem4 + OdeSystem4A, E: EventSet>(
                 &mut self,
                 sys: &mut S,
                 events: [&mut E; $n],
@@ -171,7 +182,7 @@ macro_rules! solvers {
             ) -> Option<[Result<Stop, IntegrateError>; $n]> {
                 self.integrate(sys, events, t_end)
             }
-            fn run_refill<S: OdeSystem2 + OdeSystem4, E: EventSet>(
+            fn run_refill<S: OdeSystem2 + OdeSystem4 + OdeSystem4A, E: EventSet>(
                 &mut self,
                 sys: &mut S,
                 events: [&mut E; $n],
@@ -213,8 +224,8 @@ macro_rules! solvers {
     };
 }
 
-solvers!(DormandPrince45: DormandPrince45x2, 2; DormandPrince45x4, 4);
-solvers!(Dop853: DormandPrince853x2, 2; DormandPrince853x4, 4);
+solvers!(DormandPrince45: DormandPrince45x2, 2; DormandPrince45x4, 4; DormandPrince45x4A, 4);
+solvers!(Dop853: DormandPrince853x2, 2; DormandPrince853x4, 4; DormandPrince853x4A, 4);
 
 /// Runs `N` lanes of `L` on `sys` from `starts` with `events` and each lane alone with its
 /// scalar solver, asserts that they agree bit for bit (result, event time, state,
@@ -227,7 +238,7 @@ fn check_lanes<L: LaneSolver<N>, S, E, const N: usize>(
     t_end: f64,
 ) -> [Result<Stop, IntegrateError>; N]
 where
-    S: OdeSystem2 + OdeSystem4,
+    S: OdeSystem2 + OdeSystem4 + OdeSystem4A,
     E: EventSet + Clone,
 {
     let d = sys.dim();
@@ -258,7 +269,7 @@ fn check_pair<P, A, S, E>(
 where
     P: LaneSolver<2, Alone = A>,
     A: AloneSolver,
-    S: OdeSystem2 + OdeSystem4,
+    S: OdeSystem2 + OdeSystem4 + OdeSystem4A,
     E: EventSet + Clone,
 {
     check_lanes::<P, S, E, 2>(sys, opts, starts, events, t_end)
@@ -579,7 +590,7 @@ fn random_two_link_half_maps_match_their_scalar_runs_on_two_and_four_lanes() {
 }
 
 #[test]
-fn multibody_rhs2_and_rhs4_equal_rhs_lane_by_lane_for_every_model() {
+fn multibody_rhs2_rhs4_and_rhs4a_equal_rhs_lane_by_lane_for_every_model() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models");
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .expect("models directory")
@@ -609,6 +620,7 @@ fn multibody_rhs2_and_rhs4_equal_rhs_lane_by_lane_for_every_model() {
                     .collect()
             });
             check_rhs4(&mut sys, &lanes, &f);
+            check_rhs4a(&mut sys, &lanes, &f);
             let lanes = [lanes[0].clone(), lanes[1].clone()];
             let y2: Vec<F64x2> = (0..d)
                 .map(|i| F64x2::new([lanes[0][i], lanes[1][i]]))
@@ -646,7 +658,7 @@ fn multibody_rhs2_and_rhs4_equal_rhs_lane_by_lane_for_every_model() {
 
 /// [`check_lanes`] on four lanes of both schemes (each lane of each checked against its
 /// scalar run); returns DOP853's results, which the tests' expectations are about.
-fn check4<S: OdeSystem2 + OdeSystem4, E: EventSet + Clone>(
+fn check4<S: OdeSystem2 + OdeSystem4 + OdeSystem4A, E: EventSet + Clone>(
     sys: &mut S,
     opts: &StepOptions,
     starts: &[(f64, Vec<f64>); 4],
@@ -655,7 +667,15 @@ fn check4<S: OdeSystem2 + OdeSystem4, E: EventSet + Clone>(
 ) -> [Result<Stop, IntegrateError>; 4] {
     let starts = std::array::from_fn(|j| (starts[j].0, starts[j].1.as_slice()));
     let _ = check_lanes::<DormandPrince45x4, S, E, 4>(sys, opts, starts, events, t_end);
-    check_lanes::<DormandPrince853x4, S, E, 4>(sys, opts, starts, events, t_end)
+    let _ = check_lanes::<DormandPrince45x4A, S, E, 4>(sys, opts, starts, events, t_end);
+    let a = check_lanes::<DormandPrince853x4A, S, E, 4>(sys, opts, starts, events, t_end);
+    let r = check_lanes::<DormandPrince853x4, S, E, 4>(sys, opts, starts, events, t_end);
+    assert_eq!(
+        format!("{a:?}"),
+        format!("{r:?}"),
+        "F64x4A and F64x4 lanes agree"
+    );
+    r
 }
 
 /// Four pendulum starts `(t0, [θ, φ, θ̇, φ̇])`.
@@ -800,12 +820,43 @@ fn random_four_lane_starts_with_events_match_their_scalar_runs() {
 /// `rhs4` of the four states `lanes` against `rhs` of each: the same bits in every lane,
 /// and a failure exactly when some lane alone fails.
 fn check_rhs4(sys: &mut MultibodySystem, lanes: &[Vec<f64>; 4], f: &std::path::Path) {
+    let rhs4 = |s: &mut MultibodySystem, y: &[[f64; 4]], d: &mut [[f64; 4]]| {
+        let y4: Vec<F64x4> = y.iter().map(|&v| F64x4::new(v)).collect();
+        let mut d4 = vec![F64x4::splat(0.0); y.len()];
+        let r = s.rhs4([0.0; 4], &y4, &mut d4);
+        d.iter_mut().zip(&d4).for_each(|(o, v)| *o = v.to_array());
+        r
+    };
+    check_four_lanes(sys, lanes, f, "F64x4", rhs4);
+}
+
+/// [`check_rhs4`] for `rhs4a`.
+fn check_rhs4a(sys: &mut MultibodySystem, lanes: &[Vec<f64>; 4], f: &std::path::Path) {
+    let rhs4a = |s: &mut MultibodySystem, y: &[[f64; 4]], d: &mut [[f64; 4]]| {
+        let y4: Vec<F64x4A> = y.iter().map(|&v| F64x4A::new(v)).collect();
+        let mut d4 = vec![F64x4A::splat(0.0); y.len()];
+        let r = s.rhs4a([0.0; 4], &y4, &mut d4);
+        d.iter_mut().zip(&d4).for_each(|(o, v)| *o = v.to_array());
+        r
+    };
+    check_four_lanes(sys, lanes, f, "F64x4A", rhs4a);
+}
+
+/// A four-lane right-hand side `rhs4` (on the components' lanes as arrays) at the four
+/// states `lanes` against `rhs` of each, as [`check_rhs4`] says.
+fn check_four_lanes(
+    sys: &mut MultibodySystem,
+    lanes: &[Vec<f64>; 4],
+    f: &std::path::Path,
+    what: &str,
+    rhs4: impl Fn(&mut MultibodySystem, &[[f64; 4]], &mut [[f64; 4]]) -> Result<(), RhsError>,
+) {
     let d = sys.dim();
-    let y4: Vec<F64x4> = (0..d)
-        .map(|i| F64x4::new(std::array::from_fn(|j| lanes[j][i])))
+    let y4: Vec<[f64; 4]> = (0..d)
+        .map(|i| std::array::from_fn(|j| lanes[j][i]))
         .collect();
-    let mut d4 = vec![F64x4::splat(0.0); d];
-    let four = sys.rhs4([0.0; 4], &y4, &mut d4);
+    let mut d4 = vec![[0.0; 4]; d];
+    let four = rhs4(sys, &y4, &mut d4);
     let mut ok = true;
     for (j, y) in lanes.iter().enumerate() {
         let mut dy = vec![0.0; d];
@@ -813,9 +864,9 @@ fn check_rhs4(sys: &mut MultibodySystem, lanes: &[Vec<f64>; 4], f: &std::path::P
             Ok(()) if four.is_ok() => {
                 for i in 0..d {
                     assert_eq!(
-                        d4[i].to_array()[j].to_bits(),
+                        d4[i][j].to_bits(),
                         dy[i].to_bits(),
-                        "{}: lane {j}, component {i} at {y:?}",
+                        "{}: {what} lane {j}, component {i} at {y:?}",
                         f.display()
                     );
                 }
@@ -827,7 +878,7 @@ fn check_rhs4(sys: &mut MultibodySystem, lanes: &[Vec<f64>; 4], f: &std::path::P
     assert_eq!(
         four.is_ok(),
         ok,
-        "{}: four lanes and scalar agree on failure",
+        "{}: {what} lanes and scalar agree on failure",
         f.display()
     );
 }
@@ -960,9 +1011,11 @@ fn refilled_lanes_give_every_trajectory_its_run_alone() {
             check_refill::<DormandPrince45x4, 4>(&starts, limits, 30.0),
             check_refill::<DormandPrince853x2, 2>(&starts, limits, 30.0),
             check_refill::<DormandPrince853x4, 4>(&starts, limits, 30.0),
+            check_refill::<DormandPrince45x4A, 4>(&starts, limits, 30.0),
+            check_refill::<DormandPrince853x4A, 4>(&starts, limits, 30.0),
         ];
         assert_eq!(
-            stopped, [limited; 4],
+            stopped, [limited; 6],
             "trajectories stopped by their time limit"
         );
     }
@@ -1003,7 +1056,9 @@ fn a_lane_left_running_alone_ends_as_its_run_alone() {
             check_refill::<DormandPrince45x4, 4>(&starts, &limits, t_end),
             check_refill::<DormandPrince853x2, 2>(&starts[..2], &limits[..2], t_end),
             check_refill::<DormandPrince853x4, 4>(&starts, &limits, t_end),
+            check_refill::<DormandPrince45x4A, 4>(&starts, &limits, t_end),
+            check_refill::<DormandPrince853x4A, 4>(&starts, &limits, t_end),
         ];
-        assert_eq!(stopped, [limited; 4], "limit {limit}, end {t_end}");
+        assert_eq!(stopped, [limited; 6], "limit {limit}, end {t_end}");
     }
 }

@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use super::tables::{Eom, Workspace};
-use crate::ode::{F64x2, F64x4, OdeSystem, OdeSystem2, OdeSystem4, RhsError};
+use crate::ode::{F64x2, F64x4, F64x4A, OdeSystem, OdeSystem2, OdeSystem4, OdeSystem4A, RhsError};
 use crate::scalar::{Dual, DualK, Scalar};
 
 impl Eom {
@@ -29,6 +29,66 @@ impl Eom {
 
 /// `[q̇, q̈]` at `y = [q, q̇]` for a model of a size known at compile time.
 type SmallRhs<S> = fn(&Eom, &[S], &mut [S]) -> Result<(), RhsError>;
+
+#[cfg(target_arch = "x86_64")]
+impl Eom {
+    /// [`Eom::small_rhs`] on [`F64x4A`] compiled for AVX2 (see
+    /// [`avx2_lanes`](crate::ode::avx2_lanes)): the same operations, so the same bits.
+    fn small_rhs4a_avx2(&self) -> Option<SmallRhs<F64x4A>> {
+        Some(match (self.n, self.base) {
+            (1, 0) => small_rhs4a_avx2::<1, 0>,
+            (2, 0) => small_rhs4a_avx2::<2, 0>,
+            (3, 0) => small_rhs4a_avx2::<3, 0>,
+            (4, 0) => small_rhs4a_avx2::<4, 0>,
+            (3, 2) => small_rhs4a_avx2::<3, 2>,
+            (4, 2) => small_rhs4a_avx2::<4, 2>,
+            (5, 0) => small_rhs4a_avx2::<5, 0>,
+            (5, 2) => small_rhs4a_avx2::<5, 2>,
+            _ => return None,
+        })
+    }
+}
+
+/// The kernel of [`Eom::small_rhs4a_avx2`]: a safe function to point at, which calls the
+/// AVX2 code.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)] // the call of the AVX2 copy, after the run-time check
+fn small_rhs4a_avx2<const N: usize, const B: usize>(
+    eom: &Eom,
+    y: &[F64x4A],
+    dydt: &mut [F64x4A],
+) -> Result<(), RhsError> {
+    // SAFETY: `small_rhs4a` picks this kernel only when `avx2_lanes()` holds, which it does
+    // only on a processor with AVX2.
+    unsafe { small_rhs4a_avx2_body::<N, B>(eom, y, dydt) }
+}
+
+/// [`small_rhs`] on [`F64x4A`] compiled for AVX2.
+///
+/// # Safety
+/// The processor must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)] // a `target_feature` function is unsafe to call
+unsafe fn small_rhs4a_avx2_body<const N: usize, const B: usize>(
+    eom: &Eom,
+    y: &[F64x4A],
+    dydt: &mut [F64x4A],
+) -> Result<(), RhsError> {
+    let (q, qd) = y.split_at(N);
+    let (dq, dqd) = dydt.split_at_mut(N);
+    eom.qdd_small::<F64x4A, N, B>(q, qd, Some(dq), dqd)
+}
+
+/// The [`F64x4A`] kernel of a small model in this process: the AVX2 copy where four lanes
+/// run on AVX2 code, else the baseline one.
+fn small_rhs4a(eom: &Eom) -> Option<SmallRhs<F64x4A>> {
+    #[cfg(target_arch = "x86_64")]
+    if crate::ode::avx2_lanes() {
+        return eom.small_rhs4a_avx2();
+    }
+    eom.small_rhs()
+}
 
 /// [`SmallRhs`] for `N` coordinates of which `B` are a floating root's: the whole
 /// evaluation in one function.
@@ -58,6 +118,9 @@ pub struct MultibodySystem {
     /// The same for four states at once.
     small4: Option<SmallRhs<F64x4>>,
     ws4: Workspace<F64x4>,
+    /// The same on [`F64x4A`] (the AVX2 copy of the kernel where the process uses it).
+    small4a: Option<SmallRhs<F64x4A>>,
+    ws4a: Workspace<F64x4A>,
 }
 
 impl MultibodySystem {
@@ -71,6 +134,8 @@ impl MultibodySystem {
         let ws2 = eom.workspace();
         let small4 = eom.small_rhs();
         let ws4 = eom.workspace();
+        let small4a = small_rhs4a(&eom);
+        let ws4a = eom.workspace();
         Self {
             eom,
             ws,
@@ -81,6 +146,8 @@ impl MultibodySystem {
             ws2,
             small4,
             ws4,
+            small4a,
+            ws4a,
         }
     }
     /// The equations of motion.
@@ -137,6 +204,13 @@ lanes_system!(
     /// Four states at once, evaluated on [`F64x4`]: each lane bit for bit
     /// [`OdeSystem::rhs`] of its state.
     OdeSystem4, rhs4, F64x4, 4, small4, rhs4_general, ws4
+);
+
+lanes_system!(
+    /// Four states at once, evaluated on [`F64x4A`] (by the AVX2 copy of a small model's
+    /// kernel where the process uses it): each lane bit for bit [`OdeSystem::rhs`] of its
+    /// state.
+    OdeSystem4A, rhs4a, F64x4A, 4, small4a, rhs4a_general, ws4a
 );
 
 impl OdeSystem for MultibodySystem {

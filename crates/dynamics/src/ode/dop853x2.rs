@@ -6,9 +6,9 @@ use super::dense::{DenseStep, Interpolant};
 use super::dop853::{accept_stages, attempt_stages, error_sq, AcceptHooks, Dop853, StageVectors};
 use super::error::{IntegrateError, RhsError};
 use super::events::EventSet;
-use super::lanes::{F64x2, F64x4, Lanes};
+use super::lanes::{F64x2, F64x4, F64x4A, Lanes};
 use super::options::{DopriConfig, StepOptions};
-use super::pair::{pair_api, OdeSystem2, OdeSystem4, Pair, PairStages, RhsLanes};
+use super::pair::{pair_api, OdeSystem2, OdeSystem4, OdeSystem4A, Pair, PairStages, RhsLanes};
 use super::system::{Stats, Stop};
 
 /// Two [`Dop853`] integrations of the same system advanced together in the two lanes of
@@ -134,6 +134,22 @@ pair_api!(
     "OdeSystem4::rhs4"
 );
 
+/// [`DormandPrince853x4`] on [`F64x4A`]: where the process runs four lanes on AVX2 code
+/// ([`avx2_lanes`](crate::ode::avx2_lanes)), its driver and stages run on their copy
+/// compiled for AVX2, one AVX register per value; elsewhere on the baseline copy. Every lane
+/// gets the bits of [`Dop853`] alone either way.
+#[derive(Debug, Clone)]
+pub struct DormandPrince853x4A(Pair<Work853<F64x4A>, 4>);
+
+pair_api!(
+    DormandPrince853x4A,
+    Dop853,
+    "dop853",
+    4,
+    OdeSystem4A,
+    "OdeSystem4A::rhs4a"
+);
+
 /// The stages of every lane's `DOP853` steps, lane `j` of each entry belonging to lane
 /// `j`. `y` and `k1` mirror the lanes' `Core::y` and `Core::k1`; `k[j]` is stage `j + 2`.
 #[derive(Debug, Clone)]
@@ -209,14 +225,52 @@ impl<V: Lanes<N>, const N: usize> PairStages<N> for Work853<V> {
     }
 
     /// As [`Dop853`]'s accept for each lane that accepted, with the four stages of the
-    /// lanes that did evaluated together.
+    /// lanes that did evaluated together. Inlined into the driver for an element with an
+    /// AVX2 copy ([`Lanes::AVX2_COPY`]), so that the AVX2 copy computes it on AVX2 code
+    /// too; a function of its own for the others, as before that copy existed.
+    #[inline(always)]
     fn accept<S: RhsLanes<V, N>>(
+        &mut self,
+        sys: &mut S,
+        cores: [&mut Core; N],
+        acc: [Option<(f64, f64)>; N],
+        t: [f64; N],
+    ) -> Option<[Result<(), IntegrateError>; N]> {
+        if V::AVX2_COPY {
+            self.accept_body(sys, cores, acc, t)
+        } else {
+            self.accept_outlined(sys, cores, acc, t)
+        }
+    }
+}
+
+impl<V> Work853<V> {
+    /// [`PairStages::accept`] as a function of its own.
+    fn accept_outlined<S: RhsLanes<V, N>, const N: usize>(
+        &mut self,
+        sys: &mut S,
+        cores: [&mut Core; N],
+        acc: [Option<(f64, f64)>; N],
+        t: [f64; N],
+    ) -> Option<[Result<(), IntegrateError>; N]>
+    where
+        V: Lanes<N>,
+    {
+        self.accept_body(sys, cores, acc, t)
+    }
+
+    /// The body of [`PairStages::accept`].
+    #[inline(always)]
+    fn accept_body<S: RhsLanes<V, N>, const N: usize>(
         &mut self,
         sys: &mut S,
         mut cores: [&mut Core; N],
         acc: [Option<(f64, f64)>; N],
         t: [f64; N],
-    ) -> Option<[Result<(), IntegrateError>; N]> {
+    ) -> Option<[Result<(), IntegrateError>; N]>
+    where
+        V: Lanes<N>,
+    {
         let n = self.y.len();
         let mut res: [Result<(), IntegrateError>; N] = std::array::from_fn(|_| Ok(()));
         let mut on = [false; N];

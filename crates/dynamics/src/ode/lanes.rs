@@ -210,10 +210,206 @@ lanes_type!(
     4
 );
 
-/// A SIMD element of `N` lanes, one trajectory per lane: [`F64x2`] or [`F64x4`].
+/// Four `f64` side by side, one per trajectory, as a plain 32-byte-aligned array: the
+/// element of the state vectors of [`OdeSystem4A`](crate::ode::OdeSystem4A), which the
+/// four-lane solvers of searches with phases run on the AVX2 copy of their code, chosen at
+/// run time ([`avx2_lanes`](crate::ode::avx2_lanes)).
+///
+/// Every operation is an element loop with IEEE arithmetic on each lane alone (no fused
+/// multiply-add), so lane `j` of a result is bit for bit the `f64` operation on the lanes
+/// `j` of the operands, in any code. The compiler vectorises the loops for the code they
+/// are inlined into: one AVX register per value in the AVX2 copy. [`F64x4`] cannot serve
+/// there: `wide::f64x4` fixes its representation when `wide` is compiled (two SSE2 halves
+/// unless the whole build targets AVX), so an AVX2 copy of code on it still issues two
+/// 128-bit instructions per operation. It stays the element of the other four-lane
+/// solvers, on which the two-link kernel is faster than on this type.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(32))]
+pub struct F64x4A(pub(crate) [f64; 4]);
+
+impl F64x4A {
+    /// The lanes, lane `j` from `lanes[j]`.
+    #[inline(always)]
+    #[must_use]
+    pub fn new(lanes: [f64; 4]) -> Self {
+        Self(lanes)
+    }
+
+    /// `x` in every lane.
+    #[inline(always)]
+    #[must_use]
+    pub fn splat(x: f64) -> Self {
+        Self([x; 4])
+    }
+
+    /// The lanes as an array.
+    #[inline(always)]
+    #[must_use]
+    pub fn to_array(self) -> [f64; 4] {
+        self.0
+    }
+
+    /// Square root of each lane.
+    #[inline(always)]
+    #[must_use]
+    pub fn sqrt(self) -> Self {
+        self.map(f64::sqrt)
+    }
+
+    /// Absolute value of each lane.
+    #[inline(always)]
+    #[must_use]
+    pub fn abs(self) -> Self {
+        self.map(f64::abs)
+    }
+
+    /// `f` of each lane.
+    #[inline(always)]
+    fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        let a = self.0;
+        Self([f(a[0]), f(a[1]), f(a[2]), f(a[3])])
+    }
+
+    /// `f` of each pair of lanes.
+    #[inline(always)]
+    fn zip(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        let (a, b) = (self.0, o.0);
+        Self([f(a[0], b[0]), f(a[1], b[1]), f(a[2], b[2]), f(a[3], b[3])])
+    }
+}
+
+impl From<[f64; 4]> for F64x4A {
+    #[inline(always)]
+    fn from(lanes: [f64; 4]) -> Self {
+        Self::new(lanes)
+    }
+}
+
+/// The binary operators of [`F64x4A`] and their assigning forms, lane by lane.
+macro_rules! x4_ops {
+    ($($op:ident $f:ident $opa:ident $fa:ident $sym:tt),*) => {$(
+        impl $op for F64x4A {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                self.zip(o, |a, b| a $sym b)
+            }
+        }
+        impl $opa for F64x4A {
+            #[inline(always)]
+            fn $fa(&mut self, o: Self) {
+                *self = *self $sym o;
+            }
+        }
+    )*};
+}
+
+x4_ops!(
+    Add add AddAssign add_assign +,
+    Sub sub SubAssign sub_assign -,
+    Mul mul MulAssign mul_assign *,
+    Div div DivAssign div_assign /
+);
+
+impl Mul<f64> for F64x4A {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: f64) -> Self {
+        self.map(|a| a * o)
+    }
+}
+
+impl Neg for F64x4A {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        self.map(|a| -a)
+    }
+}
+
+impl LaneOps for F64x4A {
+    #[inline(always)]
+    fn c(x: f64) -> Self {
+        F64x4A::splat(x)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        F64x4A::abs(self)
+    }
+    #[inline(always)]
+    fn max_or_second(self, o: Self) -> Self {
+        self.zip(o, |a, b| if a > b { a } else { b })
+    }
+    #[inline(always)]
+    fn max_num(self, o: Self) -> Self {
+        // `self` where it is larger or `o` is NaN, else `o`.
+        self.zip(o, |a, b| if a > b || b.is_nan() { a } else { b })
+    }
+}
+
+impl Elem for F64x4A {
+    type PerTrajectory = F64x4A;
+    #[inline(always)]
+    fn per_trajectory(x: f64) -> F64x4A {
+        F64x4A::splat(x)
+    }
+    #[inline(always)]
+    fn for_each<K: Kernel<F64x4A>>(n: usize, k: &mut K) {
+        for i in 0..n {
+            k.run::<F64x4A>(i);
+        }
+    }
+}
+
+impl Lane<F64x4A> for F64x4A {
+    #[inline(always)]
+    fn of(p: F64x4A) -> Self {
+        p
+    }
+    #[inline(always)]
+    fn at(v: &[F64x4A], i: usize) -> Self {
+        v[i]
+    }
+    #[inline(always)]
+    fn put(self, v: &mut [F64x4A], i: usize) {
+        v[i] = self;
+    }
+    #[inline(always)]
+    fn shared(v: &[f64], i: usize) -> Self {
+        F64x4A::splat(v[i])
+    }
+    #[inline(always)]
+    fn add_to(self, acc: &mut F64x4A) {
+        *acc += self;
+    }
+}
+
+impl Lanes<4> for F64x4A {
+    const AVX2_COPY: bool = true;
+    #[inline(always)]
+    fn from_array(a: [f64; 4]) -> Self {
+        Self::new(a)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; 4] {
+        self.0
+    }
+    /// In place: the default's copy of the four lanes, one written, then loaded whole,
+    /// waits for that 8-byte store to reach the cache (a 32-byte load cannot be forwarded
+    /// from it), which cost a fifth of the AVX2 copy of the DOP853 driver's time.
+    #[inline(always)]
+    fn set_lane(&mut self, j: usize, x: f64) {
+        self.0[j] = x;
+    }
+}
+
+/// A SIMD element of `N` lanes, one trajectory per lane: [`F64x2`] or [`F64x4`] or [`F64x4A`].
 pub(crate) trait Lanes<const N: usize>:
     Elem<PerTrajectory = Self> + Lane<Self> + LaneOps + Neg<Output = Self> + std::fmt::Debug
 {
+    /// Whether four-lane code on this element runs on its AVX2 copy where the process
+    /// uses it ([`avx2_lanes`](crate::ode::avx2_lanes)): only [`F64x4A`]'s.
+    const AVX2_COPY: bool = false;
     /// Lane `j` from `a[j]`.
     fn from_array(a: [f64; N]) -> Self;
     /// The lanes.

@@ -72,6 +72,7 @@ mod dopri5;
 mod error;
 mod events;
 mod expln;
+mod isa;
 mod lanes;
 mod options;
 mod pair;
@@ -82,13 +83,17 @@ mod system;
 
 pub use dense::{DenseStep, InterpolationError};
 pub use dop853::Dop853;
-pub use dop853x2::{DormandPrince853x2, DormandPrince853x4};
+pub use dop853x2::{DormandPrince853x2, DormandPrince853x4, DormandPrince853x4A};
 pub use dopri5::DormandPrince45;
 pub use error::{IntegrateError, RhsError};
 pub use events::{Direction, EventSet, EventSpec};
-pub use lanes::{F64x2, F64x4};
+pub use isa::{avx2_lanes, NO_AVX2_VAR};
+pub use lanes::{F64x2, F64x4, F64x4A};
 pub use options::{AbsTol, DopriConfig, Radau5Config, StepOptions, Tolerances};
-pub use pair::{DormandPrince45x2, DormandPrince45x4, Lane, OdeSystem2, OdeSystem4};
+pub use pair::{
+    DormandPrince45x2, DormandPrince45x4, DormandPrince45x4A, Lane, OdeSystem2, OdeSystem4,
+    OdeSystem4A,
+};
 pub use radau::Radau5;
 pub use root::find_root;
 pub use solver::{Method, Solver, DOP853_AT_OR_BELOW};

@@ -13,7 +13,7 @@ use super::dopri5::{attempt_stages, dense_coefficients, with_small_dim, StageVec
 use super::error::{IntegrateError, RhsError};
 use super::events::EventSet;
 use super::expln::{exp_x2, ln_x2};
-use super::lanes::{F64x2, F64x4, Lanes};
+use super::lanes::{F64x2, F64x4, F64x4A, Lanes};
 use super::options::{DopriConfig, StepOptions};
 use super::system::{OdeSystem, Stats, Stop};
 
@@ -41,6 +41,19 @@ pub trait OdeSystem4: OdeSystem {
     fn rhs4(&mut self, t: [f64; 4], y: &[F64x4], dydt: &mut [F64x4]) -> Result<(), RhsError>;
 }
 
+/// A system whose right-hand side can be evaluated for four states at once on
+/// [`F64x4A`], the element of the four-lane solvers that run on AVX2 code chosen at run
+/// time ([`DormandPrince853x4A`](crate::ode::DormandPrince853x4A), [`DormandPrince45x4A`]).
+pub trait OdeSystem4A: OdeSystem {
+    /// [`OdeSystem4::rhs4`] on [`F64x4A`]: lane `j` of `dydt` must receive bit for bit
+    /// what `rhs(t[j], y_j, …)` writes. It must not allocate.
+    ///
+    /// # Errors
+    ///
+    /// A [`RhsError`] when the derivative of any lane cannot be formed.
+    fn rhs4a(&mut self, t: [f64; 4], y: &[F64x4A], dydt: &mut [F64x4A]) -> Result<(), RhsError>;
+}
+
 /// The right-hand side of `N` states at once on the `N`-lane element `V`: what the driver
 /// of [`Pair`] calls, [`OdeSystem2::rhs2`] or [`OdeSystem4::rhs4`].
 pub(super) trait RhsLanes<V, const N: usize>: OdeSystem {
@@ -59,6 +72,18 @@ impl<S: OdeSystem4> RhsLanes<F64x4, 4> for S {
     #[inline(always)]
     fn rhs_lanes(&mut self, t: [f64; 4], y: &[F64x4], dydt: &mut [F64x4]) -> Result<(), RhsError> {
         self.rhs4(t, y, dydt)
+    }
+}
+
+impl<S: OdeSystem4A> RhsLanes<F64x4A, 4> for S {
+    #[inline(always)]
+    fn rhs_lanes(
+        &mut self,
+        t: [f64; 4],
+        y: &[F64x4A],
+        dydt: &mut [F64x4A],
+    ) -> Result<(), RhsError> {
+        self.rhs4a(t, y, dydt)
     }
 }
 
@@ -422,6 +447,22 @@ pair_api!(
     "OdeSystem4::rhs4"
 );
 
+/// [`DormandPrince45x4`] on [`F64x4A`]: where the process runs four lanes on AVX2 code
+/// ([`avx2_lanes`](crate::ode::avx2_lanes)), its driver and stages run on their copy
+/// compiled for AVX2, one AVX register per value; elsewhere on the baseline copy. Every lane
+/// gets the bits of [`DormandPrince45`] alone either way.
+#[derive(Debug, Clone)]
+pub struct DormandPrince45x4A(Pair<Work45<F64x4A>, 4>);
+
+pair_api!(
+    DormandPrince45x4A,
+    DormandPrince45,
+    "dopri5",
+    4,
+    OdeSystem4A,
+    "OdeSystem4A::rhs4a"
+);
+
 /// `f` on the lanes of `x` two at a time (`N` even), as the controller's `ln` and `exp`
 /// of every lane.
 #[inline(always)]
@@ -591,8 +632,29 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
         Some(out.map(|d| d.expect("invariant: every lane stopped")))
     }
 
-    /// The paired solver's `integrate_refill` (see [`DormandPrince45x2::integrate_refill`]).
+    /// The paired solver's `integrate_refill` (see [`DormandPrince45x2::integrate_refill`]):
+    /// on the AVX2 copy of the driver for an element that has one ([`Lanes::AVX2_COPY`])
+    /// where the process uses it ([`avx2_lanes`](super::avx2_lanes)).
+    #[allow(unsafe_code)] // the call of the AVX2 copy, after the run-time check
     pub(super) fn integrate_refill<S: RhsLanes<W::V, N>, E: EventSet>(
+        &mut self,
+        sys: &mut S,
+        events: [&mut E; N],
+        t_end: f64,
+        refill: impl FnMut(usize, Result<Stop, IntegrateError>, &mut Lane<'_>, &mut E),
+    ) -> Option<()> {
+        #[cfg(target_arch = "x86_64")]
+        if <W::V as Lanes<N>>::AVX2_COPY && super::avx2_lanes() {
+            // SAFETY: avx2_lanes() holds only on a processor with AVX2.
+            return unsafe { integrate_refill_avx2(self, sys, events, t_end, refill) };
+        }
+        self.refill_body(sys, events, t_end, refill)
+    }
+
+    /// The body of [`integrate_refill`](Self::integrate_refill), inlined with the stages it
+    /// calls into the baseline copy and into the AVX2 copy.
+    #[inline(always)]
+    fn refill_body<S: RhsLanes<W::V, N>, E: EventSet>(
         &mut self,
         sys: &mut S,
         events: [&mut E; N],
@@ -736,6 +798,29 @@ impl<W: PairStages<N>, const N: usize> Pair<W, N> {
         }
         Some(())
     }
+}
+
+/// [`Pair::integrate_refill`] compiled for AVX2: the same operations, so the same bits, on
+/// one AVX register per [`F64x4A`] instead of two SSE2 ones.
+///
+/// # Safety
+/// The processor must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)] // a `target_feature` function is unsafe to call
+unsafe fn integrate_refill_avx2<W, S, E, const N: usize>(
+    pair: &mut Pair<W, N>,
+    sys: &mut S,
+    events: [&mut E; N],
+    t_end: f64,
+    refill: impl FnMut(usize, Result<Stop, IntegrateError>, &mut Lane<'_>, &mut E),
+) -> Option<()>
+where
+    W: PairStages<N>,
+    S: RhsLanes<W::V, N>,
+    E: EventSet,
+{
+    pair.refill_body(sys, events, t_end, refill)
 }
 
 /// The lane left running alone, if one is and its next step starts afresh from its state

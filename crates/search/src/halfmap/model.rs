@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use gaitfind_dynamics::ode::{Direction, EventSpec, IntegrateError, Method};
+use gaitfind_dynamics::ode::{avx2_lanes, Direction, EventSpec, IntegrateError, Method};
 use gaitfind_dynamics::{Eom, Model, Vec2};
 
 use super::event::SectionEvent;
@@ -97,9 +97,12 @@ pub struct ModelHalfMap {
 /// both in the default x86-64 build, where an [`F64x4`](gaitfind_dynamics::ode::F64x4) is
 /// two SSE2 registers, and, by more, in a build for AVX2
 /// (`RUSTFLAGS="-C target-feature=+avx2"`), where it is one (docs/performance.md).
-/// A search with phases uses four lanes by default only in a build for AVX2: there they
-/// scanned the three-link grid 1.4 times as fast as pairs, while in the default build
-/// (two SSE2 registers per `F64x4`) they were no faster than pairs.
+/// A search with phases uses four lanes by default where they run on AVX2 code: in a build
+/// for AVX2, and in the default build on a processor with AVX2, where they run on
+/// [`F64x4A`](gaitfind_dynamics::ode::F64x4A) and the AVX2 copy of the four-lane solver
+/// chosen at run time ([`avx2_lanes`]; `GAITFIND_NO_AVX2` turns it off). There they scanned
+/// the three-link grid about 1.4 times as fast as pairs, while on two SSE2 registers per
+/// value they were no faster than pairs.
 pub const FOUR_LANES_BY_DEFAULT: bool = true;
 
 /// Whether this binary was built for AVX2 (`-C target-feature=+avx2`), where an
@@ -175,19 +178,28 @@ impl ModelHalfMap {
 
     /// How many points a scan hands to the map at once ([`HalfMap::lanes`]): 4 for a
     /// paired DOPRI5 or DOP853 search with four lanes, else 2. Four lanes are the default
-    /// for a search of one phase, and for a search with phases in a build for AVX2 (see
-    /// [`FOUR_LANES_BY_DEFAULT`]); [`with_four_lanes`](Self::with_four_lanes) overrides
-    /// both.
+    /// for a search of one phase, and for a search with phases where they run on AVX2
+    /// code (see [`FOUR_LANES_BY_DEFAULT`]); [`with_four_lanes`](Self::with_four_lanes)
+    /// overrides both.
     pub fn lanes(&self) -> usize {
-        let four = self
-            .four_lanes
-            .unwrap_or(FOUR_LANES_BY_DEFAULT && (self.phases.len() == 1 || AVX2_BUILD));
+        let four = self.four_lanes.unwrap_or(
+            FOUR_LANES_BY_DEFAULT && (self.phases.len() == 1 || AVX2_BUILD || avx2_lanes()),
+        );
         let explicit = matches!(self.method(), Method::Dopri5 | Method::Dop853);
         if four && self.paired && explicit {
             4
         } else {
             2
         }
+    }
+
+    /// Whether the four lanes of this search run on [`F64x4A`](gaitfind_dynamics::ode::F64x4A)
+    /// and the AVX2 copy of their solver: a search with phases in a binary not built for
+    /// AVX2, in a process that runs four lanes on AVX2 code ([`avx2_lanes`]). A search of
+    /// one phase stays on [`F64x4`](gaitfind_dynamics::ode::F64x4), on which the two-link
+    /// kernel is faster (docs/performance.md).
+    pub(super) fn quad_on_avx2_copy(&self) -> bool {
+        self.phases.len() > 1 && !AVX2_BUILD && avx2_lanes()
     }
 
     /// The same half-map with another integration method.

@@ -2,8 +2,9 @@
 //! of the paired run, and the buffers of start states, derivatives and results.
 
 use gaitfind_dynamics::ode::{
-    DormandPrince45x2, DormandPrince45x4, DormandPrince853x2, DormandPrince853x4, IntegrateError,
-    Lane, Method, Solver, Stats, Stop, Tolerances,
+    DormandPrince45x2, DormandPrince45x4, DormandPrince45x4A, DormandPrince853x2,
+    DormandPrince853x4, DormandPrince853x4A, IntegrateError, Lane, Method, Solver, Stats, Stop,
+    Tolerances,
 };
 use gaitfind_dynamics::{Dual, MultibodySystem, VariationalSystem, Workspace};
 
@@ -67,47 +68,56 @@ pub(super) trait LaneSolver<const N: usize> {
     ) -> Option<()>;
 }
 
-/// Four points of a DOPRI5 or DOP853 search side by side.
+/// Four points of a DOPRI5 or DOP853 search side by side, on
+/// [`F64x4`](gaitfind_dynamics::ode::F64x4) or, for the AVX2 copy chosen at run time, on
+/// [`F64x4A`](gaitfind_dynamics::ode::F64x4A) ([`ModelHalfMap::quad_on_avx2_copy`]).
 #[derive(Debug)]
 pub(super) enum QuadSolver {
     Dopri5(Box<DormandPrince45x4>),
     Dop853(Box<DormandPrince853x4>),
+    Dopri5A(Box<DormandPrince45x4A>),
+    Dop853A(Box<DormandPrince853x4A>),
 }
 
 impl QuadSolver {
     /// The four lanes for `method` (DOPRI5 or DOP853) for systems of dimension `dim` at
-    /// tolerance `tol`; `None` for a method without them.
-    fn new(method: Method, dim: usize, tol: f64) -> Option<Self> {
+    /// tolerance `tol`, on [`F64x4A`](gaitfind_dynamics::ode::F64x4A) if `array`; `None` for a
+    /// method without them.
+    fn new(method: Method, dim: usize, tol: f64, array: bool) -> Option<Self> {
         let opts = method.default_options(tol, tol);
         let valid = "invariant: tolerance validated in new()";
-        match method {
-            Method::Dopri5 => Some(Self::Dopri5(Box::new(
+        match (method, array) {
+            (Method::Dopri5, false) => Some(Self::Dopri5(Box::new(
                 DormandPrince45x4::new(dim, opts).expect(valid),
             ))),
-            Method::Dop853 => Some(Self::Dop853(Box::new(
+            (Method::Dop853, false) => Some(Self::Dop853(Box::new(
                 DormandPrince853x4::new(dim, opts).expect(valid),
             ))),
-            Method::Radau5 => None,
+            (Method::Dopri5, true) => Some(Self::Dopri5A(Box::new(
+                DormandPrince45x4A::new(dim, opts).expect(valid),
+            ))),
+            (Method::Dop853, true) => Some(Self::Dop853A(Box::new(
+                DormandPrince853x4A::new(dim, opts).expect(valid),
+            ))),
+            (Method::Radau5, _) => None,
         }
     }
 }
 
 /// [`LaneSolver`] of `N` lanes for the enum `$solver` of the DOPRI5 and DOP853 lane
-/// solvers: each method forwarded to the variant's solver.
+/// solvers (with the variants `$v`): each method forwarded to the variant's solver.
 macro_rules! lane_solver {
-    ($solver:ident, $n:literal) => {
+    ($solver:ident, $n:literal, $($v:ident),*) => {
         impl LaneSolver<$n> for $solver {
             fn reset(&mut self, lane: usize, t0: f64, y0: &[f64]) -> Result<(), IntegrateError> {
                 match self {
-                    Self::Dopri5(p) => p.reset(lane, t0, y0),
-                    Self::Dop853(p) => p.reset(lane, t0, y0),
+                    $(Self::$v(p) => p.reset(lane, t0, y0),)*
                 }
             }
 
             fn stop_after(&mut self, lane: usize, t: f64) {
                 match self {
-                    Self::Dopri5(p) => p.stop_after(lane, t),
-                    Self::Dop853(p) => p.stop_after(lane, t),
+                    $(Self::$v(p) => p.stop_after(lane, t),)*
                 }
             }
 
@@ -124,16 +134,15 @@ macro_rules! lane_solver {
                 ),
             ) -> Option<()> {
                 match self {
-                    Self::Dopri5(p) => p.integrate_refill(sys, events, t_end, refill),
-                    Self::Dop853(p) => p.integrate_refill(sys, events, t_end, refill),
+                    $(Self::$v(p) => p.integrate_refill(sys, events, t_end, refill),)*
                 }
             }
         }
     };
 }
 
-lane_solver!(PairSolver, 2);
-lane_solver!(QuadSolver, 4);
+lane_solver!(PairSolver, 2, Dopri5, Dop853);
+lane_solver!(QuadSolver, 4, Dopri5, Dop853, Dopri5A, Dop853A);
 
 /// The integrator and events of one phase for `N` points side by side.
 #[derive(Debug)]
@@ -292,8 +301,13 @@ impl ModelHalfMap {
         });
         let quad = (self.lanes() == 4).then(|| {
             self.lanes_workspace(|dim| {
-                QuadSolver::new(self.method(), dim, self.solver_tol())
-                    .expect("invariant: lanes() is 4 for DOPRI5 and DOP853 only")
+                QuadSolver::new(
+                    self.method(),
+                    dim,
+                    self.solver_tol(),
+                    self.quad_on_avx2_copy(),
+                )
+                .expect("invariant: lanes() is 4 for DOPRI5 and DOP853 only")
             })
         });
         HalfMapWorkspace {
