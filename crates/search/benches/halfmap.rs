@@ -1,7 +1,10 @@
 //! Half-map throughput of the two-link model at tol 1e-10: one map at gait A, and a
-//! 40 × 40 grid (the peers' ranges) on 1 and 2 threads; and one half-map of generated
-//! chains of 2 to 12 links (`links/N`; the table and fitted exponent come from the
-//! `cost_vs_links` example).
+//! 40 × 40 grid (the peers' ranges) on 1 and 2 threads; a search with phases, the
+//! three-link `ricochet` on a uniform 9³ grid, one thread, in pairs and on four lanes
+//! (`phases/pairs`, `phases/four_lanes`: on a processor with AVX2 the four lanes run the
+//! AVX2 copy of their code, unless `GAITFIND_NO_AVX2` is set); and one half-map of
+//! generated chains of 2 to 12 links (`links/N`; the table and fitted exponent come from
+//! the `cost_vs_links` example).
 
 #[path = "support/chain.rs"]
 mod chain;
@@ -79,6 +82,29 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
+fn phases(c: &mut Criterion) {
+    let src = std::fs::read_to_string(format!(
+        "{}/../../models/three_link.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .expect("model file");
+    let map = chain::map_from_toml(&src, "ricochet", 1e-10);
+    let axis = |lo: f64, hi: f64| Axis { lo, hi, points: 9 };
+    let grid = GridScan {
+        axes: vec![axis(0.0, 15.0), axis(-10.0, 10.0), axis(-15.0, 5.0)],
+    };
+    let mut g = c.benchmark_group("phases");
+    g.throughput(Throughput::Elements(grid.len() as u64));
+    g.sample_size(10);
+    for (name, four) in [("pairs", false), ("four_lanes", true)] {
+        let m = map.with_four_lanes(four);
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(grid.run(&m, Par::Seq, &|_| {}).expect("scan")))
+        });
+    }
+    g.finish();
+}
+
 fn links(c: &mut Criterion) {
     let mut g = c.benchmark_group("links");
     g.sample_size(20);
@@ -94,5 +120,5 @@ fn links(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench, links);
+criterion_group!(benches, bench, phases, links);
 criterion_main!(benches);
