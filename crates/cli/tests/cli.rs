@@ -868,6 +868,61 @@ fn search_rejects_a_digit_target_out_of_range_and_a_max_step_that_is_not_positiv
 }
 
 #[test]
+fn timings_say_how_many_lanes_ran_and_whether_on_avx2() {
+    // A three-link search (phases) from a start: four lanes on AVX2 code where the processor
+    // has AVX2 (the run-time copy, or a build for AVX2), pairs on baseline code without it
+    // or with GAITFIND_NO_AVX2=1 in the default build; one lane with RADAU5. The results are
+    // the same bits whichever ran.
+    let m = models().join("three_link.toml");
+    let run = |no_avx2: bool, extra: &[&str]| {
+        let mut args = vec![
+            "search",
+            m.to_str().unwrap(),
+            "--start",
+            "1.9196927,-14.759262,-10.714402",
+            "--quiet",
+            "--format",
+            "json",
+        ];
+        args.extend_from_slice(extra);
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_gaitfind"));
+        cmd.args(&args);
+        if no_avx2 {
+            cmd.env("GAITFIND_NO_AVX2", "1");
+        } else {
+            cmd.env_remove("GAITFIND_NO_AVX2");
+        }
+        let out = cmd.output().expect("runs");
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let t = v["timings"].take();
+        v["wall_seconds"].take();
+        (
+            t["lanes"].as_u64().unwrap(),
+            t["avx2"].as_bool().unwrap(),
+            v,
+        )
+    };
+    #[cfg(target_arch = "x86_64")]
+    let cpu = std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    let cpu = false;
+    let build = cfg!(target_feature = "avx2");
+    let (lanes, avx2, on) = run(false, &[]);
+    assert_eq!((lanes, avx2), if cpu { (4, true) } else { (2, build) });
+    let (lanes, avx2, off) = run(true, &[]);
+    assert_eq!((lanes, avx2), if build { (4, true) } else { (2, false) });
+    assert_eq!(on, off, "the same output but for the timings");
+    let (lanes, avx2, _) = run(false, &["--method", "radau5"]);
+    assert_eq!((lanes, avx2), (1, build));
+}
+
+#[test]
 fn max_step_limits_newton_s_steps_and_inf_lifts_the_limit() {
     // A three-link start on a discontinuity of the map: its Newton steps point far outside
     // the ranges, so the limit changes the solve (the maps it takes); 2 is the default.

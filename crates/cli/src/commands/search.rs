@@ -352,7 +352,7 @@ fn output(c: &SearchConfig, report: &SearchReport) -> SearchOutput {
             .map(|(k, n)| (k.to_string(), n))
             .collect(),
         wall_seconds: c.started.elapsed().as_secs_f64(),
-        timings: TimingsOut::from(&report.timings),
+        timings: TimingsOut::new(&report.timings, &c.map),
         scan: report
             .scan
             .as_ref()

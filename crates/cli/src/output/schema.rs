@@ -287,10 +287,16 @@ pub struct TimingsOut {
     pub newton_jacobians: u64,
     /// `scan_maps + newton_maps + newton_jacobians`.
     pub half_maps: u64,
+    /// Points the scan and Newton's trial steps integrate side by side (1, 2 or 4).
+    pub lanes: usize,
+    /// Whether those integrations run on code compiled for AVX2 (a build for AVX2, or the
+    /// four-lane copy chosen at run time).
+    pub avx2: bool,
 }
 
-impl From<&gaitfind_search::SearchTimings> for TimingsOut {
-    fn from(t: &gaitfind_search::SearchTimings) -> Self {
+impl TimingsOut {
+    /// The timings `t` of a search of `map`.
+    pub fn new(t: &gaitfind_search::SearchTimings, map: &gaitfind_search::ModelHalfMap) -> Self {
         Self {
             scan_seconds: t.scan_seconds,
             newton_seconds: t.newton_seconds,
@@ -300,6 +306,8 @@ impl From<&gaitfind_search::SearchTimings> for TimingsOut {
             newton_maps: t.newton_maps,
             newton_jacobians: t.newton_jacobians,
             half_maps: t.half_maps(),
+            lanes: map.lanes_in_use(),
+            avx2: map.lanes_on_avx2(),
         }
     }
 }

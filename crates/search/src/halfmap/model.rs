@@ -202,6 +202,24 @@ impl ModelHalfMap {
         self.phases.len() > 1 && !AVX2_BUILD && avx2_lanes()
     }
 
+    /// How many points a scan of this map integrates side by side: [`lanes`](Self::lanes)
+    /// for a paired DOPRI5 or DOP853 search, else 1 (RADAU5, or
+    /// [`unpaired`](Self::unpaired)).
+    pub fn lanes_in_use(&self) -> usize {
+        if self.paired && matches!(self.method(), Method::Dopri5 | Method::Dop853) {
+            self.lanes()
+        } else {
+            1
+        }
+    }
+
+    /// Whether the integrations of a scan of this map run on code compiled for AVX2: in a
+    /// build for AVX2, or, for a search with phases on four lanes, on the AVX2 copy of
+    /// their code chosen at run time ([`avx2_lanes`]).
+    pub fn lanes_on_avx2(&self) -> bool {
+        AVX2_BUILD || (self.lanes_in_use() == 4 && self.quad_on_avx2_copy())
+    }
+
     /// The same half-map with another integration method.
     pub fn with_method(&self, method: Method) -> Self {
         let mut s = self.clone();
