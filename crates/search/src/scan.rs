@@ -18,6 +18,7 @@ use std::ops::Range;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
+use std::sync::Mutex;
 
 use crate::error::SearchError;
 use crate::halfmap::{HalfMap, PointFailure};
@@ -403,12 +404,30 @@ impl GridScan {
             }
             Par::Threads(t) => {
                 let pool = thread_pool(t)?;
+                // Every batch is a task of its own (`with_max_len(1)`), so that a worker
+                // that runs out of work can take any batch not started: with rayon's
+                // default splitting a two-thread scan made a handful of long runs of
+                // batches, and where failing points cluster one of them kept a worker
+                // busy while the other idled (a fifth of a refinement level's time).
+                // The workspaces go back to a shared stack after each batch instead of
+                // being made per task.
+                let spare: Mutex<Vec<Box<M::Workspace>>> = Mutex::new(Vec::new());
+                let take = || {
+                    let ws = spare.lock().ok().and_then(|mut s| s.pop());
+                    ws.unwrap_or_else(|| Box::new(map.workspace()))
+                };
                 pool.install(|| {
                     groups
                         .into_par_iter()
-                        // Boxed: rayon keeps the init value in the frame of every split
-                        // level, and work stealing nests levels on one worker's stack.
-                        .map_init(|| Box::new(map.workspace()), |ws, p| eval(ws, p))
+                        .with_max_len(1)
+                        .map(|p| {
+                            let mut ws = take();
+                            let out = eval(&mut ws, p);
+                            if let Ok(mut s) = spare.lock() {
+                                s.push(ws);
+                            }
+                            out
+                        })
                         .flat_map_iter(|v| v)
                         .collect()
                 })
