@@ -101,8 +101,8 @@ pub struct ModelHalfMap {
 /// for AVX2, and in the default build on a processor with AVX2, where they run on
 /// [`F64x4A`](gaitfind_dynamics::ode::F64x4A) and the AVX2 copy of the four-lane solver
 /// chosen at run time ([`avx2_lanes`]; `GAITFIND_NO_AVX2` turns it off). There they scanned
-/// the three-link grid about 1.4 times as fast as pairs, while on two SSE2 registers per
-/// value they were no faster than pairs.
+/// the three-link grid 1.3 (the run-time copy) to 1.4 (the AVX2 build) times as fast as
+/// pairs, while on two SSE2 registers per value they were no faster than pairs.
 pub const FOUR_LANES_BY_DEFAULT: bool = true;
 
 /// Whether this binary was built for AVX2 (`-C target-feature=+avx2`), where an
